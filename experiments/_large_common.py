@@ -104,7 +104,7 @@ def chunked(n, size):
 
 
 def nmax_runs(m_star, re_f, a_star, *, t_end, dt=0.01, collision_spacing=0.01, chunk=4096,
-              **extra):
+              n_flyers=CHAIN, **extra):
     """Maximal cohesive size over an ensemble of (M*, Re_f, A*) points (truncate protocol).
 
     Parameters
@@ -112,7 +112,9 @@ def nmax_runs(m_star, re_f, a_star, *, t_end, dt=0.01, collision_spacing=0.01, c
     m_star, re_f, a_star : array_like, broadcast to (E,)
     t_end, dt : run length and step [periods]
     collision_spacing : 0.01 (the paper's "gap slightly above zero") or "chord"
-    extra : further ``simulate`` keywords (e.g. flyer ratios of shape (E, CHAIN))
+    n_flyers : chain length (the largest N_max it can show)
+    extra : further ``simulate`` keywords (e.g. flyer ratios of shape (E, CHAIN);
+        a tuple such as ``control`` is cut into chunks item by item)
 
     Returns
     -------
@@ -128,9 +130,13 @@ def nmax_runs(m_star, re_f, a_star, *, t_end, dt=0.01, collision_spacing=0.01, c
     e = m.size
     out = {k: [] for k in ("n_max", "n_max_half", "status", "event_time", "event_flyer", "min_spacing")}
     for sl in chunked(e, chunk):
-        kw = {k: (v[sl] if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == e else v)
-              for k, v in extra.items()}
-        res = fl.simulate(n_flyers=CHAIN, t_end=t_end, dt=dt, save_every=None, stats_every=t_end / 2,
+        def part(v):
+            if isinstance(v, tuple):
+                return tuple(part(item) for item in v)
+            return v[sl] if isinstance(v, np.ndarray) and v.ndim >= 1 and v.shape[0] == e else v
+
+        kw = {k: part(v) for k, v in extra.items()}
+        res = fl.simulate(n_flyers=n_flyers, t_end=t_end, dt=dt, save_every=None, stats_every=t_end / 2,
                           m_star=m[sl], re_f=r[sl], a_star=a[sl], spacing=LATTICE,
                           on_collision="truncate", collision_spacing=collision_spacing,
                           **EVENTS, **kw)

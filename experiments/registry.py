@@ -28,6 +28,7 @@ MODULES: dict[str, str] = {
     "continuum_kick": "experiments.continuum_kick",
     "continuum_lattice": "experiments.continuum_lattice",
     "continuum_school": "experiments.continuum_school",
+    "control": "experiments.control",
     "disorder": "experiments.disorder",
     "failure": "experiments.failure",
     "failure_large": "experiments.failure_large",

@@ -107,7 +107,7 @@ class FrequencyStaircase(fl.Physics):
         return self.lowest + self.step * j
 
     @ti.func
-    def phase_rate(self, t, flyer, prescribed_rate, gap, relative_speed, control):
+    def phase_rate(self, t, flyer, prescribed_rate, gap, relative_speed, felt_wake, control):
         k = ti.cast(ti.floor(t / self.hold), ti.i32)
         g = self.level(k)
         s = (t - k * self.hold) / self.ramp

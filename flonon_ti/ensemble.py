@@ -6,7 +6,8 @@ sweep that calls :func:`run` thousands of times never meets Taichi's limit of
 ensemble's shape.
 
 Memory per formation (device): N x (32 L + 120) bytes for state and history,
-L knots per flyer (``Problem.history_length``), plus the saved trajectories,
+L knots per flyer (``Problem.history_length``; 8 L more when a Physics law
+varies the amplitude), plus the saved trajectories,
 E x nt x N x 16 bytes, and window statistics, E x nw x N x 64 bytes.
 """
 
@@ -65,6 +66,10 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     control = _ndarray(ti.f64, problem.control)
     hist = ti.ndarray(vec4, shape=(e, n, length))
     fill_steady_past(hist, state, flyer, form)
+    # A recorded amplitude only when a law varies it; else a placeholder never read.
+    amp_shape = (e, n, length) if physics.varies_amplitude else (1, 1, 1)
+    amp_hist = _ndarray(ti.f64, np.broadcast_to(problem.flyer[:, :, FLYER["amplitude"], None], (e, n, length))
+                        if physics.varies_amplitude else np.zeros(amp_shape))
 
     # Start each follower's root walk near its initial delay.
     delay_steps = np.zeros((e, n))
@@ -94,7 +99,7 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     bar = _progress_bar(problem, progress)
     for first in range(0, problem.n_steps, chunk):
         steps = min(chunk, problem.n_steps - first)
-        advance(state, hist, root_interval, last_uncertified, slopes, form, flyer, forcing, status,
+        advance(state, hist, amp_hist, root_interval, last_uncertified, slopes, form, flyer, forcing, status,
                 event_time, control, saves, stats_acc, stats_out, first, steps, problem.save_stride,
                 problem.stats_stride, int(problem.truncate), METHODS[problem.method], physics)
         if bar is not None:

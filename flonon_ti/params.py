@@ -28,7 +28,7 @@ __all__ = ["Problem", "build_problem", "FORM", "FLYER", "DIMENSIONLESS_ONLY", "C
 FORM = {name: i for i, name in enumerate((
     "dt", "thrust", "drag", "inv_tau", "length", "cyclic",
     "collision_spacing", "collision_gap", "separation_spacing", "stall_speed", "reference_speed",
-    "reaction_steps",
+    "reaction_steps", "window_steps",
 ))}
 # Columns of the per-flyer parameter table (E, N, 4): 1/mass ratio, kappa_A,
 # flapping angular frequency 2 pi kappa_f, phase.
@@ -327,7 +327,7 @@ def build_problem(kw: dict) -> Problem:
     reaction = _formation_arg("reaction_delay", kw.pop("reaction_delay", 0.0), shapes, nonnegative=True)
     history_arg = kw.pop("history", None)
     progress = kw.pop("progress", False)
-    kw.pop("physics", None)
+    sensing_window = float(getattr(kw.pop("physics", None), "sensing_window", 0.0) or 0.0)
     if kw:
         name = sorted(kw)[0]
         allowed = sorted(set(_KNOWN) - set(foreign))
@@ -426,6 +426,8 @@ def build_problem(kw: dict) -> Problem:
     if np.any(np.abs(reaction_steps - np.round(reaction_steps)) > 1e-9 * np.maximum(1.0, reaction_steps)):
         _fail("reaction_delay", reaction, f"it must be a whole multiple of dt={dt!r}")
     form[:, FORM["reaction_steps"]] = np.round(reaction_steps)
+    # A controller's averaging window (a Physics attribute, in leader periods): whole steps, at least one.
+    form[:, FORM["window_steps"]] = np.maximum(1.0, np.round(sensing_window / dt_e)) if sensing_window > 0 else 0.0
 
     # --- history length: the longest delay the buffer must hold ----------------
     if history_arg is not None:
@@ -441,8 +443,9 @@ def build_problem(kw: dict) -> Problem:
         s_max = np.maximum(sep_e[:, None], gaps_s if n > 1 else 0.0)
         max_delay = np.max(s_max / upstream_kf, axis=1)
     steps_needed = np.max(np.asarray(max_delay) / dt_e) if n > 1 or geometry == "cyclic" else 1.0
-    history_length = int(math.ceil(HISTORY_MARGIN * steps_needed)) + HISTORY_EXTRA_KNOTS
-    history_length = max(history_length, int(form[:, FORM["reaction_steps"]].max()) + HISTORY_EXTRA_KNOTS)
+    # A controller senses (and may look for the wake felt) reaction_delay back.
+    history_length = int(math.ceil(HISTORY_MARGIN * steps_needed)) + HISTORY_EXTRA_KNOTS \
+        + int((form[:, FORM["reaction_steps"]] + form[:, FORM["window_steps"]]).max())
 
     problem = Problem(
         n_formations=e, n_flyers=n, n_steps=n_steps, save_stride=save_stride,

@@ -9,9 +9,10 @@ flyer n is
     dU/dt = [ thrust(a, V_n - W) - drag(b, U) + a (F_ext(t) + external(...)) ] / m_n
 
 with a = C_T pi^2 A* / (2 M*), b = C_D A* / (2 M* sqrt(Re_f)), m_n the mass
-ratio, V_n = kappa_A (dtheta/dt / 2 pi) cos(theta) the flyer's own heave speed,
-and W = wake(V_{n-1}(t_n), t - t_n, 1/tau) the upstream wake met at the
-flyer's position.  The flapping phase obeys dtheta/dt = phase_rate(...).
+ratio, V_n = A_n (dtheta/dt / 2 pi) cos(theta) the flyer's own heave speed
+(A_n = amplitude(...), kappa_A by default), and W = wake(V_{n-1}(t_n), t - t_n,
+1/tau) the upstream wake met at the flyer's position.  The flapping phase
+obeys dtheta/dt = phase_rate(...).
 
 Extending it
 ------------
@@ -22,11 +23,19 @@ are plain attributes of the instance, read as compile-time constants; numbers
 that vary per formation go in ``simulate(control=(c0, c1, ...))`` (up to four,
 each a scalar or (E,) array) and reach ``phase_rate`` as ``control[0..3]``.
 
-A controller overrides ``phase_rate`` and sets ``senses = True``; the kernel
-then samples, once per step and ``reaction_delay`` earlier (a simulate
-argument), the flyer's gap to its upstream neighbour and their speed
-difference U_{n-1} - U_n, read from the recorded knots.  The open leader
-senses zeros.  Each distinct Physics instance compiles its own kernel.
+A controller overrides ``phase_rate`` and/or ``amplitude`` and sets
+``senses = True``; the kernel then samples, once per step and
+``reaction_delay`` earlier (a simulate argument), the flyer's gap to its
+upstream neighbour and their speed difference U_{n-1} - U_n, read from the
+recorded knots.  ``sensing_window = w`` (periods) makes the relative speed
+the mean over the w before the sample.  With ``senses_wake = True`` it also senses the wake it felt
+then, W above (one more delay root a step).  The open leader senses zeros.
+
+Overriding ``amplitude`` makes the kernel record every flyer's amplitude in
+its history (8 bytes a knot more), so that the wake carries the amplitude the
+upstream flyer had when it passed.  A controlled amplitude scales the heave
+*speed*: V = A(t) (dtheta/dt / 2 pi) cos(theta).  Each distinct Physics
+instance compiles its own kernel.
 """
 
 import inspect
@@ -42,6 +51,21 @@ class Physics:
 
     #: set True in a controller: the kernel then samples gap and relative speed
     senses = False
+    #: set True to sense the felt wake as well (implies ``senses``)
+    senses_wake = False
+    #: > 0: the sensed relative speed is its mean over this many leader
+    #: periods before the sample (a whole period removes the flapping ripple)
+    sensing_window = 0.0
+
+    @property
+    def varies_amplitude(self) -> bool:
+        """True when ``amplitude`` is overridden (the history then records it)."""
+        return type(self).amplitude is not Physics.amplitude
+
+    @property
+    def samples(self) -> bool:
+        """True when the kernel must sample the sensed quantities each step."""
+        return bool(self.senses or self.senses_wake)
 
     @ti.func
     def thrust(self, thrust_coeff, relative_heave_speed):
@@ -62,14 +86,23 @@ class Physics:
         return decayed
 
     @ti.func
-    def phase_rate(self, t, flyer, prescribed_rate, gap, relative_speed, control):
+    def phase_rate(self, t, flyer, prescribed_rate, gap, relative_speed, felt_wake, control):
         """Flapping phase rate d(theta)/dt; the prescribed 2 pi f_n by default.
 
-        ``flyer`` is 0-based; ``gap`` and ``relative_speed`` are the sensed
-        values (zeros unless ``senses``); ``control`` is a 4-vector of the
+        ``flyer`` is 0-based; ``gap`` (in A), ``relative_speed`` (in A f) and
+        ``felt_wake`` (in pi A f) are the sensed values (zeros unless
+        ``senses`` / ``senses_wake``); ``control`` is a 4-vector of the
         formation's control numbers.
         """
         return prescribed_rate
+
+    @ti.func
+    def amplitude(self, t, flyer, prescribed_amplitude, gap, relative_speed, felt_wake, control):
+        """Heave amplitude in units of the leader's A; the prescribed kappa_A by default.
+
+        Same inputs as ``phase_rate``.
+        """
+        return prescribed_amplitude
 
     @ti.func
     def external(self, t, flyer, position, speed):
@@ -77,7 +110,7 @@ class Physics:
         return 0.0
 
 
-LAWS = ("thrust", "drag", "wake", "phase_rate", "external")
+LAWS = ("thrust", "drag", "wake", "phase_rate", "amplitude", "external")
 
 
 def check_physics(physics) -> None:

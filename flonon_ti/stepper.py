@@ -54,7 +54,7 @@ F_DT, F_THRUST, F_DRAG, F_INV_TAU, F_LENGTH, F_CYCLIC = (
 F_COLL_S, F_COLL_GAP, F_SEP_S, F_STALL, F_REF_U = (
     FORM["collision_spacing"], FORM["collision_gap"], FORM["separation_spacing"], FORM["stall_speed"],
     FORM["reference_speed"])
-F_REACTION = FORM["reaction_steps"]
+F_REACTION, F_WINDOW = FORM["reaction_steps"], FORM["window_steps"]
 N_FORM = len(FORM)
 P_INV_MASS, P_AMP, P_OMEGA = FLYER["inv_mass"], FLYER["amplitude"], FLYER["omega"]
 
@@ -108,32 +108,62 @@ def upstream_of(n, n_flyers, cyclic):
 
 
 @ti.func
-def flyer_rates(hist: ti.template(), root_interval: ti.template(), last_uncertified: ti.template(),
-                fc, fp, amp_up, forcing: ti.template(), physics: ti.template(), e, n, up,
-                newest_up, t, x, u, theta, sensed, base):
-    """Right-hand side for flyer n at a stage: (code, dX/dt, dU/dt, dtheta/dt).
+def flapping(physics: ti.template(), t, n, fp, sensed):
+    """Flyer n's phase rate and heave amplitude from its laws.
 
-    ``sensed`` = (gap, relative speed, control 0..3), sampled once per step.
+    ``sensed`` = (gap, relative speed, felt wake, control 0..3), sampled once a step.
     """
-    length = hist.shape[2]
+    ctrl = ti.math.vec4(sensed[3], sensed[4], sensed[5], sensed[6])
+    rate = physics.phase_rate(t, n, fp[P_OMEGA], sensed[0], sensed[1], sensed[2], ctrl)
+    amp = fp[P_AMP]
+    if ti.static(physics.varies_amplitude):
+        amp = physics.amplitude(t, n, fp[P_AMP], sensed[0], sensed[1], sensed[2], ctrl)
+    return rate, amp
+
+
+@ti.func
+def wake_at(hist: ti.template(), amp_hist: ti.template(), fc, physics: ti.template(), e, up, x, t,
+            newest_up, guess, last_uncertified_up, amp_up, length, base):
+    """The upstream wake met at position x at time t: (code, root interval, W).
+
+    The upstream heave speed is the one it had when it passed x, from its
+    recorded phase, rate and (if it varies) amplitude.
+    """
     h = fc[F_DT]
-    rate = physics.phase_rate(t, n, fp[P_OMEGA], sensed[0], sensed[1],
-                              ti.math.vec4(sensed[2], sensed[3], sensed[4], sensed[5]))
-    own_heave = fp[P_AMP] * rate / TWO_PI * ti.cos(theta)
+    code, j, sigma, k0, k1 = find_passage(hist, e, up, x, newest_up, guess, last_uncertified_up,
+                                          length, base, h)
+    wake = 0.0
+    if code == PASSAGE_FOUND:
+        theta_up, rate_up = phase_at(k0, k1, sigma, h)
+        amp = amp_up
+        if ti.static(physics.varies_amplitude):
+            a0 = knot(amp_hist, e, up, j, length, base)
+            amp = a0 + sigma * (knot(amp_hist, e, up, j + 1, length, base) - a0)
+        heave_up = amp * rate_up / TWO_PI * ti.cos(theta_up)
+        passed = (ti.cast(j - (length - 1), ti.f64) + sigma) * h
+        wake = physics.wake(heave_up, t - passed, fc[F_INV_TAU])
+    return code, j, wake
+
+
+@ti.func
+def flyer_rates(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
+                last_uncertified: ti.template(), fc, fp, amp_up, forcing: ti.template(),
+                physics: ti.template(), e, n, up, newest_up, t, x, u, theta, sensed, base):
+    """Right-hand side for flyer n at a stage: (code, dX/dt, dU/dt, dtheta/dt)."""
+    length = hist.shape[2]
+    rate, amp = flapping(physics, t, n, fp, sensed)
+    own_heave = amp * rate / TWO_PI * ti.cos(theta)
     wake = 0.0
     code = PASSAGE_FOUND
     if up >= 0:
         target = x
         if n == 0:
             target = x - fc[F_LENGTH]  # the ring's leader follows flyer N one lap on
-        code, j, sigma, k0, k1 = find_passage(hist, e, up, target, newest_up, root_interval[e, n],
-                                              last_uncertified[e, up], length, base, h)
+        j = 0
+        code, j, wake = wake_at(hist, amp_hist, fc, physics, e, up, target, t, newest_up, root_interval[e, n],
+                                last_uncertified[e, up], amp_up, length, base)
         if code == PASSAGE_FOUND:
             root_interval[e, n] = j
-            theta_up, rate_up = phase_at(k0, k1, sigma, h)
-            heave_up = amp_up * rate_up / TWO_PI * ti.cos(theta_up)
-            passed = (ti.cast(j - (length - 1), ti.f64) + sigma) * h
-            wake = physics.wake(heave_up, t - passed, fc[F_INV_TAU])
     a = fc[F_THRUST]
     force = applied_force(forcing, e, n, t) + physics.external(t, n, x, u)
     accel = (physics.thrust(a, own_heave - wake) - physics.drag(fc[F_DRAG], u) + a * force) \
@@ -142,21 +172,21 @@ def flyer_rates(hist: ti.template(), root_interval: ti.template(), last_uncertif
 
 
 @ti.func
-def rk4_flyer(state: ti.template(), hist: ti.template(), root_interval: ti.template(),
+def rk4_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
               last_uncertified: ti.template(), fc, fp, amp_up, forcing: ti.template(),
               physics: ti.template(), e, n, up, newest_up, t, sensed, base):
     """One classical RK4 step of flyer n from t; returns (worst passage code, new state)."""
     h = fc[F_DT]
     y = state[e, n]
-    c1, x1, u1, r1 = flyer_rates(hist, root_interval, last_uncertified, fc, fp, amp_up, forcing, physics,
+    c1, x1, u1, r1 = flyer_rates(hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up, forcing, physics,
                                  e, n, up, newest_up, t, y[0], y[1], y[2], sensed, base)
-    c2, x2, u2, r2 = flyer_rates(hist, root_interval, last_uncertified, fc, fp, amp_up, forcing, physics,
+    c2, x2, u2, r2 = flyer_rates(hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up, forcing, physics,
                                  e, n, up, newest_up, t + 0.5 * h,
                                  y[0] + 0.5 * h * x1, y[1] + 0.5 * h * u1, y[2] + 0.5 * h * r1, sensed, base)
-    c3, x3, u3, r3 = flyer_rates(hist, root_interval, last_uncertified, fc, fp, amp_up, forcing, physics,
+    c3, x3, u3, r3 = flyer_rates(hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up, forcing, physics,
                                  e, n, up, newest_up, t + 0.5 * h,
                                  y[0] + 0.5 * h * x2, y[1] + 0.5 * h * u2, y[2] + 0.5 * h * r2, sensed, base)
-    c4, x4, u4, r4 = flyer_rates(hist, root_interval, last_uncertified, fc, fp, amp_up, forcing, physics,
+    c4, x4, u4, r4 = flyer_rates(hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up, forcing, physics,
                                  e, n, up, newest_up, t + h,
                                  y[0] + h * x3, y[1] + h * u3, y[2] + h * r3, sensed, base)
     new = vec3(
@@ -168,7 +198,7 @@ def rk4_flyer(state: ti.template(), hist: ti.template(), root_interval: ti.templ
 
 
 @ti.func
-def ab4_flyer(state: ti.template(), hist: ti.template(), root_interval: ti.template(),
+def ab4_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
               last_uncertified: ti.template(), slopes: ti.template(), fc, fp, amp_up,
               forcing: ti.template(), physics: ti.template(), e, n, up, newest_up, t, j_now,
               sensed, base):
@@ -181,7 +211,7 @@ def ab4_flyer(state: ti.template(), hist: ti.template(), root_interval: ti.templ
     h = fc[F_DT]
     length = hist.shape[2]
     y = state[e, n]
-    code, xd, ud, rd = flyer_rates(hist, root_interval, last_uncertified, fc, fp, amp_up, forcing, physics,
+    code, xd, ud, rd = flyer_rates(hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up, forcing, physics,
                                    e, n, up, newest_up, t, y[0], y[1], y[2], sensed, base)
     f = slopes[e, n]
     k1 = knot(hist, e, n, j_now - 1, length, base)
@@ -285,22 +315,47 @@ def check_events(hist: ti.template(), fc, status: ti.template(), event_time: ti.
 
 
 @ti.func
-def sense(hist: ti.template(), fc, ctrl, e, n, up, j, length, base):
-    """What flyer n's controller senses at knot j: gap, speed difference, controls."""
+def sense(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
+          last_uncertified: ti.template(), fc, ctrl, physics: ti.template(), amp_up, e, n, up, j,
+          delay_steps, length, base):
+    """What flyer n's controller senses at knot j: gap, speed difference, felt wake, controls.
+
+    The felt wake is found as in the step from t_j (same newest upstream
+    knot), so it is the wake the flyer actually met then.
+    """
     gap = 0.0
     relative = 0.0
+    felt = 0.0
     if up >= 0:
         kn = knot(hist, e, n, j, length, base)
         ku = knot(hist, e, up, j, length, base)
         gap = ku[0] - kn[0]
+        target = kn[0]
+        newest = j + 1
         if n == 0:
             gap += fc[F_LENGTH]
+            target -= fc[F_LENGTH]
+            newest = j
         relative = ku[1] - kn[1]
-    return ti.Vector([gap, relative, ctrl[0], ctrl[1], ctrl[2], ctrl[3]])
+        if ti.static(physics.sensing_window > 0.0):
+            # The mean speed difference over the window: the gap's change across
+            # it (the flapping ripple averages out over whole periods).  Its
+            # half-window lag also filters: a lag-free backward difference
+            # amplified the light flyers' bond mode and broke more chains.
+            w = ti.cast(fc[F_WINDOW], ti.i32)
+            before = knot(hist, e, up, j - w, length, base)[0] - knot(hist, e, n, j - w, length, base)[0]
+            relative = (ku[0] - kn[0] - before) / (ti.cast(w, ti.f64) * fc[F_DT])
+        if ti.static(physics.senses_wake):
+            code, jw, wake = wake_at(hist, amp_hist, fc, physics, e, up, target, ti.cast(j - (length - 1), ti.f64)
+                                     * fc[F_DT], newest, root_interval[e, n] - delay_steps,
+                                     last_uncertified[e, up], amp_up, length, base)
+            if code == PASSAGE_FOUND:
+                felt = wake
+    return ti.Vector([gap, relative, felt, ctrl[0], ctrl[1], ctrl[2], ctrl[3]])
 
 
 @ti.func
-def step_formation(state: ti.template(), hist: ti.template(), root_interval: ti.template(),
+def step_formation(state: ti.template(), hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
                    last_uncertified: ti.template(), slopes: ti.template(), fc,
                    flyer: ti.template(), forcing: ti.template(), status: ti.template(),
                    event_time: ti.template(), ctrl, physics: ti.template(), e, k,
@@ -323,19 +378,20 @@ def step_formation(state: ti.template(), hist: ti.template(), root_interval: ti.
         amp_up = 0.0
         if up >= 0:
             amp_up = flyer[e, up][P_AMP]
-        sensed = ti.Vector([0.0, 0.0, ctrl[0], ctrl[1], ctrl[2], ctrl[3]])
-        if ti.static(physics.senses):
+        sensed = ti.Vector([0.0, 0.0, 0.0, ctrl[0], ctrl[1], ctrl[2], ctrl[3]])
+        if ti.static(physics.samples):
             # Sampled-data sensing: the knot reaction_delay before t_k.
             delay_steps = ti.cast(fc[F_REACTION], ti.i32)
-            sensed = sense(hist, fc, ctrl, e, n, up, j_now - delay_steps, length, base)
+            sensed = sense(hist, amp_hist, root_interval, last_uncertified, fc, ctrl, physics, amp_up, e, n, up,
+                           j_now - delay_steps, delay_steps, length, base)
         code = PASSAGE_FOUND
         new = vec3(0.0, 0.0, 0.0)
         accel = 0.0
         if method == METHOD_RK4 or k < AB4_START:
-            code, new, accel = rk4_flyer(state, hist, root_interval, last_uncertified, fc, fp, amp_up, forcing,
+            code, new, accel = rk4_flyer(state, hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up, forcing,
                                          physics, e, n, up, newest_up, t, sensed, base)
         else:
-            code, new, accel = ab4_flyer(state, hist, root_interval, last_uncertified, slopes, fc, fp, amp_up,
+            code, new, accel = ab4_flyer(state, hist, amp_hist, root_interval, last_uncertified, slopes, fc, fp, amp_up,
                                          forcing, physics, e, n, up, newest_up, t, j_now, sensed, base)
         f = slopes[e, n]
         slopes[e, n] = vec3(accel, f[0], f[1])
@@ -348,14 +404,15 @@ def step_formation(state: ti.template(), hist: ti.template(), root_interval: ti.
             record_event(status, event_time, e, kind, n, t + h, truncate)
             n = n_flyers
         else:
-            rate = physics.phase_rate(t + h, n, fp[P_OMEGA], sensed[0], sensed[1],
-                                      ti.math.vec4(sensed[2], sensed[3], sensed[4], sensed[5]))
+            rate, amp = flapping(physics, t + h, n, fp, sensed)
             old = knot(hist, e, n, j_now, length, base)
             state[e, n] = new
             slot = j_now + 1 - base
             if slot >= length:
                 slot -= length
             hist[e, n, slot] = vec4(new[0], new[1], new[2], rate)
+            if ti.static(physics.varies_amplitude):
+                amp_hist[e, n, slot] = amp
             if certified_monotone(old[0], old[1], new[0], new[1], h) == 0:
                 last_uncertified[e, n] = j_now
             n += 1
@@ -440,7 +497,7 @@ def close_window(fc, status: ti.template(), stats_acc: ti.template(), stats_out:
 
 
 @ti.kernel
-def advance(state: ND_VEC3, hist: ND_VEC4, root_interval: ND_I32_2, last_uncertified: ND_I32_2,
+def advance(state: ND_VEC3, hist: ND_VEC4, amp_hist: ND_F64_3, root_interval: ND_I32_2, last_uncertified: ND_I32_2,
             slopes: ND_VEC3, form: ND_F64_2, flyer: ND_VEC4_2,
             forcing: ND_F64_3, status: ND_I32_2, event_time: ND_F64_1,
             control: ND_F64_2, saves: ND_F64_4, stats_acc: ND_F64_3, stats_out: ND_F64_4,
@@ -456,7 +513,7 @@ def advance(state: ND_VEC3, hist: ND_VEC4, root_interval: ND_I32_2, last_uncerti
             if status[e, 3] != 0:
                 break
             k = first_step + i
-            step_formation(state, hist, root_interval, last_uncertified, slopes, fc, flyer, forcing, status,
+            step_formation(state, hist, amp_hist, root_interval, last_uncertified, slopes, fc, flyer, forcing, status,
                            event_time, ctrl, physics, e, k, truncate, method)
             if status[e, 3] == 0:
                 if save_stride > 0 and (k + 1) % save_stride == 0:

@@ -22,6 +22,15 @@ single writer, which journals each in ``OUT.h5.parts/`` (see
 A killed worker's chunk is rescheduled by Dask (an exception is retried
 twice); a killed client loses only the chunks in flight, and ``resume=True``
 computes only the chunks that have no journal file.
+
+A config's ``physics`` travels to the workers as its :class:`PhysicsSpec`
+(file or module, class name, arguments: plain data), never as the Taichi
+object: each worker process imports the class and builds the instance once
+(so its kernel compiles once per worker), and refuses if the file changed
+since the client read the config.  The fingerprint includes the file's
+digest, so a sweep cannot be resumed with edited laws.  On an existing
+cluster (``scheduler``) the file must be at the same absolute path on every
+worker (a shared file system), and a module importable there.
 """
 
 from __future__ import annotations
@@ -41,7 +50,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import backend
-from .config import FLYER_KEYS, FORMATION_KEYS, Config, ConfigError, SweepSpec
+from .config import FLYER_KEYS, FORMATION_KEYS, Config, ConfigError, PhysicsSpec, SweepSpec
 from .params import build_problem
 from .result import Result
 from .store import EnsembleWriter, Journal, LockedError
@@ -94,6 +103,8 @@ def _check_single_formation(base: dict, source: str) -> None:
     """In a sweep the top-level values describe one formation; the grid adds the ensemble axis."""
     hint = "in a sweep the top-level values describe one formation; list values to vary under [sweep.grid]"
     for key, value in base.items():
+        if key == "physics":
+            continue
         if key == "control":
             for i, c in enumerate(value):
                 if np.size(c) > 1:
@@ -177,6 +188,13 @@ class Plan:
         if not self.axes and not self.draws and stop - start > 1:
             # Repeats only: give the ensemble its size through a formation argument.
             kwargs["c_t"] = np.full(stop - start, np.asarray(kwargs.get("c_t", 1.0), dtype=float).reshape(-1)[0])
+        return kwargs
+
+    def task_kwargs(self, start: int, stop: int) -> dict:
+        """:meth:`kwargs_for` as plain data for another process: the physics as its spec."""
+        kwargs = self.kwargs_for(start, stop)
+        if self.config.physics is not None:
+            kwargs["physics"] = self.config.physics
         return kwargs
 
     def validate(self) -> None:
@@ -292,8 +310,10 @@ def plan_sweep(config: Config) -> Plan:
         if spec.random[key].flyers:
             base.pop(key, None)           # the draw carries the other flyers' top-level value
     chunk_size = spec.chunk_size or default_chunk_size(e)
-    digest = hashlib.sha256(json.dumps({"document": config.document, "n_formations": e,
-                                        "chunk_size": chunk_size}, default=str).encode()).hexdigest()
+    identity = {"document": config.document, "n_formations": e, "chunk_size": chunk_size}
+    if config.physics is not None:
+        identity["physics_sha256"] = config.physics.digest      # edited laws: another sweep
+    digest = hashlib.sha256(json.dumps(identity, default=str).encode()).hexdigest()
     return Plan(config=config, base=base, axes=axes, grid_shape=grid_shape, repeats=spec.repeats,
                 point=index // spec.repeats, repeat=index % spec.repeats, draws=draws, n_formations=e,
                 chunk_size=chunk_size, fingerprint=digest, spec=spec)
@@ -337,7 +357,8 @@ def run_chunk(kwargs: dict, arch: str = "cpu", version: str | None = None, threa
 
     Parameters
     ----------
-    kwargs : ``simulate`` keywords (from :meth:`Plan.kwargs_for`).
+    kwargs : ``simulate`` keywords (from :meth:`Plan.task_kwargs`); a
+        :class:`PhysicsSpec` as ``physics`` is turned into its instance here.
     arch : Taichi backend for a fresh process.
     version : the client's flonon_ti version; a worker with another one
         refuses, because its results could differ.
@@ -348,6 +369,8 @@ def run_chunk(kwargs: dict, arch: str = "cpu", version: str | None = None, threa
         raise RuntimeError(f"this worker has flonon_ti {__version__} but the sweep needs {version}")
     with _CHUNK_LOCK:
         _init_taichi(arch, threads)
+        if isinstance(kwargs.get("physics"), PhysicsSpec):
+            kwargs = {**kwargs, "physics": kwargs["physics"].create()}
         started = time.perf_counter()
         result = simulate(**kwargs)
         seconds = time.perf_counter() - started
@@ -452,7 +475,7 @@ def _compute(plan, pending, journal, *, workers, scheduler, arch, bar, quiet):
             return sized[1]
 
         def submit(index):
-            future = client.submit(run_chunk, plan.kwargs_for(*plan.chunk(index)), arch, __version__,
+            future = client.submit(run_chunk, plan.task_kwargs(*plan.chunk(index)), arch, __version__,
                                    key=f"flonon-chunk-{plan.fingerprint[:12]}-{index}", retries=2,
                                    pure=False)
             keys[future.key] = index
@@ -483,7 +506,7 @@ def _merge(plan, journal, out, quiet):
     diag = {"pid": np.zeros(n, np.int64), "rss_bytes": np.zeros(n, np.int64),
             "snode_trees": np.zeros(n, np.int64), "seconds": np.zeros(n)}
     attrs = {"kind": "sweep", "config": plan.config.document_json(), "config_toml": plan.config.text,
-             "config_source": plan.config.source}
+             "config_source": plan.config.source, **_physics_attrs(plan.config)}
     bar = _bar(n, 0, quiet or n < 20, "merging", "chunk")
     with EnsembleWriter(out, plan.n_formations, attrs=attrs) as writer:
         for index in range(n):
@@ -593,6 +616,17 @@ def run_sweep(config: Config, out, *, resume: bool = False, force: bool = False,
             "seconds": time.perf_counter() - started, "status": _status_counts(out)}
 
 
+def _innermost(message: str) -> str:
+    """The last frame of a Taichi compilation message (the user's line), without the carets."""
+    tail = message[message.rfind('File "'):] if 'File "' in message else message
+    return " ".join(line.strip() for line in tail.splitlines() if line.strip().strip("^"))
+
+
+def _physics_attrs(config: Config) -> dict:
+    """Root attributes naming a config's physics: ``physics`` (JSON of its spec), if any."""
+    return {} if config.physics is None else {"physics": config.physics.record()}
+
+
 def _status_counts(path) -> dict:
     import h5py
     with h5py.File(path, "r") as f:
@@ -625,11 +659,23 @@ def run_config(config: Config, out, *, force: bool = False, arch: str = "cpu", t
     _init_taichi(arch, threads)
     from .api import simulate
     started = time.perf_counter()
-    result = simulate(**kwargs, progress=not quiet)
+    try:
+        result = simulate(**kwargs, progress=not quiet)
+    except backend.ti.TaichiCompilationError as exc:
+        if config.physics is None:
+            raise
+        raise ConfigError(f"{config.source}: physics: the laws of {config.physics.text!r} do not compile: "
+                          f"{type(exc).__name__}: {_innermost(str(exc))}") from None
     seconds = time.perf_counter() - started
-    attrs = {"config_toml": config.text, "config_source": config.source}
+    attrs = {"config_toml": config.text, "config_source": config.source, **_physics_attrs(config)}
     if plan:
         attrs.update(kind="sweep", config=config.document_json())
+    elif config.physics is not None:
+        # The call's keywords, with the physics named as in the file rather than by its module.
+        keywords = json.loads(result.config)
+        keywords["physics"] = config.physics.text
+        keywords["physics_args"] = config.physics.args
+        attrs["config"] = json.dumps(keywords, sort_keys=True, default=str)
     with EnsembleWriter(out, result.n_formations, attrs=attrs) as writer:
         writer.write(0, result)
         if plan:

@@ -30,6 +30,45 @@ class CopiedDefaults(fl.Physics):
             decayed = upstream_heave_speed * ti.exp(-delay * inv_tau)
         return decayed
 
+    @ti.func
+    def phase_rate(self, t, flyer, prescribed_rate, gap, relative_speed, felt_wake, control):
+        return prescribed_rate
+
+    @ti.func
+    def amplitude(self, t, flyer, prescribed_amplitude, gap, relative_speed, felt_wake, control):
+        return prescribed_amplitude  # overriding it also switches the amplitude history on
+
+    @ti.func
+    def external(self, t, flyer, position, speed):
+        return 0.0
+
+
+@ti.data_oriented
+class FollowerAmplitude(fl.Physics):
+    """Flyer 2 flaps with amplitude ``value`` (through the law, not the ratio)."""
+
+    def __init__(self, value):
+        self.value = value
+
+    @ti.func
+    def amplitude(self, t, flyer, prescribed_amplitude, gap, relative_speed, felt_wake, control):
+        amp = prescribed_amplitude
+        if flyer == 1:
+            amp = self.value
+        return amp
+
+
+@ti.data_oriented
+class LeaderStops(fl.Physics):
+    """The leader's amplitude drops to zero at t = control[0]."""
+
+    @ti.func
+    def amplitude(self, t, flyer, prescribed_amplitude, gap, relative_speed, felt_wake, control):
+        amp = prescribed_amplitude
+        if flyer == 0 and t >= control[0]:
+            amp = 0.0
+        return amp
+
 
 @ti.data_oriented
 class QuadraticDrag(fl.Physics):
@@ -73,7 +112,7 @@ class SpacingController(fl.Physics):
         self.gain = gain
 
     @ti.func
-    def phase_rate(self, t, flyer, prescribed_rate, gap, relative_speed, control):
+    def phase_rate(self, t, flyer, prescribed_rate, gap, relative_speed, felt_wake, control):
         rate = prescribed_rate
         if flyer > 0:
             rate = prescribed_rate - self.gain * (control[0] - gap / control[1])
@@ -92,6 +131,38 @@ def test_copied_default_laws_are_bitwise_identical():
     default = fl.simulate(**kw)
     copied = fl.simulate(physics=CopiedDefaults(), **kw)
     assert np.array_equal(default.X, copied.X) and np.array_equal(default.U, copied.U)
+
+
+def test_amplitude_law_equals_the_amplitude_ratio_bitwise():
+    # The past flaps with the prescribed amplitude, so both runs prescribe 0.8;
+    # flyer 3 meets flyer 2's wake through the recorded amplitudes.
+    kw = dict(BASE, n_flyers=3, spacing=1.2, amplitude_ratio=[1.0, 0.8, 1.0])
+    by_ratio = fl.simulate(**kw)
+    by_law = fl.simulate(physics=FollowerAmplitude(0.8), **kw)
+    assert np.array_equal(by_ratio.X, by_law.X) and np.array_equal(by_ratio.U, by_law.U)
+
+
+def test_wake_carries_the_amplitude_the_leader_had_when_it_passed():
+    # The leader stops flapping at T.  The follower keeps meeting the old,
+    # flapped wake until it reaches the leader's position at T; from then on
+    # it must accelerate exactly as an isolated flyer (closed-form law).
+    stop = 20.0
+    res = fl.simulate(n_flyers=2, spacing=1.2, physics=LeaderStops(), control=(stop,), method="rk4",
+                      **{**BASE, "t_end": stop + 2.0})
+    t, x, u = res.t, res.X[0], res.U[0]
+    passage = np.interp(np.interp(stop, t, x[:, 0]), x[:, 1], t)
+    assert stop + 0.5 < passage < stop + 1.5          # about one delay later
+    h = t[1] - t[0]
+    accel = (u[:-4, 1] - 8 * u[1:-3, 1] + 8 * u[3:-1, 1] - u[4:, 1]) / (12 * h)
+    tc, uc = t[2:-2], u[2:-2, 1]
+    a = math.pi**2 * 0.375 / (2 * 0.16)
+    b = 10.0 * 0.375 / (2 * 0.16 * math.sqrt(1500.0))
+    isolated = a * np.cos(2 * math.pi * tc) ** 2 - b * np.sqrt(uc) * uc
+    before = (tc > stop + 0.05) & (tc < passage - 0.05)
+    after = (tc > passage + 0.05) & (tc < stop + 1.9) & np.isfinite(accel)
+    assert after.sum() > 20
+    assert np.max(np.abs(accel[before] - isolated[before])) > 1.0
+    assert np.max(np.abs(accel[after] - isolated[after])) < 1e-4
 
 
 def test_quadratic_drag_gives_its_closed_form_speed():
