@@ -71,6 +71,22 @@ class LeaderStops(fl.Physics):
 
 
 @ti.data_oriented
+class HalvesWhenWakeGone(LeaderStops):
+    """Also: the follower halves its amplitude once the wake it senses is exactly zero."""
+
+    senses_wake = True
+
+    @ti.func
+    def amplitude(self, t, flyer, prescribed_amplitude, gap, relative_speed, felt_wake, control):
+        amp = prescribed_amplitude
+        if flyer == 0 and t >= control[0]:
+            amp = 0.0
+        if flyer == 1 and felt_wake == 0.0:
+            amp = 0.5 * prescribed_amplitude
+        return amp
+
+
+@ti.data_oriented
 class QuadraticDrag(fl.Physics):
     """Pressure drag c U|U| (the older models), with its own coefficient."""
 
@@ -163,6 +179,29 @@ def test_wake_carries_the_amplitude_the_leader_had_when_it_passed():
     assert after.sum() > 20
     assert np.max(np.abs(accel[before] - isolated[before])) > 1.0
     assert np.max(np.abs(accel[after] - isolated[after])) < 1e-4
+
+
+def test_sensed_wake_vanishes_where_the_leader_stopped_flapping():
+    # The follower meets a dead wake from its passage of the leader's position
+    # at T on (as above), senses it reaction_delay later, and only then halves
+    # its amplitude: isolated-flyer law with A = 1 in between, A = 1/2 after.
+    stop, delay = 20.0, 0.5
+    res = fl.simulate(n_flyers=2, spacing=1.2, physics=HalvesWhenWakeGone(), control=(stop,), method="rk4",
+                      reaction_delay=delay, **{**BASE, "t_end": stop + 2.5})
+    t, x, u = res.t, res.X[0], res.U[0]
+    passage = np.interp(np.interp(stop, t, x[:, 0]), x[:, 1], t)
+    h = t[1] - t[0]
+    accel = (u[:-4, 1] - 8 * u[1:-3, 1] + 8 * u[3:-1, 1] - u[4:, 1]) / (12 * h)
+    tc, uc = t[2:-2], u[2:-2, 1]
+    a = math.pi**2 * 0.375 / (2 * 0.16)
+    b = 10.0 * 0.375 / (2 * 0.16 * math.sqrt(1500.0))
+    drag = b * np.sqrt(uc) * uc
+    flapping = np.cos(2 * math.pi * tc) ** 2
+    full = (tc > passage + 0.05) & (tc < passage + delay - 0.05)
+    halved = (tc > passage + delay + 0.05) & (tc < stop + 2.4)
+    assert full.sum() > 20 and halved.sum() > 20
+    assert np.max(np.abs(accel[full] - (a * flapping[full] - drag[full]))) < 1e-4
+    assert np.max(np.abs(accel[halved] - (0.25 * a * flapping[halved] - drag[halved]))) < 1e-4
 
 
 def test_quadratic_drag_gives_its_closed_form_speed():
