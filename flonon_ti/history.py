@@ -30,7 +30,7 @@ __all__ = ["PASSAGE_FOUND", "PASSAGE_AHEAD", "PASSAGE_TOO_OLD", "NEWTON_ITERATIO
            "ring_base", "knot", "find_passage", "phase_at", "certified_monotone"]
 
 PASSAGE_FOUND, PASSAGE_AHEAD, PASSAGE_TOO_OLD = 0, 1, 2
-NEWTON_ITERATIONS = 12   # safeguarded Newton; converges in 2-4 from the secant guess
+NEWTON_ITERATIONS = 12   # safeguarded Newton; converges in 1-2 from the corrected guess
 BISECTIONS = 64          # rare non-monotone path: bisection to the last bit
 EPS = 2.220446049250313e-16
 
@@ -67,13 +67,19 @@ def certified_monotone(x0, u0, x1, u1, h):
 def monotone_root(x0, u0, x1, u1, h, x):
     """sigma in [0, 1] with Hermite(sigma) = x on a certified increasing piece.
 
-    Safeguarded Newton from the secant guess; stops when the step is below
-    what the data's rounding allows (round-off on the interpolant).
+    Safeguarded Newton from a corrected secant guess; stops when the step is
+    below what the data's rounding allows (round-off on the interpolant).
     """
     a0, a1, a2, a3 = hermite_coefficients(x0, u0, x1, u1, h)
     c0 = a0 - x
     d = x1 - x0
-    s = ti.min(ti.max(-c0 / d, 0.0), 1.0)
+    inv_d = 1.0 / d
+    # The secant root t leaves the residual t (t - 1) (a2 + a3 (t + 1)); one
+    # chord step on it (no division) brings the guess close enough that one
+    # Newton step reaches round-off instead of two: the root is on the
+    # kernel's critical path.
+    t = -c0 * inv_d
+    s = ti.min(ti.max(t - t * (t - 1.0) * (a2 + a3 * (t + 1.0)) * inv_d, 0.0), 1.0)
     lo = 0.0
     hi = 1.0
     tol = 4.0 * EPS * (1.0 + (ti.abs(x) + ti.abs(x0)) / d)

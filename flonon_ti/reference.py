@@ -86,7 +86,9 @@ def _newton(x0, u0, x1, u1, h, x):
     _, (c1, c2, c3) = _hermite(x0, u0, x1, u1, h, 0.0)
     c0 = x0 - x
     d = x1 - x0
-    s = min(max(-c0 / d, 0.0), 1.0)
+    inv_d = 1.0 / d
+    t = -c0 * inv_d     # secant root, then one chord step on its residual
+    s = min(max(t - t * (t - 1.0) * (c2 + c3 * (t + 1.0)) * inv_d, 0.0), 1.0)
     lo, hi = 0.0, 1.0
     tol = 4.0 * 2.220446049250313e-16 * (1.0 + (abs(x) + abs(x0)) / d)
     for _ in range(12):
