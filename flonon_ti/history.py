@@ -30,7 +30,7 @@ __all__ = ["PASSAGE_FOUND", "PASSAGE_AHEAD", "PASSAGE_TOO_OLD", "NEWTON_ITERATIO
            "ring_base", "knot", "find_passage", "phase_at", "certified_monotone"]
 
 PASSAGE_FOUND, PASSAGE_AHEAD, PASSAGE_TOO_OLD = 0, 1, 2
-NEWTON_ITERATIONS = 12   # safeguarded Newton; converges in 1-2 from the corrected guess
+NEWTON_ITERATIONS = 12   # safeguarded Newton, where one Halley step does not suffice
 BISECTIONS = 64          # rare non-monotone path: bisection to the last bit
 EPS = 2.220446049250313e-16
 
@@ -67,23 +67,36 @@ def certified_monotone(x0, u0, x1, u1, h):
 def monotone_root(x0, u0, x1, u1, h, x):
     """sigma in [0, 1] with Hermite(sigma) = x on a certified increasing piece.
 
-    Safeguarded Newton from a corrected secant guess; stops when the step is
-    below what the data's rounding allows (round-off on the interpolant).
+    One Halley step from the secant root where that is accurate to what the
+    data's rounding allows (round-off on the interpolant), else safeguarded
+    Newton, which stops when its step is below that.
     """
     a0, a1, a2, a3 = hermite_coefficients(x0, u0, x1, u1, h)
     c0 = a0 - x
     d = x1 - x0
     inv_d = 1.0 / d
-    # The secant root t leaves the residual t (t - 1) (a2 + a3 (t + 1)); one
-    # chord step on it (no division) brings the guess close enough that one
-    # Newton step reaches round-off instead of two: the root is on the
-    # kernel's critical path.
+    tol = 4.0 * EPS * (1.0 + (ti.abs(x) + ti.abs(x0)) / d)
+    # The secant root t leaves the residual r = t (t - 1) (a2 + a3 (t + 1)).
+    # The root is on the kernel's critical path: a gently curved piece (the
+    # common case) needs just one Halley step from t.
     t = -c0 * inv_d
-    s = ti.min(ti.max(t - t * (t - 1.0) * (a2 + a3 * (t + 1.0)) * inv_d, 0.0), 1.0)
+    r = t * (t - 1.0) * (a2 + a3 * (t + 1.0))
+    dr = a1 + t * (2.0 * a2 + 3.0 * a3 * t)
+    ddr = 2.0 * a2 + 6.0 * a3 * t
+    den = 2.0 * dr * dr - r * ddr
+    step = 2.0 * r * dr / den
+    s = t - step
+    # Halley's error is about (p''^2 / 4 p'^2 - p''' / 6 p') step^3.
+    size = ti.abs(step)
+    iterations = NEWTON_ITERATIONS
+    if den > 0.0 and dr > 0.0 and s >= 0.0 and s <= 1.0:
+        if (0.25 * ddr * ddr / dr + ti.abs(a3)) * size * size * size <= tol * dr:
+            iterations = 0
+    if iterations > 0:
+        s = ti.min(ti.max(t - r * inv_d, 0.0), 1.0)   # one chord step on the secant root
     lo = 0.0
     hi = 1.0
-    tol = 4.0 * EPS * (1.0 + (ti.abs(x) + ti.abs(x0)) / d)
-    for _ in range(NEWTON_ITERATIONS):
+    for _ in range(iterations):
         r = c0 + s * (a1 + s * (a2 + s * a3))
         if r == 0.0:
             break

@@ -87,10 +87,21 @@ def _newton(x0, u0, x1, u1, h, x):
     c0 = x0 - x
     d = x1 - x0
     inv_d = 1.0 / d
-    t = -c0 * inv_d     # secant root, then one chord step on its residual
-    s = min(max(t - t * (t - 1.0) * (c2 + c3 * (t + 1.0)) * inv_d, 0.0), 1.0)
-    lo, hi = 0.0, 1.0
     tol = 4.0 * 2.220446049250313e-16 * (1.0 + (abs(x) + abs(x0)) / d)
+    # One Halley step from the secant root t (its residual in closed form) ...
+    t = -c0 * inv_d
+    r = t * (t - 1.0) * (c2 + c3 * (t + 1.0))
+    dr = c1 + t * (2.0 * c2 + 3.0 * c3 * t)
+    ddr = 2.0 * c2 + 6.0 * c3 * t
+    den = 2.0 * dr * dr - r * ddr
+    step = 2.0 * r * dr / den if den != 0 else math.inf
+    s = t - step
+    size = abs(step)
+    if den > 0 and dr > 0 and 0 <= s <= 1 and (0.25 * ddr * ddr / dr + abs(c3)) * size * size * size <= tol * dr:
+        return s
+    # ... where its error (p''^2/4p'^2 - p'''/6p') step^3 is below round-off, else Newton.
+    s = min(max(t - r * inv_d, 0.0), 1.0)
+    lo, hi = 0.0, 1.0
     for _ in range(12):
         r = c0 + s * (c1 + s * (c2 + s * c3))
         if r == 0:
