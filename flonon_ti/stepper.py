@@ -119,7 +119,6 @@ def flyer_rates(hist: ti.template(), root_interval: ti.template(), last_uncertif
     h = fc[F_DT]
     rate = physics.phase_rate(t, n, fp[P_OMEGA], sensed[0], sensed[1],
                               ti.math.vec4(sensed[2], sensed[3], sensed[4], sensed[5]))
-    own_heave = fp[P_AMP] * rate / TWO_PI * ti.cos(theta)
     wake = 0.0
     code = PASSAGE_FOUND
     if up >= 0:
@@ -134,6 +133,9 @@ def flyer_rates(hist: ti.template(), root_interval: ti.template(), last_uncertif
             heave_up = amp_up * rate_up / TWO_PI * ti.cos(theta_up)
             passed = (ti.cast(j - (length - 1), ti.f64) + sigma) * h
             wake = physics.wake(heave_up, t - passed, fc[F_INV_TAU])
+    # After the wake, which waits on the delay root (the critical path):
+    # started first, the root overlaps with this independent cosine.
+    own_heave = fp[P_AMP] * rate / TWO_PI * ti.cos(theta)
     a = fc[F_THRUST]
     force = applied_force(forcing, e, n, t) + physics.external(t, n, x, u)
     accel = (physics.thrust(a, own_heave - wake) - physics.drag(fc[F_DRAG], u) + a * force) \
