@@ -20,12 +20,12 @@ All ratios come from one run.  Usage:
     python experiments/bench_solver.py [--formations 1000] [--jitcdde-formations 8]
 
 Measured on the 2-core development machine (quiet), 2026-12-13:
-    ab4: 2.03 s, 2.46e7 flyer-steps/s, 2.03 ms per formation, position error 1.05e-07
-    rk4: 5.48 s, 9.12e6 flyer-steps/s, 5.48 ms per formation, position error 2.00e-09
-    jitcdde (2 processes) at matched accuracy: 14.3 ms (tol 3e-7, error 5.8e-8) and
-    37.1 ms (tol 1e-8, error 1.9e-9) per formation: 7.0x and 6.8x more than ours.
-    One thread: 1.28e7 flyer-steps/s (two threads scale by 1.9).
-Targets were 3e7 flyer-steps/s and 30x; both are missed (see the README).
+    ab4: 1.64 s, 3.06e7 flyer-steps/s, 1.64 ms per formation, position error 1.05e-07
+    rk4: 4.28 s, 1.17e7 flyer-steps/s, 4.28 ms per formation, position error 2.00e-09
+    jitcdde (2 processes) at matched accuracy: 11.5 ms (tol 3e-7, error 5.8e-8) and
+    34.9 ms (tol 1e-8, error 1.9e-9) per formation: 7.0x and 8.2x more than ours.
+    One thread: 1.61e7 flyer-steps/s (two threads scale by 1.9).
+Targets were 3e7 flyer-steps/s and 30x; the first is met, the second missed (see the README).
 """
 
 import argparse
