@@ -152,7 +152,6 @@ def flyer_rates(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.
     """Right-hand side for flyer n at a stage: (code, dX/dt, dU/dt, dtheta/dt)."""
     length = hist.shape[2]
     rate, amp = flapping(physics, t, n, fp, sensed)
-    own_heave = amp * rate / TWO_PI * ti.cos(theta)
     wake = 0.0
     code = PASSAGE_FOUND
     if up >= 0:
@@ -164,6 +163,9 @@ def flyer_rates(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.
                                 last_uncertified[e, up], amp_up, length, base)
         if code == PASSAGE_FOUND:
             root_interval[e, n] = j
+    # After the wake, which waits on the delay root (the critical path):
+    # started first, the root overlaps with this independent cosine.
+    own_heave = amp * rate / TWO_PI * ti.cos(theta)
     a = fc[F_THRUST]
     force = applied_force(forcing, e, n, t) + physics.external(t, n, x, u)
     accel = (physics.thrust(a, own_heave - wake) - physics.drag(fc[F_DRAG], u) + a * force) \
