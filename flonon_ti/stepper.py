@@ -122,27 +122,22 @@ def flapping(physics: ti.template(), t, n, fp, sensed):
 
 
 @ti.func
-def wake_at(hist: ti.template(), amp_hist: ti.template(), fc, physics: ti.template(), e, up, x, t,
-            newest_up, guess, last_uncertified_up, amp_up, length, base):
-    """The upstream wake met at position x at time t: (code, root interval, W).
+def wake_from_passage(amp_hist: ti.template(), fc, physics: ti.template(), e, up, t, j, sigma, k0, k1, amp_up,
+                      length, base):
+    """The wake W met at time t from the upstream passage at t_j + sigma h (knots k0, k1).
 
-    The upstream heave speed is the one it had when it passed x, from its
+    The upstream heave speed is the one it had when it passed, from its
     recorded phase, rate and (if it varies) amplitude.
     """
     h = fc[F_DT]
-    code, j, sigma, k0, k1 = find_passage(hist, e, up, x, newest_up, guess, last_uncertified_up,
-                                          length, base, h)
-    wake = 0.0
-    if code == PASSAGE_FOUND:
-        theta_up, rate_up = phase_at(k0, k1, sigma, h)
-        amp = amp_up
-        if ti.static(physics.varies_amplitude):
-            a0 = knot(amp_hist, e, up, j, length, base)
-            amp = a0 + sigma * (knot(amp_hist, e, up, j + 1, length, base) - a0)
-        heave_up = amp * rate_up / TWO_PI * ti.cos(theta_up)
-        passed = (ti.cast(j - (length - 1), ti.f64) + sigma) * h
-        wake = physics.wake(heave_up, t - passed, fc[F_INV_TAU])
-    return code, j, wake
+    theta_up, rate_up = phase_at(k0, k1, sigma, h)
+    amp = amp_up
+    if ti.static(physics.varies_amplitude):
+        a0 = knot(amp_hist, e, up, j, length, base)
+        amp = a0 + sigma * (knot(amp_hist, e, up, j + 1, length, base) - a0)
+    heave_up = amp * rate_up / TWO_PI * ti.cos(theta_up)
+    passed = (ti.cast(j - (length - 1), ti.f64) + sigma) * h
+    return physics.wake(heave_up, t - passed, fc[F_INV_TAU])
 
 
 @ti.func
@@ -158,11 +153,11 @@ def flyer_rates(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.
         target = x
         if n == 0:
             target = x - fc[F_LENGTH]  # the ring's leader follows flyer N one lap on
-        j = 0
-        code, j, wake = wake_at(hist, amp_hist, fc, physics, e, up, target, t, newest_up, root_interval[e, n],
-                                last_uncertified[e, up], amp_up, length, base)
+        code, j, sigma, k0, k1 = find_passage(hist, e, up, target, newest_up, root_interval[e, n],
+                                              last_uncertified[e, up], length, base, fc[F_DT])
         if code == PASSAGE_FOUND:
             root_interval[e, n] = j
+            wake = wake_from_passage(amp_hist, fc, physics, e, up, t, j, sigma, k0, k1, amp_up, length, base)
     # After the wake, which waits on the delay root (the critical path):
     # started first, the root overlaps with this independent cosine.
     own_heave = amp * rate / TWO_PI * ti.cos(theta)
@@ -348,11 +343,11 @@ def sense(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.templa
             before = knot(hist, e, up, j - w, length, base)[0] - knot(hist, e, n, j - w, length, base)[0]
             relative = (ku[0] - kn[0] - before) / (ti.cast(w, ti.f64) * fc[F_DT])
         if ti.static(physics.senses_wake):
-            code, jw, wake = wake_at(hist, amp_hist, fc, physics, e, up, target, ti.cast(j - (length - 1), ti.f64)
-                                     * fc[F_DT], newest, root_interval[e, n] - delay_steps,
-                                     last_uncertified[e, up], amp_up, length, base)
+            code, jw, sigma, k0, k1 = find_passage(hist, e, up, target, newest, root_interval[e, n] - delay_steps,
+                                                   last_uncertified[e, up], length, base, fc[F_DT])
             if code == PASSAGE_FOUND:
-                felt = wake
+                t_j = ti.cast(j - (length - 1), ti.f64) * fc[F_DT]
+                felt = wake_from_passage(amp_hist, fc, physics, e, up, t_j, jw, sigma, k0, k1, amp_up, length, base)
     return ti.Vector([gap, relative, felt, ctrl[0], ctrl[1], ctrl[2], ctrl[3]])
 
 
