@@ -4,8 +4,8 @@ Problem (issue 2): 1,000 open formations x 5 flyers x 100 periods at
 dt = 0.01 period, dimensionless, M* = 0.16, Re_f = 1500, A* = 0.375,
 S0 = 7/6 (each formation's S0 jittered by up to 1% so that they differ).
 
-1. Throughput: wall time of one ``simulate`` call (kernel compiled before),
-   for each scheme, as flyer-steps per second.
+1. Throughput: wall time of one ``simulate`` call (kernel compiled before;
+   the fastest of ``REPEATS``), for each scheme, as flyer-steps per second.
 2. Accuracy: the relative position error of formation 0 over the 100 periods
    (max |X - X_ref| / max |X_ref| at every period) against jitcdde at
    atol = rtol = 1e-11.
@@ -19,11 +19,13 @@ All ratios come from one run.  Usage:
 
     python experiments/bench_solver.py [--formations 1000] [--jitcdde-formations 8]
 
-Measured on the 2-core development machine (quiet), 2026-12-13:
-    ab4: 1.64 s, 3.06e7 flyer-steps/s, 1.64 ms per formation, position error 1.05e-07
-    rk4: 4.28 s, 1.17e7 flyer-steps/s, 4.28 ms per formation, position error 2.00e-09
-    jitcdde (2 processes) at matched accuracy: 11.5 ms (tol 3e-7, error 5.8e-8) and
-    34.9 ms (tol 1e-8, error 1.9e-9) per formation: 7.0x and 8.2x more than ours.
+Measured on the 2-core development machine (quiet, load ~1), 2026-12-13, two runs:
+    ab4: 1.62 / 1.64 s, 3.08e7 / 3.04e7 flyer-steps/s, 1.62 / 1.64 ms per formation,
+         position error 1.05e-07
+    rk4: 4.26 / 4.51 s, 1.17e7 / 1.11e7 flyer-steps/s, 4.26 / 4.51 ms per formation,
+         position error 2.00e-09
+    jitcdde (2 processes) at matched accuracy: 12.3 / 12.7 ms (tol 3e-7, error 5.8e-8) and
+    36.1 / 36.7 ms (tol 1e-8, error 1.9e-9) per formation: 7.6-7.7x and 8.1-8.5x more than ours.
     One thread: 1.61e7 flyer-steps/s (two threads scale by 1.9).
 Targets were 3e7 flyer-steps/s and 30x; the first is met, the second missed (see the README).
 """
@@ -39,6 +41,7 @@ PERIODS = 100.0
 DT = 0.01
 N_FLYERS = 5
 SYSTEM = dict(m_star=0.16, re_f=1500.0, a_star=0.375)
+REPEATS = 5   # our time: the fastest of these runs (the machine is shared and noisy)
 TOLERANCES = (1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 3e-9, 1e-9)
 
 
@@ -84,7 +87,7 @@ def main():
     for method in ("ab4", "rk4"):
         fl.simulate(**{**kw, "t_end": 0.05, "save_every": 0.05}, method=method)   # compile
         best = np.inf
-        for _ in range(2):
+        for _ in range(REPEATS):
             started = time.perf_counter()
             res = fl.simulate(**kw, method=method)
             best = min(best, time.perf_counter() - started)
