@@ -214,9 +214,7 @@ def headline(h5_path):
 
 def plot(h5_path, png_path):
     import h5py
-    from matplotlib.colors import BoundaryNorm, ListedColormap
-    from matplotlib import colormaps
-    from .nmax import _log_edges
+    from .nmax import nmax_panel
 
     with h5py.File(h5_path, "r") as f:
         m, r = f["map/m_star"][()], f["map/re_f"][()]
@@ -227,23 +225,9 @@ def plot(h5_path, png_path):
         u_star = f["big"].attrs["u_star"]
 
     fig, axes = L.figure(3, 2, width=5.0, height=3.9)
-    top = CHAIN
-    cmap = ListedColormap([colormaps["viridis"]((k - 1) / (top - 1)) for k in range(1, top + 1)])
-    norm = BoundaryNorm(np.arange(0.5, top + 1.5), cmap.N)
     for ax, (name, nm) in zip(axes[0, :2], maps.items()):
-        mesh = ax.pcolormesh(_log_edges(m), _log_edges(r), nm.T, cmap=cmap, norm=norm)
-        if nm.size <= 400:
-            for i in range(m.size):
-                for k in range(r.size):
-                    ax.text(m[i], r[k], str(int(nm[i, k])), ha="center", va="center", fontsize=5,
-                            color="w" if nm[i, k] < 0.6 * top else "k")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("$M^*$")
-        ax.set_ylabel(r"$\mathrm{Re}_f$")
-        ax.set_title(f"({'a' if name == 'passive' else 'b'}) $N_{{max}}$ {name}"
-                     + ("" if name == "passive" else f", reaction {MAP_REACTION:g} flap"), fontsize=10)
-        fig.colorbar(mesh, ax=ax, shrink=0.8)
+        nmax_panel(fig, ax, m, r, nm, CHAIN, f"({'a' if name == 'passive' else 'b'}) $N_{{max}}$ {name}"
+                   + ("" if name == "passive" else f", reaction {MAP_REACTION:g} flap"), fontsize=5)
 
     ax = axes[0, 2]
     for i, mi in enumerate(rm):

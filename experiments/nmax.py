@@ -169,7 +169,6 @@ def headline(h5_path):
 
 def plot(h5_path, png_path):
     import h5py
-    from matplotlib.colors import BoundaryNorm, ListedColormap
 
     with h5py.File(h5_path, "r") as f:
         m, r = f["map/m_star"][()], f["map/re_f"][()]
@@ -198,22 +197,10 @@ def plot(h5_path, png_path):
     ax.legend(fontsize=7)
 
     top = int(max(v.max() for v in maps.values()))
-    cmap = ListedColormap([_shade(k, top) for k in range(1, top + 1)])
-    norm = BoundaryNorm(np.arange(0.5, top + 1.5), cmap.N)
     for ax, (name, nm) in zip((axes[0, 2], axes[1, 0]), maps.items()):
-        mesh = ax.pcolormesh(_log_edges(m), _log_edges(r), nm.T, cmap=cmap, norm=norm)
-        if nm.size <= 400:
-            for i in range(m.size):
-                for k in range(r.size):
-                    ax.text(m[i], r[k], str(int(nm[i, k])), ha="center", va="center", fontsize=6,
-                            color="w" if nm[i, k] < 0.6 * top else "k")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("$M^*$")
-        ax.set_ylabel(r"$\mathrm{Re}_f$")
         label = "S < 0.01 (paper)" if name == "paper" else "gap < 1 chord"
-        ax.set_title(f"({'c' if name == 'paper' else 'd'}) $N_{{max}}$, contact: {label}", fontsize=10)
-        fig.colorbar(mesh, ax=ax, ticks=range(1, top + 1), shrink=0.8)
+        nmax_panel(fig, ax, m, r, nm, top, f"({'c' if name == 'paper' else 'd'}) $N_{{max}}$, contact: {label}",
+                   ticks=range(1, top + 1))
 
     ax = axes[1, 1]
     ax.plot(b["t"], b["spacing"], color="C0", label="$g_2 f / U^*$")
@@ -239,6 +226,26 @@ def plot(h5_path, png_path):
     ax.set_title("(f) thrust collapses near contact")
     ax.legend(fontsize=7)
     L.save_figure(fig, png_path, title="Maximal cohesive group size (paper Fig. 13), A* = 0.25")
+
+
+def nmax_panel(fig, ax, m, r, nm, top, title, ticks=None, fontsize=6):
+    """One N_max map over (M*, Re_f): a colour per size 1..top, the numbers written in."""
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+
+    cmap = ListedColormap([_shade(k, top) for k in range(1, top + 1)])
+    norm = BoundaryNorm(np.arange(0.5, top + 1.5), cmap.N)
+    mesh = ax.pcolormesh(_log_edges(m), _log_edges(r), nm.T, cmap=cmap, norm=norm)
+    if nm.size <= 400:
+        for i in range(m.size):
+            for k in range(r.size):
+                ax.text(m[i], r[k], str(int(nm[i, k])), ha="center", va="center", fontsize=fontsize,
+                        color="w" if nm[i, k] < 0.6 * top else "k")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("$M^*$")
+    ax.set_ylabel(r"$\mathrm{Re}_f$")
+    ax.set_title(title, fontsize=10)
+    fig.colorbar(mesh, ax=ax, ticks=ticks, shrink=0.8)
 
 
 def _log_edges(v):

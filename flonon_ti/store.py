@@ -7,7 +7,10 @@ Layout (one file per run or sweep; E formations, N flyers)::
                           units, geometry, time_unit, length_unit, speed_unit,
                           n_formations, n_flyers, config (the call's keywords
                           as JSON), config_toml (the config file's text, when
-                          written by the command line), layout (this text)
+                          written by the command line), physics (JSON naming
+                          the config's Physics class: spec, path or module,
+                          arguments, the file's SHA-256; only when one is
+                          named), layout (this text)
     /t                    (nt,) save times
     /X, /U                (E, nt, N) positions and speeds
     /status               (E,) first event (ASCII: ok, collision, separation,
