@@ -232,6 +232,11 @@ class ContinuumResult:
                      "leader_position", "leader_speed"):
             group.create_dataset(name, data=getattr(self, name), compression="gzip", shuffle=True)
         group["spacing"] = self.spacing
+        self.write_attributes(group)
+        group.attrs["units"] = "dimensionless: time 1/f, length A, speed A f"
+
+    def write_attributes(self, group) -> None:
+        """The model, grid and outcome as attributes of an open h5py group."""
         for k in ("m_star", "re_f", "a_star", "c_t", "c_d", "f_tau"):
             group.attrs[k] = float(getattr(self.model, k))
         group.attrs["n_members"] = self.grid.n_members
@@ -244,7 +249,6 @@ class ContinuumResult:
         group.attrs["event_label"] = self.event_label
         group.attrs["backend"] = self.backend
         group.attrs["wall_time_s"] = self.wall_time
-        group.attrs["units"] = "dimensionless: time 1/f, length A, speed A f"
 
 
 # ------------------------------------------------------------------- shared set-up

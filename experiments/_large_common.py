@@ -42,7 +42,7 @@ import h5py
 import numpy as np
 
 from . import _common
-from ._common import put  # noqa: F401  (one writer of annotated datasets)
+from ._common import get, put  # noqa: F401  (one reader and one writer of annotated datasets)
 
 __all__ = [
     "C_T", "C_D", "LATTICE", "CHAIN", "SEPARATION", "EVENTS", "FAILURE_BASE",
@@ -181,16 +181,6 @@ def output_file(path, *, experiment, figure, quick, parameters, description, run
                                units=DIMENSIONLESS_UNITS, runtime_s=runtime_s)
 
 
-
-
-def get(f, name):
-    """A dataset as a NumPy array (byte strings decoded)."""
-    data = f[name][()]
-    if isinstance(data, bytes):
-        return data.decode()
-    if isinstance(data, np.ndarray) and data.dtype.kind == "S":
-        return np.char.decode(data, "ascii")
-    return data
 
 
 def read_parameters(f):

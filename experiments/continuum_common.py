@@ -70,18 +70,7 @@ def put_continuum(group, res, description=""):
     """Store a :class:`continuum.solver.ContinuumResult` with units on every dataset."""
     group.attrs["kind"] = "continuum"
     group.attrs["description"] = description
-    for k in ("m_star", "re_f", "a_star", "c_t", "c_d", "f_tau"):
-        group.attrs[k] = float(getattr(res.model, k))
-    group.attrs["n_members"] = res.grid.n_members
-    group.attrs["geometry"] = res.grid.geometry
-    group.attrs["cells_per_member"] = float(res.grid.cells_per_member)
-    group.attrs["dn"] = res.grid.dn
-    group.attrs["dt"] = res.dt
-    group.attrs["status"] = res.status
-    group.attrs["event_time"] = res.event_time
-    group.attrs["event_label"] = res.event_label
-    group.attrs["backend"] = res.backend
-    group.attrs["wall_time_s"] = res.wall_time
+    res.write_attributes(group)
     C.put(group, "t", res.t, "periods", "save times", "save")
     C.put(group, "labels", res.labels, "members", "cell centres (member k at label k)", "cell")
     C.put(group, "gap", res.gap, "A", "gap g to the upstream neighbour", "save, cell")

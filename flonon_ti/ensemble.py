@@ -66,10 +66,13 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     control = _ndarray(ti.f64, problem.control)
     hist = ti.ndarray(vec4, shape=(e, n, length))
     fill_steady_past(hist, state, flyer, form)
-    # A recorded amplitude only when a law varies it; else a placeholder never read.
-    amp_shape = (e, n, length) if physics.varies_amplitude else (1, 1, 1)
-    amp_hist = _ndarray(ti.f64, np.broadcast_to(problem.flyer[:, :, FLYER["amplitude"], None], (e, n, length))
-                        if physics.varies_amplitude else np.zeros(amp_shape))
+    # A recorded amplitude (the past: the prescribed one) only when a law varies
+    # it; otherwise a placeholder the kernel never reads.
+    if physics.varies_amplitude:
+        amp_past = np.broadcast_to(problem.flyer[:, :, FLYER["amplitude"], None], (e, n, length))
+    else:
+        amp_past = np.zeros((1, 1, 1))
+    amp_hist = _ndarray(ti.f64, amp_past)
 
     # Start each follower's root walk near its initial delay.
     delay_steps = np.zeros((e, n))

@@ -11,7 +11,8 @@ Only the cyclic leader reads flyer N's past up to t; needing more means
 contact, and ends the formation.
 
 State per flyer: (X, U, theta), theta the flapping phase; the knot appended to
-the history after each step also records d(theta)/dt.  Events (collision,
+the history after each step also records d(theta)/dt (and, in ``amp_hist``,
+the amplitude, when a Physics law varies it).  Events (collision,
 separation, stall, diverged) are checked at step ends; the crossing time of a
 threshold is interpolated linearly within the step.
 """

@@ -22,20 +22,6 @@ from experiments import registry
 OURS = ("disorder", "failure", "failure_large", "instability", "nmax", "nmax_fine", "propagation")
 
 
-@pytest.fixture(scope="session")
-def reproduced(tmp_path_factory):
-    """Run an experiment once per session (quick size); return (numbers, folder)."""
-    cache = {}
-
-    def get(name):
-        if name not in cache:
-            out = tmp_path_factory.mktemp(name)
-            cache[name] = (registry.reproduce(name, out, quick=True), out)
-        return cache[name]
-
-    return get
-
-
 def _h5(reproduced, name):
     return os.path.join(reproduced(name)[1], f"{name}.h5")
 

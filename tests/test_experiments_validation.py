@@ -22,21 +22,6 @@ from experiments import registry
 OURS = ("five", "gain", "pair", "pair_force", "pair_kinematics", "self_interacting", "solo")
 
 
-@pytest.fixture(scope="session")
-def reproduced(tmp_path_factory):
-    """Run an experiment once per session (quick size); return (numbers, folder)."""
-    cache = {}
-
-    def get(name):
-        if name not in cache:
-            out = tmp_path_factory.mktemp(name)
-            numbers = registry.reproduce(name, out, quick=True)
-            cache[name] = (numbers, out)
-        return cache[name]
-
-    return get
-
-
 # ---- files and registry -------------------------------------------------------------
 
 def test_registered_one_per_line_sorted():
