@@ -26,6 +26,9 @@ from other work on the machine: the medians are noisier than the minima):
     built-in   3.888 s / 3.912 s (medians 3.99 / 4.04 s), 1.29e7 flyer-steps/s
     copied     3.878 s / 3.916 s: ratio 0.997 / 1.001 (target <= 1.10); results bitwise equal
     controller 4.052 s / 4.057 s: ratio 1.042 / 1.037 (senses = True; all 1000 formations ok)
+Again on the final tree, quiet (load 0.2):
+    built-in 3.133 s (1.6e7 flyer-steps/s), copied 3.134 s: ratio 1.000 (bitwise equal);
+    controller 3.430 s: ratio 1.095.
 The copy costs nothing: Taichi inlines the laws, so the copied kernel is the
 built-in one (on a fresh process it came out of Taichi's offline cache in
 under a second, where the controller's kernel compiled for 25 s).
