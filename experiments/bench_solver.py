@@ -5,13 +5,14 @@ dt = 0.01 period, dimensionless, M* = 0.16, Re_f = 1500, A* = 0.375,
 S0 = 7/6 (each formation's S0 jittered by up to 1% so that they differ).
 
 1. Throughput: wall time of one ``simulate`` call (kernel compiled before;
-   the fastest of ``REPEATS``), for each scheme, as flyer-steps per second.
+   the fastest of ``REPEATS``), for each scheme and step in ``RUNS``, as
+   flyer-steps per second.
 2. Accuracy: the relative position error of formation 0 over the 100 periods
    (max |X - X_ref| / max |X_ref| at every period) against jitcdde at
-   atol = rtol = 1e-11.
-3. jitcdde at a ladder of tolerances on the same formation: its error and
-   time.  "Matched accuracy" takes the loosest tolerance whose error is no
-   larger than ours; its time per formation is measured with two worker
+   atol = rtol = 1e-13, itself checked against RK4 at a quarter of the step.
+3. jitcdde at a ladder of tolerances (steps of 10^0.1) on the same formation:
+   its error and time.  "Equal error" takes the loosest tolerance whose error
+   is no larger than ours; its time per formation is measured with two worker
    processes (the machine's two cores) over several formations, as ours uses
    two threads.
 
@@ -19,15 +20,19 @@ All ratios come from one run.  Usage:
 
     python experiments/bench_solver.py [--formations 1000] [--jitcdde-formations 8]
 
-Measured on the 2-core development machine (quiet, load ~1), 2026-12-13, two runs:
-    ab4: 1.62 / 1.64 s, 3.08e7 / 3.04e7 flyer-steps/s, 1.62 / 1.64 ms per formation,
-         position error 1.05e-07
-    rk4: 4.26 / 4.51 s, 1.17e7 / 1.11e7 flyer-steps/s, 4.26 / 4.51 ms per formation,
-         position error 2.00e-09
-    jitcdde (2 processes) at matched accuracy: 12.3 / 12.7 ms (tol 3e-7, error 5.8e-8) and
-    36.1 / 36.7 ms (tol 1e-8, error 1.9e-9) per formation: 7.6-7.7x and 8.1-8.5x more than ours.
-    One thread: 1.61e7 flyer-steps/s (two threads scale by 1.9).
-Targets were 3e7 flyer-steps/s and 30x; the first is met, the second missed (see the README).
+Measured on the 2-core development machine, 2026-12-17, two runs (this machine
+is slower and noisier than the one of 2026-12-13, where AB4 gave 3.04-3.08e7
+flyer-steps/s with the same kernel):
+    ab4  dt 0.01:  2.47 / 3.76 s, 2.03e7 / 1.33e7 flyer-steps/s, error 1.05e-7;
+                   jitcdde (tol 5e-7, error 9.5e-8) 17.0 / 27.5 ms per formation: 6.9x / 7.3x
+    abm6 dt 0.01:  3.18 / 4.10 s, 1.57e7 / 1.22e7 flyer-steps/s, error 1.50e-10;
+                   jitcdde (tol 7.9e-10, error 1.46e-10) 133 / 189 ms: 41.7x / 46.1x
+    abm6 dt 0.025: 1.32 / 1.83 s, error 7.53e-8;
+                   jitcdde (tol 3.2e-7, error 6.0e-8) 23.3 / 23.5 ms: 17.7x / 12.8x
+    rk4  dt 0.01:  5.98 / 8.60 s, error 1.99e-9;
+                   jitcdde (tol 1e-8, error 1.85e-9) 62 / 110 ms: 10.4x / 12.8x
+Targets were 3e7 flyer-steps/s and 30x at equal error: the first met by AB4
+(earlier machine), the second by ABM6 at the problem's dt (see the README).
 """
 
 import argparse
@@ -42,7 +47,14 @@ DT = 0.01
 N_FLYERS = 5
 SYSTEM = dict(m_star=0.16, re_f=1500.0, a_star=0.375)
 REPEATS = 5   # our time: the fastest of these runs (the machine is shared and noisy)
-TOLERANCES = (1e-5, 3e-6, 1e-6, 3e-7, 1e-7, 3e-8, 1e-8, 3e-9, 1e-9)
+JITCDDE_REPEATS = 3   # and jitcdde's likewise
+# jitcdde's tolerances: 1e-5 .. 1e-10 in steps of 10^0.1, so that the matched
+# one is at most 26% tighter than needed (about 8% in its time).
+TOLERANCES = tuple(10.0 ** (-k / 10) for k in range(50, 101))
+REFERENCE_TOL = 1e-13   # jitcdde's floor on this problem is ~1e-11 (checked against RK4 below)
+# Our runs: (scheme, dt).  ABM6 at the issue's dt, and at the step where its
+# error is AB4's at dt = 0.01.
+RUNS = (("ab4", DT), ("abm6", DT), ("abm6", 0.025), ("rk4", DT))
 
 
 def spacings(n_formations):
@@ -81,44 +93,54 @@ def main():
           f"dt = {DT} ({steps} steps); {args.threads} threads")
 
     times = np.arange(0.0, PERIODS + 0.5, 1.0)
-    ref = jitcdde_solve(N_FLYERS, times, spacing=s0[0], atol=1e-11, rtol=1e-11, **SYSTEM)["X"]
+    ref = jitcdde_solve(N_FLYERS, times, spacing=s0[0], atol=REFERENCE_TOL, rtol=REFERENCE_TOL, **SYSTEM)["X"]
+    # The reference checked by an independent one: RK4 at a quarter of the step.
+    fine = fl.simulate(**{**kw, "spacing": s0[:1], "dt": DT / 4}, method="rk4").X[0]
+    print(f"reference: jitcdde at tol {REFERENCE_TOL:.0e}; it differs from RK4 at dt = {DT / 4} "
+          f"by {position_error(fine, ref):.1e}")
 
     ours = {}
-    for method in ("ab4", "rk4"):
-        fl.simulate(**{**kw, "t_end": 0.05, "save_every": 0.05}, method=method)   # compile
+    for method, dt in RUNS:
+        run_kw = {**kw, "dt": dt, "method": method}
+        fl.simulate(**{**run_kw, "t_end": 0.2, "save_every": 0.2})   # compile
         best = np.inf
         for _ in range(REPEATS):
             started = time.perf_counter()
-            res = fl.simulate(**kw, method=method)
+            res = fl.simulate(**run_kw)
             best = min(best, time.perf_counter() - started)
         err = position_error(res.X[0], ref)
-        ours[method] = (best, err)
-        print(f"{method}: {best:.2f} s, {flyer_steps / best:.3g} flyer-steps/s, "
+        ours[method, dt] = (best, err)
+        run_steps = flyer_steps * DT / dt
+        print(f"{method} dt={dt}: {best:.2f} s, {run_steps / best:.3g} flyer-steps/s, "
               f"{1e3 * best / args.formations:.3f} ms per formation, position error {err:.2e}")
 
     print("jitcdde on formation 0 (single process):")
     ladder = []
     for tol in TOLERANCES:
-        wall, x = _jitcdde_one((s0[0], tol))
+        runs = [_jitcdde_one((s0[0], tol)) for _ in range(JITCDDE_REPEATS)]
+        wall, x = min(runs, key=lambda r: r[0])
         ladder.append((tol, wall, position_error(x, ref)))
-        print(f"  tol {tol:.0e}: {1e3 * wall:8.1f} ms, position error {ladder[-1][2]:.2e}")
+        print(f"  tol {tol:.1e}: {1e3 * wall:8.1f} ms, position error {ladder[-1][2]:.2e}")
 
     ctx = mp.get_context("spawn")
-    for method, (wall, err) in ours.items():
+    for (method, dt), (wall, err) in ours.items():
         fit = [row for row in ladder if row[2] <= err]
         if not fit:
-            print(f"{method}: no jitcdde tolerance in the ladder reaches error {err:.2e}")
+            print(f"{method} dt={dt}: no jitcdde tolerance in the ladder reaches error {err:.2e}")
             continue
         tol = max(row[0] for row in fit)
         m = args.jitcdde_formations
         with ctx.Pool(2) as pool:
             pool.map(_jitcdde_one, [(s0[0], tol)] * 2)      # compile and import in both workers
-            started = time.perf_counter()
-            pool.map(_jitcdde_one, [(s, tol) for s in s0[:m]])
-            per_formation = (time.perf_counter() - started) / m
+            per_formation = np.inf
+            for _ in range(JITCDDE_REPEATS):
+                started = time.perf_counter()
+                pool.map(_jitcdde_one, [(s, tol) for s in s0[:m]])
+                per_formation = min(per_formation, (time.perf_counter() - started) / m)
         mine = wall / args.formations
-        print(f"{method} vs jitcdde at matched accuracy (tol {tol:.0e}, 2 processes): "
-              f"{1e3 * per_formation:.2f} ms vs {1e3 * mine:.3f} ms per formation -> "
+        their_err = [row[2] for row in ladder if row[0] == tol][0]
+        print(f"{method} dt={dt} (error {err:.2e}) vs jitcdde at tol {tol:.1e} (error {their_err:.2e}), "
+              f"2 processes: {1e3 * per_formation:.2f} ms vs {1e3 * mine:.3f} ms per formation -> "
               f"{per_formation / mine:.1f}x less time")
 
 

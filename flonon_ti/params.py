@@ -82,10 +82,12 @@ class Problem:
         """Device memory of state, history and bookkeeping (outputs excluded).
 
         Per flyer: 32 B per history knot, plus state (24), Adams-Bashforth
-        slopes (24), root bookkeeping (8), parameters (32), window sums (88).
+        accelerations (24, and 48 more for ABM6), root bookkeeping (8),
+        parameters (32), window sums (88).
         """
         flyers = self.n_formations * self.n_flyers
-        return flyers * (32 * self.history_length + 176) + self.form.nbytes + self.forcing.nbytes
+        per_flyer = 176 + (48 if self.method == "abm6" else 0)
+        return flyers * (32 * self.history_length + per_flyer) + self.form.nbytes + self.forcing.nbytes
 
 
 def _fail(name, value, allowed):
@@ -205,7 +207,7 @@ def build_problem(kw: dict) -> Problem:
     units = _scalar_choice("units", kw.pop("units", "dimensionless"), ("dimensionless", "cgs"))
     geometry = _scalar_choice("geometry", kw.pop("geometry", "open"), ("open", "cyclic"))
     on_collision = _scalar_choice("on_collision", kw.pop("on_collision", "stop"), ("stop", "truncate"))
-    method = _scalar_choice("method", kw.pop("method", "ab4"), ("ab4", "rk4"))
+    method = _scalar_choice("method", kw.pop("method", "ab4"), ("ab4", "abm6", "rk4"))
     if on_collision == "truncate" and geometry == "cyclic":
         raise ValueError("on_collision='truncate' is not allowed with geometry='cyclic': "
                          "dropping the tail of a ring changes the leader's upstream neighbour")

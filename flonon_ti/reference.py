@@ -1,7 +1,8 @@
 """A pure-Python twin of the stepping kernel, for small problems and tests.
 
 It implements the same schemes as :mod:`flonon_ti.stepper` (Adams-Bashforth 4
-started by RK4, or RK4 throughout; the steady past, cubic Hermite knots, the latest-passage root on them, the same
+or Adams-Bashforth-Moulton 6 in PEC mode, started by RK4, or RK4 throughout;
+the steady past, cubic Hermite knots, the latest-passage root on them, the same
 events), written plainly with Python floats and lists so that it can be read
 against the paper.  The kernel must agree with it to round-off.  It knows only
 the default :class:`~flonon_ti.physics.Physics`.
@@ -17,6 +18,22 @@ from .forcing import KIND_AC, KIND_DC, KIND_IMPULSE
 from .params import FLYER, FORM, Problem
 
 __all__ = ["reference_run"]
+
+# Adams-Bashforth 6 and the five-step Adams-Moulton corrector (order 6), / 1440.
+_AB6 = (4277, -7923, 9982, -7298, 2877, -475)
+_AM6 = (475, 1427, -798, 482, -173, 27)
+
+
+def _ab6_sum(v):
+    """AB6 on v[0] (newest) .. v[5], added pairwise in the kernel's order."""
+    c = _AB6
+    return ((c[0] * v[0] + c[1] * v[1]) + (c[2] * v[2] + c[3] * v[3])) + (c[4] * v[4] + c[5] * v[5])
+
+
+def _am6_known_sum(v):
+    """AM6's terms on t_k .. t_{k-4} (v[0] .. v[4]), in the kernel's order."""
+    c = _AM6
+    return ((c[1] * v[0] + c[2] * v[1]) + (c[3] * v[2] + c[4] * v[3])) + c[5] * v[4]
 
 
 def _hermite(p0, v0, p1, v1, h, s):
@@ -172,7 +189,8 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
     amp = [fl[i, FLYER["amplitude"]] for i in range(n)]
     inv_m = [fl[i, FLYER["inv_mass"]] for i in range(n)]
     past = [_Past(x[i], u[i], th[i], omega[i], h, cap) for i in range(n)]
-    accel_history = [(0.0, 0.0, 0.0) for _ in range(n)]
+    accel_history = [[0.0] * 6 for _ in range(n)]   # newest first
+    start = 5 if problem.method == "abm6" else 3
 
     stride = problem.save_stride
     n_saves = problem.n_steps // stride + 1 if stride else 1
@@ -235,22 +253,41 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
             up = upstream(i)
             newest_up = j_now if i == 0 else j_now + 1
             y = (x[i], u[i], th[i])
-            c1, *k1 = rates(i, t, *y, newest_up)
-            if problem.method == "rk4" or k < 3:
+            if problem.method == "rk4" or k < start:
+                c1, *k1 = rates(i, t, *y, newest_up)
                 c2, *k2 = rates(i, t + h / 2, *(y[m] + h / 2 * k1[m] for m in range(3)), newest_up)
                 c3, *k3 = rates(i, t + h / 2, *(y[m] + h / 2 * k2[m] for m in range(3)), newest_up)
                 c4, *k4 = rates(i, t + h, *(y[m] + h * k3[m] for m in range(3)), newest_up)
                 codes = {c1, c2, c3, c4}
                 new = [y[m] + h / 6 * (k1[m] + 2 * k2[m] + 2 * k3[m] + k4[m]) for m in range(3)]
-            else:
+                accel_history[i] = [k1[1]] + accel_history[i][:5]
+            elif problem.method == "ab4":
                 # Adams-Bashforth 4: slopes of X and theta from the knots, of U kept.
+                c1, *k1 = rates(i, t, *y, newest_up)
                 codes = {c1}
                 p1, p2, p3 = (past[i].get(j_now - d) for d in (1, 2, 3))
-                f1, f2, f3 = accel_history[i]
+                f1, f2, f3 = accel_history[i][:3]
                 new = [y[0] + h / 24 * (55 * k1[0] - 59 * p1[1] + 37 * p2[1] - 9 * p3[1]),
                        y[1] + h / 24 * (55 * k1[1] - 59 * f1 + 37 * f2 - 9 * f3),
                        y[2] + h / 24 * (55 * k1[2] - 59 * p1[3] + 37 * p2[3] - 9 * p3[3])]
-            accel_history[i] = (k1[1], accel_history[i][0], accel_history[i][1])
+                accel_history[i] = [k1[1]] + accel_history[i][:5]
+            else:
+                # ABM6, PEC: predict (AB6), evaluate at t + h, correct (AM6); the
+                # acceleration at the prediction is kept as the next step's f_k.
+                codes = set()
+                acc = accel_history[i]
+                if k == start:
+                    c0, _, f_now, _ = rates(i, t, *y, newest_up)
+                    codes.add(c0)
+                    acc = [f_now] + acc[:5]
+                knots = [past[i].get(j_now - d) for d in range(6)]
+                slopes = ([kn[1] for kn in knots], acc, [kn[3] for kn in knots])   # of X, U, theta
+                w = h / 1440
+                guess = [y[m] + w * _ab6_sum(slopes[m]) for m in range(3)]
+                c1, *kp = rates(i, t + h, *guess, newest_up)
+                codes.add(c1)
+                new = [(y[m] + w * _am6_known_sum(slopes[m])) + (w * _AM6[0]) * kp[m] for m in range(3)]
+                accel_history[i] = [kp[1]] + acc[:5]
             if codes != {"found"}:
                 kind = "collision" if "ahead" in codes else ("stall" if cyclic else "separation")
                 event(kind, i, t + h)

@@ -1,12 +1,13 @@
-"""The stepping kernel: Adams-Bashforth 4 (or RK4) for every flyer of every formation.
+"""The stepping kernel: Adams-Bashforth 4 (or ABM6, or RK4) for every flyer of every formation.
 
 One launch advances ``n_steps`` steps.  The outer loop runs formations in
 parallel (one thread each, so results are bitwise independent of the batch and
 of the thread count); inside, flyers are stepped in order 1..N.  Because the
 coupling is one-way, flyer n-1 has finished the step before flyer n starts it,
-so the follower's evaluations (at t for AB4, up to t + dt for the RK4 stages)
-read an upstream past that already reaches t + dt: a delay shorter than a
-step (near contact) is resolved on the same Hermite interpolant, exactly.
+so the follower's evaluations (at t for AB4, at t + dt for ABM6, up to t + dt
+for the RK4 stages) read an upstream past that already reaches t + dt: a delay
+shorter than a step (near contact) is resolved on the same Hermite
+interpolant, exactly.
 Only the cyclic leader reads flyer N's past up to t; needing more means
 contact, and ends the formation.
 
@@ -31,12 +32,27 @@ __all__ = ["advance", "STATUS_NAMES", "STATUS_OK", "STATUS_COLLISION", "STATUS_S
 
 # Schemes: fourth-order Adams-Bashforth (one evaluation a step, started by
 # three RK4 steps, because the steady past is not on the solution's branch:
-# dU/dt jumps at t = 0), or classical RK4 (four evaluations).  Both with the
-# cubic Hermite past: fourth order overall.
-METHODS = {"ab4": 0, "rk4": 1}
-METHOD_AB4, METHOD_RK4 = METHODS["ab4"], METHODS["rk4"]
-ORDER = {"ab4": 4, "rk4": 4}
-AB4_START = 3
+# dU/dt jumps at t = 0); sixth-order Adams-Bashforth-Moulton in PEC mode (one
+# evaluation a step, started by five RK4 steps: it reaches AB4's error at
+# about 2.5 times the step); or classical RK4 (four evaluations).  All with
+# the cubic Hermite past, whose error (h^4 / 384) is far below AB4's and
+# RK4's at the steps used, near ABM6's at dt = 0.01, and sets the order as
+# dt -> 0: four.
+METHODS = {"ab4": 0, "rk4": 1, "abm6": 2}
+METHOD_AB4, METHOD_RK4, METHOD_ABM6 = METHODS["ab4"], METHODS["rk4"], METHODS["abm6"]
+ORDER = {"ab4": 4, "rk4": 4, "abm6": 4}
+
+N_SLOPES = 6      # past accelerations kept per flyer (ABM6 needs six)
+# Adams-Bashforth 6 (predictor, on f_k .. f_{k-5}) and the five-step
+# Adams-Moulton formula of order 6 (corrector, on f_{k+1} .. f_{k-4}), / 1440.
+AB6 = (4277.0, -7923.0, 9982.0, -7298.0, 2877.0, -475.0)
+AM6 = (475.0, 1427.0, -798.0, 482.0, -173.0, 27.0)
+
+
+def rk4_steps_first(method):
+    """Steps taken by RK4 before the multistep scheme takes over (RK4: all)."""
+    return {METHOD_AB4: 3, METHOD_ABM6: 5, METHOD_RK4: 2**31 - 1}[method]
+
 
 STATUS_NAMES = ("ok", "collision", "separation", "stall", "diverged")
 STATUS_OK, STATUS_COLLISION, STATUS_SEPARATION, STATUS_STALL, STATUS_DIVERGED = range(5)
@@ -49,6 +65,7 @@ TWO_PI = 2.0 * math.pi
 BIG = 1e300
 vec3 = ti.types.vector(3, ti.f64)
 vec4 = ti.types.vector(4, ti.f64)
+vec6 = ti.types.vector(N_SLOPES, ti.f64)
 
 F_DT, F_THRUST, F_DRAG, F_INV_TAU, F_LENGTH, F_CYCLIC = (
     FORM["dt"], FORM["thrust"], FORM["drag"], FORM["inv_tau"], FORM["length"], FORM["cyclic"])
@@ -197,21 +214,20 @@ def rk4_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template()
 
 @ti.func
 def ab4_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
-              last_uncertified: ti.template(), slopes: ti.template(), fc, fp, amp_up,
+              last_uncertified: ti.template(), f, fc, fp, amp_up,
               forcing: ti.template(), physics: ti.template(), e, n, up, newest_up, t, j_now,
               sensed, base):
     """One fourth-order Adams-Bashforth step of flyer n from t: one evaluation.
 
     The slopes of X and theta at the three previous steps are U and
     d(theta)/dt, read from the flyer's own knots; those of U (accelerations)
-    are kept in ``slopes``.
+    are ``f`` = (f_{k-1}, f_{k-2}, ...).
     """
     h = fc[F_DT]
     length = hist.shape[2]
     y = state[e, n]
     code, xd, ud, rd = flyer_rates(hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up, forcing, physics,
                                    e, n, up, newest_up, t, y[0], y[1], y[2], sensed, base)
-    f = slopes[e, n]
     k1 = knot(hist, e, n, j_now - 1, length, base)
     k2 = knot(hist, e, n, j_now - 2, length, base)
     k3 = knot(hist, e, n, j_now - 3, length, base)
@@ -222,6 +238,73 @@ def ab4_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template()
         y[2] + w * (55.0 * rd - 59.0 * k1[3] + 37.0 * k2[3] - 9.0 * k3[3]),
     )
     return code, new, ud
+
+
+@ti.func
+def ab6_sum(v):
+    """sum AB6[m] v[m], added pairwise: a short dependency chain on the step's critical path."""
+    return ((AB6[0] * v[0] + AB6[1] * v[1]) + (AB6[2] * v[2] + AB6[3] * v[3])) + (AB6[4] * v[4] + AB6[5] * v[5])
+
+
+@ti.func
+def am6_known_sum(v):
+    """sum AM6[m + 1] v[m]: the corrector's terms known before the evaluation."""
+    return ((AM6[1] * v[0] + AM6[2] * v[1]) + (AM6[3] * v[2] + AM6[4] * v[3])) + AM6[5] * v[4]
+
+
+@ti.func
+def abm6_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
+               last_uncertified: ti.template(), f, fc, fp, amp_up,
+               forcing: ti.template(), physics: ti.template(), e, n, up, newest_up, t, j_now, first,
+               sensed, base):
+    """One sixth-order Adams-Bashforth-Moulton step of flyer n from t, PEC mode.
+
+    Predict with AB6, evaluate once at t + h, correct with AM6; the
+    acceleration at the prediction then stands for f_{k+1} in the later
+    steps (PEC: no second evaluation).  The slopes of X and theta are U and
+    d(theta)/dt from the flyer's own knots.  ``f`` holds (f_k, f_{k-1}, ...),
+    except on the first step after the RK4 start (``first``): (f_{k-1}, ...),
+    and f_k is evaluated here.  Returns (code, new state, the accelerations
+    (f_{k+1}, f_k, ..., f_{k-4})).
+    """
+    h = fc[F_DT]
+    length = hist.shape[2]
+    y = state[e, n]
+    past = f
+    if first:
+        past = vec6(0.0, f[0], f[1], f[2], f[3], f[4])
+    # Knots of t_k, t_{k-1}, ..., t_{k-5}: their U and rates are the slopes of X and theta.
+    kn = [knot(hist, e, n, j_now - m, length, base) for m in ti.static(range(6))]
+    speeds = vec6([kn[m][1] for m in ti.static(range(6))])
+    rates_past = vec6([kn[m][3] for m in ti.static(range(6))])
+    w = h / 1440.0
+    code = PASSAGE_FOUND
+    at_prediction = vec3(0.0, 0.0, 0.0)   # dX/dt, dU/dt, dtheta/dt there
+    predicted = y
+    # One inlined evaluation serves both points: (t, y) on the first step
+    # only (for f_k), then (t + h, prediction).
+    stage = 1
+    if first:
+        stage = 0
+    while stage < 2:
+        at = t
+        if stage == 1:
+            predicted = y + w * vec3(ab6_sum(speeds), ab6_sum(past), ab6_sum(rates_past))
+            at = t + h
+        c, xd, ud, rd = flyer_rates(hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up, forcing,
+                                    physics, e, n, up, newest_up, at, predicted[0], predicted[1], predicted[2],
+                                    sensed, base)
+        code = ti.max(code, c)
+        if stage == 0:
+            past[0] = ud
+        else:
+            at_prediction = vec3(xd, ud, rd)
+        stage += 1
+    # The corrector on t_{k+1} (the prediction's slopes), t_k, ..., t_{k-4}:
+    # only its first term waits on the evaluation.
+    known = y + w * vec3(am6_known_sum(speeds), am6_known_sum(past), am6_known_sum(rates_past))
+    new = known + (w * AM6[0]) * at_prediction
+    return code, new, vec6(at_prediction[1], past[0], past[1], past[2], past[3], past[4])
 
 
 @ti.func
@@ -357,7 +440,7 @@ def step_formation(state: ti.template(), hist: ti.template(), amp_hist: ti.templ
                    last_uncertified: ti.template(), slopes: ti.template(), fc,
                    flyer: ti.template(), forcing: ti.template(), status: ti.template(),
                    event_time: ti.template(), ctrl, physics: ti.template(), e, k,
-                   truncate, method):
+                   truncate, method: ti.template()):
     """Advance every live flyer of formation e from t_k to t_{k+1}, leader first."""
     length = hist.shape[2]
     n_flyers = hist.shape[1]
@@ -385,14 +468,25 @@ def step_formation(state: ti.template(), hist: ti.template(), amp_hist: ti.templ
         code = PASSAGE_FOUND
         new = vec3(0.0, 0.0, 0.0)
         accel = 0.0
-        if method == METHOD_RK4 or k < AB4_START:
-            code, new, accel = rk4_flyer(state, hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up, forcing,
-                                         physics, e, n, up, newest_up, t, sensed, base)
+        # The scheme is fixed at compile time: each kernel holds only its own.
+        start = ti.static(rk4_steps_first(method))
+        if k < start:
+            code, new, accel = rk4_flyer(state, hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up,
+                                         forcing, physics, e, n, up, newest_up, t, sensed, base)
+        elif ti.static(method == METHOD_AB4):
+            code, new, accel = ab4_flyer(state, hist, amp_hist, root_interval, last_uncertified, slopes[e, n], fc, fp,
+                                         amp_up, forcing, physics, e, n, up, newest_up, t, j_now, sensed, base)
+        if ti.static(method == METHOD_ABM6):
+            f = slopes[e, n]
+            register = vec6(accel, f[0], f[1], f[2], f[3], f[4])
+            if k >= start:
+                code, new, register = abm6_flyer(state, hist, amp_hist, root_interval, last_uncertified, f, fc, fp,
+                                                 amp_up, forcing, physics, e, n, up, newest_up, t, j_now, k == start,
+                                                 sensed, base)
+            slopes[e, n] = register
         else:
-            code, new, accel = ab4_flyer(state, hist, amp_hist, root_interval, last_uncertified, slopes, fc, fp, amp_up,
-                                         forcing, physics, e, n, up, newest_up, t, j_now, sensed, base)
-        f = slopes[e, n]
-        slopes[e, n] = vec3(accel, f[0], f[1])
+            f = slopes[e, n]
+            slopes[e, n] = vec3(accel, f[0], f[1])
         if code != PASSAGE_FOUND:
             kind = STATUS_SEPARATION
             if code == PASSAGE_AHEAD:
@@ -496,11 +590,11 @@ def close_window(fc, status: ti.template(), stats_acc: ti.template(), stats_out:
 
 @ti.kernel
 def advance(state: ND_VEC3, hist: ND_VEC4, amp_hist: ND_F64_3, root_interval: ND_I32_2, last_uncertified: ND_I32_2,
-            slopes: ND_VEC3, form: ND_F64_2, flyer: ND_VEC4_2,
+            slopes: ti.types.ndarray(ndim=2), form: ND_F64_2, flyer: ND_VEC4_2,
             forcing: ND_F64_3, status: ND_I32_2, event_time: ND_F64_1,
             control: ND_F64_2, saves: ND_F64_4, stats_acc: ND_F64_3, stats_out: ND_F64_4,
             first_step: ti.i32, n_steps: ti.i32, save_stride: ti.i32, stats_stride: ti.i32,
-            truncate: ti.i32, method: ti.i32, physics: ti.template()):
+            truncate: ti.i32, method: ti.template(), physics: ti.template()):
     """Advance all formations from step ``first_step`` by ``n_steps`` steps."""
     for e in range(state.shape[0]):
         # The formation's constants, read once into registers: the ndarrays

@@ -6,7 +6,8 @@ flyers, after 20 leader periods; required <= 1e-6.  jitcdde runs at
 atol = rtol = 1e-10 (its own error is ~3e-11, see tests/test_crosscheck.py).
 RK4 runs at dt = 0.01 period; Adams-Bashforth 4, whose error constant is about
 30 times larger (7e-6 on the cyclic pair at dt = 0.01), at dt = 0.005: two
-evaluations per 0.01 period against RK4's four.
+evaluations per 0.01 period against RK4's four.  ABM6 (one evaluation a step)
+runs at dt = 0.01.
 """
 
 import numpy as np
@@ -48,7 +49,7 @@ def _forcing(kind):
     return ours, theirs
 
 
-@pytest.mark.parametrize("method", ["ab4", "rk4"])
+@pytest.mark.parametrize("method", ["ab4", "abm6", "rk4"])
 @pytest.mark.parametrize("case", sorted(CASES))
 def test_positions_match_jitcdde(case, method):
     kw = dict(CASES[case])
@@ -57,7 +58,7 @@ def test_positions_match_jitcdde(case, method):
     if kw["units"] == "cgs":
         kw["frequency"] = np.full(kw["n_flyers"], kw["frequency"])
     t_end, every = 20 * period, 0.5 * period
-    dt = (0.01 if method == "rk4" else 0.005) * period
+    dt = {"ab4": 0.005, "abm6": 0.01, "rk4": 0.01}[method] * period
     res = fl.simulate(t_end=t_end, dt=dt, save_every=every, method=method, forcing=ours_force, **kw)
     assert res.status[0] == "ok"
     ref = jitcdde_solve(kw.pop("n_flyers"), res.t, forcing=their_force, atol=1e-10, rtol=1e-10, **kw)
@@ -66,3 +67,16 @@ def test_positions_match_jitcdde(case, method):
     assert error <= TOLERANCE, error
     # the speeds too, relative to the speed scale
     assert np.max(np.abs(res.U[0] - ref["U"])) / np.max(np.abs(ref["U"])) <= 1e-4
+
+
+def test_abm6_reaches_ab4_accuracy_at_two_and_a_half_times_the_step():
+    # The README's claim, on the benchmark's system (five flyers, S0 = 7/6)
+    # over 20 periods, against jitcdde at a tolerance far below both errors.
+    kw = dict(spacing=7 / 6, **DIMLESS)
+    ab4 = fl.simulate(n_flyers=5, t_end=20.0, dt=0.01, save_every=0.5, **kw)
+    abm6 = fl.simulate(n_flyers=5, t_end=20.0, dt=0.025, save_every=0.5, method="abm6", **kw)
+    x_ref = jitcdde_solve(5, ab4.t, atol=1e-11, rtol=1e-11, **kw)["X"]
+    error = {name: np.max(np.abs(res.X[0] - x_ref)) / np.max(np.abs(x_ref))
+             for name, res in (("ab4", ab4), ("abm6", abm6))}
+    assert error["ab4"] > 1e-9           # both far above jitcdde's own error (~3e-11)
+    assert error["abm6"] <= error["ab4"], error

@@ -45,6 +45,7 @@ CASES = [
     ("spacing", dict(spacing=np.ones((3, 2)), m_star=np.ones(4))),  # E = 3 against E = 4
     ("save_every", dict(save_every=0.015)),
     ("on_collision", dict(on_collision="bounce")),
+    ("method", dict(method="abm4")),
     ("re_f", dict(units="cgs", re_f=100.0, mass=5.0, amplitude=2.0, frequency=3.0)),  # other system
     ("rho", dict(rho=1.0)),                                   # cgs name, dimensionless call
     ("speed", dict(speed=-1.0)),

@@ -19,7 +19,7 @@ TWIN_CASES = {
 }
 
 
-@pytest.mark.parametrize("method", ["ab4", "rk4"])
+@pytest.mark.parametrize("method", ["ab4", "abm6", "rk4"])
 @pytest.mark.parametrize("case", sorted(TWIN_CASES))
 def test_kernel_agrees_with_numpy_twin_to_round_off(case, method):
     problem = build_problem(dict(t_end=6.0, dt=0.01, save_every=0.25, method=method, **TWIN_CASES[case]))
@@ -50,13 +50,15 @@ def test_twin_agrees_when_upstream_flyer_moves_backwards():
     assert np.nanmax(np.abs(res.X[0] - twin["X"])) < 1e-9 * scale
 
 
-@pytest.mark.parametrize("method", ["ab4", "rk4"])
+@pytest.mark.parametrize("method", ["ab4", "abm6", "rk4"])
 def test_fitted_convergence_order(method):
     # Self-convergence over 20 periods: the wake delay spans ~120 knots, so the
     # Hermite past and the delay root are part of what is measured.
     kw = dict(n_flyers=3, t_end=20.0, save_every=None, spacing=1.25, tau=3.0, phase=[0.0, 0.3, 0.6],
               method=method)
     dts = np.array([0.04, 0.02, 0.01, 0.005])
+    if method == "abm6":
+        dts = dts / 2      # dt = 0.04 is at ABM6's stability limit here
     x = [fl.simulate(dt=dt, **kw).X[0, -1] for dt in dts]
     diffs = np.array([np.max(np.abs(x[i] - x[i + 1])) for i in range(len(dts) - 1)])
     slope = np.polyfit(np.log(dts[:-1]), np.log(diffs), 1)[0]
