@@ -19,7 +19,7 @@ from .backend import ti
 from .params import FLYER, FORM, Problem
 from .physics import Physics
 from .result import Result
-from .stepper import METHODS, N_ACC, N_SLOPES, STATS_NAMES, STATUS_NAMES, advance, vec3, vec4, vec6
+from .stepper import METHODS, N_ACC, STATS_NAMES, STATUS_NAMES, advance, vec3, vec4, vec6
 from .store import config_text
 
 __all__ = ["run", "DEFAULT_PHYSICS", "FLYER_STEPS_PER_LAUNCH"]
@@ -82,8 +82,8 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     guess = np.clip(length - 2 - np.ceil(delay_steps), 0, length - 2).astype(np.int32)
     root_interval = _ndarray(ti.i32, guess)
     last_uncertified = _ndarray(ti.i32, np.full((e, n), -1, dtype=np.int32))
-    n_slopes = N_SLOPES if problem.method == "abm6" else 3      # past accelerations kept
-    slopes = _ndarray(vec6 if n_slopes == N_SLOPES else vec3, np.zeros((e, n, n_slopes)), n_slopes)
+    slopes_type = vec6 if problem.method == "abm6" else vec3      # past accelerations kept
+    slopes = _ndarray(slopes_type, np.zeros((e, n, slopes_type.n)), slopes_type.n)
     status_np = np.zeros((e, 4), dtype=np.int32)
     status_np[:, 2] = n
     status = _ndarray(ti.i32, status_np)

@@ -260,7 +260,7 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
                 c4, *k4 = rates(i, t + h, *(y[m] + h * k3[m] for m in range(3)), newest_up)
                 codes = {c1, c2, c3, c4}
                 new = [y[m] + h / 6 * (k1[m] + 2 * k2[m] + 2 * k3[m] + k4[m]) for m in range(3)]
-                accel_history[i] = [k1[1]] + accel_history[i][:5]
+                newest_accel, older = k1[1], accel_history[i]
             elif problem.method == "ab4":
                 # Adams-Bashforth 4: slopes of X and theta from the knots, of U kept.
                 c1, *k1 = rates(i, t, *y, newest_up)
@@ -270,7 +270,7 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
                 new = [y[0] + h / 24 * (55 * k1[0] - 59 * p1[1] + 37 * p2[1] - 9 * p3[1]),
                        y[1] + h / 24 * (55 * k1[1] - 59 * f1 + 37 * f2 - 9 * f3),
                        y[2] + h / 24 * (55 * k1[2] - 59 * p1[3] + 37 * p2[3] - 9 * p3[3])]
-                accel_history[i] = [k1[1]] + accel_history[i][:5]
+                newest_accel, older = k1[1], accel_history[i]
             else:
                 # ABM6, PEC: predict (AB6), evaluate at t + h, correct (AM6); the
                 # acceleration at the prediction is kept as the next step's f_k.
@@ -287,7 +287,8 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
                 c1, *kp = rates(i, t + h, *guess, newest_up)
                 codes.add(c1)
                 new = [(y[m] + w * _am6_known_sum(slopes[m])) + (w * _AM6[0]) * kp[m] for m in range(3)]
-                accel_history[i] = [kp[1]] + acc[:5]
+                newest_accel, older = kp[1], acc
+            accel_history[i] = [newest_accel] + older[:5]
             if codes != {"found"}:
                 kind = "collision" if "ahead" in codes else ("stall" if cyclic else "separation")
                 event(kind, i, t + h)

@@ -42,7 +42,6 @@ METHODS = {"ab4": 0, "rk4": 1, "abm6": 2}
 METHOD_AB4, METHOD_RK4, METHOD_ABM6 = METHODS["ab4"], METHODS["rk4"], METHODS["abm6"]
 ORDER = {"ab4": 4, "rk4": 4, "abm6": 4}
 
-N_SLOPES = 6      # past accelerations kept per flyer (ABM6 needs six)
 # Adams-Bashforth 6 (predictor, on f_k .. f_{k-5}) and the five-step
 # Adams-Moulton formula of order 6 (corrector, on f_{k+1} .. f_{k-4}), / 1440.
 AB6 = (4277.0, -7923.0, 9982.0, -7298.0, 2877.0, -475.0)
@@ -65,7 +64,7 @@ TWO_PI = 2.0 * math.pi
 BIG = 1e300
 vec3 = ti.types.vector(3, ti.f64)
 vec4 = ti.types.vector(4, ti.f64)
-vec6 = ti.types.vector(N_SLOPES, ti.f64)
+vec6 = ti.types.vector(6, ti.f64)   # ABM6's six past accelerations
 
 F_DT, F_THRUST, F_DRAG, F_INV_TAU, F_LENGTH, F_CYCLIC = (
     FORM["dt"], FORM["thrust"], FORM["drag"], FORM["inv_tau"], FORM["length"], FORM["cyclic"])
@@ -470,22 +469,21 @@ def step_formation(state: ti.template(), hist: ti.template(), amp_hist: ti.templ
         accel = 0.0
         # The scheme is fixed at compile time: each kernel holds only its own.
         start = ti.static(rk4_steps_first(method))
+        f = slopes[e, n]              # past accelerations, newest first
         if k < start:
             code, new, accel = rk4_flyer(state, hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up,
                                          forcing, physics, e, n, up, newest_up, t, sensed, base)
         elif ti.static(method == METHOD_AB4):
-            code, new, accel = ab4_flyer(state, hist, amp_hist, root_interval, last_uncertified, slopes[e, n], fc, fp,
+            code, new, accel = ab4_flyer(state, hist, amp_hist, root_interval, last_uncertified, f, fc, fp,
                                          amp_up, forcing, physics, e, n, up, newest_up, t, j_now, sensed, base)
         if ti.static(method == METHOD_ABM6):
-            f = slopes[e, n]
-            register = vec6(accel, f[0], f[1], f[2], f[3], f[4])
-            if k >= start:
-                code, new, register = abm6_flyer(state, hist, amp_hist, root_interval, last_uncertified, f, fc, fp,
-                                                 amp_up, forcing, physics, e, n, up, newest_up, t, j_now, k == start,
-                                                 sensed, base)
-            slopes[e, n] = register
+            if k < start:
+                slopes[e, n] = vec6(accel, f[0], f[1], f[2], f[3], f[4])
+            else:
+                code, new, slopes[e, n] = abm6_flyer(state, hist, amp_hist, root_interval, last_uncertified, f, fc,
+                                                     fp, amp_up, forcing, physics, e, n, up, newest_up, t, j_now,
+                                                     k == start, sensed, base)
         else:
-            f = slopes[e, n]
             slopes[e, n] = vec3(accel, f[0], f[1])
         if code != PASSAGE_FOUND:
             kind = STATUS_SEPARATION
