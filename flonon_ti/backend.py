@@ -68,6 +68,10 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
         debug=debug,
         log_level=ti.WARN,
         offline_cache=True,
+        # Taichi's CHI-IR optimiser takes ~28 of the ~30 s a cold kernel
+        # compile costs and buys no speed here (LLVM still optimises):
+        # 2.2 s instead of 29.8 s for the first simulate, same results.
+        advanced_optimization=False,
     )
     if arch == "cpu":
         kwargs["cpu_max_num_threads"] = int(threads or os.cpu_count() or 1)
