@@ -17,8 +17,12 @@ Protocols
 
     *Separation.*  ``separation_spacing = 2``: past the unstable spacing
     ``1 + 5/6`` a follower falls back to the next lattice site ``2 + 1/6``; the
-    threshold 2 lies between the two, so a crossing is a definite broken bond.
-    It also keeps the wake buffers short (memory of ~2 periods).
+    threshold 2 lies between the two.  The package's rule (README, Events)
+    counts a bond as broken only when its physical spacing (upstream
+    wavelength from the upstream flyer's period-mean speed) stays beyond 2
+    for one bond period (the default ``separation_dwell``): a bond that is
+    stretched by a kick and recovers is not a failure.  The threshold also
+    keeps the wake buffers short (memory of ~2 periods).
 
     *Stall.*  ``stall_speed = -inf``: a hard backward kick may stop the leader
     for a moment; that is not by itself a failure of the formation (the

@@ -37,7 +37,11 @@ def simulate(**kwargs) -> Result:
         one chord.  Near contact the follower's thrust collapses and it can
         bounce back from S ~ 0.02, so the choice matters.
     separation_spacing : S above which an open-chain bond counts as broken
-        (default 4); it also sizes the wake history buffer.
+        (default 4; inf: never); it also sizes the wake history buffer.  S is
+        measured with the upstream flyer's period-mean speed.
+    separation_dwell : how long S must stay above ``separation_spacing`` before
+        the bond counts as broken (call's time unit; default None: one period of
+        the bond mode from fl.theory, at least one flap).
     stall_speed : speed at or below which a flyer stalls (default 0; -inf: never).
     history : optional length of the wake history (call's time unit).
     physics : a :class:`Physics` instance (default: the paper's laws).

@@ -116,7 +116,7 @@ GLOBAL_KEYS = ("n_flyers", "t_end", "dt", "save_every", "stats_every", "units", 
                "on_collision", "method", "history")
 # Scalars or (E,) per formation.
 FORMATION_KEYS = ("c_t", "c_d", "tau", "m_star", "re_f", "a_star", "rho", "mu", "chord", "span",
-                  "length", "speed", "collision_spacing", "separation_spacing", "stall_speed",
+                  "length", "speed", "collision_spacing", "separation_spacing", "separation_dwell", "stall_speed",
                   "reaction_delay")
 FLYER_KEYS = tuple(FLYER_ARGS)
 SWEEPABLE = FORMATION_KEYS + FLYER_KEYS + ("spacing",)

@@ -19,7 +19,7 @@ from .backend import ti
 from .params import FLYER, FORM, Problem
 from .physics import Physics
 from .result import Result
-from .stepper import METHODS, N_ACC, STATS_NAMES, STATUS_NAMES, advance, vec3, vec4, vec6
+from .stepper import METHODS, N_ACC, NOT_PENDING, STATS_NAMES, STATUS_NAMES, STATUS_OK, advance, vec3, vec4, vec6
 from .store import config_text
 
 __all__ = ["run", "DEFAULT_PHYSICS", "FLYER_STEPS_PER_LAUNCH"]
@@ -88,6 +88,9 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     status_np[:, 2] = n
     status = _ndarray(ti.i32, status_np)
     event_time = _ndarray(ti.f64, np.full(e, np.nan))
+    flyer_kind = _ndarray(ti.i32, np.full((e, n), STATUS_OK, dtype=np.int32))
+    flyer_time = _ndarray(ti.f64, np.full((e, n), np.nan))
+    sep_since = _ndarray(ti.f64, np.full((e, n), NOT_PENDING))
 
     n_saves = problem.n_steps // problem.save_stride + 1 if problem.save_stride else 1
     saves_np = np.full((e, n_saves, n, 2), np.nan)
@@ -104,14 +107,14 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     for first in range(0, problem.n_steps, chunk):
         steps = min(chunk, problem.n_steps - first)
         advance(state, hist, amp_hist, root_interval, last_uncertified, slopes, form, flyer, forcing, status,
-                event_time, control, saves, stats_acc, stats_out, first, steps, problem.save_stride,
+                event_time, flyer_kind, flyer_time, sep_since, control, saves, stats_acc, stats_out, first, steps, problem.save_stride,
                 problem.stats_stride, int(problem.truncate), METHODS[problem.method], physics)
         if bar is not None:
             bar.update(steps)
     if bar is not None:
         bar.close()
     return _gather(problem, state.to_numpy(), status.to_numpy(), event_time.to_numpy(),
-                   saves.to_numpy(), stats_out.to_numpy(), n_windows)
+                   flyer_kind.to_numpy(), flyer_time.to_numpy(), saves.to_numpy(), stats_out.to_numpy(), n_windows)
 
 
 def _progress_bar(problem, progress):
@@ -122,7 +125,7 @@ def _progress_bar(problem, progress):
                 unit_scale=True, leave=False)
 
 
-def _gather(problem, state, status, event_time, saves, stats_out, n_windows) -> Result:
+def _gather(problem, state, status, event_time, flyer_kind, flyer_time, saves, stats_out, n_windows) -> Result:
     """Convert device outputs to the call's units."""
     e, n = problem.n_formations, problem.n_flyers
     length_scale = problem.length_scale[:, None, None]
@@ -146,12 +149,15 @@ def _gather(problem, state, status, event_time, saves, stats_out, n_windows) -> 
     params = dict(problem.per_formation)
     params["leader_frequency"] = 1.0 / problem.time_scale
     params["leader_amplitude"] = problem.length_scale.copy()
+    names = np.array(STATUS_NAMES)
     return Result(
         t=t, X=x * length_scale, U=u * speed_scale,
-        status=np.array([STATUS_NAMES[k] for k in status[:, 0]]),
+        status=names[status[:, 0]],
         event_time=event_time * problem.time_scale,
         event_flyer=status[:, 1].astype(np.int64),
-        n_alive=status[:, 2].astype(np.int64),
+        n_alive=np.sum(flyer_kind == STATUS_OK, axis=1).astype(np.int64),
+        flyer_status=names[flyer_kind],
+        flyer_event_time=flyer_time * problem.time_scale[:, None],
         units=problem.units, geometry=problem.geometry, stats=stats, t_stats=t_stats,
         parameters=params, config=config_text(problem.config),
     )

@@ -27,7 +27,8 @@ __all__ = ["Problem", "build_problem", "FORM", "FLYER", "DIMENSIONLESS_ONLY", "C
 # Columns of the per-formation parameter table (E, len(FORM)).
 FORM = {name: i for i, name in enumerate((
     "dt", "thrust", "drag", "inv_tau", "length", "cyclic",
-    "collision_spacing", "collision_gap", "separation_spacing", "stall_speed", "reference_speed",
+    "collision_spacing", "collision_gap", "separation_spacing", "separation_dwell", "stall_speed",
+    "reference_speed",
     "reaction_steps", "window_steps",
 ))}
 # Columns of the per-flyer parameter table (E, N, 4): 1/mass ratio, kappa_A,
@@ -288,7 +289,9 @@ def build_problem(kw: dict) -> Problem:
     else:
         coll_spacing = _formation_arg("collision_spacing", coll_arg, shapes, nonnegative=True)
     sep_spacing = _formation_arg("separation_spacing", kw.pop("separation_spacing", DEFAULT_SEPARATION_SPACING),
-                                 shapes, positive=True)
+                                 shapes, positive=True, allow_inf=True)
+    dwell_arg = kw.pop("separation_dwell", None)
+    dwell = None if dwell_arg is None else _formation_arg("separation_dwell", dwell_arg, shapes, nonnegative=True)
     stall_arg = kw.pop("stall_speed", 0.0)
     stall = _formation_arg("stall_speed", stall_arg, shapes, allow_inf=True)
     if np.any(stall == np.inf):
@@ -398,6 +401,10 @@ def build_problem(kw: dict) -> Problem:
     coll_e = fe(coll_spacing)
     if np.any(sep_e <= coll_e):
         _fail("separation_spacing", sep_spacing, "it must exceed collision_spacing")
+    if dwell is None:
+        dwell_e = _bond_period(m_star_e, re_f_e, a_star_e, c_t_e, c_d_e, tau_dimless)
+    else:
+        dwell_e = fe(dwell) / time_scale
     stall_e = fe(stall) / speed_scale  # -inf stays -inf: never stall
 
     dt_e = dt / time_scale
@@ -411,6 +418,7 @@ def build_problem(kw: dict) -> Problem:
     form[:, FORM["collision_spacing"]] = coll_e
     form[:, FORM["collision_gap"]] = coll_gap
     form[:, FORM["separation_spacing"]] = sep_e
+    form[:, FORM["separation_dwell"]] = dwell_e
     form[:, FORM["stall_speed"]] = stall_e
     form[:, FORM["reference_speed"]] = u0   # event spacings use the initial wavelength
 
@@ -432,21 +440,33 @@ def build_problem(kw: dict) -> Problem:
     form[:, FORM["window_steps"]] = np.maximum(1.0, np.round(sensing_window / dt_e)) if sensing_window > 0 else 0.0
 
     # --- history length: the longest delay the buffer must hold ----------------
+    upstream_kf = kf[:, : n - 1] if n > 1 else np.ones((e, 1))
+    # Separation is judged on the upstream flyer's mean speed over its last period.
+    period_knots = int(np.max(np.round(1.0 / (upstream_kf * dt_e[:, None])))) + 1
     if history_arg is not None:
         hist = _check_values("history", _as_float_array("history", history_arg), positive=True)
         if hist.ndim != 0:
             _fail("history", history_arg, "a single duration in the call's time unit")
         max_delay = float(hist) / time_scale
+        if geometry == "open" and n > 1:
+            # Shorter than the threshold's delay, the buffer would end bonds
+            # before any physical criterion could.
+            need = np.max(sep_e[:, None] / upstream_kf, axis=1) * time_scale
+            need = need[np.isfinite(need)]     # an infinite threshold never separates
+            if np.any(hist < need):
+                _fail("history", history_arg, f"it must cover the delay at separation_spacing, at least "
+                      f"{float(np.max(need)):.6g} in the call's time unit (or leave it None)")
+    elif geometry == "open" and n > 1 and np.any(np.isinf(sep_e)):
+        _fail("history", history_arg, "give it (a duration in the call's time unit) when separation_spacing is inf")
     elif geometry == "cyclic":
         # A lap at a quarter of the initial speed: the ring's delays are C / U.
         max_delay = 4.0 * length_d / u0
     else:
-        upstream_kf = kf[:, : n - 1] if n > 1 else np.ones((e, 1))
         s_max = np.maximum(sep_e[:, None], gaps_s if n > 1 else 0.0)
         max_delay = np.max(s_max / upstream_kf, axis=1)
     steps_needed = np.max(np.asarray(max_delay) / dt_e) if n > 1 or geometry == "cyclic" else 1.0
     # A controller senses (and may look for the wake felt) reaction_delay back.
-    history_length = int(math.ceil(HISTORY_MARGIN * steps_needed)) + HISTORY_EXTRA_KNOTS \
+    history_length = max(int(math.ceil(HISTORY_MARGIN * steps_needed)), period_knots) + HISTORY_EXTRA_KNOTS \
         + int((form[:, FORM["reaction_steps"]] + form[:, FORM["window_steps"]]).max())
 
     problem = Problem(
@@ -460,10 +480,30 @@ def build_problem(kw: dict) -> Problem:
         "m_star": m_star_e, "re_f": re_f_e, "a_star": a_star_e, "c_t": c_t_e, "c_d": c_d_e,
         "tau": fe(tau), "amplitude_ratio": kA, "frequency_ratio": kf, "mass_ratio": mr, "phase": phi,
         "speed": u0 * speed_scale, "spacing": gaps_s, "length": length_d * length_scale,
-        "collision_spacing": coll_e, "separation_spacing": sep_e,
+        "collision_spacing": coll_e, "separation_spacing": sep_e, "separation_dwell": dwell_e * time_scale,
     }
     _check_memory(problem)
     return problem
+
+
+def _bond_period(m_star, re_f, a_star, c_t, c_d, f_tau):
+    """Default separation dwell, in leader periods: one period of the pair's bond mode, at least one flap.
+
+    The bond's natural frequency (fl.theory) at the first stable equilibrium
+    spacing of identical flyers with the formation's f tau (7/6 if it has
+    none): a bond that is stretched past the threshold and comes back does so
+    within about one such period.
+    """
+    from . import theory
+    periods = np.ones(np.shape(m_star))
+    for value in np.unique(f_tau):
+        mask = f_tau == value
+        stable, _ = theory.equilibrium_spacings(value, 3.0)
+        s_star = stable[0] if stable.size else 7.0 / 6.0
+        rate = np.asarray(theory.resonant_frequency_dimensionless(
+            m_star[mask], re_f[mask], a_star[mask], s_star, value, c_t=c_t[mask], c_d=c_d[mask]))
+        periods[mask] = np.maximum(1.0, 1.0 / rate)
+    return periods
 
 
 def _forcing_table(terms, e, time_scale):
@@ -514,6 +554,7 @@ def _check_memory(problem):
 
 _KNOWN = (
     "n_flyers", "t_end", "dt", "save_every", "stats_every", "units", "geometry", "length", "spacing",
-    "speed", "forcing", "on_collision", "collision_spacing", "separation_spacing", "stall_speed",
+    "speed", "forcing", "on_collision", "collision_spacing", "separation_spacing", "separation_dwell",
+    "stall_speed",
     "c_t", "c_d", "tau", "phase", "history", "physics", "progress", "method", "control", "reaction_delay",
 ) + DIMENSIONLESS_ONLY + CGS_ONLY

@@ -168,7 +168,8 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
     """Run one formation of ``problem`` with the twin; dimensionless outputs.
 
     Returns a dict with "X", "U" (n_saves, N) at the problem's save times
-    (NaN after an event), "status" (str), "event_time", "event_flyer", "n_alive".
+    (NaN after an event), "status" (str), "event_time", "event_flyer", "n_alive",
+    "flyer_status" (list of str), "flyer_event_time" (list).
     """
     e = formation
     form = problem.form[e]
@@ -199,6 +200,8 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
     if stride:
         xs[0], us[0] = x, u
     status, event_time, event_flyer, alive = "ok", math.nan, 0, n
+    flyer_status, flyer_event_time = ["ok"] * n, [math.nan] * n
+    sep_since = [None] * n          # when a pending separation crossed its threshold
     frozen = False
 
     def upstream(i):
@@ -210,9 +213,14 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
         own = amp[i] * omega[i] / (2 * math.pi) * math.cos(thi)
         wake, code = 0.0, "found"
         up = upstream(i)
-        if up >= 0:
+        if up >= 0 and not abs(xi) <= 1e300:
+            code = "nonfinite"
+        elif up >= 0:
             target = xi - length if i == 0 else xi
             code, j, sigma = _latest_passage(past[up], target, newest_up)
+            oldest = past[up].get(newest_up - cap + 1)[0]
+            if code == "too_old" and oldest - target > past[up].get(newest_up)[0] - oldest:
+                code = "nonfinite"        # a whole buffer's span behind in one step: blown up
             if code == "found":
                 k0, k1 = past[up].get(j), past[up].get(j + 1)
                 theta_up, _ = _hermite(k0[2], k0[3], k1[2], k1[3], h, sigma)
@@ -230,17 +238,50 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
         gap = ku[0] - kn[0] + (length if i == 0 else 0.0)
         return gap, gap * (ku[3] / (2 * math.pi)) / form[FORM["reference_speed"]]
 
+    def physical_spacing(i, up, knot_index):
+        # The paper's S with the upstream flyer's mean speed over its last period.
+        kn, ku = past[i].get(knot_index), past[up].get(knot_index)
+        gap = ku[0] - kn[0] + (length if i == 0 else 0.0)
+        m = max(1, math.floor(2 * math.pi / (omega[up] * h) + 0.5))
+        flown = ku[0] - past[up].get(knot_index - m)[0]
+        return gap * (ku[3] / (2 * math.pi)) * (m * h) / flown if flown > 0 else 1e300
+
     def crossing(t, before, after, thr):
         frac = 1.0 if before == after else min(max((before - thr) / (before - after), 0.0), 1.0)
         return t + frac * h
+
+    def contact_time(i, up, j):
+        # Overtaking within a step: the gap closed at the knot's speeds.
+        gap, _ = spacing(i, up, j)
+        kn, ku = past[i].get(j), past[up].get(j)
+        thr = max(form[FORM["collision_gap"]],
+                  form[FORM["collision_spacing"]] * form[FORM["reference_speed"]] / (ku[3] / (2 * math.pi)))
+        closing = (kn[1] - ku[1]) * h
+        frac = min(max((gap - thr) / closing, 0.0), 1.0) if closing > 0 else 1.0
+        return (j - j0) * h + frac * h
+
+    def passage_event(i, code, j_now):
+        up, t = upstream(i), (j_now - j0) * h
+        if code == "nonfinite":
+            return "diverged", t + h
+        if code == "ahead":
+            return "collision", contact_time(i, up, j_now)
+        if cyclic:
+            return "stall", t + h
+        if physical_spacing(i, up, j_now) > form[FORM["separation_spacing"]]:
+            return "separation", t + h if sep_since[i] is None else sep_since[i]
+        return "history_exceeded", t + h
 
     def event(kind, i, time):
         nonlocal status, event_time, event_flyer, alive, frozen
         if status == "ok":
             status, event_time, event_flyer = kind, time, i + 1
         if problem.truncate and i >= 1:
+            for m in range(i, alive):
+                flyer_status[m], flyer_event_time[m] = kind, time
             alive = min(alive, i)
         else:
+            flyer_status[i], flyer_event_time[i] = kind, time
             frozen = True
 
     for k in range(problem.n_steps):
@@ -289,9 +330,12 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
                 new = [(y[m] + w * _am6_known_sum(slopes[m])) + (w * _AM6[0]) * kp[m] for m in range(3)]
                 newest_accel, older = kp[1], acc
             accel_history[i] = [newest_accel] + older[:5]
+            if codes == {"found"} and not (all(abs(v) <= 1e300 for v in new) and abs(new[1]) <= 1e12):
+                codes = {"nonfinite"}
             if codes != {"found"}:
-                kind = "collision" if "ahead" in codes else ("stall" if cyclic else "separation")
-                event(kind, i, t + h)
+                worst = next(c for c in ("nonfinite", "too_old", "ahead") if c in codes)
+                kind, time = passage_event(i, worst, j_now)
+                event(kind, i, time)
                 break
             x[i], u[i], th[i] = new
             past[i].append((new[0], new[1], new[2], omega[i]))
@@ -304,17 +348,23 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
                 kn, kb = past[i].get(j_new), past[i].get(j_new - 1)
                 up = upstream(i)
                 kind, time = None, t + h
-                if not all(math.isfinite(v) for v in kn[:3]):
-                    kind = "diverged"
-                elif up >= 0 and up != i:
+                if up >= 0 and up != i:
                     gap, s = spacing(i, up, j_new)
                     gap0, s0 = spacing(i, up, j_new - 1)
+                    threshold = form[FORM["separation_spacing"]]
                     if s < form[FORM["collision_spacing"]]:
                         kind, time = "collision", crossing(t, s0, s, form[FORM["collision_spacing"]])
                     elif gap < form[FORM["collision_gap"]]:
                         kind, time = "collision", crossing(t, gap0, gap, form[FORM["collision_gap"]])
-                    elif not cyclic and s > form[FORM["separation_spacing"]]:
-                        kind, time = "separation", crossing(t, s0, s, form[FORM["separation_spacing"]])
+                    elif not cyclic and physical_spacing(i, up, j_new) > threshold:
+                        # Beyond the threshold: a separation once it has stayed there a whole dwell.
+                        if sep_since[i] is None:
+                            sep_since[i] = crossing(t, physical_spacing(i, up, j_new - 1),
+                                                    physical_spacing(i, up, j_new), threshold)
+                        if t + h - sep_since[i] >= form[FORM["separation_dwell"]]:
+                            kind, time = "separation", sep_since[i]
+                    elif not cyclic:
+                        sep_since[i] = None
                 if kind is None and kn[1] <= form[FORM["stall_speed"]]:
                     kind, time = "stall", crossing(t, kb[1], kn[1], form[FORM["stall_speed"]])
                 if kind is not None:
@@ -326,4 +376,5 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
     if not stride:
         xs[0, :alive], us[0, :alive] = x[:alive], u[:alive]
     return {"X": xs, "U": us, "status": status, "event_time": event_time,
-            "event_flyer": event_flyer, "n_alive": alive}
+            "event_flyer": event_flyer, "n_alive": flyer_status.count("ok"),
+            "flyer_status": flyer_status, "flyer_event_time": flyer_event_time}

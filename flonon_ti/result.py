@@ -18,11 +18,16 @@ class Result:
     t : (nt,) save times (leader periods, or seconds in cgs).
     X, U : (E, nt, N) positions and speeds; NaN after a formation's event, and
         for flyers dropped by ``on_collision="truncate"`` after they were dropped.
-    status : (E,) str, one of "ok", "collision", "separation", "stall", "diverged"
-        (the first event; with truncate the formation may have run on).
+    status : (E,) str, one of "ok", "collision", "separation", "stall", "diverged",
+        or "history_exceeded" (not physical: the wake delay outgrew the history
+        buffer); the first event; with truncate the formation may have run on.
     event_time : (E,) time of the first event, NaN if none.
     event_flyer : (E,) 1-based flyer of the first event, 0 if none.
-    n_alive : (E,) flyers still in the formation at the end.
+    n_alive : (E,) flyers whose ``flyer_status`` is "ok" at the end.
+    flyer_status : (E, N) str, "ok" for a flyer still flying at the end, else the
+        kind of the event that ended it (in truncate mode a dropped flyer carries
+        the kind of the drop; in stop mode only the event flyer does).
+    flyer_event_time : (E, N) time of the event that ended each flyer, NaN if none.
     stats : dict of (E, nw, N) window statistics "S_mean", "S_std", "S_min",
         "S_max", "U_mean", "U_std", "U_min", "U_max" (empty without stats_every);
         within a window S_n = g_n f_{n-1} / <U_{n-1}>, the gap over the window's
@@ -44,6 +49,8 @@ class Result:
     t_stats: np.ndarray = field(default_factory=lambda: np.zeros(0))
     parameters: dict = field(default_factory=dict)
     config: str = ""
+    flyer_status: np.ndarray | None = None
+    flyer_event_time: np.ndarray | None = None
 
     @property
     def n_formations(self) -> int:

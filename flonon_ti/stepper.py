@@ -23,12 +23,12 @@ import math
 from .backend import ti
 from .forcing import KIND_AC, KIND_DC, KIND_IMPULSE
 from .history import (
-    PASSAGE_AHEAD, PASSAGE_FOUND, certified_monotone, find_passage, knot, phase_at, ring_base,
+    PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, certified_monotone, find_passage, knot, phase_at, ring_base,
 )
 from .params import FLYER, FORM
 
 __all__ = ["advance", "STATUS_NAMES", "STATUS_OK", "STATUS_COLLISION", "STATUS_SEPARATION",
-           "STATUS_STALL", "STATUS_DIVERGED", "STATUS_COLUMNS", "STATS_NAMES", "ORDER", "METHODS"]
+           "STATUS_STALL", "STATUS_DIVERGED", "STATUS_HISTORY", "NOT_PENDING", "STATUS_COLUMNS", "STATS_NAMES", "ORDER", "METHODS"]
 
 # Schemes: fourth-order Adams-Bashforth (one evaluation a step, started by
 # three RK4 steps, because the steady past is not on the solution's branch:
@@ -53,8 +53,17 @@ def rk4_steps_first(method):
     return {METHOD_AB4: 3, METHOD_ABM6: 5, METHOD_RK4: 2**31 - 1}[method]
 
 
-STATUS_NAMES = ("ok", "collision", "separation", "stall", "diverged")
-STATUS_OK, STATUS_COLLISION, STATUS_SEPARATION, STATUS_STALL, STATUS_DIVERGED = range(5)
+# The physical kinds, then one that is not physical: the wake delay outgrew the
+# history buffer (only a bond below the separation threshold can meet it).
+STATUS_NAMES = ("ok", "collision", "separation", "stall", "diverged", "history_exceeded")
+STATUS_OK, STATUS_COLLISION, STATUS_SEPARATION, STATUS_STALL, STATUS_DIVERGED, STATUS_HISTORY = range(6)
+# A non-finite (or blown-up) position to find the wake at: worse than every
+# passage code, so that the worst stage code of a step names it.
+CODE_NONFINITE = 3
+NOT_PENDING = -1.0   # no separation under way (times are >= 0)
+# A speed (units of A f; U* is of order 1-10) that no flyer reaches but a blown-up
+# step does long before it overflows: it counts as diverged.
+RUNAWAY_SPEED = 1e12
 # Integer table per formation: event kind, event flyer (1-based), flyers alive, frozen.
 STATUS_COLUMNS = ("kind", "flyer", "n_alive", "frozen")
 STATS_NAMES = ("S_mean", "S_std", "S_min", "S_max", "U_mean", "U_std", "U_min", "U_max")
@@ -68,9 +77,9 @@ vec6 = ti.types.vector(6, ti.f64)   # ABM6's six past accelerations
 
 F_DT, F_THRUST, F_DRAG, F_INV_TAU, F_LENGTH, F_CYCLIC = (
     FORM["dt"], FORM["thrust"], FORM["drag"], FORM["inv_tau"], FORM["length"], FORM["cyclic"])
-F_COLL_S, F_COLL_GAP, F_SEP_S, F_STALL, F_REF_U = (
-    FORM["collision_spacing"], FORM["collision_gap"], FORM["separation_spacing"], FORM["stall_speed"],
-    FORM["reference_speed"])
+F_COLL_S, F_COLL_GAP, F_SEP_S, F_SEP_DWELL, F_STALL, F_REF_U = (
+    FORM["collision_spacing"], FORM["collision_gap"], FORM["separation_spacing"], FORM["separation_dwell"],
+    FORM["stall_speed"], FORM["reference_speed"])
 F_REACTION, F_WINDOW = FORM["reaction_steps"], FORM["window_steps"]
 N_FORM = len(FORM)
 P_INV_MASS, P_AMP, P_OMEGA = FLYER["inv_mass"], FLYER["amplitude"], FLYER["omega"]
@@ -166,12 +175,20 @@ def flyer_rates(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.
     rate, amp = flapping(physics, t, n, fp, sensed)
     wake = 0.0
     code = PASSAGE_FOUND
-    if up >= 0:
+    if up >= 0 and is_bad(x):
+        code = CODE_NONFINITE     # a blown-up stage: diverged, not a passage problem
+    elif up >= 0:
         target = x
         if n == 0:
             target = x - fc[F_LENGTH]  # the ring's leader follows flyer N one lap on
         code, j, sigma, k0, k1 = find_passage(hist, e, up, target, newest_up, root_interval[e, n],
                                               last_uncertified[e, up], length, base, fc[F_DT])
+        if code == PASSAGE_TOO_OLD:
+            # A stage a whole buffer's span behind the oldest knot fell back that
+            # far within one step: it has blown up, the buffer is not the issue.
+            oldest = knot(hist, e, up, newest_up - length + 1, length, base)[0]
+            if oldest - target > knot(hist, e, up, newest_up, length, base)[0] - oldest:
+                code = CODE_NONFINITE
         if code == PASSAGE_FOUND:
             root_interval[e, n] = j
             wake = wake_from_passage(amp_hist, fc, physics, e, up, t, j, sigma, k0, k1, amp_up, length, base)
@@ -307,15 +324,24 @@ def abm6_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template(
 
 
 @ti.func
-def record_event(status: ti.template(), event_time: ti.template(), e, kind, n, time, truncate):
-    """Keep the first event; drop flyer n and those behind it, or freeze."""
+def record_event(status: ti.template(), event_time: ti.template(), flyer_kind: ti.template(),
+                 flyer_time: ti.template(), e, kind, n, time, truncate):
+    """Keep the formation's first event and every flyer's own; drop flyer n and those behind it, or freeze.
+
+    A dropped flyer carries the kind and time of the event that dropped it.
+    """
     if status[e, 0] == STATUS_OK:
         status[e, 0] = kind
         status[e, 1] = n + 1
         event_time[e] = time
     if truncate != 0 and n >= 1:
+        for m in range(n, status[e, 2]):
+            flyer_kind[e, m] = kind
+            flyer_time[e, m] = time
         status[e, 2] = ti.min(status[e, 2], n)
     else:
+        flyer_kind[e, n] = kind
+        flyer_time[e, n] = time
         status[e, 3] = 1
 
 
@@ -337,6 +363,46 @@ def bond(hist: ti.template(), fc, e, n, up, j, length, base, speed):
 
 
 @ti.func
+def physical_spacing(hist: ti.template(), fc, flyer: ti.template(), e, n, up, j, length, base):
+    """The paper's S = g f_up / U_up at knot j, U_up the upstream flyer's mean over its last period.
+
+    The period mean (its distance flown in the last whole number of steps
+    nearest one prescribed period) removes the flapping ripple of U_up, so a
+    momentary slow-down within a flap does not read as a stretched bond.
+    """
+    h = fc[F_DT]
+    kn = knot(hist, e, n, j, length, base)
+    ku = knot(hist, e, up, j, length, base)
+    gap = ku[0] - kn[0]
+    if n == 0:
+        gap += fc[F_LENGTH]
+    period_steps = ti.max(1, ti.cast(ti.round(TWO_PI / (flyer[e, up][P_OMEGA] * h)), ti.i32))
+    flown = ku[0] - knot(hist, e, up, j - period_steps, length, base)[0]
+    s = BIG
+    if flown > 0.0:
+        s = gap * (ku[3] / TWO_PI) * (ti.cast(period_steps, ti.f64) * h) / flown
+    return s
+
+
+@ti.func
+def contact_time(hist: ti.template(), fc, e, n, up, j, length, base):
+    """When, within the step from knot j, a follower that overtakes its upstream flyer crossed the
+    collision threshold: the gap closed at the knot's speeds (the follower's step could not be made)."""
+    h = fc[F_DT]
+    gap, s = bond(hist, fc, e, n, up, j, length, base, fc[F_REF_U])
+    kn = knot(hist, e, n, j, length, base)
+    ku = knot(hist, e, up, j, length, base)
+    # The larger of the two thresholds, as a gap: it is met first.
+    threshold = ti.max(fc[F_COLL_GAP], fc[F_COLL_S] * fc[F_REF_U] / (ku[3] / TWO_PI))
+    closing = (kn[1] - ku[1]) * h
+    frac = 1.0
+    if closing > 0.0:
+        frac = ti.min(ti.max((gap - threshold) / closing, 0.0), 1.0)
+    t = ti.cast(j - (length - 1), ti.f64) * h
+    return t + frac * h
+
+
+@ti.func
 def crossing_time(t, h, before, after, threshold):
     """Linear estimate of when a quantity crossed ``threshold`` within the step."""
     frac = 1.0
@@ -346,9 +412,17 @@ def crossing_time(t, h, before, after, threshold):
 
 
 @ti.func
-def check_events(hist: ti.template(), fc, status: ti.template(), event_time: ti.template(), e, k,
+def check_events(hist: ti.template(), fc, flyer: ti.template(), status: ti.template(), event_time: ti.template(),
+                 flyer_kind: ti.template(), flyer_time: ti.template(), sep_since: ti.template(), e, k,
                  truncate, base):
-    """Thresholds on spacing, gap and speed after the step from t_k (first flyer wins)."""
+    """Thresholds on spacing, gap and speed after the step from t_k (first flyer wins).
+
+    Collision: the event spacing (initial wavelength) or the gap below its
+    threshold.  Separation: the physical spacing above ``separation_spacing``
+    for a whole ``separation_dwell`` without coming back; its time is when it
+    crossed the threshold for the last time.  Non-finite states were caught in
+    the step.
+    """
     length = hist.shape[2]
     h = fc[F_DT]
     t = k * h
@@ -362,9 +436,7 @@ def check_events(hist: ti.template(), fc, status: ti.template(), event_time: ti.
         time = t + h
         now = knot(hist, e, n, j_new, length, base)
         up = upstream_of(n, n_flyers, cyclic)
-        if is_bad(now[0]) or is_bad(now[1]) or is_bad(now[2]):
-            kind = STATUS_DIVERGED
-        elif up >= 0 and up != n:
+        if up >= 0 and up != n:
             gap, s = bond(hist, fc, e, n, up, j_new, length, base, fc[F_REF_U])
             threshold = 0.0
             use_gap = 0
@@ -375,10 +447,18 @@ def check_events(hist: ti.template(), fc, status: ti.template(), event_time: ti.
                 kind = STATUS_COLLISION
                 threshold = fc[F_COLL_GAP]
                 use_gap = 1
-            elif (not cyclic) and s > fc[F_SEP_S]:
-                kind = STATUS_SEPARATION
-                threshold = fc[F_SEP_S]
-            if kind != STATUS_OK:
+            elif not cyclic:
+                s_phys = physical_spacing(hist, fc, flyer, e, n, up, j_new, length, base)
+                if s_phys > fc[F_SEP_S]:
+                    if sep_since[e, n] == NOT_PENDING:
+                        s_before = physical_spacing(hist, fc, flyer, e, n, up, j_old, length, base)
+                        sep_since[e, n] = crossing_time(t, h, s_before, s_phys, fc[F_SEP_S])
+                    if t + h - sep_since[e, n] >= fc[F_SEP_DWELL]:
+                        kind = STATUS_SEPARATION
+                        time = sep_since[e, n]
+                else:
+                    sep_since[e, n] = NOT_PENDING
+            if kind == STATUS_COLLISION:
                 # Only now look back one knot, for the crossing time.
                 gap0, s0 = bond(hist, fc, e, n, up, j_old, length, base, fc[F_REF_U])
                 if use_gap == 1:
@@ -390,7 +470,7 @@ def check_events(hist: ti.template(), fc, status: ti.template(), event_time: ti.
             before = knot(hist, e, n, j_old, length, base)
             time = crossing_time(t, h, before[1], now[1], fc[F_STALL])
         if kind != STATUS_OK:
-            record_event(status, event_time, e, kind, n, time, truncate)
+            record_event(status, event_time, flyer_kind, flyer_time, e, kind, n, time, truncate)
         n += 1
 
 
@@ -435,10 +515,35 @@ def sense(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.templa
 
 
 @ti.func
+def passage_event(hist: ti.template(), fc, flyer: ti.template(), sep_since: ti.template(), e, n, up, code, j_now,
+                  length, base, cyclic):
+    """The event (kind, time) that ends flyer n's step from knot j_now because its wake could not be found."""
+    h = fc[F_DT]
+    t = ti.cast(j_now - (length - 1), ti.f64) * h
+    kind = STATUS_HISTORY
+    time = t + h
+    if code == CODE_NONFINITE:
+        kind = STATUS_DIVERGED
+    elif code == PASSAGE_AHEAD:
+        kind = STATUS_COLLISION   # upstream flyer not yet past: contact within a step
+        time = contact_time(hist, fc, e, n, up, j_now, length, base)
+    elif cyclic:
+        kind = STATUS_STALL       # a lap slower than the buffer allows
+    elif physical_spacing(hist, fc, flyer, e, n, up, j_now, length, base) > fc[F_SEP_S]:
+        # The bond is past the threshold and its delay past the buffer, which
+        # holds 15 % more than the threshold's: it has left its well.
+        kind = STATUS_SEPARATION
+        if sep_since[e, n] != NOT_PENDING:
+            time = sep_since[e, n]
+    return kind, time
+
+
+@ti.func
 def step_formation(state: ti.template(), hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
                    last_uncertified: ti.template(), slopes: ti.template(), fc,
                    flyer: ti.template(), forcing: ti.template(), status: ti.template(),
-                   event_time: ti.template(), ctrl, physics: ti.template(), e, k,
+                   event_time: ti.template(), flyer_kind: ti.template(), flyer_time: ti.template(),
+                   sep_since: ti.template(), ctrl, physics: ti.template(), e, k,
                    truncate, method: ti.template()):
     """Advance every live flyer of formation e from t_k to t_{k+1}, leader first."""
     length = hist.shape[2]
@@ -485,13 +590,12 @@ def step_formation(state: ti.template(), hist: ti.template(), amp_hist: ti.templ
                                                      k == start, sensed, base)
         else:
             slopes[e, n] = vec3(accel, f[0], f[1])
+        if code == PASSAGE_FOUND and (is_bad(new[0]) or is_bad(new[1]) or is_bad(new[2])
+                                      or ti.abs(new[1]) > RUNAWAY_SPEED):
+            code = CODE_NONFINITE     # caught before a follower reads it: diverged wins
         if code != PASSAGE_FOUND:
-            kind = STATUS_SEPARATION
-            if code == PASSAGE_AHEAD:
-                kind = STATUS_COLLISION   # upstream flyer not yet past: contact within a step
-            elif cyclic:
-                kind = STATUS_STALL       # a lap slower than the buffer allows
-            record_event(status, event_time, e, kind, n, t + h, truncate)
+            kind, time = passage_event(hist, fc, flyer, sep_since, e, n, up, code, j_now, length, base, cyclic)
+            record_event(status, event_time, flyer_kind, flyer_time, e, kind, n, time, truncate)
             n = n_flyers
         else:
             rate, amp = flapping(physics, t + h, n, fp, sensed)
@@ -507,7 +611,7 @@ def step_formation(state: ti.template(), hist: ti.template(), amp_hist: ti.templ
                 last_uncertified[e, n] = j_now
             n += 1
     if status[e, 3] == 0:
-        check_events(hist, fc, status, event_time, e, k, truncate, base)
+        check_events(hist, fc, flyer, status, event_time, flyer_kind, flyer_time, sep_since, e, k, truncate, base)
 
 
 @ti.func
@@ -590,7 +694,7 @@ def close_window(fc, status: ti.template(), stats_acc: ti.template(), stats_out:
 def advance(state: ND_VEC3, hist: ND_VEC4, amp_hist: ND_F64_3, root_interval: ND_I32_2, last_uncertified: ND_I32_2,
             slopes: ti.types.ndarray(ndim=2), form: ND_F64_2, flyer: ND_VEC4_2,
             forcing: ND_F64_3, status: ND_I32_2, event_time: ND_F64_1,
-            control: ND_F64_2, saves: ND_F64_4, stats_acc: ND_F64_3, stats_out: ND_F64_4,
+            flyer_kind: ND_I32_2, flyer_time: ND_F64_2, sep_since: ND_F64_2, control: ND_F64_2, saves: ND_F64_4, stats_acc: ND_F64_3, stats_out: ND_F64_4,
             first_step: ti.i32, n_steps: ti.i32, save_stride: ti.i32, stats_stride: ti.i32,
             truncate: ti.i32, method: ti.template(), physics: ti.template()):
     """Advance all formations from step ``first_step`` by ``n_steps`` steps."""
@@ -604,7 +708,7 @@ def advance(state: ND_VEC3, hist: ND_VEC4, amp_hist: ND_F64_3, root_interval: ND
                 break
             k = first_step + i
             step_formation(state, hist, amp_hist, root_interval, last_uncertified, slopes, fc, flyer, forcing, status,
-                           event_time, ctrl, physics, e, k, truncate, method)
+                           event_time, flyer_kind, flyer_time, sep_since, ctrl, physics, e, k, truncate, method)
             if status[e, 3] == 0:
                 if save_stride > 0 and (k + 1) % save_stride == 0:
                     slot = (k + 1) // save_stride

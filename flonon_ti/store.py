@@ -14,8 +14,10 @@ Layout (one file per run or sweep; E formations, N flyers)::
     /t                    (nt,) save times
     /X, /U                (E, nt, N) positions and speeds
     /status               (E,) first event (ASCII: ok, collision, separation,
-                          stall, diverged; empty for a formation not computed)
+                          stall, diverged, history_exceeded; empty for a
+                          formation not computed)
     /event_time, /event_flyer, /n_alive   (E,)
+    /flyer_status, /flyer_event_time      (E, N) what ended each flyer, and when
     /stats/t              (nw,) end time of each statistics window
     /stats/<name>         (E, nw, N) window statistics (S_mean ... U_max)
     /parameters/<name>    per-formation inputs after broadcasting, (E,) or (E, N)
@@ -86,11 +88,14 @@ DESCRIPTIONS = {
     "X": ("positions X_n (flyer 1 leads); NaN after a formation's event or a flyer's drop", "length",
           "formation, save, flyer"),
     "U": ("speeds U_n", "speed", "formation, save, flyer"),
-    "status": ("first event: ok, collision, separation, stall, diverged (empty: not computed)", "",
-               "formation"),
+    "status": ("first event: ok, collision, separation, stall, diverged, history_exceeded "
+               "(empty: not computed)", "", "formation"),
+    "flyer_status": ("what ended each flyer: ok (flying at the end) or the event's kind", "",
+                     "formation, flyer"),
+    "flyer_event_time": ("time of the event that ended each flyer, NaN if none", "time", "formation, flyer"),
     "event_time": ("time of the first event, NaN if none", "time", "formation"),
     "event_flyer": ("1-based flyer of the first event, 0 if none, -1 if not computed", "", "formation"),
-    "n_alive": ("flyers still in the formation at the end (-1: not computed)", "", "formation"),
+    "n_alive": ("flyers whose flyer_status is ok at the end (-1: not computed)", "", "formation"),
     "stats/t": ("end time of each statistics window", "time", "window"),
     "S": ("window statistic of the spacing S_n = g_n f_{n-1} / U_{n-1}", WAVELENGTHS,
           "formation, window, flyer"),
@@ -112,6 +117,7 @@ PARAMETERS = {
 _CHUNK_BYTES = 1 << 20          # target size of one HDF5 chunk
 _CACHE_BYTES = 64 << 20         # chunk cache: partial HDF5 chunks stay in memory while merging
 _FILL = {"f": np.nan, "i": -1, "u": 0, "S": b""}
+STATUS_DTYPE = "S16"            # the longest kind, "history_exceeded"
 
 
 # The layout block of this docstring, stored in every file so that it describes itself.
@@ -254,10 +260,12 @@ class EnsembleWriter:
         """(dataset name, (E_slice, ...) array) of everything stored per formation."""
         yield "X", np.asarray(result.X, dtype="f8")
         yield "U", np.asarray(result.U, dtype="f8")
-        yield "status", np.asarray(result.status).astype("S10")
+        yield "status", np.asarray(result.status).astype(STATUS_DTYPE)
         yield "event_time", np.asarray(result.event_time, dtype="f8")
         yield "event_flyer", np.asarray(result.event_flyer, dtype="i8")
         yield "n_alive", np.asarray(result.n_alive, dtype="i8")
+        yield "flyer_status", np.asarray(result.flyer_status).astype(STATUS_DTYPE)
+        yield "flyer_event_time", np.asarray(result.flyer_event_time, dtype="f8")
         for name, value in result.stats.items():
             yield f"stats/{name}", np.asarray(value, dtype="f8")
         for name, value in result.parameters.items():
@@ -329,6 +337,8 @@ def _result_from(f, rows=slice(None)) -> Result:
         status=np.char.decode(f["status"][rows], "ascii").astype(str),
         event_time=f["event_time"][rows], event_flyer=f["event_flyer"][rows],
         n_alive=f["n_alive"][rows], units=str(f.attrs["units"]), geometry=str(f.attrs["geometry"]),
+        flyer_status=np.char.decode(f["flyer_status"][rows], "ascii").astype(str),
+        flyer_event_time=f["flyer_event_time"][rows],
         stats=stats, t_stats=f["stats"]["t"][()],
         parameters={name: f["parameters"][name][rows] for name in f["parameters"]},
         config=str(f.attrs.get("config", "")),
@@ -444,7 +454,8 @@ class Journal:
         params = {k[11:]: v for k, v in a.items() if k.startswith("parameters/")}
         result = Result(t=a["t"], X=a["X"], U=a["U"], status=np.char.decode(a["status"], "ascii").astype(str),
                         event_time=a["event_time"], event_flyer=a["event_flyer"], n_alive=a["n_alive"],
-                        units=meta["units"], geometry=meta["geometry"], stats=stats, t_stats=a["stats/t"],
+                        flyer_status=np.char.decode(a["flyer_status"], "ascii").astype(str),
+                        flyer_event_time=a["flyer_event_time"], units=meta["units"], geometry=meta["geometry"], stats=stats, t_stats=a["stats/t"],
                         parameters=params, config=meta["config"])
         return result, meta
 
