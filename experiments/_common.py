@@ -2,11 +2,27 @@
 
 Constants
     The robophysical setups of the paper's Sec. III in cgs units: water
-    (``rho = 1 g/cm^3``, ``mu = 0.01 g/(cm s)``), a foil of chord ``c = 3.8 cm``
-    and planform area ``c s = 29 cm^2`` (the paper's Fig. 6 caption, hence
-    ``span = 29/3.8 cm``), ``C_T = 1``, ``C_D = 10`` and the wake decay time
-    ``tau = 0.5 s``.  The paper states one validation mass only, ``M* = 0.16``
-    (Fig. 11); experiments use it unless their docstring says otherwise.
+    (``rho = 1 g/cm^3``, ``mu = 0.01 g/(cm s)``), ``C_T = 1``, ``C_D = 10`` and
+    the wake decay time ``tau = 0.5 s``.  Two foils:
+
+    * the **baseline foil** (``BASELINE_*``, keywords ``BASELINE_CGS``): the one
+      foil consistent with the paper's stated dimensionless baseline
+      ``M* = 0.16``, ``Re_f = 1500``, ``A* = 0.375`` at ``f = 2.5 Hz`` (Secs. V.C
+      and Fig. 11, "the baseline case used in experiments"):
+      ``Re_f = rho A f c/mu`` with ``A = A* c`` gives
+      ``c = sqrt(Re_f mu/(rho A* f)) = sqrt(1500 * 0.01/(0.375 * 2.5)) = 4.0 cm``
+      and ``A = 1.5 cm`` (the paper's Fig. 11 caption states 1.5 cm; its Fig. 9
+      caption quotes "A = 3 cm", twice that -- see ``experiments/PAPER.md``).
+      Every cgs experiment at the baseline (Figs. 9, 11) uses it;
+    * the **Ramananarivo foils** (``CHORD``, ``SPAN``, keywords ``CGS``): chord
+      ``c = 3.8 cm`` (paper Sec. III.A) and planform ``c s = 29 cm^2`` (Fig. 6
+      caption), for the experiments that reproduce those setups (Figs. 3-8);
+      each says so in its parameter block.
+
+    The span cancels from every dimensionless result (``M*`` is per ``c^2 s``,
+    forces are per ``F0`` ``∝ c s``); the baseline foil keeps the planform
+    ``29 cm^2`` (the paper gives no other).  The paper states one mass only,
+    ``M* = 0.16``; experiments use it unless their docstring says otherwise.
 
 Files
     Each experiment writes one HDF5 file through :func:`output_file`: root
@@ -35,6 +51,8 @@ import numpy as np
 
 __all__ = [
     "RHO", "MU", "CHORD", "SPAN", "C_T", "C_D", "TAU", "M_STAR_VALIDATION", "CGS",
+    "BASELINE_M_STAR", "BASELINE_RE_F", "BASELINE_A_STAR", "BASELINE_FREQUENCY", "BASELINE_CHORD",
+    "BASELINE_AMPLITUDE", "BASELINE_SPAN", "BASELINE_CGS",
     "mass_from_m_star", "m_star_from_mass", "output_file", "put", "put_result", "get",
     "read_group", "read_parameters", "cluster", "true_runs", "figure", "save_figure",
     "COLORS", "parabolic_peak",
@@ -49,21 +67,32 @@ C_D = 10.0
 TAU = 0.5                 # s, wake decay inferred in the experiments (paper Sec. II.A)
 M_STAR_VALIDATION = 0.16  # the only validation mass the paper states (Fig. 11 caption)
 
-# Keywords shared by every cgs simulation of the validation section.
+# Keywords of a cgs simulation with the Ramananarivo foils (Figs. 3-8).
 CGS = dict(units="cgs", rho=RHO, mu=MU, chord=CHORD, span=SPAN, c_t=C_T, c_d=C_D, tau=TAU)
+
+# The paper's dimensionless baseline and the one foil that realises it in cgs.
+BASELINE_M_STAR = 0.16
+BASELINE_RE_F = 1500.0
+BASELINE_A_STAR = 0.375
+BASELINE_FREQUENCY = 2.5                                                  # Hz
+BASELINE_CHORD = math.sqrt(BASELINE_RE_F * MU / (RHO * BASELINE_A_STAR * BASELINE_FREQUENCY))  # 4.0 cm
+BASELINE_AMPLITUDE = BASELINE_A_STAR * BASELINE_CHORD                     # 1.5 cm
+BASELINE_SPAN = 29.0 / BASELINE_CHORD                                     # cm: planform kept at 29 cm^2
+BASELINE_CGS = dict(units="cgs", rho=RHO, mu=MU, chord=BASELINE_CHORD, span=BASELINE_SPAN, c_t=C_T, c_d=C_D,
+                    tau=TAU)
 
 # One colour per state / curve, readable in print.
 COLORS = ("#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e", "#e6ab02", "#a6761d", "#666666")
 
 
-def mass_from_m_star(m_star):
-    """Mass [g] of a foil with ``M* = M/(rho c^2 s)``."""
-    return np.asarray(m_star, float) * RHO * CHORD**2 * SPAN
+def mass_from_m_star(m_star, chord=CHORD, span=SPAN):
+    """Mass [g] of a foil with ``M* = M/(rho c^2 s)`` (default: the Ramananarivo foil)."""
+    return np.asarray(m_star, float) * RHO * chord**2 * span
 
 
-def m_star_from_mass(mass):
-    """``M* = M/(rho c^2 s)`` of a mass in g."""
-    return np.asarray(mass, float) / (RHO * CHORD**2 * SPAN)
+def m_star_from_mass(mass, chord=CHORD, span=SPAN):
+    """``M* = M/(rho c^2 s)`` of a mass in g (default: the Ramananarivo foil)."""
+    return np.asarray(mass, float) / (RHO * chord**2 * span)
 
 
 # --------------------------------------------------------------------------------------

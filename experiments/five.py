@@ -1,23 +1,23 @@
 """Fig. 9: five flyers (paper Sec. III.E): lattice, bonds and resonant amplification.
 
-A = 3 cm, f = 2.5 Hz, tau = 0.5 s.  Three ensembles:
+The paper's dimensionless baseline in cgs with the baseline foil
+(``experiments/_common.py``): c = 4.0 cm, A = 1.5 cm, f = 2.5 Hz, M* = 0.16
+(Re_f = 1500, A* = 0.375), tau = 0.5 s (f tau = 1.25).  No parameter is tuned:
+at this baseline the theoretical resonance of a bond (paper Eq. fRresonance
+at the finite-tau spacing S* = 1.220) is already 0.762 Hz, the paper's
+"f_R = 0.77 Hz".  Three ensembles:
 
 Ring (Fig. 9a-c)
-    Five flyers in a cyclic domain of C = 92 cm, started as a uniform ring at
-    the theoretical steady spacing of a ring of this length
-    (``fl.theory.self_interacting_spacings`` with L = C/5) and its speed.
-    S_mean is the mean spacing of all five bonds over a quasi-steady window
-    [``RING_SETTLE``, min(end, breakup - ``RING_MARGIN``)].  Note the
-    geometry: five bonds of 1 + 1/6 wavelengths at U* would need 155 cm, so
-    in 92 cm the ring flies slower than U* (about 0.63 U*) at the spacing
-    where the ring's averaged balance closes, S ~ 1.10 - the paper's
-    "S ~ 1 + 1/6".  With the mass chosen below this uniform ring is unstable in
-    the model: seeded only by round-off and the start-up transient,
-    positional oscillations grow around the ring (about 0.75 per second once
-    visible) and it collides after about 50 s (``ring_breakup_time``; a 1 %
-    perturbation of the gaps breaks it within 6 s).  A light ring (M* = 0.05)
-    is stable; the paper's ring survives its [70, 100] s window, so its mass
-    was probably lighter than the one that gives f_R = 0.77 Hz.
+    Five flyers in a cyclic domain of C = 92 cm, all at U*; four bonds start
+    at 7/6 wavelengths (lambda = U*/f = 10.72 cm) and the closing bond (flyer
+    5 to the leader, one lap on) takes the remainder, 92 - 4 (7/6) lambda =
+    41.96 cm = 3.91 lambda.  Five bonds of 7/6 lambda would need 62.5 cm, not
+    92 cm, so a uniform ring cannot sit on the lattice; with the remainder in
+    one bond the leader meets a wake decayed by e^{-3.91/1.25} = 0.04 and
+    flies at nearly U*, as a leader does.  Reported over the paper's window
+    [70, 100] s: the mean of the four lattice bonds S_2..S_5 (the paper's
+    "S ~ 1 + 1/6"), the closing bond, U/U* of the ring, and whether the ring
+    is intact through the window.
 
 DC force-displacement, open (Fig. 9d)
     An open chain of five at the bond's equilibrium S* (finite tau); a steady
@@ -38,13 +38,16 @@ AC forcing of the leader, open (Fig. 9e)
     Also overlaid: the linearised delayed chain (``fl.theory.linear_chain``,
     ``transfer_function``), sqrt(sigma_0^2 + |dS_N|^2/2).
 
-Parameter choices (DESIGN Sec. 6)
-    Mass M = 29.4 g (M* = 0.267), chosen so that the paper's theoretical
-    resonance is 0.77 Hz (``fl.theory.mass_for_resonance`` at the finite-tau
-    state S* = 1.22); the simulated peak is then compared with the paper's
-    0.6-0.7 Hz.  a_AC = 0.05 F0: large enough that the forced response stands
-    well above the flapping floor sigma_0 ~ 0.06, small enough that no bond
-    breaks.  The paper gives neither.
+Where the paper is silent (see ``experiments/PAPER.md``)
+    The foil: the paper quotes A = 3 cm for this figure but states the
+    dimensionless baseline of "the experiments" as Re_f = 1500, A* = 0.375,
+    which fixes c = 4.0 cm and A = 1.5 cm (the amplitude its Fig. 11 uses at
+    the same f and M*); we keep the baseline.  The ring's start: the paper
+    does not give it; four lattice bonds and the remainder in the closing
+    bond is the start that puts every bond the ring can hold on the lattice.
+    a_AC = 0.05 F0: large enough that the forced response stands well above
+    the flapping floor sigma_0, small enough that no bond breaks.  The paper
+    gives neither.
 """
 
 from __future__ import annotations
@@ -59,15 +62,17 @@ NAME = "five"
 FIGURE = "Fig. 9"
 
 # ---- parameter block -------------------------------------------------------------
-AMPLITUDE = 3.0        # cm
-FREQUENCY = 2.5        # Hz
+M_STAR = C.BASELINE_M_STAR           # 0.16, not tuned
+AMPLITUDE = C.BASELINE_AMPLITUDE     # 1.5 cm
+FREQUENCY = C.BASELINE_FREQUENCY     # 2.5 Hz
+CHORD = C.BASELINE_CHORD             # 4.0 cm
 N_FLYERS = 5
 RING_LENGTH = 92.0     # cm (paper)
-RESONANCE_TARGET = 0.77  # Hz, the paper's theoretical f_R
+RING_BOND = 7 / 6      # wavelengths U*/f, the start of the four lattice bonds
+RING_WINDOW = (70.0, 100.0)  # s, the paper's window of Fig. 9a-c
+RING_MARGIN = 10.0     # s before a breakup, for the breakup's fluctuation ratio
 AC_AMPLITUDE = 0.05    # F0
 DT = 1.0 / 160.0       # s, 64 steps per flapping period
-RING_SETTLE = 10.0     # s
-RING_MARGIN = 10.0     # s before a breakup
 LOAD_STEPS = 8
 STAIR = 2.0            # s
 HOLD = 14.0            # s
@@ -76,8 +81,12 @@ AC_ON = 5.0            # s
 AC_SETTLE = 25.0       # s after the forcing starts
 FULL = dict(ring_t_end=100.0, dc_n_forces=48, ac_frequencies=list(np.round(np.arange(0.2, 1.401, 0.025), 4)),
             ac_t_end=70.0)
-QUICK = dict(ring_t_end=60.0, dc_n_forces=10, ac_frequencies=list(np.round(np.arange(0.4, 1.001, 0.05), 4)),
+QUICK = dict(ring_t_end=100.0, dc_n_forces=10, ac_frequencies=list(np.round(np.arange(0.4, 1.001, 0.05), 4)),
              ac_t_end=50.0)
+
+
+def _mass():
+    return float(C.mass_from_m_star(M_STAR, chord=CHORD, span=C.BASELINE_SPAN))
 
 
 def _theory():
@@ -86,22 +95,19 @@ def _theory():
     ft = FREQUENCY * C.TAU
     stable, _ = fl.theory.equilibrium_spacings(ft, 3.0)
     s_star = float(stable[np.argmin(np.abs(stable - 7 / 6))])
-    mass = float(fl.theory.mass_for_resonance(RESONANCE_TARGET, AMPLITUDE, FREQUENCY, s_star, ft, span=C.SPAN,
-                                              rho=C.RHO, mu=C.MU, chord=C.CHORD, c_t=C.C_T, c_d=C.C_D))
-    f_r = float(fl.theory.resonant_frequency(mass, AMPLITUDE, FREQUENCY, s_star, ft, span=C.SPAN, rho=C.RHO,
-                                             mu=C.MU, chord=C.CHORD, c_t=C.C_T, c_d=C.C_D))
+    mass = _mass()
+    f_r = float(fl.theory.resonant_frequency(mass, AMPLITUDE, FREQUENCY, s_star, ft, span=C.BASELINE_SPAN,
+                                             rho=C.RHO, mu=C.MU, chord=CHORD, c_t=C.C_T, c_d=C.C_D))
     strengths = fl.theory.bond_strengths(ft, 1)
-    u_star = float(fl.theory.equilibrium_speed(AMPLITUDE, FREQUENCY, C.RHO, C.MU, C.CHORD, C.C_T, C.C_D))
-    s0_ring = float(fl.theory.noninteracting_spacing(RING_LENGTH / N_FLYERS, AMPLITUDE, FREQUENCY, C.RHO, C.MU,
-                                                     C.CHORD, C.C_T, C.C_D))
-    ring_stable, _ = fl.theory.self_interacting_spacings(s0_ring, ft, 3.0)
-    s_ring = float(ring_stable[np.argmin(np.abs(ring_stable - 7 / 6))])
+    u_star = float(fl.theory.equilibrium_speed(AMPLITUDE, FREQUENCY, C.RHO, C.MU, CHORD, C.C_T, C.C_D))
+    closing = RING_LENGTH * FREQUENCY / u_star - (N_FLYERS - 1) * RING_BOND
     return dict(f_tau=ft, s_star=s_star, mass=mass, f_r=f_r, compressive=float(strengths.compressive_strength[0]),
-                tensile=float(strengths.tensile_strength[0]), u_star=u_star, s_ring=s_ring)
+                tensile=float(strengths.tensile_strength[0]), u_star=u_star, s_closing_start=closing)
 
 
 def _kw(th):
-    return dict(n_flyers=N_FLYERS, **C.CGS, mass=th["mass"], amplitude=AMPLITUDE, frequency=FREQUENCY, dt=DT)
+    return dict(n_flyers=N_FLYERS, **C.BASELINE_CGS, mass=th["mass"], amplitude=AMPLITUDE, frequency=FREQUENCY,
+                dt=DT)
 
 
 def run(path, quick=False):
@@ -110,10 +116,10 @@ def run(path, quick=False):
     p = QUICK if quick else FULL
     th = _theory()
 
-    # Ring: uniform at the ring's steady spacing and speed.
-    u_ring = FREQUENCY * RING_LENGTH / (N_FLYERS * th["s_ring"])
-    ring = fl.simulate(**_kw(th), geometry="cyclic", length=RING_LENGTH, speed=u_ring, spacing=th["s_ring"],
-                       t_end=p["ring_t_end"], save_every=0.05, stats_every=WINDOW)
+    # Ring: four lattice bonds at U*, the remainder of C in the closing bond.
+    ring = fl.simulate(**_kw(th), geometry="cyclic", length=RING_LENGTH, speed=th["u_star"],
+                       spacing=np.full((1, N_FLYERS - 1), RING_BOND), t_end=p["ring_t_end"], save_every=0.05,
+                       stats_every=WINDOW)
 
     # DC: flyer n = 2..5 loaded with F, open chain.
     n_half = p["dc_n_forces"] // 2
@@ -144,16 +150,15 @@ def run(path, quick=False):
             sigma[k] = np.nanstd(s_ac[k, sel, :], axis=0)
 
     params = dict(p, amplitude=AMPLITUDE, frequency=FREQUENCY, n_flyers=N_FLYERS, ring_length=RING_LENGTH,
-                  resonance_target=RESONANCE_TARGET, mass=th["mass"], m_star=float(C.m_star_from_mass(th["mass"])),
-                  ac_amplitude=AC_AMPLITUDE, dt=DT, ring_settle=RING_SETTLE, ring_margin=RING_MARGIN,
-                  load_steps=LOAD_STEPS, stair=STAIR, hold=HOLD,
-                  window=WINDOW, ac_on=AC_ON, ac_settle=AC_SETTLE, **C.CGS)
+                  ring_bond=RING_BOND, ring_window=RING_WINDOW, mass=th["mass"], m_star=M_STAR,
+                  re_f=float(C.RHO * AMPLITUDE * FREQUENCY * CHORD / C.MU), a_star=AMPLITUDE / CHORD,
+                  ac_amplitude=AC_AMPLITUDE, dt=DT, load_steps=LOAD_STEPS, stair=STAIR, hold=HOLD,
+                  window=WINDOW, ac_on=AC_ON, ac_settle=AC_SETTLE, **C.BASELINE_CGS)
     with C.output_file(path, experiment=NAME, figure=FIGURE, quick=quick, parameters=params,
                        description="Five flyers: a ring of C = 92 cm, DC force-displacement of flyers 2-5 "
                                    "and AC forcing of the leader (open chains).") as f:
         g = f.create_group("ring")
         C.put_result(g, ring, description="five flyers in a ring of 92 cm, trajectories every 0.05 s")
-        C.put(g, "S_theory", th["s_ring"], "wavelengths", "steady spacing of a uniform ring (averaged balance)")
         g = f.create_group("dc")
         C.put_result(g.create_group("result"), dc, trajectories=False,
                      description="open chains of five, flyer n loaded with a staircase DC force")
@@ -179,7 +184,7 @@ def run(path, quick=False):
                                 ("compressive", "F0", "compressive strength of the first bond"),
                                 ("tensile", "F0", "tensile strength (negative)"),
                                 ("u_star", "cm/s", "isolated speed U*"),
-                                ("s_ring", "wavelengths", "steady spacing of the uniform ring")):
+                                ("s_closing_start", "wavelengths", "closing bond of the ring at the start")):
             C.put(g, key, th[key], unit, text)
 
 
@@ -206,8 +211,9 @@ def _load(h5_path):
     s[:, 0] = (x[:, -1] + RING_LENGTH - x[:, 0]) * FREQUENCY / u[:, -1]
     ring["S"] = s
     breakup = float(ring["event_time"][0])
-    end = p["ring_t_end"] if not np.isfinite(breakup) else min(p["ring_t_end"], breakup - RING_MARGIN)
-    ring["window"] = (RING_SETTLE, max(end, RING_SETTLE + 2 * WINDOW))
+    lo, hi = RING_WINDOW
+    hi = min(hi, p["ring_t_end"], breakup if np.isfinite(breakup) else np.inf)
+    ring["window"] = (lo, max(hi, lo))
     ring["breakup"] = breakup
     return ring, dc, ac, th, p
 
@@ -231,9 +237,9 @@ def _dc_curves(dc, th):
 def _linear_sigma(th, fp, sigma0):
     """Linearised chain: sqrt(sigma0^2 + |dS_n|^2/2) for n = 2..N at forcing frequencies fp [Hz]."""
     import flonon_ti as fl
-    m_star = float(C.m_star_from_mass(th["mass"]))
-    re_f = float(fl.theory.flapping_reynolds_number(AMPLITUDE, FREQUENCY, C.RHO, C.MU, C.CHORD))
-    a_star = AMPLITUDE / C.CHORD
+    m_star = M_STAR
+    re_f = float(fl.theory.flapping_reynolds_number(AMPLITUDE, FREQUENCY, C.RHO, C.MU, CHORD))
+    a_star = AMPLITUDE / CHORD
     chain = fl.theory.linear_chain(m_star, re_f, a_star, float(th["s_star"]), FREQUENCY * C.TAU, c_t=C.C_T,
                                    c_d=C.C_D)
     a_coef, _ = fl.theory.model_coefficients(m_star, re_f, a_star, C.C_T, C.C_D)
@@ -254,23 +260,32 @@ def headline(h5_path):
     lo, hi = ring["window"]
     sel = (ring["t"] >= lo) & (ring["t"] <= hi)
     s_ring = ring["S"][sel]
+    u_ring = ring["U"][0][sel]
+    intact = not np.isfinite(ring["breakup"]) or ring["breakup"] >= RING_WINDOW[1]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)   # an empty window leaves NaN
         sig_ring = np.nanstd(s_ring, axis=0)
-    out = {
-        "S_mean": float(np.nanmean(s_ring)),
-        "S_mean_theory_ring": float(th["s_ring"]),
-        "S_paper": 1 + 1 / 6,
-        "ring_breakup_time": float(ring["breakup"]) if np.isfinite(ring["breakup"]) else -1.0,
-        "ring_window_end": float(hi),
-        "ring_U_over_Ustar": float(np.nanmean(ring["U"][0][sel]) / th["u_star"]),
-        "ring_sigma_ratio_last_to_second": float(sig_ring[4] / sig_ring[1]),
-    }
-    # While the ring breaks up, fluctuations relative to the leader grow down the group (Fig. 9b).
-    if np.isfinite(ring["breakup"]):
-        late = (ring["t"] >= ring["breakup"] - RING_MARGIN) & (ring["t"] < ring["breakup"] - 0.5)
-        rel = ring["X"][0][late] - ring["X"][0][late][:, :1]
-        out["ring_breakup_sigma_ratio_X5_over_X2"] = float(np.std(rel[:, 4]) / np.std(rel[:, 1]))
+        # Period means of the ring's speed (whole flaps) bound U/U* from below through the window.
+        n_per = int(round(1.0 / (FREQUENCY * 0.05)))
+        u_per = u_ring[: (len(u_ring) // n_per) * n_per].reshape(-1, n_per, N_FLYERS).mean(axis=1)
+        out = {
+            "m_star": M_STAR,
+            "re_f": float(C.RHO * AMPLITUDE * FREQUENCY * CHORD / C.MU),
+            "a_star": AMPLITUDE / CHORD,
+            "S_mean": float(np.nanmean(s_ring[:, 1:])),
+            "S_closing_bond": float(np.nanmean(s_ring[:, 0])),
+            "S_closing_bond_start": float(th["s_closing_start"]),
+            "S_star_theory": float(th["s_star"]),
+            "S_mean_theory_ring": float(th["s_star"]),    # the lattice bonds' steady theory
+            "S_paper": 1 + 1 / 6,
+            "ring_breakup_time": float(ring["breakup"]) if np.isfinite(ring["breakup"]) else -1.0,
+            "ring_intact_through_window": float(intact),
+            "ring_window_start": float(lo),
+            "ring_window_end": float(hi),
+            "ring_U_over_Ustar": float(np.nanmean(u_ring) / th["u_star"]),
+            "ring_U_over_Ustar_min_period_mean": float(np.nanmin(u_per) / th["u_star"]) if u_per.size else np.nan,
+            "ring_sigma_ratio_last_to_second": float(sig_ring[4] / sig_ring[1]),
+        }
     forced = ac["forcing_amplitude"] > 0
     fp = ac["forcing_frequency"][forced]
     sigma = ac["sigma_S"][forced]
@@ -315,9 +330,9 @@ def plot(h5_path, png_path):
         a.plot(t[show], x[show, n], lw=0.8, color=C.COLORS[n], label=f"n = {n + 1}")
         if n:
             b.plot(t[show], x[show, n] - x[show, 0], lw=0.8, color=C.COLORS[n], label=f"n = {n + 1}")
-    # Period averages (window means of S_n) over the whole run show the slow growth.
+    # Period averages (window means of S_n) of the four lattice bonds over the whole run.
     tw = ring["stats_t"] - WINDOW / 2
-    for n in range(N_FLYERS):
+    for n in range(1, N_FLYERS):
         c.plot(tw, ring["S_windows"][:, n], lw=0.9, color=C.COLORS[n], label=f"$S_{n + 1}$")
     a.set_xlabel("time t [s]")
     a.set_ylabel(r"position $X_n$ [cm]")
@@ -327,11 +342,13 @@ def plot(h5_path, png_path):
     b.set_ylabel(r"$X_n - X_1$ [cm]")
     b.set_title("(b) positions relative to the leader")
     c.axhline(1 + 1 / 6, color="k", lw=0.8, label="1 + 1/6 (paper)")
-    c.axhline(float(th["s_ring"]), color="k", ls="--", lw=0.8, label="uniform-ring theory")
-    c.axvspan(lo, hi, color="0.92", label="window of S_mean")
+    c.axhline(float(th["s_star"]), color="k", ls="--", lw=0.8, label="S* (finite tau)")
+    c.axvspan(lo, hi, color="0.92", label="paper's window")
     c.set_xlabel("time t [s]")
     c.set_ylabel(r"period-averaged spacing $\langle S_n\rangle$ (1.2 s)")
-    c.set_title("(c) spacings" + (f"; the ring collides at t = {brk:.0f} s" if np.isfinite(brk) else ""))
+    s_close = float(np.nanmean(ring["S"][(t >= lo) & (t <= hi), 0]))
+    c.set_title(f"(c) lattice bonds (closing bond {s_close:.2f})"
+                + (f"; the ring collides at t = {brk:.0f} s" if np.isfinite(brk) else ""), fontsize=9)
     c.legend(fontsize=6, ncol=2)
 
     curves = _dc_curves(dc, th)
@@ -374,4 +391,4 @@ def plot(h5_path, png_path):
     g.set_title(f"(f) spacings at f_p = {ac['forcing_frequency'][idx[k]]:.3g} Hz")
     g.legend(fontsize=6, ncol=2)
     C.save_figure(fig, png_path, f"Five flyers (paper Fig. 9): A = {AMPLITUDE:g} cm, f = {FREQUENCY:g} Hz, "
-                                 f"M = {float(th['mass']):.1f} g (f_R = 0.77 Hz), tau = 0.5 s")
+                                 f"c = {CHORD:g} cm, M* = {M_STAR:g}, tau = 0.5 s")

@@ -11,12 +11,16 @@ the whole forcing periods at the end of the run, after ``SETTLE``.  Compared
 with the classical gain G = 1/sqrt((1 - w^2)^2 + (2 zeta w)^2)
 (``fl.theory.gain``); the shaded band is min/max over phi, the line the mean.
 
-Parameter choices (DESIGN Sec. 6)
-    The paper quotes zeta = 0.1, 0.2, 0.4 with A = 1.5 cm, f = 2.5 Hz and
-    M* = 0.16, but in this model zeta is not free: it is the drag derivative
-    over 2 M omega_0 (``fl.theory.damping_ratio``), 0.33 at M* = 0.16.  We set
-    zeta through the mass, M*(zeta) = 0.16 (0.33/zeta)^2 (M* = 1.72, 0.43,
-    0.11): the mass changes neither U*, nor lambda, nor S*, only omega_0
+Where the paper is silent (see ``experiments/PAPER.md``)
+    The foil: the baseline foil of ``experiments/_common.py`` (c = 4.0 cm),
+    which with the caption's A = 1.5 cm, f = 2.5 Hz, M* = 0.16 is the paper's
+    dimensionless baseline (Re_f = 1500, A* = 0.375).
+    The paper quotes zeta = 0.1, 0.2, 0.4 at that baseline, but in this model
+    zeta is not free: the paper's Eq. zeta is the drag derivative, a damping
+    coefficient in g/s (56.3 g/s here), and the ratio is that over
+    2 M omega_0 (``fl.theory.damping_ratio``), 0.317 at M* = 0.16.  We set
+    zeta through the mass, M*(zeta) = 0.16 (0.317/zeta)^2 (M* = 1.60, 0.40,
+    0.100): the mass changes neither U*, nor lambda, nor S*, only omega_0
     (prop. M^-1/2) and zeta (prop. M^-1/2).  a_AC = 0.005 F0 keeps the
     response linear (the paper's 1e-3 M*/(f^2 A) in its units is of this size).
     One ensemble per zeta: each run lasts ``SETTLE`` plus two forcing periods
@@ -33,9 +37,10 @@ NAME = "gain"
 FIGURE = "Fig. 11"
 
 # ---- parameter block -------------------------------------------------------------
-AMPLITUDE = 1.5        # cm
-FREQUENCY = 2.5        # Hz
-M_STAR_REFERENCE = 0.16
+AMPLITUDE = C.BASELINE_AMPLITUDE    # 1.5 cm (the paper's caption)
+FREQUENCY = C.BASELINE_FREQUENCY    # 2.5 Hz
+CHORD = C.BASELINE_CHORD            # 4.0 cm: the baseline foil (Re_f = 1500, A* = 0.375)
+M_STAR_REFERENCE = C.BASELINE_M_STAR
 ZETAS = (0.1, 0.2, 0.4)
 AC_AMPLITUDE = 0.005   # F0
 AC_ON = 5.0            # s
@@ -55,8 +60,8 @@ def _theory():
     ft = FREQUENCY * C.TAU
     stable, _ = fl.theory.equilibrium_spacings(ft, 3.0)
     s_star = float(stable[np.argmin(np.abs(stable - 7 / 6))])
-    kw = dict(span=C.SPAN, rho=C.RHO, mu=C.MU, chord=C.CHORD, c_t=C.C_T, c_d=C.C_D)
-    m_ref = float(C.mass_from_m_star(M_STAR_REFERENCE))
+    kw = dict(span=C.BASELINE_SPAN, rho=C.RHO, mu=C.MU, chord=CHORD, c_t=C.C_T, c_d=C.C_D)
+    m_ref = float(C.mass_from_m_star(M_STAR_REFERENCE, chord=CHORD, span=C.BASELINE_SPAN))
     zeta_ref = float(fl.theory.damping_ratio(m_ref, AMPLITUDE, FREQUENCY, s_star, ft, **kw))
     masses = np.array([m_ref * (zeta_ref / z) ** 2 for z in ZETAS])
     f_r = np.asarray(fl.theory.resonant_frequency(masses, AMPLITUDE, FREQUENCY, s_star, ft, **kw), float)
@@ -86,7 +91,9 @@ def run(path, quick=False):
     params = dict(p, amplitude=AMPLITUDE, frequency=FREQUENCY, m_star_reference=M_STAR_REFERENCE, zetas=ZETAS,
                   ac_amplitude=AC_AMPLITUDE, ac_on=AC_ON, settle=SETTLE, min_measure=MIN_MEASURE, dt=DT,
                   save_every=SAVE_EVERY, n_phases=N_PHASES, masses=th["masses"],
-                  m_stars=C.m_star_from_mass(th["masses"]), **C.CGS)
+                  m_stars=C.m_star_from_mass(th["masses"], chord=CHORD, span=C.BASELINE_SPAN),
+                  m_star=M_STAR_REFERENCE, re_f=C.BASELINE_RE_F, a_star=C.BASELINE_A_STAR,
+                  zeta_at_m_star_reference=th["zeta_ref"], **C.BASELINE_CGS)
     with C.output_file(path, experiment=NAME, figure=FIGURE, quick=quick, parameters=params,
                        description="Gain factor G = sigma(dX_2)/sigma(dX_1) of an open pair with an AC force "
                                    "on the leader, for three damping ratios.") as f:
@@ -98,7 +105,7 @@ def run(path, quick=False):
             f_ac_all, amp_all, ph_all = (np.append(f_ac, 1.0), np.append(amp, 0.0), np.append(ph, 0.0))
             t_end = AC_ON + SETTLE + max(MIN_MEASURE, 2.0 / f_ac.min())
             t_end = float(np.ceil(t_end / (16 * DT)) * 16 * DT)
-            res = fl.simulate(n_flyers=2, geometry="open", **C.CGS, mass=float(th["masses"][iz]),
+            res = fl.simulate(n_flyers=2, geometry="open", **C.BASELINE_CGS, mass=float(th["masses"][iz]),
                               amplitude=AMPLITUDE, frequency=FREQUENCY, spacing=th["s_star"],
                               forcing=[fl.AC(1, amp_all, f_ac_all, ph_all, AC_ON)], t_end=t_end, dt=DT,
                               save_every=SAVE_EVERY)
@@ -164,6 +171,11 @@ def headline(h5_path):
     out["G_low_freq"] = float(np.mean(low))
     out["omega_low_freq"] = float(min(np.min(w) for w, _, _, _ in curves.values()))
     out["G_high_freq_zeta_0p1"] = float(curves[0.1][1][-1]) if 0.1 in curves else float("nan")
+    import h5py
+    with h5py.File(h5_path, "r") as f:
+        p = C.read_parameters(f)
+    out.update(m_star=float(p["m_star"]), re_f=float(p["re_f"]), a_star=float(p["a_star"]),
+               zeta_at_m_star_0p16=float(p["zeta_at_m_star_reference"]))
     return out
 
 

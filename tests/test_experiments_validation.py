@@ -177,15 +177,23 @@ def test_classifier_rules():
 
 def test_five_lattice_resonance_and_bonds(reproduced):
     n, _ = reproduced("five")
-    # Paper: the lattice sits at S ~ 1 + 1/6; a uniform ring of 92 cm closes at the ring theory's root.
+    # Run at the paper's stated dimensionless baseline, no mass tuning.
+    assert n["m_star"] == 0.16 and n["re_f"] == pytest.approx(1500.0) and n["a_star"] == pytest.approx(0.375)
+    # The paper's ring flies through its [70, 100] s window; ours must too, at the leader's pace.
+    assert n["ring_intact_through_window"] == 1 and n["ring_window_end"] == pytest.approx(100.0)
+    assert n["ring_U_over_Ustar"] >= 0.9 and n["ring_U_over_Ustar_min_period_mean"] >= 0.9
+    # Paper: the lattice bonds sit at S ~ 1 + 1/6; finite-tau root of cos(2 pi S) = e^{-S/(f tau)}/2.
     assert n["S_mean"] == pytest.approx(1 + 1 / 6, abs=0.1)
-    s0 = fl.theory.noninteracting_spacing(92.0 / 5, 3.0, 2.5)
-    stable, _ = fl.theory.self_interacting_spacings(s0, 2.5 * C.TAU, 3.0)
-    assert n["S_mean"] == pytest.approx(stable[np.argmin(np.abs(stable - 7 / 6))], abs=0.01)
-    # Mass chosen for the paper's theoretical resonance.
-    assert n["f_R_theory"] == pytest.approx(0.77, abs=1e-9)
+    stable, _ = fl.theory.equilibrium_spacings(2.5 * C.TAU, 3.0)
+    s_star = stable[np.argmin(np.abs(stable - 7 / 6))]
+    assert n["S_mean"] == pytest.approx(s_star, abs=0.03)
+    # Eq. fRresonance at the baseline, evaluated here from the paper's dimensionless groups: 0.76 Hz
+    # (paper: 0.77 Hz); the target band of the reproduction is 0.74-0.80 Hz.
+    f_r = 2.5 * fl.theory.resonant_frequency_dimensionless(0.16, 1500.0, 0.375, s_star, 2.5 * C.TAU)
+    assert n["f_R_theory"] == pytest.approx(f_r, rel=1e-9)
+    assert 0.74 <= n["f_R_theory"] <= 0.80
     # Paper: simulated peaks at 0.6-0.7 Hz, below f_R, slightly lower downstream.
-    assert 0.55 <= n["f_peak_sim"] <= 0.75
+    assert 0.6 <= n["f_peak_sim"] <= 0.75
     assert n["f_peak_sim"] < n["f_R_theory"] - 0.05
     assert n["f_peak_N5"] <= n["f_peak_N2"] + 0.005
     # Paper: downstream members oscillate more (sigma_5 > sigma_4 > sigma_3 > sigma_2).
@@ -196,6 +204,14 @@ def test_five_lattice_resonance_and_bonds(reproduced):
     k = fl.theory.spring_constant(fl.theory.bond_strengths(2.5 * C.TAU, 1).spacing[0], 2.5 * C.TAU)
     for flyer in (2, 3, 4, 5):
         assert n[f"dc_k_flyer_{flyer}"] == pytest.approx(k, rel=0.05)
+
+
+def test_baseline_foil_realises_the_dimensionless_baseline():
+    # Re_f = rho A f c / mu and A* = A/c at f = 2.5 Hz (paper Sec. V.C: 1500 and 0.375).
+    assert C.BASELINE_CHORD == pytest.approx(4.0, rel=1e-12)
+    assert C.BASELINE_AMPLITUDE == pytest.approx(1.5, rel=1e-12)
+    re_f = fl.theory.flapping_reynolds_number(C.BASELINE_AMPLITUDE, 2.5, C.RHO, C.MU, C.BASELINE_CHORD)
+    assert re_f == pytest.approx(1500.0, rel=1e-12)
 
 
 # ---- Fig. 11: gain factor -------------------------------------------------------------
