@@ -4,10 +4,19 @@ Force-spacing curves (Fig. 6a)
     An identical pair (A = 1.7 cm, f = 3 Hz) in the cyclic tank of the ``pair``
     experiment, the follower started at the theoretical equilibrium of state
     j = 1, 2, 3 and loaded with a steady force F (units of F0; F > 0 pushes it
-    toward the leader).  All states and forces run as one ensemble.  The load
-    is applied quasi-statically, as ``LOAD_STEPS`` equal DC steps ``STAIR``
-    seconds apart (a sum of ``fl.DC`` terms), then held; the spacing is the
-    mean over the last windows.  A formation is intact when it is "ok", has
+    toward the leader).  All states and forces run as one ensemble.  Two
+    protocols, both stored:
+
+    * ``"step"`` (the headline): the paper's literal protocol, a constant force
+      from t = 0 (paper Eq. dcperturbation, ``fl.DC(2, F, t_on=0)``) on a pair
+      started at its steady state; the follower overshoots, so a bond breaks
+      below its static strength;
+    * ``"ramp"``: quasi-static, ``LOAD_STEPS`` equal DC steps ``STAIR`` seconds
+      apart (a sum of ``fl.DC`` terms), then held; it follows the steady
+      theory up to the static strengths.
+
+    Both run ``LOAD_STEPS * STAIR + HOLD`` seconds; the spacing is the mean
+    over the last windows.  A formation is intact when it is "ok", has
     stopped drifting and still sits in the basin of its state (|S - S*| < 0.5);
     a stronger load makes the follower collide, stall, or jump to a
     neighbouring state.  A second ensemble refines each failure threshold
@@ -27,10 +36,13 @@ Spring constants (Fig. 6b)
     and fits the slope -dF/dS; the normalised stiffness k_bar = k c/F0 is
     compared with ``fl.theory.normalized_spring_constant``.
 
-Parameter choices
-    M* = 0.16 (the paper's one stated validation mass), tank C = 400 cm as in
-    ``pair``; the (f, A) grid spans f = 2-4 Hz, A = 1-3 cm (the paper's
-    range "relevant to the experiments").
+Where the paper is silent (see ``experiments/PAPER.md``)
+    The Ramananarivo foils (c = 3.8 cm, c s = 29 cm^2; the caption's planform),
+    since this figure reproduces that setup; at A = 1.7 cm, f = 3 Hz the
+    model's lambda/c = U*/(f c) = 3.48, not the caption's 3.2.
+    M* = 0.16 (the paper's one stated mass), tank C = 400 cm as in ``pair``;
+    the (f, A) grid spans f = 2-4 Hz, A = 1-3 cm (the paper's range "relevant
+    to the experiments").
 """
 
 from __future__ import annotations
@@ -49,7 +61,8 @@ AMPLITUDE = 1.7       # cm
 FREQUENCY = 3.0       # Hz
 LENGTH = 400.0        # cm (as in ``pair``)
 M_STAR = C.M_STAR_VALIDATION
-LOAD_STEPS = 8        # the load rises in 8 equal steps ...
+PROTOCOLS = ("step", "ramp")   # the first is the headline
+LOAD_STEPS = 8        # ramp: the load rises in 8 equal steps ...
 STAIR = 2.0           # ... 2 s apart, then is held
 HOLD = 12.0           # s after the last step
 WINDOW = 1.0          # s, statistics window (3 periods at 3 Hz)
@@ -72,12 +85,17 @@ def _theory_strengths():
     return fl.theory.bond_strengths(FREQUENCY * C.TAU, 3)
 
 
-def _loaded_pairs(state, force, spacing0):
+def _loaded_pairs(state, force, spacing0, protocol):
     """One ensemble of loaded pairs at (AMPLITUDE, FREQUENCY); returns (result, S_end, drift)."""
     import flonon_ti as fl
 
     dt = 1.0 / (STEPS_PER_PERIOD * FREQUENCY)
-    forcing = [fl.DC(2, force / LOAD_STEPS, t_on=STAIR * (k + 1)) for k in range(LOAD_STEPS)]
+    if protocol == "step":
+        forcing = [fl.DC(2, force, t_on=0.0)]
+    elif protocol == "ramp":
+        forcing = [fl.DC(2, force / LOAD_STEPS, t_on=STAIR * (k + 1)) for k in range(LOAD_STEPS)]
+    else:
+        raise ValueError(f"protocol={protocol!r} is not one of {PROTOCOLS}")
     t_end = STAIR * LOAD_STEPS + HOLD
     res = fl.simulate(n_flyers=2, geometry="cyclic", length=LENGTH, **C.CGS,
                       mass=C.mass_from_m_star(M_STAR), amplitude=AMPLITUDE, frequency=FREQUENCY,
@@ -95,11 +113,8 @@ def _intact(status, s_end, drift, s_star):
     return (status == "ok") & (drift < DRIFT_TOLERANCE) & (np.abs(s_end - s_star) < BASIN)
 
 
-def run(path, quick=False):
-    import flonon_ti as fl
-
-    p = QUICK if quick else FULL
-    b = _theory_strengths()
+def _protocol_curves(p, b, protocol):
+    """Force-spacing points of the three states under one protocol: (first pass, refinement)."""
     n_half = p["n_forces"] // 2
     states, forces, starts = [], [], []
     for j in range(3):
@@ -109,7 +124,7 @@ def run(path, quick=False):
         forces.append(grid)
         starts.append(np.full(grid.size, b.spacing[j]))
     state, force, start = (np.concatenate(v) for v in (states, forces, starts))
-    curve, s_end, drift = _loaded_pairs(state, force, start)
+    curve, s_end, drift = _loaded_pairs(state, force, start, protocol)
     intact = _intact(curve.status, s_end, drift, start)
 
     # Refine each failure threshold: between the last intact and the first broken load.
@@ -120,6 +135,8 @@ def run(path, quick=False):
             f_sel, ok_sel = force[sel], intact[sel]
             order = np.argsort(sign * f_sel)
             f_sel, ok_sel = f_sel[order], ok_sel[order]
+            if not ok_sel.any():
+                continue
             last_ok = f_sel[ok_sel].max() if sign > 0 else f_sel[ok_sel].min()
             broken = f_sel[~ok_sel & (sign * f_sel > sign * last_ok)]
             if broken.size == 0:
@@ -132,8 +149,17 @@ def run(path, quick=False):
     if not r_state:   # every load held (a grid that stops short of the strengths): refine at zero
         r_state, r_force, r_start = [np.array([1])], [np.array([0.0])], [np.array([b.spacing[0]])]
     r_state, r_force, r_start = (np.concatenate(v) for v in (r_state, r_force, r_start))
-    refine, r_s_end, r_drift = _loaded_pairs(r_state, r_force, r_start)
+    refine, r_s_end, r_drift = _loaded_pairs(r_state, r_force, r_start, protocol)
     r_intact = _intact(refine.status, r_s_end, r_drift, r_start)
+    return ((curve, state, force, start, s_end, intact), (refine, r_state, r_force, r_start, r_s_end, r_intact))
+
+
+def run(path, quick=False):
+    import flonon_ti as fl
+
+    p = QUICK if quick else FULL
+    b = _theory_strengths()
+    passes = {protocol: _protocol_curves(p, b, protocol) for protocol in PROTOCOLS}
 
     # Spring constants over an (f, A) grid: small step loads around state 1.
     kf, ka, kF = (a.ravel() for a in np.meshgrid(np.asarray(p["k_frequencies"], float),
@@ -149,23 +175,27 @@ def run(path, quick=False):
     k_u = np.nanmean(kres.stats["U_mean"][:, -3:, :], axis=(1, 2))
 
     params = dict(p, amplitude=AMPLITUDE, frequency=FREQUENCY, length=LENGTH, m_star=M_STAR,
-                  load_steps=LOAD_STEPS, stair=STAIR, hold=HOLD, window=WINDOW,
+                  re_f=float(C.RHO * AMPLITUDE * FREQUENCY * C.CHORD / C.MU), a_star=AMPLITUDE / C.CHORD,
+                  protocols=PROTOCOLS, load_steps=LOAD_STEPS, stair=STAIR, hold=HOLD, window=WINDOW,
                   average_windows=AVERAGE_WINDOWS, drift_tolerance=DRIFT_TOLERANCE, basin=BASIN,
                   linear_fraction=LINEAR_FRACTION, k_t_end=K_T_END, k_window=K_WINDOW, **C.CGS)
     with C.output_file(path, experiment=NAME, figure=FIGURE, quick=quick, parameters=params,
                        description="Force-spacing curves of an identical pair under a DC load on the "
                                    "follower, and spring constants over (f, A).") as f:
-        for name, res, st, fo, s0, se, ok in (
-                ("curve", curve, state, force, start, s_end, intact),
-                ("refine", refine, r_state, r_force, r_start, r_s_end, r_intact)):
-            g = f.create_group(name)
-            C.put_result(g.create_group("result"), res, trajectories=False,
-                         description=f"loaded pairs ({name}), A = {AMPLITUDE} cm, f = {FREQUENCY} Hz")
-            C.put(g, "state", st, "", "lattice state j of the start (S* ~ j + 1/6)", "formation")
-            C.put(g, "force", fo, "F0", "final DC load on the follower (> 0: toward the leader)", "formation")
-            C.put(g, "S_star_theory", s0, "wavelengths", "start: theoretical equilibrium", "formation")
-            C.put(g, "S_end", se, "wavelengths", "mean spacing over the last windows", "formation")
-            C.put(g, "intact", ok.astype(np.int8), "", "1: settled, ok, still in its basin", "formation")
+        for protocol in PROTOCOLS:
+            prefix = "" if protocol == PROTOCOLS[0] else f"{protocol}_"
+            first, second = passes[protocol]
+            for name, (res, st, fo, s0, se, ok) in ((prefix + "curve", first), (prefix + "refine", second)):
+                g = f.create_group(name)
+                g.attrs["protocol"] = protocol
+                C.put_result(g.create_group("result"), res, trajectories=False,
+                             description=f"loaded pairs ({name}, {protocol} load), A = {AMPLITUDE} cm, "
+                                         f"f = {FREQUENCY} Hz")
+                C.put(g, "state", st, "", "lattice state j of the start (S* ~ j + 1/6)", "formation")
+                C.put(g, "force", fo, "F0", "final DC load on the follower (> 0: toward the leader)", "formation")
+                C.put(g, "S_star_theory", s0, "wavelengths", "start: theoretical equilibrium", "formation")
+                C.put(g, "S_end", se, "wavelengths", "mean spacing over the last windows", "formation")
+                C.put(g, "intact", ok.astype(np.int8), "", "1: settled, ok, still in its basin", "formation")
         g = f.create_group("stiffness")
         C.put_result(g.create_group("result"), kres, trajectories=False,
                      description="small step loads around state 1 over (f, A)")
@@ -179,11 +209,12 @@ def run(path, quick=False):
 
 # ---- analysis (reads only the file) ----------------------------------------------
 
-def _load(h5_path):
+def _load(h5_path, protocol=PROTOCOLS[0]):
     import h5py
+    prefix = "" if protocol == PROTOCOLS[0] else f"{protocol}_"
     with h5py.File(h5_path, "r") as f:
-        curve = C.read_group(f["curve"])
-        refine = C.read_group(f["refine"])
+        curve = C.read_group(f[prefix + "curve"])
+        refine = C.read_group(f[prefix + "refine"])
         stiff = C.read_group(f["stiffness"])
     both = {k: np.concatenate([curve[k], refine[k]]) for k in curve}
     both["intact"] = both["intact"].astype(bool)
@@ -216,11 +247,9 @@ def _stiffness(stiff):
     return np.array(rows)   # f, A, k_hat_sim, k_hat_theory, k_bar_sim, k_bar_theory
 
 
-def headline(h5_path):
+def _strengths(both, b):
+    """Stiffness, rest spacing, strengths and strains of the three states from intact points."""
     import flonon_ti as fl
-
-    curve, both, stiff = _load(h5_path)
-    b = _theory_strengths()
     out = {}
     for j in (1, 2, 3):
         sel = (both["state"] == j) & both["intact"]
@@ -246,6 +275,22 @@ def headline(h5_path):
     out["tensile_strain"] = out["tensile_strain_state_1"]
     out["compressive_strain_theory"] = out["compressive_strain_state_1_theory"]
     out["tensile_strain_theory"] = out["tensile_strain_state_1_theory"]
+    return out
+
+
+def headline(h5_path):
+    import flonon_ti as fl
+
+    _, both, stiff = _load(h5_path)
+    b = _theory_strengths()
+    out = _strengths(both, b)        # the headline protocol (step load from t = 0)
+    for protocol in PROTOCOLS[1:]:
+        other = _strengths(_load(h5_path, protocol)[1], b)
+        out.update({f"{protocol}_{k}": v for k, v in other.items() if not k.endswith("_theory")})
+    out.update(m_star=M_STAR, re_f=float(C.RHO * AMPLITUDE * FREQUENCY * C.CHORD / C.MU),
+               a_star=AMPLITUDE / C.CHORD,
+               wavelength_over_chord=float(fl.theory.equilibrium_speed(AMPLITUDE, FREQUENCY, C.RHO, C.MU, C.CHORD,
+                                                                      C.C_T, C.C_D) / (FREQUENCY * C.CHORD)))
     rows = _stiffness(stiff)
     rel = np.abs(rows[:, 2] / rows[:, 3] - 1.0)
     out["k_rel_err_max"] = float(np.max(rel))
@@ -262,6 +307,7 @@ def plot(h5_path, png_path):
     import flonon_ti as fl
 
     curve, both, stiff = _load(h5_path)
+    ramp = _load(h5_path, "ramp")[1]
     b = _theory_strengths()
     ft = FREQUENCY * C.TAU
     fig, ax = C.figure(3, 1, width=5.0, height=4.2)
@@ -272,7 +318,10 @@ def plot(h5_path, png_path):
     for j in (1, 2, 3):
         ok = (both["state"] == j) & both["intact"]
         a.plot(both["S_end"][ok], both["force"][ok], "o", ms=3.5, color=greens[j],
-               label=f"simulation, state {j}")
+               label=f"step load from t = 0, state {j}")
+        ok = (ramp["state"] == j) & ramp["intact"]
+        a.plot(ramp["S_end"][ok], ramp["force"][ok], "o", ms=5, mfc="none", mew=0.6, color=greens[j],
+               label="quasi-static ramp" if j == 3 else None)
         s_star = b.spacing[j - 1]
         k = float(fl.theory.spring_constant(s_star, ft))
         ds = np.linspace(-0.25, 0.25, 2)

@@ -125,17 +125,29 @@ def test_pair_states_and_speed(reproduced):
 def test_pair_force_strength_strain_and_stiffness(reproduced):
     n, _ = reproduced("pair_force")
     b = fl.theory.bond_strengths(3.0 * C.TAU, 3)
+    # The Ramananarivo foil at the caption's A = 1.7 cm, f = 3 Hz: lambda/c = U*/(f c) = 3.48 (caption: 3.2).
+    u = fl.theory.equilibrium_speed(1.7, 3.0, C.RHO, C.MU, 3.8, C.C_T, C.C_D)
+    assert n["wavelength_over_chord"] == pytest.approx(u / (3.0 * 3.8), rel=1e-9)
+    assert n["wavelength_over_chord"] == pytest.approx(3.48, abs=0.01)
     for j in (1, 2, 3):
         k = fl.theory.spring_constant(b.spacing[j - 1], 3.0 * C.TAU)
         assert n[f"k_state_{j}"] == pytest.approx(k, rel=0.03)
         assert n[f"S_star_state_{j}"] == pytest.approx(b.spacing[j - 1], abs=0.01)
-        assert n[f"compressive_strength_state_{j}"] == pytest.approx(b.compressive_strength[j - 1], rel=0.05)
-        assert n[f"tensile_strength_state_{j}"] == pytest.approx(-b.tensile_strength[j - 1], rel=0.05)
-    # Paper: compressive strains up to about 20 %; theory (Sec. IV.C) 18 % for this bond.
-    assert n["compressive_strain"] == pytest.approx(0.20, abs=0.04)
-    assert n["compressive_strain"] == pytest.approx(-b.compressive_strain[0], abs=0.02)
-    # Tensile: the model follows its steady theory (22 %); the paper's numerics report ~10 %.
-    assert n["tensile_strain"] == pytest.approx(b.tensile_strain[0], abs=0.03)
+        # Quasi-static ramp: the steady theory's strengths (the maxima of Eq. eqmF).
+        assert n[f"ramp_compressive_strength_state_{j}"] == pytest.approx(b.compressive_strength[j - 1], rel=0.05)
+        assert n[f"ramp_tensile_strength_state_{j}"] == pytest.approx(-b.tensile_strength[j - 1], rel=0.05)
+        # Step load from t = 0 (the paper's Eq. dcperturbation): the overshoot can only break a bond
+        # at or below its static strength.
+        assert n[f"compressive_strength_state_{j}"] <= b.compressive_strength[j - 1] * 1.01
+        assert n[f"tensile_strength_state_{j}"] <= -b.tensile_strength[j - 1] * 1.01
+    # Paper: compressive strains up to about 20 %; the step load breaks the first bond earlier than
+    # the ramp, whose strain is the steady theory's (18 %).
+    assert n["compressive_strain"] == pytest.approx(0.20, abs=0.06)
+    assert n["ramp_compressive_strain"] == pytest.approx(-b.compressive_strain[0], abs=0.02)
+    assert n["compressive_strain"] < n["ramp_compressive_strain"]
+    # Tensile: the paper's numerics ~10 %, its theory (22 %) overestimating them; the step load lies between.
+    assert n["ramp_tensile_strain"] == pytest.approx(b.tensile_strain[0], abs=0.03)
+    assert 0.10 < n["tensile_strain"] < n["ramp_tensile_strain"]
     # Stiffness over the (f, A) grid against Eq. DeltaTSstarAndSpringConst.
     assert n["k_rel_err_max"] < 0.03
     assert n["max_force_residual_vs_theory"] < 0.02
