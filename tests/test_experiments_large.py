@@ -142,13 +142,18 @@ def test_nmax_fine_map(reproduced):
 
 def test_instability_time_in_flaps(reproduced):
     numbers, _ = reproduced("instability")
-    # paper: "within about 2 to 20 flaps", O(10) everywhere
-    assert 1.0 <= numbers["flaps_min"] and numbers["flaps_max"] <= 25.0
-    # paper: shortest near M* ~ 1, both limits "slightly more safe"
+    # The paper's fit (slope of ln|U_N - U*| of instantaneous speeds): "within about 2 to 20 flaps"
+    assert 1.5 <= numbers["flaps_min"] and numbers["flaps_max"] <= 25.0
+    # paper: shortest near M* ~ 1, "only 2 ~ 5 flaps" there; both limits "slightly more safe"
     assert 0.2 <= numbers["M_at_shortest"] <= 2.0
+    assert 1.5 <= numbers["flaps_moderate_m_min"] <= numbers["flaps_moderate_m_max"] <= 6.0
     assert numbers["flaps_typical_large_m"] > 3 * numbers["flaps_typical_min"]
     assert numbers["flaps_typical_small_m"] > 1.5 * numbers["flaps_typical_min"]
-    assert numbers["estimated_fraction"] == 1.0
+    assert numbers["estimated_fraction"] >= 0.9
+    # The second curve (half-period means vs the leader) reaches back to the start of the growth
+    # and so reads the moderate-mass growth as faster than the paper's fit does.
+    assert numbers["mean_fit_estimated_fraction"] == 1.0
+    assert numbers["mean_fit_flaps_typical_min"] < numbers["flaps_typical_min"]
 
 
 def test_instability_failing_flyer_is_beyond_nmax(reproduced):
@@ -156,8 +161,10 @@ def test_instability_failing_flyer_is_beyond_nmax(reproduced):
     # so it is at least 5 (N_max >= 4), and its growth is much faster than the time to fail.
     with h5py.File(_h5(reproduced, "instability"), "r") as f:
         flyer, flaps, ttf = f["failing_flyer"][()], f["flaps"][()], f["time_to_failure"][()]
+        flaps_mean = f["flaps_mean_fit"][()]
     assert np.all(flyer >= 5)
-    assert np.all(flaps < ttf)
+    ok = np.isfinite(flaps)
+    assert np.all(flaps[ok] < ttf[ok]) and np.all(flaps_mean < ttf)
 
 
 # ---- Fig. 14b: propagation speed ------------------------------------------------------
