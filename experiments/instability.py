@@ -40,7 +40,8 @@ Second curve (dataset ``flaps_mean_fit``)
     of a bond (f_R/f ~ 0.03), so "the" growth rate depends on how it is read.
     The caption of the paper's figure calls the same quantity "from
     initialization to collision"; the time to failure is stored beside it
-    (``time_to_failure``).
+    (``time_to_failure``): 1.0-7.0 (median 6.5) times the paper's-fit time,
+    1.5-13 (median 8) times the second curve's.
 
 Parameter choices (the paper is silent)
     The nine pairs: Re_f in {400, 1500, 5000} x A* in {0.25, 0.375, 0.5}; they

@@ -20,6 +20,12 @@ What runs
     falls back.  Whether such a pair "collided" is decided by the threshold:
     0.01 (the paper's) says no, a chord says yes.
 
+Small masses
+    Below M* = 0.12 the map exceeds the paper's "at most 9" at isolated,
+    parameter-sensitive points; the headline reports the distribution there
+    (``small_m_*``: cells, fraction above 9, median, 90th percentile, maximum),
+    not only the extremes.
+
 Parameter choices (the paper is silent)
     Grid: M* in [0.05, 32] (the range of the paper's Fig. 14a, which it ties to
     Fig. 13c), 16 log-spaced values; Re_f in [100, 5000], 12 log-spaced values,
@@ -58,6 +64,26 @@ DT = 0.01
 CRITERIA = {"paper": 0.01, "chord": "chord"}   # collision_spacing of each map
 EXAMPLE = dict(n_flyers=9, m_star=0.12, re_f=400.0, t_end=40.0, save_every=0.02)
 BOUNCE = dict(m_star=0.05, re_f=1500.0, kick=0.5, t_kick=5.0, duration=0.3, t_end=20.0, dt=0.005)
+
+
+SMALL_M = 0.12        # M* below which the maps exceed the paper's 9 (the distribution is reported there)
+PAPER_NMAX = 9        # the paper's largest N_max ("4 to 9 flyers")
+
+
+def small_mass_distribution(m_star, n_max, prefix=""):
+    """Distribution of N_max over the grid points with M* < ``SMALL_M``.
+
+    ``n_max`` is (M*, Re_f); returns the number of cells, the fraction above the
+    paper's 9, and the median, 90th percentile and maximum of N_max there.
+    """
+    small = np.asarray(n_max)[np.asarray(m_star) < SMALL_M]
+    if small.size == 0:
+        return {}
+    return {f"{prefix}small_m_cells": float(small.size),
+            f"{prefix}small_m_fraction_above_9": float(np.mean(small > PAPER_NMAX)),
+            f"{prefix}small_m_nmax_median": float(np.median(small)),
+            f"{prefix}small_m_nmax_p90": float(np.percentile(small, 90)),
+            f"{prefix}small_m_nmax_max": float(small.max())}
 
 
 def _bounce():
@@ -163,7 +189,9 @@ def headline(h5_path):
             bounce_final_spacing=float(f["bounce/spacing"][-1]),
             bounce_survived=float(f["bounce"].attrs["status"] == "ok"),
             map_runtime_s=float(f.attrs["map_runtime_s"]),
+            grid_m_star=float(m.size), grid_re_f=float(paper.shape[1]), a_star=A_STAR,
         )
+        out.update(small_mass_distribution(m, paper))
     return out
 
 

@@ -16,6 +16,12 @@ Theory overlay
     grid and the headline gives the rank correlation between ``N_max`` and
     ``1 / ln G`` (positive if the cascade sets the size).
 
+Small masses
+    The map reaches 10-13 at M* < 0.12 at isolated, parameter-sensitive
+    points; the headline gives the distribution there (``small_m_*``) and
+    the largest value on every sub-grid of stride ``COARSE_STRIDE`` (16 x 13
+    points, as coarse as the ``nmax`` map), ``coarse_*``.
+
     python -m experiments.nmax_fine  (or: flonon reproduce nmax_fine -o out)
 """
 
@@ -24,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _large_common as L
-from .nmax import A_STAR, CRITERIA, DT, _log_edges
+from .nmax import A_STAR, CRITERIA, DT, PAPER_NMAX, SMALL_M, _log_edges, small_mass_distribution
 
 NAME = "nmax_fine"
 FIGURE = "Fig. 13c, refined"
@@ -32,6 +38,9 @@ FIGURE = "Fig. 13c, refined"
 # ---- parameter block -------------------------------------------------------------
 FULL = dict(m_star=np.geomspace(0.05, 32.0, 64), re_f=np.geomspace(100.0, 5000.0, 64), t_end=400.0)
 QUICK = dict(m_star=np.geomspace(0.05, 32.0, 8), re_f=np.geomspace(100.0, 5000.0, 6), t_end=300.0)
+# Sub-grids of 16 x 13 points, about the resolution of ``nmax``'s 16 x 12 map (our reading of the
+# paper's figure, whose grid it does not state).
+COARSE_STRIDE = (4, 5)
 CHUNK = 2048          # formations per simulate() call (bounds the history buffers)
 
 
@@ -88,6 +97,33 @@ def _rank(x):
     return (sums / counts)[inv]
 
 
+def _coarse(m_star, n_max):
+    """N_max at M* < 0.12 on every sub-grid of stride ``COARSE_STRIDE`` (as coarse as ``nmax``'s map).
+
+    Returns the spread over the sub-grids' offsets of their largest small-M* value,
+    the share of offsets whose largest value stays within the paper's 9, and the
+    sub-grids' mean fraction of small-M* cells above 9.
+    """
+    sm, sr = COARSE_STRIDE
+    if n_max.shape[0] < 2 * sm or n_max.shape[1] < 2 * sr:
+        return {}
+    peaks, fractions = [], []
+    for i in range(sm):
+        for j in range(sr):
+            sub, m_sub = n_max[i::sm, j::sr], m_star[i::sm]
+            small = sub[m_sub < SMALL_M]
+            if small.size:
+                peaks.append(small.max())
+                fractions.append(np.mean(small > PAPER_NMAX))
+    peaks = np.asarray(peaks, float)
+    return dict(coarse_stride_m_star=float(sm), coarse_stride_re_f=float(sr),
+                coarse_small_m_nmax_max_lowest=float(peaks.min()),
+                coarse_small_m_nmax_max_median=float(np.median(peaks)),
+                coarse_small_m_nmax_max_highest=float(peaks.max()),
+                coarse_offsets_within_9=float(np.mean(peaks <= PAPER_NMAX)),
+                coarse_small_m_fraction_above_9=float(np.mean(fractions)))
+
+
 def headline(h5_path):
     import h5py
 
@@ -122,6 +158,8 @@ def headline(h5_path):
             points=int(paper.size),
             runtime_paper_s=float(f["paper"].attrs["runtime_s"]),
             runtime_chord_s=float(f["chord"].attrs["runtime_s"]),
+            grid_m_star=float(m.size), grid_re_f=float(paper.shape[1]), a_star=A_STAR,
+            **small_mass_distribution(m, paper), **_coarse(m, paper),
         )
 
 

@@ -291,6 +291,16 @@ def headline(h5_path):
                a_star=AMPLITUDE / C.CHORD,
                wavelength_over_chord=float(fl.theory.equilibrium_speed(AMPLITUDE, FREQUENCY, C.RHO, C.MU, C.CHORD,
                                                                       C.C_T, C.C_D) / (FREQUENCY * C.CHORD)))
+    # Paper: under the loads the pair keeps within 0.1 % of U*.
+    import h5py
+    u_star = float(fl.theory.equilibrium_speed(AMPLITUDE, FREQUENCY, C.RHO, C.MU, C.CHORD, C.C_T, C.C_D))
+    dev = []
+    with h5py.File(h5_path, "r") as f:
+        for name in ("curve", "refine"):
+            u = f[f"{name}/result/stats/U_mean"][()][:, -AVERAGE_WINDOWS:, :]
+            ok = f[f"{name}/intact"][()].astype(bool)
+            dev.append(np.abs(np.mean(u[ok], axis=(1, 2)) / u_star - 1.0))
+    out["max_abs_U_over_Ustar_minus_1"] = float(np.max(np.concatenate(dev)))
     rows = _stiffness(stiff)
     rel = np.abs(rows[:, 2] / rows[:, 3] - 1.0)
     out["k_rel_err_max"] = float(np.max(rel))

@@ -86,6 +86,19 @@ def test_nmax_matches_the_paper(reproduced):
     assert numbers["nmax_min_large_m"] == 4
     assert 5 <= numbers["nmax_max_m_above_0p1"] <= 9    # paper: at most 9 (for M* >= 0.1 here)
     assert numbers["example_event_flyer"] == 9          # paper Fig. 13a: flyer 9 hits flyer 8
+    _check_small_mass_distribution(numbers, "nmax")
+
+
+def _check_small_mass_distribution(numbers, name):
+    # The distribution at M* < 0.12 (where the maps exceed the paper's 9 at isolated cells) covers
+    # exactly the grid's cells there.  The quick grids hold 3-6 such cells, too few for the bulk's
+    # statement (full maps: 5.6-5.7 % above 9, median 7; experiments/PAPER.md).
+    module = registry.load_module(name)
+    m, r = np.asarray(module.QUICK["m_star"]), np.asarray(module.QUICK["re_f"])
+    assert numbers["small_m_cells"] == np.sum(m < 0.12) * r.size
+    assert 0.0 <= numbers["small_m_fraction_above_9"] <= 1.0
+    assert 4 <= numbers["small_m_nmax_median"] <= numbers["small_m_nmax_p90"] <= numbers["small_m_nmax_max"]
+    assert numbers["small_m_nmax_max"] <= L.CHAIN
 
 
 def test_nmax_largest_at_small_mass(reproduced):
@@ -136,6 +149,21 @@ def test_nmax_fine_map(reproduced):
     assert numbers["rank_correlation_nmax_re_f_moderate_m"] < -0.2
     with h5py.File(_h5(reproduced, "nmax_fine"), "r") as f:
         assert np.all(f["chord/n_max"][()] <= f["paper/n_max"][()])
+    _check_small_mass_distribution(numbers, "nmax_fine")
+
+
+def test_coarse_subgrids_of_a_known_map():
+    # A known map: 12 at one small-M* cell, 7 elsewhere.  Of the 4 x 5 offsets of a stride-(4, 5)
+    # sub-grid, the 5 with M* offset 3 hold no M* < 0.12 row (rows 0-2 are the small ones), and one
+    # of the other 15 meets the 12.
+    from experiments.nmax_fine import _coarse
+    m = np.geomspace(0.05, 32.0, 16)
+    n_max = np.full((16, 15), 7)
+    n_max[1, 3] = 12
+    out = _coarse(m, n_max)
+    assert out["coarse_small_m_nmax_max_highest"] == 12 and out["coarse_small_m_nmax_max_lowest"] == 7
+    assert np.sum(m < 0.12) == 3
+    assert out["coarse_offsets_within_9"] == pytest.approx(14 / 15)
 
 
 # ---- Fig. 14a: instability time -------------------------------------------------------

@@ -148,6 +148,8 @@ def test_pair_force_strength_strain_and_stiffness(reproduced):
     # Tensile: the paper's numerics ~10 %, its theory (22 %) overestimating them; the step load lies between.
     assert n["ramp_tensile_strain"] == pytest.approx(b.tensile_strain[0], abs=0.03)
     assert 0.10 < n["tensile_strain"] < n["ramp_tensile_strain"]
+    # Paper: under the loads the pair flies within 0.1 % of U*.
+    assert n["max_abs_U_over_Ustar_minus_1"] < 1e-3
     # Stiffness over the (f, A) grid against Eq. DeltaTSstarAndSpringConst.
     assert n["k_rel_err_max"] < 0.03
     assert n["max_force_residual_vs_theory"] < 0.02
