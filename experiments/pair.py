@@ -11,7 +11,9 @@ finite-tau roots of cos(2 pi S) = e^{-S/(f tau)}/2
 (``fl.theory.equilibrium_spacings``), and U/U* = 1 (the pair flies at the
 isolated speed).
 
-Parameter choices (DESIGN Sec. 6)
+Where the paper is silent (``experiments/PAPER.md``)
+    The foil: the Ramananarivo foils (c = 3.8 cm, c s = 29 cm^2; ``CGS`` in
+    ``experiments/_common.py``), the setup this figure reproduces.
     Tank circumference C = 400 cm: the paper does not give it.  It must hold
     the third state at the largest wavelength of the grid (3.2 lambda ~ 100 cm
     at A = 3 cm, f = 4 Hz) and leave a back gap long enough that the leader

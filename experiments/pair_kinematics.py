@@ -40,7 +40,9 @@ Stable positions against kappa_A and phi (Fig. 8b)
     1 + e^{-S/(f tau)} (paper Eq. kappaAinequality) and on the branch of
     Eq. kappaAsoln.
 
-Parameter choices
+Parameter choices (``experiments/PAPER.md``)
+    The foil: the Ramananarivo foils (c = 3.8 cm, c s = 29 cm^2; ``CGS`` in
+    ``experiments/_common.py``); the paper gives no other chord for this setup.
     M* = 0.16 (the paper's one stated validation mass), tau = 0.5 s; grids
     span kappa_f = 0.8-1.2 and kappa_A = 0.4-1.6 (the paper's Fig. 7e range).
 """

@@ -8,7 +8,9 @@ closed form U* (paper Eq. Ueqm, ``fl.theory.equilibrium_speed``); Re = rho U c/m
 is shown against Re_f = rho A f c/mu, and the Strouhal number St = A f/U over
 the grid.
 
-Parameter choices (paper Sec. III.A; DESIGN Sec. 6)
+Where the paper is silent (paper Sec. III.A; ``experiments/PAPER.md``)
+    The foil: the Ramananarivo foils (c = 3.8 cm, c s = 29 cm^2; ``CGS`` in
+    ``experiments/_common.py``), the setup this figure reproduces (paper Sec. III.A).
     rho = 1, mu = 0.01, c = 3.8 cm, C_T = 1, C_D = 10 as in the paper.  The
     grid spans A = 0.5-2.5 cm and f = 0.5-4 Hz: the paper does not list it,
     and because St = A f/U* = (A f)^(-1/3) / K depends on A f alone
