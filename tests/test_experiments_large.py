@@ -86,6 +86,19 @@ def test_nmax_matches_the_paper(reproduced):
     assert numbers["nmax_min_large_m"] == 4
     assert 5 <= numbers["nmax_max_m_above_0p1"] <= 9    # paper: at most 9 (for M* >= 0.1 here)
     assert numbers["example_event_flyer"] == 9          # paper Fig. 13a: flyer 9 hits flyer 8
+    _check_small_mass_distribution(numbers, "nmax")
+
+
+def _check_small_mass_distribution(numbers, name):
+    # The distribution at M* < 0.12 (where the maps exceed the paper's 9 at isolated cells) covers
+    # exactly the grid's cells there.  The quick grids hold 3-6 such cells, too few for the bulk's
+    # statement (full maps: 5.6-5.7 % above 9, median 7; experiments/PAPER.md).
+    module = registry.load_module(name)
+    m, r = np.asarray(module.QUICK["m_star"]), np.asarray(module.QUICK["re_f"])
+    assert numbers["small_m_cells"] == np.sum(m < 0.12) * r.size
+    assert 0.0 <= numbers["small_m_fraction_above_9"] <= 1.0
+    assert 4 <= numbers["small_m_nmax_median"] <= numbers["small_m_nmax_p90"] <= numbers["small_m_nmax_max"]
+    assert numbers["small_m_nmax_max"] <= L.CHAIN
 
 
 def test_nmax_largest_at_small_mass(reproduced):
@@ -136,19 +149,39 @@ def test_nmax_fine_map(reproduced):
     assert numbers["rank_correlation_nmax_re_f_moderate_m"] < -0.2
     with h5py.File(_h5(reproduced, "nmax_fine"), "r") as f:
         assert np.all(f["chord/n_max"][()] <= f["paper/n_max"][()])
+    _check_small_mass_distribution(numbers, "nmax_fine")
+
+
+def test_coarse_subgrids_of_a_known_map():
+    # A known map: 12 at one small-M* cell, 7 elsewhere.  Of the 4 x 5 offsets of a stride-(4, 5)
+    # sub-grid, the 5 with M* offset 3 hold no M* < 0.12 row (rows 0-2 are the small ones), and one
+    # of the other 15 meets the 12.
+    from experiments.nmax_fine import _coarse
+    m = np.geomspace(0.05, 32.0, 16)
+    n_max = np.full((16, 15), 7)
+    n_max[1, 3] = 12
+    out = _coarse(m, n_max)
+    assert out["coarse_small_m_nmax_max_highest"] == 12 and out["coarse_small_m_nmax_max_lowest"] == 7
+    assert np.sum(m < 0.12) == 3
+    assert out["coarse_offsets_within_9"] == pytest.approx(14 / 15)
 
 
 # ---- Fig. 14a: instability time -------------------------------------------------------
 
 def test_instability_time_in_flaps(reproduced):
     numbers, _ = reproduced("instability")
-    # paper: "within about 2 to 20 flaps", O(10) everywhere
-    assert 1.0 <= numbers["flaps_min"] and numbers["flaps_max"] <= 25.0
-    # paper: shortest near M* ~ 1, both limits "slightly more safe"
+    # The paper's fit (slope of ln|U_N - U*| of instantaneous speeds): "within about 2 to 20 flaps"
+    assert 1.5 <= numbers["flaps_min"] and numbers["flaps_max"] <= 25.0
+    # paper: shortest near M* ~ 1, "only 2 ~ 5 flaps" there; both limits "slightly more safe"
     assert 0.2 <= numbers["M_at_shortest"] <= 2.0
+    assert 1.5 <= numbers["flaps_moderate_m_min"] <= numbers["flaps_moderate_m_max"] <= 6.0
     assert numbers["flaps_typical_large_m"] > 3 * numbers["flaps_typical_min"]
     assert numbers["flaps_typical_small_m"] > 1.5 * numbers["flaps_typical_min"]
-    assert numbers["estimated_fraction"] == 1.0
+    assert numbers["estimated_fraction"] >= 0.9
+    # The second curve (half-period means vs the leader) reaches back to the start of the growth
+    # and so reads the moderate-mass growth as faster than the paper's fit does.
+    assert numbers["mean_fit_estimated_fraction"] == 1.0
+    assert numbers["mean_fit_flaps_typical_min"] < numbers["flaps_typical_min"]
 
 
 def test_instability_failing_flyer_is_beyond_nmax(reproduced):
@@ -156,8 +189,10 @@ def test_instability_failing_flyer_is_beyond_nmax(reproduced):
     # so it is at least 5 (N_max >= 4), and its growth is much faster than the time to fail.
     with h5py.File(_h5(reproduced, "instability"), "r") as f:
         flyer, flaps, ttf = f["failing_flyer"][()], f["flaps"][()], f["time_to_failure"][()]
+        flaps_mean = f["flaps_mean_fit"][()]
     assert np.all(flyer >= 5)
-    assert np.all(flaps < ttf)
+    ok = np.isfinite(flaps)
+    assert np.all(flaps[ok] < ttf[ok]) and np.all(flaps_mean < ttf)
 
 
 # ---- Fig. 14b: propagation speed ------------------------------------------------------

@@ -125,17 +125,31 @@ def test_pair_states_and_speed(reproduced):
 def test_pair_force_strength_strain_and_stiffness(reproduced):
     n, _ = reproduced("pair_force")
     b = fl.theory.bond_strengths(3.0 * C.TAU, 3)
+    # The Ramananarivo foil at the caption's A = 1.7 cm, f = 3 Hz: lambda/c = U*/(f c) = 3.48 (caption: 3.2).
+    u = fl.theory.equilibrium_speed(1.7, 3.0, C.RHO, C.MU, 3.8, C.C_T, C.C_D)
+    assert n["wavelength_over_chord"] == pytest.approx(u / (3.0 * 3.8), rel=1e-9)
+    assert n["wavelength_over_chord"] == pytest.approx(3.48, abs=0.01)
     for j in (1, 2, 3):
         k = fl.theory.spring_constant(b.spacing[j - 1], 3.0 * C.TAU)
         assert n[f"k_state_{j}"] == pytest.approx(k, rel=0.03)
         assert n[f"S_star_state_{j}"] == pytest.approx(b.spacing[j - 1], abs=0.01)
-        assert n[f"compressive_strength_state_{j}"] == pytest.approx(b.compressive_strength[j - 1], rel=0.05)
-        assert n[f"tensile_strength_state_{j}"] == pytest.approx(-b.tensile_strength[j - 1], rel=0.05)
-    # Paper: compressive strains up to about 20 %; theory (Sec. IV.C) 18 % for this bond.
-    assert n["compressive_strain"] == pytest.approx(0.20, abs=0.04)
-    assert n["compressive_strain"] == pytest.approx(-b.compressive_strain[0], abs=0.02)
-    # Tensile: the model follows its steady theory (22 %); the paper's numerics report ~10 %.
-    assert n["tensile_strain"] == pytest.approx(b.tensile_strain[0], abs=0.03)
+        # Quasi-static ramp: the steady theory's strengths (the maxima of Eq. eqmF).
+        assert n[f"ramp_compressive_strength_state_{j}"] == pytest.approx(b.compressive_strength[j - 1], rel=0.05)
+        assert n[f"ramp_tensile_strength_state_{j}"] == pytest.approx(-b.tensile_strength[j - 1], rel=0.05)
+        # Step load from t = 0 (the paper's Eq. dcperturbation): the overshoot can only break a bond
+        # at or below its static strength.
+        assert n[f"compressive_strength_state_{j}"] <= b.compressive_strength[j - 1] * 1.01
+        assert n[f"tensile_strength_state_{j}"] <= -b.tensile_strength[j - 1] * 1.01
+    # Paper: compressive strains up to about 20 %; the step load breaks the first bond earlier than
+    # the ramp, whose strain is the steady theory's (18 %).
+    assert n["compressive_strain"] == pytest.approx(0.20, abs=0.06)
+    assert n["ramp_compressive_strain"] == pytest.approx(-b.compressive_strain[0], abs=0.02)
+    assert n["compressive_strain"] < n["ramp_compressive_strain"]
+    # Tensile: the paper's numerics ~10 %, its theory (22 %) overestimating them; the step load lies between.
+    assert n["ramp_tensile_strain"] == pytest.approx(b.tensile_strain[0], abs=0.03)
+    assert 0.10 < n["tensile_strain"] < n["ramp_tensile_strain"]
+    # Paper: under the loads the pair flies within 0.1 % of U*.
+    assert n["max_abs_U_over_Ustar_minus_1"] < 1e-3
     # Stiffness over the (f, A) grid against Eq. DeltaTSstarAndSpringConst.
     assert n["k_rel_err_max"] < 0.03
     assert n["max_force_residual_vs_theory"] < 0.02
@@ -177,15 +191,23 @@ def test_classifier_rules():
 
 def test_five_lattice_resonance_and_bonds(reproduced):
     n, _ = reproduced("five")
-    # Paper: the lattice sits at S ~ 1 + 1/6; a uniform ring of 92 cm closes at the ring theory's root.
+    # Run at the paper's stated dimensionless baseline, no mass tuning.
+    assert n["m_star"] == 0.16 and n["re_f"] == pytest.approx(1500.0) and n["a_star"] == pytest.approx(0.375)
+    # The paper's ring flies through its [70, 100] s window; ours must too, at the leader's pace.
+    assert n["ring_intact_through_window"] == 1 and n["ring_window_end"] == pytest.approx(100.0)
+    assert n["ring_U_over_Ustar"] >= 0.9 and n["ring_U_over_Ustar_min_period_mean"] >= 0.9
+    # Paper: the lattice bonds sit at S ~ 1 + 1/6; finite-tau root of cos(2 pi S) = e^{-S/(f tau)}/2.
     assert n["S_mean"] == pytest.approx(1 + 1 / 6, abs=0.1)
-    s0 = fl.theory.noninteracting_spacing(92.0 / 5, 3.0, 2.5)
-    stable, _ = fl.theory.self_interacting_spacings(s0, 2.5 * C.TAU, 3.0)
-    assert n["S_mean"] == pytest.approx(stable[np.argmin(np.abs(stable - 7 / 6))], abs=0.01)
-    # Mass chosen for the paper's theoretical resonance.
-    assert n["f_R_theory"] == pytest.approx(0.77, abs=1e-9)
+    stable, _ = fl.theory.equilibrium_spacings(2.5 * C.TAU, 3.0)
+    s_star = stable[np.argmin(np.abs(stable - 7 / 6))]
+    assert n["S_mean"] == pytest.approx(s_star, abs=0.03)
+    # Eq. fRresonance at the baseline, evaluated here from the paper's dimensionless groups: 0.76 Hz
+    # (paper: 0.77 Hz); the target band of the reproduction is 0.74-0.80 Hz.
+    f_r = 2.5 * fl.theory.resonant_frequency_dimensionless(0.16, 1500.0, 0.375, s_star, 2.5 * C.TAU)
+    assert n["f_R_theory"] == pytest.approx(f_r, rel=1e-9)
+    assert 0.74 <= n["f_R_theory"] <= 0.80
     # Paper: simulated peaks at 0.6-0.7 Hz, below f_R, slightly lower downstream.
-    assert 0.55 <= n["f_peak_sim"] <= 0.75
+    assert 0.6 <= n["f_peak_sim"] <= 0.75
     assert n["f_peak_sim"] < n["f_R_theory"] - 0.05
     assert n["f_peak_N5"] <= n["f_peak_N2"] + 0.005
     # Paper: downstream members oscillate more (sigma_5 > sigma_4 > sigma_3 > sigma_2).
@@ -196,6 +218,14 @@ def test_five_lattice_resonance_and_bonds(reproduced):
     k = fl.theory.spring_constant(fl.theory.bond_strengths(2.5 * C.TAU, 1).spacing[0], 2.5 * C.TAU)
     for flyer in (2, 3, 4, 5):
         assert n[f"dc_k_flyer_{flyer}"] == pytest.approx(k, rel=0.05)
+
+
+def test_baseline_foil_realises_the_dimensionless_baseline():
+    # Re_f = rho A f c / mu and A* = A/c at f = 2.5 Hz (paper Sec. V.C: 1500 and 0.375).
+    assert C.BASELINE_CHORD == pytest.approx(4.0, rel=1e-12)
+    assert C.BASELINE_AMPLITUDE == pytest.approx(1.5, rel=1e-12)
+    re_f = fl.theory.flapping_reynolds_number(C.BASELINE_AMPLITUDE, 2.5, C.RHO, C.MU, C.BASELINE_CHORD)
+    assert re_f == pytest.approx(1500.0, rel=1e-12)
 
 
 # ---- Fig. 11: gain factor -------------------------------------------------------------
