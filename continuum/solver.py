@@ -762,9 +762,9 @@ def solve(model: Model, grid: Grid, t_end: float, dt: float = 0.02, *, save_ever
     ContinuumResult
     """
     if not isinstance(model, Model):
-        raise ValueError(f"model={model!r} is not allowed: pass a continuum.model.Model")
+        raise ValueError(f"model={model!r} is not allowed: pass a flonon_ti.continuum.model.Model")
     if not isinstance(grid, Grid):
-        raise ValueError(f"grid={grid!r} is not allowed: pass a continuum.solver.Grid")
+        raise ValueError(f"grid={grid!r} is not allowed: pass a flonon_ti.continuum.solver.Grid")
     if backend not in BACKENDS:
         raise ValueError(f"backend={backend!r} is not allowed: use one of {BACKENDS}")
     if reconstruction not in ("muscl", "constant"):

@@ -207,7 +207,7 @@ def save_figure(fig, path, title=None):
 
 
 def script_main(name):
-    """``python -m experiments.NAME [--out DIR] [--quick]``: the registry's reproduce."""
+    """``python -m flonon_ti.experiments.NAME [--out DIR] [--quick]``: the registry's reproduce."""
     import argparse
 
     import flonon_ti as fl

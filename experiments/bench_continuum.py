@@ -34,8 +34,8 @@ def main(argv=None):
 
     import numpy as np
     import flonon_ti as fl
-    from continuum.model import Model
-    from continuum.solver import Grid, solve
+    from flonon_ti.continuum.model import Model
+    from flonon_ti.continuum.solver import Grid, solve
 
     fl.init("cpu", threads=args.threads)
     model = Model(m_star=0.1, f_tau=0.5)

@@ -4,7 +4,7 @@ A force ``a_AC cos(2 pi f_AC t)`` on the leader (``fl.AC`` with phase ``-pi/2``:
 no net impulse, hence no drifting displacement to leak into the lock-in); after the transient each member
 oscillates at ``omega = 2 pi f_AC`` with amplitude ``~ exp(kappa n)``.  The chain's
 rate is ``kappa = ln|H(i omega)|`` (``fl.theory.transfer_function``); the box
-continuum's is ``2 Re[(H - 1)/(H + 1)]`` (``continuum.linear.open_spatial_rate``):
+continuum's is ``2 Re[(H - 1)/(H + 1)]`` (``flonon_ti.continuum.linear.open_spatial_rate``):
 equal while the phase lag per member is small, apart as it nears pi (a short
 wave, which the continuum puts at ``q -> inf``).
 
@@ -72,8 +72,8 @@ def _fit_kappa(amp, members):
 
 def run(path, quick=False):
     import flonon_ti as fl
-    from continuum.solver import Grid, solve
-    from continuum import linear as L
+    from flonon_ti.continuum.solver import Grid, solve
+    from flonon_ti.continuum import linear as L
 
     k = 1 if quick else 0
     n, freqs, t_end, window = N[k], FREQUENCIES[k], T_END[k], WINDOW[k]

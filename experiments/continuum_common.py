@@ -61,7 +61,7 @@ def discrete_kwargs(regime):
 
 
 def continuum_model(regime):
-    from continuum.model import Model
+    from flonon_ti.continuum.model import Model
     return Model(m_star=regime["m_star"], re_f=regime["re_f"], a_star=regime["a_star"],
                  f_tau=regime["f_tau"])
 

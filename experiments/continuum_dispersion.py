@@ -5,7 +5,7 @@ discrete chain's rightmost roots (``fl.theory.ring_roots``), the box continuum's
 (the same at ``theta = 2 arctan(q/2)``), the second-order Taylor closure with the
 delay kept (Berg-Mason-Woods type, ill-posed), and the two local continua of
 traffic type tuned to the chain's long-wave coefficients, Payne-Whitham-like and
-Aw-Rascle-Zhang-like (``continuum.linear.local_model_rates``).
+Aw-Rascle-Zhang-like (``flonon_ti.continuum.linear.local_model_rates``).
 
 Measurements:
 
@@ -51,7 +51,7 @@ DISCRETE_DT = 0.01
 
 
 def _theory(group, regime, n_q):
-    from continuum import linear as L
+    from flonon_ti.continuum import linear as L
     model = CC.continuum_model(CC.REGIMES[regime])
     chain = model.linear_chain()
     q = np.linspace(np.pi / n_q, np.pi, n_q)
@@ -85,8 +85,8 @@ def _theory(group, regime, n_q):
 
 def run(path, quick=False):
     import flonon_ti as fl
-    from continuum.solver import Grid, solve
-    from continuum import linear as L
+    from flonon_ti.continuum.solver import Grid, solve
+    from flonon_ti.continuum import linear as L
 
     k = 1 if quick else 0
     params = dict(regimes={r: CC.REGIMES[r] for r in THEORY_REGIMES}, n_q=N_Q[k],

@@ -6,7 +6,7 @@ leader (``fl.Impulse``, magnitude ``KICK`` in ``F0`` x periods) slows it by
 ``a KICK / gamma``.  Every member must end up displaced by the same amount
 (``H(0) = 1``), and the displacement front travels down the chain at the
 long-wave speed ``c1 = K/(gamma + K S*)`` members per period while spreading as
-``sqrt(2 D t)`` (``continuum.linear.long_wave``).
+``sqrt(2 D t)`` (``flonon_ti.continuum.linear.long_wave``).
 
 * ``/discrete/stable``: the flapping chain of ``N`` (E = 2: kicked and an unkicked
   twin; their difference removes the flapping exactly as far as it is linear).
@@ -66,7 +66,7 @@ def _moments(labels, dg):
 
 def run(path, quick=False):
     import flonon_ti as fl
-    from continuum.solver import Grid, solve
+    from flonon_ti.continuum.solver import Grid, solve
 
     k = 1 if quick else 0
     n, n_long, t_end = N[k], N_LONG[k], T_END[k]
@@ -112,7 +112,7 @@ def run(path, quick=False):
             mean, var = _moments(members[1:], dg)
             C.put(a, f"{name}_front", mean, "members", "first moment of dg", "save")
             C.put(a, f"{name}_width2", var, "members^2", "variance of dg", "save")
-        from continuum.linear import long_wave
+        from flonon_ti.continuum.linear import long_wave
         lw = long_wave(chain)
         a.attrs["c1"] = lw.c1
         a.attrs["diffusion"] = lw.diffusion

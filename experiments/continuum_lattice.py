@@ -52,7 +52,7 @@ def _runs(quick):
 
 def run(path, quick=False):
     import flonon_ti as fl
-    from continuum.solver import Grid, solve
+    from flonon_ti.continuum.solver import Grid, solve
 
     runs = _runs(quick)
     window = AVERAGE_WINDOW[1 if quick else 0]

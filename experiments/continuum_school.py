@@ -75,7 +75,7 @@ def _reduced_waves(model, s_block):
 
 def run(path, quick=False):
     import flonon_ti as fl
-    from continuum.solver import Grid, solve
+    from flonon_ti.continuum.solver import Grid, solve
 
     k = 1 if quick else 0
     params = dict(stable=CC.STABLE, weak=CC.WEAK, n_block=N_BLOCK[k], block=BLOCK[k], s_block=S_BLOCK,
@@ -144,7 +144,7 @@ def run(path, quick=False):
             r.attrs[f"{name}_label_speed"] = float(rate.imag / q)
             r.attrs[f"{name}_late_growth"] = float(rate.real)
         r.attrs["linear_label_speed"] = float(
-            __import__("continuum.linear", fromlist=["ring_rates"]).ring_rates(
+            __import__("flonon_ti.continuum.linear", fromlist=["ring_rates"]).ring_rates(
                 wmodel.linear_chain(), q, "exact", 1)[0].imag / q)
         r.attrs["discrete_status"] = str(rres.status[0])
         r.attrs["continuum_status"] = cring.status

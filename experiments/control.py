@@ -38,7 +38,7 @@ Parameter choices
     spacing for a while; 3 is past every stable lattice site it visits).
     dt = 0.01 periods (AB4).
 
-    python -m experiments.control  (or: flonon reproduce control -o out)
+    python -m flonon_ti.experiments.control  (or: flonon reproduce control -o out)
 """
 
 from __future__ import annotations

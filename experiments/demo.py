@@ -6,7 +6,7 @@ the leader's U*, with a small kick on the leader after 20 periods.  The run
 writes DIR/demo.h5 (the full result) and DIR/demo.png (read back from the
 file): spacings S_n(t), and their amplitude growing down the group.
 
-    python -m experiments.demo --out out
+    python -m flonon_ti.experiments.demo --out out
 """
 
 import argparse

@@ -35,7 +35,7 @@ Measures (all with the truncate protocol of :mod:`experiments._large_common`)
     Failure percentages carry Wilson 95 % intervals; N_max its mean with a
     95 % normal interval and its histogram.
 
-    python -m experiments.disorder  (or: flonon reproduce disorder -o out)
+    python -m flonon_ti.experiments.disorder  (or: flonon reproduce disorder -o out)
 """
 
 from __future__ import annotations

@@ -32,7 +32,7 @@ Parameter choices (the paper is silent)
     hand-picked so that 0.05, the "small amplitude" of the headline, is on the grid).
     dt = 0.01 periods.
 
-    python -m experiments.failure  (or: flonon reproduce failure -o out)
+    python -m flonon_ti.experiments.failure  (or: flonon reproduce failure -o out)
 """
 
 from __future__ import annotations

@@ -18,7 +18,7 @@ Each cell's failure fraction is given with its Wilson 95 % score interval.
 The realisations run in chunks of ``CHUNK`` formations (history buffers of
 ~60 kB per formation); a fixed seed makes the file reproducible.
 
-    python -m experiments.failure_large  (or: flonon reproduce failure_large -o out)
+    python -m flonon_ti.experiments.failure_large  (or: flonon reproduce failure_large -o out)
 """
 
 from __future__ import annotations

@@ -42,7 +42,7 @@ Parameter choices (the paper is silent)
     (400, 0.25).  M*: 16 log-spaced values in [0.05, 32] (the paper's range).
     300 periods (every chain has failed by 140), dt = 0.01.
 
-    python -m experiments.instability  (or: flonon reproduce instability -o out)
+    python -m flonon_ti.experiments.instability  (or: flonon reproduce instability -o out)
 """
 
 from __future__ import annotations

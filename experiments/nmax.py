@@ -36,7 +36,7 @@ Parameter choices (the paper is silent)
     dt = 0.01 periods (AB4; N_max is the same with dt = 0.005 except at a few
     points with M* < 0.1, where the chain is chaotic and N_max moves by 1-2).
 
-    python -m experiments.nmax  (or: flonon reproduce nmax -o out)
+    python -m flonon_ti.experiments.nmax  (or: flonon reproduce nmax -o out)
 """
 
 from __future__ import annotations

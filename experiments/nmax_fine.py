@@ -16,7 +16,7 @@ Theory overlay
     grid and the headline gives the rank correlation between ``N_max`` and
     ``1 / ln G`` (positive if the cascade sets the size).
 
-    python -m experiments.nmax_fine  (or: flonon reproduce nmax_fine -o out)
+    python -m flonon_ti.experiments.nmax_fine  (or: flonon reproduce nmax_fine -o out)
 """
 
 from __future__ import annotations

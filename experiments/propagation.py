@@ -37,7 +37,7 @@ Parameter choices (the paper is silent)
     ``Delta`` of 0.1 period), ``sigma = duration / 4``.  dt = 0.01 periods;
     saved every step (the peak times are read off the saves).
 
-    python -m experiments.propagation  (or: flonon reproduce propagation -o out)
+    python -m flonon_ti.experiments.propagation  (or: flonon reproduce propagation -o out)
 """
 
 from __future__ import annotations

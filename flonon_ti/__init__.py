@@ -2,10 +2,16 @@
 
 Layers (each a module): physics (``physics``, ``controllers``, ``params``,
 ``forcing``, ``theory``), stepping (``history``, ``stepper``, ``reference``), running
-(``ensemble``, ``store``, ``result``), and the face (``api``).
+(``ensemble``, ``store``, ``result``), and the face (``api``).  The repository's
+``continuum/`` and ``experiments/`` are installed as ``flonon_ti.continuum`` and
+``flonon_ti.experiments``.
 """
 
 __version__ = "0.1.0"
+
+from . import _source_tree
+
+_source_tree.install(__name__, __file__)   # a checkout serves continuum/ and experiments/ as installed
 
 from . import controllers, theory
 from .api import load, simulate

@@ -162,7 +162,7 @@ def _cmd_sweep(args):
 
 def _cmd_reproduce(args):
     try:
-        from experiments import registry
+        from flonon_ti.experiments import registry
     except ImportError as exc:
         raise UsageError(f"the experiments package cannot be imported: {exc}") from None
     known = registry.names()

@@ -3,7 +3,7 @@
 import pytest
 
 import flonon_ti as fl
-from experiments import registry
+from flonon_ti.experiments import registry
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -256,7 +256,7 @@ def headline(h5_path):
 
 
 def test_reproduce_lists_and_runs_registered_experiments(tmp_path, capsys, monkeypatch):
-    from experiments import registry
+    from flonon_ti.experiments import registry
     (tmp_path / "fake_experiment.py").write_text(FAKE_EXPERIMENT)
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.setattr(registry, "MODULES", {"fake": "fake_experiment", "zeta": "fake_experiment"})

@@ -14,9 +14,9 @@ import pytest
 
 import flonon_ti as fl
 from flonon_ti import theory as th
-from continuum import linear
-from continuum.model import Model, leader_force
-from continuum.solver import ORDER_LABEL, ORDER_TIME, Grid, flux_slope_weight, solve
+from flonon_ti.continuum import linear
+from flonon_ti.continuum.model import Model, leader_force
+from flonon_ti.continuum.solver import ORDER_LABEL, ORDER_TIME, Grid, flux_slope_weight, solve
 
 # A string-stable chain (finite wake decay, zeta = 0.84) and a weakly unstable one.
 STABLE = dict(m_star=0.1, f_tau=0.5)

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import flonon_ti as fl
-from experiments import registry
+from flonon_ti.experiments import registry
 from flonon_ti.controllers import GapDamper
 
 BASELINE = dict(m_star=0.16, re_f=1500.0, a_star=0.375)

@@ -1,6 +1,6 @@
 """The large-formation experiments (paper Sec. V, Figs. 13-15, and beyond) at quick size.
 
-Each experiment runs once per session through ``experiments.registry.reproduce``.
+Each experiment runs once per session through ``flonon_ti.experiments.registry.reproduce``.
 Its numbers are checked against the paper's statements, against ``fl.theory``
 evaluated here, or against logical consequences of the model (one-way coupling:
 a stricter contact criterion can only shrink N_max) -- never against earlier
@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 import flonon_ti as fl
-from experiments import _large_common as L
-from experiments import registry
+from flonon_ti.experiments import _large_common as L
+from flonon_ti.experiments import registry
 
 OURS = ("disorder", "failure", "failure_large", "instability", "nmax", "nmax_fine", "propagation")
 

@@ -1,6 +1,6 @@
 """The validation experiments (paper Sec. III, Figs. 3-11) at quick size.
 
-Each experiment runs once per session through ``experiments.registry.reproduce``;
+Each experiment runs once per session through ``flonon_ti.experiments.registry.reproduce``;
 its JSON numbers are checked against the paper's statements and against
 ``fl.theory`` evaluated here, never against earlier output of the experiment.
 Tolerances are far below the size of what they guard (e.g. 0.1 on a lattice
@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 import flonon_ti as fl
-from experiments import _common as C
-from experiments import registry
+from flonon_ti.experiments import _common as C
+from flonon_ti.experiments import registry
 
 OURS = ("five", "gain", "pair", "pair_force", "pair_kinematics", "self_interacting", "solo")
 
@@ -90,7 +90,7 @@ def test_self_interacting_hysteresis_and_coexisting_states(reproduced):
     # Paper: the ensemble finds a state near 7 + 1/6.
     assert n["found_state_near_7_1_6"] == 1
     # The fast plateau at the top of the sweep against the steady theory (branches ~1 apart).
-    from experiments import self_interacting as si
+    from flonon_ti.experiments import self_interacting as si
     f_top = si.QUICK["sweep_f_max"]
     s0 = fl.theory.noninteracting_spacing(si.LENGTH, si.AMPLITUDE, f_top)
     stable, _ = fl.theory.self_interacting_spacings(s0, f_top * C.TAU, 12.0)
@@ -160,7 +160,7 @@ def test_pair_kinematics_states_phase_and_bounds(reproduced):
 
 
 def test_classifier_rules():
-    from experiments.pair_kinematics import classify_point, classify_run
+    from flonon_ti.experiments.pair_kinematics import classify_point, classify_run
     assert classify_point(["position", "separation"]) == "stable position"
     assert classify_point(["cycle", "collision"]) == "stable cycle"
     assert classify_point(["collision", "separation"]) == "unstable position"
