@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import math
+
 from .ensemble import DEFAULT_PHYSICS, run
-from .params import build_problem
+from .params import DEFAULT_COLLISION_SPACING, DEFAULT_SEPARATION_SPACING, build_problem, numpydoc_parameters
 from .physics import check_physics
 from .result import Result
 from .store import load
@@ -11,52 +13,49 @@ from .store import load
 __all__ = ["simulate", "load"]
 
 
-def simulate(**kwargs) -> Result:
-    """Simulate an ensemble of in-line formations of flapping flyers.
-
-    Parameters (keywords only; see the README for the full table)
-    ----------
-    n_flyers : int >= 1, default 2
-    t_end, dt, save_every, stats_every : times in the call's units (leader
-        periods when dimensionless, seconds in cgs); t_end, save_every and
-        stats_every are whole multiples of dt.  ``save_every=None`` keeps only
-        the last state; ``stats_every`` sets the window of the running
-        statistics (mean, std, min, max of S_n and U_n).
-    units : "dimensionless" (m_star, re_f, a_star, amplitude_ratio,
-        frequency_ratio, mass_ratio) or "cgs" (rho, mu, chord, span, mass,
-        amplitude [cm, peak-to-peak], frequency [Hz]).  ``phase``, ``tau``,
-        ``c_t`` and ``c_d`` belong to both; ``tau`` is in periods or seconds.
-    geometry : "open" or "cyclic" (needs ``length``, the circumference).
-    spacing : initial S0 in units of the upstream wavelength U0 / f_{n-1}.
-    speed : initial speed U0 (None: the leader's isolated equilibrium U*).
-    forcing : sequence of :class:`DC`, :class:`AC`, :class:`Impulse`.
-    on_collision : "stop" freezes a formation at its first event;
-        "truncate" drops the failing flyer and all behind it and carries on.
-    collision_spacing : S below which a bond counts as a collision (default
-        0.01, the paper's "slightly above zero"), or "chord" for a gap below
-        one chord.  Near contact the follower's thrust collapses and it can
-        bounce back from S ~ 0.02, so the choice matters.
-    separation_spacing : S above which an open-chain bond counts as broken
-        (default 4); it also sizes the wake history buffer.
-    stall_speed : speed at or below which a flyer stalls (default 0; -inf: never).
-    history : optional length of the wake history (call's time unit).
-    physics : a :class:`Physics` instance (default: the paper's laws).
-    control : up to four numbers (scalars or (E,)) handed to ``Physics.phase_rate``.
-    reaction_delay : how long before each step a controller senses (multiple of dt).
-    progress : show a progress bar.
-
-    Flyer arguments (amplitude, frequency, phase, mass and the ratios)
-    broadcast against (E, N); formation arguments are scalars or (E,);
-    ``spacing`` may also be (E, N-1).
-
-    Returns
-    -------
-    Result
-    """
-    physics = kwargs.get("physics")
+def simulate(
+    *,
+    n_flyers=2, t_end=60.0, dt=0.01, save_every=0.01, stats_every=None,
+    units="dimensionless",
+    m_star=0.16, re_f=1500.0, a_star=0.375, amplitude_ratio=1.0, frequency_ratio=1.0, mass_ratio=1.0,
+    rho=1.0, mu=0.01, chord=3.8, span=29.0 / 3.8, mass=None, amplitude=None, frequency=None,
+    phase=0.0, tau=math.inf, c_t=1.0, c_d=10.0,
+    geometry="open", length=None, spacing=1.25, speed=None,
+    forcing=(),
+    collision_spacing=DEFAULT_COLLISION_SPACING, separation_spacing=DEFAULT_SEPARATION_SPACING,
+    stall_speed=0.0, on_collision="stop",
+    method="ab4", history=None, physics=None, control=(), reaction_delay=0.0,
+    progress=False,
+) -> Result:
+    # The docstring is written from the parameter table (params.PARAMETERS), below.
+    given = {name: value for name, value in locals().items() if value is not _DEFAULTS[name]}
     if physics is None:
         physics = DEFAULT_PHYSICS
     check_physics(physics)
-    progress = bool(kwargs.get("progress", False))
-    problem = build_problem(kwargs)
-    return run(problem, physics, progress=progress)
+    problem = build_problem(given)
+    return run(problem, physics, progress=bool(progress))
+
+
+# A keyword left at its default is not passed on: the call's config records what
+# was given, and a name of the other unit system is refused only when given.
+_DEFAULTS = dict(simulate.__kwdefaults__)
+
+simulate.__doc__ = f"""Simulate an ensemble of in-line formations of flapping flyers.
+
+All parameters are keyword-only.  Times and lengths are in the call's units:
+leader periods and leader amplitudes A when ``units="dimensionless"``, s and
+cm in cgs.  E is the ensemble size (the broadcast of every array argument),
+N the number of flyers.  Flyer arguments broadcast against (E, N) as numpy
+does (a 1-D array is per flyer, (E, 1) per formation); ``spacing`` against
+(E, N-1) (a 1-D array is per bond); formation arguments are a scalar or (E,).
+Invalid input raises ``ValueError`` naming the parameter before anything is
+compiled.
+
+{numpydoc_parameters()}
+
+Returns
+-------
+Result
+    ``t`` (nt,), ``X``, ``U`` (E, nt, N), ``status`` (E,) ...; see
+    :class:`flonon_ti.Result`.
+"""

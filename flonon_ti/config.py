@@ -98,7 +98,7 @@ from numbers import Integral, Real
 import numpy as np
 
 from .forcing import AC, DC, Impulse
-from .params import CGS_ONLY, DIMENSIONLESS_ONLY, FLYER_ARGS
+from .params import CGS_ONLY, DIMENSIONLESS_ONLY, PARAMETERS, keys_of
 
 __all__ = [
     "Config", "SweepSpec", "Draw", "PhysicsSpec", "ConfigError", "load_config", "parse_config",
@@ -110,29 +110,24 @@ class ConfigError(ValueError):
     """A configuration problem; ``str(error)`` is one line naming the key."""
 
 
-# Settings shared by every formation of one simulate() call: they fix the
-# shapes of the outputs (time axis, flyer count), so they cannot be swept.
-GLOBAL_KEYS = ("n_flyers", "t_end", "dt", "save_every", "stats_every", "units", "geometry",
-               "on_collision", "method", "history")
-# Scalars or (E,) per formation.
-FORMATION_KEYS = ("c_t", "c_d", "tau", "m_star", "re_f", "a_star", "rho", "mu", "chord", "span",
-                  "length", "speed", "collision_spacing", "separation_spacing", "stall_speed",
-                  "reaction_delay")
-FLYER_KEYS = tuple(FLYER_ARGS)
-SWEEPABLE = FORMATION_KEYS + FLYER_KEYS + ("spacing",)
+# The key lists come from simulate()'s parameter table (params.PARAMETERS).
+# "global": settings shared by every formation of one simulate() call; they
+# fix the shapes of the outputs (time axis, flyer count), so they cannot be swept.
+GLOBAL_KEYS = keys_of("global")
+FORMATION_KEYS = keys_of("formation")          # scalars or (E,) per formation
+FLYER_KEYS = keys_of("flyer")
+SWEEPABLE = FORMATION_KEYS + FLYER_KEYS + keys_of("bond")
 # ``control``: numbers for a Physics controller, a list of up to four (not swept).
 # ``physics``: "FILE.py:CLASS" or "MODULE:CLASS", the same for every formation.
-CONFIG_KEYS = GLOBAL_KEYS + SWEEPABLE + ("forcing", "control", "physics")
+CONFIG_KEYS = tuple(p.name for p in PARAMETERS if p.in_config)
 # Keys of a file that are not simulate() keywords: the physics constructor's arguments.
 FILE_KEYS = ("physics_args",)
 # simulate() keywords a file cannot set, and why.
-NOT_IN_FILES = {
-    "progress": "progress bars are the command line's business (--quiet turns them off)",
-}
+NOT_IN_FILES = {p.name: p.not_in_config for p in PARAMETERS if not p.in_config}
 SWEEP_KEYS = ("grid", "random", "repeats", "seed", "chunk_size")
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice")
 FORCING_TYPES = {"DC": DC, "AC": AC, "Impulse": Impulse}
-_NONE_ALLOWED = ("save_every", "stats_every", "history", "speed", "length")
+_NONE_ALLOWED = tuple(p.name for p in PARAMETERS if p.none_ok)
 _FORCING_KEY = re.compile(r"^forcing\[(\d+)\]\.([a-z_]+)$")
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 import os
+import textwrap
 from dataclasses import dataclass, field
 from numbers import Integral
 
@@ -22,7 +23,8 @@ from scipy.special import ndtr
 
 from .forcing import FORCING_KINDS, KIND_AC, KIND_DC, KIND_IMPULSE, forcing_arrays
 
-__all__ = ["Problem", "build_problem", "FORM", "FLYER", "DIMENSIONLESS_ONLY", "CGS_ONLY"]
+__all__ = ["Problem", "build_problem", "FORM", "FLYER", "DIMENSIONLESS_ONLY", "CGS_ONLY", "FLYER_ARGS",
+           "Parameter", "PARAMETERS", "PARAMETER", "DEFAULTS", "keys_of", "numpydoc_parameters", "readme_table"]
 
 # Columns of the per-formation parameter table (E, len(FORM)).
 FORM = {name: i for i, name in enumerate((
@@ -33,10 +35,6 @@ FORM = {name: i for i, name in enumerate((
 # Columns of the per-flyer parameter table (E, N, 4): 1/mass ratio, kappa_A,
 # flapping angular frequency 2 pi kappa_f, phase.
 FLYER = {name: i for i, name in enumerate(("inv_mass", "amplitude", "omega", "phase"))}
-
-DIMENSIONLESS_ONLY = ("m_star", "re_f", "a_star", "amplitude_ratio", "frequency_ratio", "mass_ratio")
-CGS_ONLY = ("rho", "mu", "chord", "span", "mass", "amplitude", "frequency")
-FLYER_ARGS = ("amplitude", "frequency", "phase", "mass", "amplitude_ratio", "frequency_ratio", "mass_ratio")
 
 # Paper's "gap slightly above zero" (Sec. V.A), as a spacing S = g f / U.
 DEFAULT_COLLISION_SPACING = 0.01
@@ -204,10 +202,14 @@ def build_problem(kw: dict) -> Problem:
     """Validate ``simulate()``'s keywords and return the dimensionless problem."""
     kw = dict(kw)
     config = dict(kw)
-    units = _scalar_choice("units", kw.pop("units", "dimensionless"), ("dimensionless", "cgs"))
-    geometry = _scalar_choice("geometry", kw.pop("geometry", "open"), ("open", "cyclic"))
-    on_collision = _scalar_choice("on_collision", kw.pop("on_collision", "stop"), ("stop", "truncate"))
-    method = _scalar_choice("method", kw.pop("method", "ab4"), ("ab4", "abm6", "rk4"))
+
+    def take(name):
+        return kw.pop(name, DEFAULTS[name])
+
+    units = _scalar_choice("units", take("units"), ("dimensionless", "cgs"))
+    geometry = _scalar_choice("geometry", take("geometry"), ("open", "cyclic"))
+    on_collision = _scalar_choice("on_collision", take("on_collision"), ("stop", "truncate"))
+    method = _scalar_choice("method", take("method"), ("ab4", "abm6", "rk4"))
     if on_collision == "truncate" and geometry == "cyclic":
         raise ValueError("on_collision='truncate' is not allowed with geometry='cyclic': "
                          "dropping the tail of a ring changes the leader's upstream neighbour")
@@ -218,46 +220,46 @@ def build_problem(kw: dict) -> Problem:
             raise ValueError(f"{name}={_show(kw[name])} is not allowed with units={units!r}: "
                              f"it belongs to the other unit system")
 
-    n = kw.pop("n_flyers", 2)
+    n = take("n_flyers")
     if isinstance(n, bool) or not isinstance(n, Integral) or n < 1:
         _fail("n_flyers", n, "it must be an integer >= 1")
     n = int(n)
 
-    t_end = float(_check_values("t_end", _as_float_array("t_end", kw.pop("t_end", 60.0)), positive=True))
-    dt = float(_check_values("dt", _as_float_array("dt", kw.pop("dt", 0.01)), positive=True))
+    t_end = float(_check_values("t_end", _as_float_array("t_end", take("t_end")), positive=True))
+    dt = float(_check_values("dt", _as_float_array("dt", take("dt")), positive=True))
     ratio = t_end / dt
     n_steps = int(round(ratio))
     if n_steps < 1 or abs(ratio - n_steps) > 1e-9 * max(1.0, ratio):
         _fail("t_end", t_end, f"it must be a whole multiple of dt={dt!r}")
-    save_stride = _stride("save_every", kw.pop("save_every", 0.01), dt, t_end)
-    stats_stride = _stride("stats_every", kw.pop("stats_every", None), dt, t_end)
+    save_stride = _stride("save_every", take("save_every"), dt, t_end)
+    stats_stride = _stride("stats_every", take("stats_every"), dt, t_end)
 
     shapes = _Shapes()
-    c_t = _formation_arg("c_t", kw.pop("c_t", 1.0), shapes, positive=True)
-    c_d = _formation_arg("c_d", kw.pop("c_d", 10.0), shapes, positive=True)
-    tau = _formation_arg("tau", kw.pop("tau", float("inf")), shapes, positive=True, allow_inf=True)
-    phase = _flyer_arg("phase", kw.pop("phase", 0.0), n, shapes)
+    c_t = _formation_arg("c_t", take("c_t"), shapes, positive=True)
+    c_d = _formation_arg("c_d", take("c_d"), shapes, positive=True)
+    tau = _formation_arg("tau", take("tau"), shapes, positive=True, allow_inf=True)
+    phase = _flyer_arg("phase", take("phase"), n, shapes)
 
     if units == "dimensionless":
-        m_star = _formation_arg("m_star", kw.pop("m_star", 0.16), shapes, positive=True)
-        re_f = _formation_arg("re_f", kw.pop("re_f", 1500.0), shapes, positive=True)
-        a_star = _formation_arg("a_star", kw.pop("a_star", 0.375), shapes, positive=True)
-        kappa_a = _flyer_arg("amplitude_ratio", kw.pop("amplitude_ratio", 1.0), n, shapes, positive=True)
-        kappa_f = _flyer_arg("frequency_ratio", kw.pop("frequency_ratio", 1.0), n, shapes, positive=True)
-        mass_ratio = _flyer_arg("mass_ratio", kw.pop("mass_ratio", 1.0), n, shapes, positive=True)
+        m_star = _formation_arg("m_star", take("m_star"), shapes, positive=True)
+        re_f = _formation_arg("re_f", take("re_f"), shapes, positive=True)
+        a_star = _formation_arg("a_star", take("a_star"), shapes, positive=True)
+        kappa_a = _flyer_arg("amplitude_ratio", take("amplitude_ratio"), n, shapes, positive=True)
+        kappa_f = _flyer_arg("frequency_ratio", take("frequency_ratio"), n, shapes, positive=True)
+        mass_ratio = _flyer_arg("mass_ratio", take("mass_ratio"), n, shapes, positive=True)
     else:
-        rho = _formation_arg("rho", kw.pop("rho", 1.0), shapes, positive=True)
-        mu = _formation_arg("mu", kw.pop("mu", 0.01), shapes, positive=True)
-        chord = _formation_arg("chord", kw.pop("chord", 3.8), shapes, positive=True)
-        span = _formation_arg("span", kw.pop("span", 29.0 / 3.8), shapes, positive=True)
+        rho = _formation_arg("rho", take("rho"), shapes, positive=True)
+        mu = _formation_arg("mu", take("mu"), shapes, positive=True)
+        chord = _formation_arg("chord", take("chord"), shapes, positive=True)
+        span = _formation_arg("span", take("span"), shapes, positive=True)
         for name in ("mass", "amplitude", "frequency"):
-            if name not in kw:
+            if kw.get(name) is None:
                 raise ValueError(f"{name} is required with units='cgs' ({'g' if name == 'mass' else 'cm, peak-to-peak' if name == 'amplitude' else 'Hz'})")
         mass = _flyer_arg("mass", kw.pop("mass"), n, shapes, positive=True)
         amplitude = _flyer_arg("amplitude", kw.pop("amplitude"), n, shapes, positive=True)
         frequency = _flyer_arg("frequency", kw.pop("frequency"), n, shapes, positive=True)
 
-    length_arg = kw.pop("length", None)
+    length_arg = take("length")
     if geometry == "cyclic":
         if length_arg is None:
             raise ValueError("length is required with geometry='cyclic' (the domain's circumference)")
@@ -265,7 +267,7 @@ def build_problem(kw: dict) -> Problem:
     elif length_arg is not None:
         _fail("length", length_arg, "it is only used with geometry='cyclic'; leave it None for 'open'")
 
-    spacing_arg = kw.pop("spacing", 1.25)
+    spacing_arg = take("spacing")
     spacing = _check_values("spacing", _as_float_array("spacing", spacing_arg), positive=True)
     if spacing.ndim == 1:
         shapes.claim("spacing", spacing.shape[0])
@@ -276,10 +278,10 @@ def build_problem(kw: dict) -> Problem:
     elif spacing.ndim > 2:
         _fail("spacing", spacing, "it is a scalar, (E,) or (E, N-1)")
 
-    speed_arg = kw.pop("speed", None)
+    speed_arg = take("speed")
     speed = None if speed_arg is None else _formation_arg("speed", speed_arg, shapes, positive=True)
 
-    coll_arg = kw.pop("collision_spacing", DEFAULT_COLLISION_SPACING)
+    coll_arg = take("collision_spacing")
     gap_in_chords = isinstance(coll_arg, str)
     if gap_in_chords:
         if coll_arg != "chord":
@@ -287,14 +289,14 @@ def build_problem(kw: dict) -> Problem:
         coll_spacing = np.asarray(0.0)
     else:
         coll_spacing = _formation_arg("collision_spacing", coll_arg, shapes, nonnegative=True)
-    sep_spacing = _formation_arg("separation_spacing", kw.pop("separation_spacing", DEFAULT_SEPARATION_SPACING),
+    sep_spacing = _formation_arg("separation_spacing", take("separation_spacing"),
                                  shapes, positive=True)
-    stall_arg = kw.pop("stall_speed", 0.0)
+    stall_arg = take("stall_speed")
     stall = _formation_arg("stall_speed", stall_arg, shapes, allow_inf=True)
     if np.any(stall == np.inf):
         _fail("stall_speed", stall_arg, "it must be finite or -inf (never stall)")
 
-    forcing = kw.pop("forcing", ())
+    forcing = take("forcing")
     if not isinstance(forcing, (list, tuple)):
         forcing = (forcing,)
     forcing_terms = []
@@ -322,14 +324,14 @@ def build_problem(kw: dict) -> Problem:
             _check_values(f"forcing[{i}].frequency", args["frequency"], nonnegative=True)
         forcing_terms.append((term, args))
 
-    control_arg = kw.pop("control", ())
+    control_arg = take("control")
     if not isinstance(control_arg, (list, tuple)) or len(control_arg) > 4:
         _fail("control", control_arg, "a tuple of at most four formation arguments (scalars or (E,) arrays)")
     controls = [_formation_arg(f"control[{i}]", c, shapes) for i, c in enumerate(control_arg)]
-    reaction = _formation_arg("reaction_delay", kw.pop("reaction_delay", 0.0), shapes, nonnegative=True)
-    history_arg = kw.pop("history", None)
-    progress = kw.pop("progress", False)
-    sensing_window = float(getattr(kw.pop("physics", None), "sensing_window", 0.0) or 0.0)
+    reaction = _formation_arg("reaction_delay", take("reaction_delay"), shapes, nonnegative=True)
+    history_arg = take("history")
+    progress = take("progress")
+    sensing_window = float(getattr(take("physics"), "sensing_window", 0.0) or 0.0)
     if kw:
         name = sorted(kw)[0]
         allowed = sorted(set(_KNOWN) - set(foreign))
@@ -512,8 +514,165 @@ def _check_memory(problem):
             "lower separation_spacing, raise dt, or split the ensemble")
 
 
-_KNOWN = (
-    "n_flyers", "t_end", "dt", "save_every", "stats_every", "units", "geometry", "length", "spacing",
-    "speed", "forcing", "on_collision", "collision_spacing", "separation_spacing", "stall_speed",
-    "c_t", "c_d", "tau", "phase", "history", "physics", "progress", "method", "control", "reaction_delay",
-) + DIMENSIONLESS_ONLY + CGS_ONLY
+# ----------------------------------------------------------------- the parameter table
+#
+# The one list of simulate()'s keywords: its signature (checked by the tests),
+# its docstring, the config checker's key lists, the sweep's flyer defaults
+# and the README's table are all read from here.
+
+_TIME = "leader periods (dimensionless) or s (cgs)"
+_SPEED = "A f (dimensionless) or cm/s (cgs)"
+_SHAPES = {
+    "global": "scalar",
+    "formation": "scalar or (E,)",
+    "flyer": "scalar, (N,), (E, 1) or (E, N)",
+    "bond": "scalar, (N-1,), (E, 1) or (E, N-1)",
+    "forcing": "sequence of terms, each argument a scalar or (E,)",
+    "control": "up to four scalars or (E,) arrays",
+    "physics": "one instance",
+}
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One keyword of :func:`flonon_ti.simulate`.
+
+    ``kind`` says how it broadcasts and whether a sweep may vary it: "global"
+    (one value per call), "formation" (scalar or (E,)), "flyer" (against
+    (E, N)), "bond" (against (E, N-1)), or "forcing", "control", "physics".
+    ``system`` is "both", "dimensionless" or "cgs"; a name of the other
+    system is refused.  ``none_ok``: None (TOML "none") is a valid value.
+    ``in_config``: a TOML config may set it (else ``not_in_config`` says why).
+    """
+
+    name: str
+    default: object
+    kind: str
+    type: str
+    units: str
+    doc: str
+    group: str
+    system: str = "both"
+    none_ok: bool = False
+    not_in_config: str = ""
+
+    @property
+    def shape(self) -> str:
+        return _SHAPES.get(self.kind, "scalar")
+
+    @property
+    def in_config(self) -> bool:
+        return not self.not_in_config
+
+
+_P = Parameter
+PARAMETERS = (
+    _P("n_flyers", 2, "global", "int", "-", "flyers per formation N (>= 1)", "size and time"),
+    _P("t_end", 60.0, "global", "float", _TIME, "duration; a whole multiple of dt", "size and time"),
+    _P("dt", 0.01, "global", "float", _TIME, "time step", "size and time"),
+    _P("save_every", 0.01, "global", "float or None", _TIME,
+       "interval between saved states, a multiple of dt; None keeps only the last state", "size and time",
+       none_ok=True),
+    _P("stats_every", None, "global", "float or None", _TIME,
+       "window of the running statistics (mean, std, min, max of S_n and U_n), a multiple of dt; "
+       "None: no statistics", "size and time", none_ok=True),
+    _P("units", "dimensionless", "global", "str", "-",
+       '"dimensionless" (m_star, re_f, a_star and the ratios) or "cgs" (rho, mu, chord, span, mass, '
+       "amplitude, frequency)", "unit system"),
+    _P("m_star", 0.16, "formation", "float", "-", "mass number M* = M / (rho c^2 s) of the leader",
+       "dimensionless system", system="dimensionless"),
+    _P("re_f", 1500.0, "formation", "float", "-", "flapping Reynolds number Re_f = rho A f c / mu",
+       "dimensionless system", system="dimensionless"),
+    _P("a_star", 0.375, "formation", "float", "-", "amplitude over chord A* = A / c",
+       "dimensionless system", system="dimensionless"),
+    _P("amplitude_ratio", 1.0, "flyer", "float", "-", "kappa_A = A_n / A_1", "dimensionless system",
+       system="dimensionless"),
+    _P("frequency_ratio", 1.0, "flyer", "float", "-", "kappa_f = f_n / f_1", "dimensionless system",
+       system="dimensionless"),
+    _P("mass_ratio", 1.0, "flyer", "float", "-", "M_n / M_1", "dimensionless system", system="dimensionless"),
+    _P("rho", 1.0, "formation", "float", "g/cm^3", "fluid density", "cgs system", system="cgs"),
+    _P("mu", 0.01, "formation", "float", "g/(cm s)", "dynamic viscosity", "cgs system", system="cgs"),
+    _P("chord", 3.8, "formation", "float", "cm", "chord c", "cgs system", system="cgs"),
+    _P("span", 29.0 / 3.8, "formation", "float", "cm", "span s", "cgs system", system="cgs"),
+    _P("mass", None, "flyer", "float", "g", "flyer masses M_n (required with units='cgs')", "cgs system",
+       system="cgs"),
+    _P("amplitude", None, "flyer", "float", "cm, peak-to-peak",
+       "heave amplitudes A_n (required with units='cgs')", "cgs system", system="cgs"),
+    _P("frequency", None, "flyer", "float", "Hz", "flapping frequencies f_n (required with units='cgs')",
+       "cgs system", system="cgs"),
+    _P("phase", 0.0, "flyer", "float", "rad", "flapping phase phi_n in V_n = pi A_n f_n cos(2 pi f_n t - phi_n)",
+       "both systems"),
+    _P("tau", math.inf, "formation", "float", _TIME, "wake decay time (inf: no decay)", "both systems"),
+    _P("c_t", 1.0, "formation", "float", "-", "thrust coefficient C_T", "both systems"),
+    _P("c_d", 10.0, "formation", "float", "-", "drag coefficient C_D", "both systems"),
+    _P("geometry", "open", "global", "str", "-", '"open" or "cyclic" (needs length)', "geometry and start"),
+    _P("length", None, "formation", "float or None", "A (dimensionless) or cm (cgs)",
+       "circumference of the cyclic domain; only with geometry='cyclic'", "geometry and start", none_ok=True),
+    _P("spacing", 1.25, "bond", "float", "upstream wavelengths U0 / f_{n-1}",
+       "initial spacings S0 of the bonds (a 1-D array: one per bond)", "geometry and start"),
+    _P("speed", None, "formation", "float or None", _SPEED,
+       "initial speed U0 of every flyer; None: the leader's isolated equilibrium U*", "geometry and start",
+       none_ok=True),
+    _P("forcing", (), "forcing", "sequence of fl.DC, fl.AC, fl.Impulse", "F0 = rho C_T c s (pi A f)^2 / 2",
+       "external forces; positive pushes forward; flyers 1-based", "forcing"),
+    _P("collision_spacing", DEFAULT_COLLISION_SPACING, "formation", 'float or "chord"',
+       "upstream wavelengths",
+       "S below which a bond collides (the paper's 'slightly above zero'), or 'chord': a gap below one "
+       "chord; near contact a follower can bounce back from S ~ 0.02, so the choice matters", "events"),
+    _P("separation_spacing", DEFAULT_SEPARATION_SPACING, "formation", "float", "upstream wavelengths",
+       "S above which an open-chain bond separates; it also sizes the wake history", "events"),
+    _P("stall_speed", 0.0, "formation", "float", _SPEED, "speed at or below which a flyer stalls (-inf: never)",
+       "events"),
+    _P("on_collision", "stop", "global", "str", "-",
+       '"stop" freezes a formation at its first event; "truncate" drops the failing flyer and all behind '
+       "it and carries on", "events"),
+    _P("method", "ab4", "global", "str", "-", '"ab4", "abm6" or "rk4"', "numerics"),
+    _P("history", None, "global", "float or None", _TIME,
+       "length of the wake history; None: sized from separation_spacing (or the ring)", "numerics",
+       none_ok=True),
+    _P("physics", None, "physics", "fl.Physics or None", "-",
+       "the force, wake and flapping laws; None: the paper's (fl.Physics())", "numerics"),
+    _P("control", (), "control", "tuple", "-", "per-formation numbers handed to a Physics controller",
+       "numerics"),
+    _P("reaction_delay", 0.0, "formation", "float", _TIME,
+       "how long before each step a controller senses, a multiple of dt", "numerics"),
+    _P("progress", False, "option", "bool", "-", "show a progress bar", "numerics",
+       not_in_config="progress bars are the command line's business (--quiet turns them off)"),
+)
+del _P
+PARAMETER = {p.name: p for p in PARAMETERS}
+DEFAULTS = {p.name: p.default for p in PARAMETERS}
+DIMENSIONLESS_ONLY = tuple(p.name for p in PARAMETERS if p.system == "dimensionless")
+CGS_ONLY = tuple(p.name for p in PARAMETERS if p.system == "cgs")
+FLYER_ARGS = tuple(p.name for p in PARAMETERS if p.kind == "flyer")
+_KNOWN = tuple(p.name for p in PARAMETERS)
+
+
+def keys_of(kind: str) -> tuple:
+    """Names of the parameters of one ``kind`` ("global", "formation", "flyer", ...), in table order."""
+    return tuple(p.name for p in PARAMETERS if p.kind == kind)
+
+
+def _show_default(value) -> str:
+    return "inf" if value == math.inf else repr(value)
+
+
+def numpydoc_parameters() -> str:
+    """The ``Parameters`` section of ``simulate``'s docstring, one entry per parameter."""
+    lines = ["Parameters", "----------"]
+    for p in PARAMETERS:
+        lines.append(f"{p.name} : {p.type}, default {_show_default(p.default)}")
+        extra = "" if p.system == "both" else f" Only with units={p.system!r}."
+        units = "" if p.units == "-" else f" Units: {p.units}."
+        body = f"{p.doc}.{extra}{units} Shape: {p.shape}."
+        lines.extend("    " + line for line in textwrap.wrap(body, 76))
+    return "\n".join(lines)
+
+
+def readme_table() -> str:
+    """The README's table of ``simulate`` keywords (between its markers)."""
+    rows = ["| group | keyword | default | units | shape | meaning |", "|---|---|---|---|---|---|"]
+    for p in PARAMETERS:
+        doc = p.doc.replace("|", "/")
+        rows.append(f"| {p.group} | `{p.name}` | `{_show_default(p.default)}` | {p.units} | {p.shape} | {doc} |")
+    return "\n".join(rows)

@@ -51,7 +51,7 @@ import numpy as np
 
 from . import backend
 from .config import FLYER_KEYS, FORMATION_KEYS, Config, ConfigError, PhysicsSpec, SweepSpec
-from .params import build_problem
+from .params import PARAMETERS, build_problem
 from .result import Result
 from .store import EnsembleWriter, Journal, LockedError
 
@@ -60,7 +60,7 @@ __all__ = ["Plan", "plan_sweep", "run_sweep", "run_config", "run_chunk", "SweepE
 
 _FORCING_PREFIX = "forcing["
 # Defaults of the flyer arguments that have one (for draws limited to some flyers).
-_FLYER_DEFAULTS = {"phase": 0.0, "amplitude_ratio": 1.0, "frequency_ratio": 1.0, "mass_ratio": 1.0}
+_FLYER_DEFAULTS = {p.name: p.default for p in PARAMETERS if p.kind == "flyer" and p.default is not None}
 # Tasks submitted ahead of the writer per worker thread: enough to keep every
 # worker busy, few enough to bound the memory of finished, unwritten chunks.
 _IN_FLIGHT_PER_THREAD = 3
