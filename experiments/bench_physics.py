@@ -108,7 +108,7 @@ def main():
     fl.init("cpu", threads=args.threads)
     rng = np.random.default_rng(2024)
     s0 = 7 / 6 * (1 + 0.01 * rng.uniform(-1, 1, args.formations))
-    kw = dict(n_flyers=N_FLYERS, t_end=args.periods, dt=DT, save_every=1.0, spacing=s0, **SYSTEM)
+    kw = dict(n_flyers=N_FLYERS, t_end=args.periods, dt=DT, save_every=1.0, spacing=s0[:, None], **SYSTEM)
     u0 = fl.theory.equilibrium_speed_dimensionless(SYSTEM["re_f"])
     laws = {
         "built-in": (fl.Physics(), {}),

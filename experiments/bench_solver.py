@@ -86,7 +86,7 @@ def main():
     from flonon_ti.crosscheck import jitcdde_solve
     fl.init("cpu", threads=args.threads)
     s0 = spacings(args.formations)
-    kw = dict(n_flyers=N_FLYERS, t_end=PERIODS, dt=DT, save_every=1.0, spacing=s0, **SYSTEM)
+    kw = dict(n_flyers=N_FLYERS, t_end=PERIODS, dt=DT, save_every=1.0, spacing=s0[:, None], **SYSTEM)
     steps = int(round(PERIODS / DT))
     flyer_steps = args.formations * N_FLYERS * steps
     print(f"problem: {args.formations} formations x {N_FLYERS} flyers x {PERIODS:g} periods, "

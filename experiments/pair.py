@@ -11,7 +11,7 @@ finite-tau roots of cos(2 pi S) = e^{-S/(f tau)}/2
 (``fl.theory.equilibrium_spacings``), and U/U* = 1 (the pair flies at the
 isolated speed).
 
-Parameter choices (DESIGN Sec. 6)
+Parameter choices (where the paper is silent; listed in experiments/GALLERY.md)
     Tank circumference C = 400 cm: the paper does not give it.  It must hold
     the third state at the largest wavelength of the grid (3.2 lambda ~ 100 cm
     at A = 3 cm, f = 4 Hz) and leave a back gap long enough that the leader
@@ -62,7 +62,7 @@ def run(path, quick=False):
     save_every = 4 * dt
     res = fl.simulate(n_flyers=2, geometry="cyclic", length=LENGTH, **C.CGS,
                       mass=C.mass_from_m_star(M_STAR), amplitude=amp[:, None], frequency=freq[:, None],
-                      spacing=s0, t_end=p["t_end"], dt=dt, save_every=save_every,
+                      spacing=s0[:, None], t_end=p["t_end"], dt=dt, save_every=save_every,
                       stats_every=p["window"])
     late = res.t > p["t_end"] - p["average_windows"] * p["window"] + 1e-9
     gap = np.mean(res.X[:, late, 0] - res.X[:, late, 1], axis=1)

@@ -81,7 +81,7 @@ def _loaded_pairs(state, force, spacing0):
     t_end = STAIR * LOAD_STEPS + HOLD
     res = fl.simulate(n_flyers=2, geometry="cyclic", length=LENGTH, **C.CGS,
                       mass=C.mass_from_m_star(M_STAR), amplitude=AMPLITUDE, frequency=FREQUENCY,
-                      spacing=spacing0, forcing=forcing, t_end=t_end, dt=dt, save_every=None,
+                      spacing=spacing0[:, None], forcing=forcing, t_end=t_end, dt=dt, save_every=None,
                       stats_every=WINDOW)
     s = res.stats["S_mean"][:, :, 1]
     with warnings.catch_warnings():
@@ -143,7 +143,7 @@ def run(path, quick=False):
     dt = 1.0 / (STEPS_PER_PERIOD * kf.max())
     kres = fl.simulate(n_flyers=2, geometry="cyclic", length=LENGTH, **C.CGS,
                        mass=C.mass_from_m_star(M_STAR), amplitude=ka[:, None], frequency=kf[:, None],
-                       spacing=s1, forcing=[fl.DC(2, kF, t_on=0.0)], t_end=K_T_END, dt=dt,
+                       spacing=s1[:, None], forcing=[fl.DC(2, kF, t_on=0.0)], t_end=K_T_END, dt=dt,
                        save_every=None, stats_every=K_WINDOW)
     k_s = np.nanmean(kres.stats["S_mean"][:, -3:, 1], axis=1)
     k_u = np.nanmean(kres.stats["U_mean"][:, -3:, :], axis=(1, 2))

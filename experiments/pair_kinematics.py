@@ -98,7 +98,7 @@ def _pairs(kappa_f, kappa_a, phase, s0, t_end):
     phase = np.stack([np.zeros(e), np.asarray(phase, float)], axis=1)
     dt = 1.0 / (STEPS_PER_PERIOD * np.ceil(frequency.max()))   # divides the 1 s window
     return fl.simulate(n_flyers=2, geometry="open", **C.CGS, mass=C.mass_from_m_star(M_STAR),
-                       amplitude=amplitude, frequency=frequency, phase=phase, spacing=np.asarray(s0, float),
+                       amplitude=amplitude, frequency=frequency, phase=phase, spacing=np.asarray(s0, float)[:, None],
                        separation_spacing=SEPARATION_SPACING, t_end=t_end, dt=dt, save_every=None,
                        stats_every=WINDOW)
 

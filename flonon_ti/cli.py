@@ -247,9 +247,11 @@ def plot_file(path, out, formation=None) -> str:
 
 def _status_map(f, keys, plt, np):
     import json
+
+    from .store import read_strings
     shape = json.loads(f["sweep"].attrs["grid_shape"])
     repeats = int(f["sweep"].attrs["repeats"])
-    status = np.char.decode(f["status"][()], "ascii")
+    status = read_strings(f["status"])
     point = f["sweep/point"][()]
     failed = np.zeros(int(np.prod(shape)))
     np.add.at(failed, point, status != "ok")
@@ -286,6 +288,7 @@ def _status_map(f, keys, plt, np):
 
 
 def _trajectories(f, i, plt, np):
+    from .store import read_strings
     e = f["X"].shape[0]
     if not 0 <= i < e:
         raise KeyError(f"formation {i} (the file has {e})")
@@ -303,7 +306,7 @@ def _trajectories(f, i, plt, np):
     a1.set_ylabel(f"X [{f.attrs.get('length_unit', '')}]")
     a2.set_ylabel("S [upstream wavelengths]")
     a2.set_xlabel(f"t [{f.attrs.get('time_unit', '')}]")
-    status = f["status"][i].decode()
+    status = read_strings(f["status"], i)
     a1.set_title(f"formation {i}: {status}")
     if x.shape[1] <= 8:
         a1.legend(fontsize="small")

@@ -160,6 +160,19 @@ def _flyer_arg(name, value, n, shapes, **checks):
     return arr
 
 
+def _bond_arg(name, value, n, shapes, **checks):
+    """A bond argument (``spacing``): broadcasts against (E, N-1) like a flyer argument."""
+    arr = _check_values(name, _as_float_array(name, value), **checks)
+    m = max(n - 1, 1)
+    accepted = (f"with n_flyers={n} it is a scalar, one value per bond of shape ({n - 1},), "
+                f"one per formation of shape (E, 1), or (E, {n - 1})")
+    if arr.ndim > 2 or (arr.ndim >= 1 and arr.shape[-1] not in (1, m)):
+        _fail(name, arr, accepted)
+    if arr.ndim == 2:
+        shapes.claim(name, arr.shape[0])
+    return arr
+
+
 def _to_ensemble(arr, e):
     """Broadcast a validated formation argument to (E,)."""
     return np.broadcast_to(arr.reshape(-1) if arr.ndim else arr, (e,)).astype(float).copy()
@@ -268,15 +281,7 @@ def build_problem(kw: dict) -> Problem:
         _fail("length", length_arg, "it is only used with geometry='cyclic'; leave it None for 'open'")
 
     spacing_arg = take("spacing")
-    spacing = _check_values("spacing", _as_float_array("spacing", spacing_arg), positive=True)
-    if spacing.ndim == 1:
-        shapes.claim("spacing", spacing.shape[0])
-    elif spacing.ndim == 2:
-        if spacing.shape[1] not in (1, max(n - 1, 1)):
-            _fail("spacing", spacing, f"a 2-D spacing has shape (E, {n - 1}) or (E, 1)")
-        shapes.claim("spacing", spacing.shape[0])
-    elif spacing.ndim > 2:
-        _fail("spacing", spacing, "it is a scalar, (E,) or (E, N-1)")
+    spacing = _bond_arg("spacing", spacing_arg, n, shapes, positive=True)
 
     speed_arg = take("speed")
     speed = None if speed_arg is None else _formation_arg("speed", speed_arg, shapes, positive=True)
@@ -370,10 +375,7 @@ def build_problem(kw: dict) -> Problem:
     u0 = u_star if speed is None else fe(speed) / speed_scale
 
     # --- initial lattice ------------------------------------------------------
-    if spacing.ndim == 2:
-        gaps_s = np.broadcast_to(spacing, (e, max(n - 1, 1)))[:, : n - 1].astype(float)
-    else:
-        gaps_s = np.broadcast_to(fe(spacing)[:, None], (e, max(n - 1, 0))).astype(float)
+    gaps_s = _to_flyers(spacing, e, max(n - 1, 1))[:, : n - 1]
     # S0 is in units of the upstream wavelength U0 / f_{n-1}.
     gaps = gaps_s * u0[:, None] / kf[:, : n - 1] if n > 1 else np.zeros((e, 0))
     x0 = np.zeros((e, n))

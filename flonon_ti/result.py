@@ -76,6 +76,43 @@ class Result:
         from .store import write_result
         write_result(self, path)
 
+    def to_xarray(self):
+        """The result as an :class:`xarray.Dataset` (needs ``pip install "flonon_ti[xarray]"``).
+
+        Dimensions formation (E), time (nt), flyer (N), window (nw) and bond
+        (N - 1); coordinates ``t`` (time), ``t_stats`` (window), ``formation``
+        (0-based), ``flyer`` (1-based) and the per-formation inputs
+        (``parameters``); CF ``units`` and ``long_name`` as in the HDF5 file.
+        """
+        try:
+            import xarray as xr
+        except ImportError:
+            raise ImportError('Result.to_xarray() needs xarray: pip install "flonon_ti[xarray]"') from None
+        from .store import variable_attrs
+
+        def var(path, dims, value):
+            value = np.asarray(value)
+            if value.dtype.kind in "SU":
+                value = value.astype(str).astype(object)
+            return dims, value, variable_attrs(path, self.units, value.dtype)
+
+        per_flyer = ("formation", "time", "flyer")
+        data = {"X": var("X", per_flyer, self.X), "U": var("U", per_flyer, self.U),
+                **{name: var(name, ("formation",), getattr(self, name))
+                   for name in ("status", "event_time", "event_flyer", "n_alive")}}
+        for name in ("flyer_status", "flyer_event_time"):      # per-flyer outcomes, where the result has them
+            if getattr(self, name, None) is not None:
+                data[name] = var(name, ("formation", "flyer"), getattr(self, name))
+        for name, value in self.stats.items():
+            data[name] = var(f"stats/{name}", ("formation", "window", "flyer"), value)
+        coords = {"t": var("t", ("time",), self.t), "t_stats": var("stats/t", ("window",), self.t_stats),
+                  "formation": np.arange(self.n_formations), "flyer": np.arange(1, self.n_flyers + 1)}
+        for name, value in self.parameters.items():
+            dims = ("formation",) if np.ndim(value) == 1 else ("formation", "bond" if name == "spacing" else "flyer")
+            coords[name] = var(f"parameters/{name}", dims, value)
+        attrs = {"package": "flonon_ti", "units": self.units, "geometry": self.geometry, "config": self.config}
+        return xr.Dataset(data, coords=coords, attrs=attrs)
+
     def __repr__(self) -> str:
         counts = {k: int(np.sum(self.status == k)) for k in np.unique(self.status)}
         return (f"Result(formations={self.n_formations}, flyers={self.n_flyers}, saves={self.t.size}, "

@@ -31,9 +31,17 @@ Layout (one file per run or sweep; E formations, N flyers)::
     /sweep/chunk_pid, chunk_rss_bytes, chunk_snode_trees, chunk_seconds
                           per-chunk diagnostics of the worker that computed it
 
-Every dataset carries ``unit``, ``description`` and ``dims`` attributes;
-per-formation datasets are chunked along the formation axis and compressed
-(gzip + shuffle); floats missing for any reason are NaN.
+Every dataset carries CF ``units`` ("1": a pure number; none on strings) and
+``long_name`` attributes, and HDF5 dimension scales name its axes (the same
+names in every group: formation, time, flyer, bond, window; in /sweep chunk
+and chunk_boundary; in /sweep/axes each grid key, whose values are its
+coordinate variable); ``t`` and ``stats/t`` are named as coordinates of the
+data (``coordinates`` attribute), so xarray (``engine="h5netcdf"``) and netCDF
+tools read the file as it is.  Strings are variable-length UTF-8.  Every
+other dataset is Fletcher-32 checksummed (HDF5 cannot checksum variable-length
+data); per-formation datasets are chunked along
+the formation axis and compressed (gzip + shuffle); floats missing for any
+reason are NaN.
 
 Crash safety.  HDF5 without SWMR is not safe against SIGKILL: the library
 caches metadata (chunk indices, heaps, the superblock's end-of-file) and may
@@ -71,9 +79,10 @@ import numpy as np
 from .result import Result
 
 __all__ = ["write_result", "load", "UNIT_NAMES", "EnsembleWriter", "Journal", "describe",
-           "config_text", "FORMAT_VERSION", "LockedError"]
+           "config_text", "FORMAT_VERSION", "LockedError", "read_strings", "variable_attrs",
+           "attach_dimension_scales"]
 
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3          # 3: dimension scales, CF units and long_name, UTF-8 strings, Fletcher-32
 UNIT_NAMES = {
     "dimensionless": {"time": "leader flapping periods", "length": "leader amplitudes A",
                       "speed": "A f", "frequency": "leader frequencies f"},
@@ -82,10 +91,10 @@ UNIT_NAMES = {
 WAVELENGTHS = "upstream wavelengths U/f"
 # name -> (description, unit kind or literal unit, dims after the formation axis)
 DESCRIPTIONS = {
-    "t": ("save times", "time", "save"),
+    "t": ("save times", "time", "time"),
     "X": ("positions X_n (flyer 1 leads); NaN after a formation's event or a flyer's drop", "length",
-          "formation, save, flyer"),
-    "U": ("speeds U_n", "speed", "formation, save, flyer"),
+          "formation, time, flyer"),
+    "U": ("speeds U_n", "speed", "formation, time, flyer"),
     "status": ("first event: ok, collision, separation, stall, diverged (empty: not computed)", "",
                "formation"),
     "event_time": ("time of the first event, NaN if none", "time", "formation"),
@@ -167,6 +176,110 @@ def _atomic_text(path, text):
     os.replace(tmp, path)
 
 
+
+# ----------------------------------------------------------------- dimension names (netCDF, xarray)
+
+# netCDF-4's mark of a dimension scale that is not a variable (h5netcdf and
+# netCDF-C read it so): a dimension with no coordinate values of its own.
+NOT_A_VARIABLE = "This is a netCDF dimension but not a netCDF variable."
+# Where a dimension's scale lives: the root, unless named here.
+_DIMENSION_GROUP = {"chunk": "sweep", "chunk_boundary": "sweep"}
+_SWEEP_DIMS = {"point": ("formation",), "repeat": ("formation",), "chunk_start": ("chunk_boundary",)}
+_BOND_KEYS = ("spacing",)
+
+
+def _second_axis(key):
+    return "bond" if key in _BOND_KEYS else "flyer"
+
+
+def _dims_of(name, shape, described, n_flyers=None):
+    """Dimension names of dataset ``name`` of ``shape`` (its described dims, else by group and shape)."""
+    group, _, key = name.rpartition("/")
+    if group == "sweep":
+        dims = _SWEEP_DIMS.get(key, ("chunk",))
+    elif group == "sweep/axes":
+        dims = (key,) if len(shape) == 1 else (f"{key}_index", _second_axis(key))
+    elif group in ("sweep/grid", "sweep/random", "parameters"):
+        dims = ("formation", _second_axis(key))
+    elif described and "[" not in described:
+        dims = tuple("time" if d == "save" else d for d in described.split(", "))
+    else:
+        guess = {n_flyers: "flyer", None if n_flyers is None else n_flyers - 1: "bond"}
+        dims = ("formation",) + tuple(guess.get(m, f"{key}_axis{i}") for i, m in enumerate(shape[1:], 1))
+    return tuple(dims[: len(shape)])
+
+
+def _cf_attrs(text, unit, dtype) -> dict:
+    """CF attributes: ``long_name`` and ``units`` ("1" for a pure number; none on strings)."""
+    attrs = {"long_name": text or ""}
+    if np.dtype(dtype).kind in "fiub":
+        attrs["units"] = unit or "1"
+    return attrs
+
+
+def variable_attrs(name: str, units: str, dtype="f8") -> dict:
+    """The ``long_name`` and ``units`` a dataset ``name`` gets in a file of ``units`` (also for xarray)."""
+    text, unit, _ = _describe(name, units)
+    return _cf_attrs(text, unit, dtype)
+
+
+def _small_chunks(shape) -> dict:
+    # Fletcher-32 needs a chunked layout; an empty axis needs room to grow for one.
+    if 0 in shape:
+        return {"chunks": tuple(max(1, m) for m in shape), "maxshape": (None,) * len(shape)}
+    return {"chunks": tuple(shape) if shape else None}
+
+
+def _as_stored(value):
+    """Text as Python str objects (written as UTF-8); anything else as it is."""
+    value = np.asarray(value)
+    if value.dtype.kind == "S":
+        return np.char.decode(value, "utf-8").astype(object)
+    if value.dtype.kind == "U":
+        return value.astype(object)
+    return value
+
+
+def read_strings(ds, rows=slice(None)) -> np.ndarray:
+    """A string dataset (UTF-8 or, in older files, ASCII) as a numpy str array."""
+    return np.asarray(ds.asstr()[rows], dtype=str)
+
+
+def attach_dimension_scales(f, dims: dict) -> None:
+    """Name every dataset's axes with HDF5 dimension scales, the same names in every group.
+
+    ``dims`` maps dataset paths to their dimension names.  A 1-D dataset whose
+    name is its dimension's (a grid axis) becomes that dimension's scale, its
+    coordinate variable; other dimensions get a scale of their own.
+    """
+    sizes = {}
+    for name, names in dims.items():
+        for d, m in zip(names, f[name].shape):
+            if sizes.setdefault(d, m) != m:
+                raise ValueError(f"dimension {d!r} has length {sizes[d]} and {m} ({name})")
+    scales = {}
+    for name, names in dims.items():
+        if len(names) == 1 and name.rpartition("/")[2] == names[0]:
+            f[name].make_scale(names[0])
+            scales[names[0]] = f[name]
+    for d, m in sizes.items():
+        if d not in scales:
+            group = "sweep/axes" if d.endswith("_index") else _DIMENSION_GROUP.get(d)
+            path = f"{group}/{d}" if group else d
+            ds = f.create_dataset(path, shape=(m,), dtype="f4", fletcher32=True, **_small_chunks((m,)))
+            ds.make_scale(f"{NOT_A_VARIABLE}{m:10d}")
+            scales[d] = ds
+    for name, names in dims.items():
+        ds = f[name]
+        if ds in scales.values():
+            continue
+        for axis, d in enumerate(names):
+            ds.dims[axis].attach_scale(scales[d])
+            ds.dims[axis].label = d
+        if ("time" in names or "window" in names) and name not in ("t", "stats/t"):
+            ds.attrs["coordinates"] = "t"          # /t, or /stats/t in /stats
+
+
 # ----------------------------------------------------------------- writing
 
 class EnsembleWriter:
@@ -197,6 +310,8 @@ class EnsembleWriter:
         self.file = h5py.File(self.tmp, "w", rdcc_nbytes=_CACHE_BYTES, rdcc_w0=1.0)
         self._units = None
         self._handles = {}
+        self._n_flyers = None
+        self._dims = {}          # dataset path -> dimension names, attached as scales on commit
         a = self.file.attrs
         a["package"] = "flonon_ti"
         a["version"] = _package_version()
@@ -211,14 +326,20 @@ class EnsembleWriter:
     # -- datasets
     def _dataset(self, name, shape, dtype, per_formation=True):
         dtype = np.dtype(dtype)
-        kwargs = {}
+        kwargs = {"fletcher32": bool(shape)}          # every dataset checksummed (a scalar cannot be)
         if per_formation and 0 not in shape:
             row_bytes = max(1, int(np.prod(shape[1:], dtype=np.int64)) * dtype.itemsize)
             rows = max(1, min(shape[0], self.rows or shape[0], _CHUNK_BYTES // row_bytes))
             kwargs["chunks"] = (rows,) + tuple(shape[1:])
             if self.compress:
                 kwargs.update(compression="gzip", compression_opts=4, shuffle=True)
+        else:
+            kwargs.update(_small_chunks(shape))
         fill = _FILL.get(dtype.kind)
+        if dtype.kind in "SU":
+            # Variable-length UTF-8; HDF5 cannot checksum variable-length data.
+            dtype, fill = h5py.string_dtype("utf-8"), None
+            kwargs["fletcher32"] = False
         if fill is not None:
             kwargs["fillvalue"] = fill
         ds = self.file.create_dataset(name, shape=shape, dtype=dtype, **kwargs)
@@ -226,9 +347,9 @@ class EnsembleWriter:
         # dataset for every slice would recompress its partial chunk each time.
         self._handles[name] = ds
         text, unit, dims = _describe(name, self._units)
-        ds.attrs["description"] = text
-        ds.attrs["unit"] = unit
-        ds.attrs["dims"] = dims
+        self._dims[name] = _dims_of(name, shape, dims, self._n_flyers)
+        for key, value in _cf_attrs(text, unit, dtype).items():
+            ds.attrs[key] = value
         return ds
 
     def _create(self, result: Result):
@@ -242,6 +363,7 @@ class EnsembleWriter:
         a["n_flyers"] = result.n_flyers
         if "config" not in a:
             a["config"] = result.config
+        self._n_flyers = result.n_flyers
         self._t = np.asarray(result.t).copy()
         self._dataset("t", result.t.shape, "f8", per_formation=False)[...] = result.t
         self._dataset("stats/t", np.shape(result.t_stats), "f8", per_formation=False)[...] = result.t_stats
@@ -276,7 +398,7 @@ class EnsembleWriter:
         for name, value in self._rows(result):
             if name not in self._handles:
                 raise ValueError(f"dataset {name!r} is not in the ensemble's first result")
-            self._handles[name][start:stop] = value
+            self._handles[name][start:stop] = _as_stored(value)
 
     def add_group(self, name: str, attrs: dict, arrays: dict) -> None:
         """A group of plain arrays and attributes (e.g. ``/sweep``)."""
@@ -287,10 +409,11 @@ class EnsembleWriter:
             value = np.asarray(value)
             per_formation = value.ndim >= 1 and value.shape[0] == self.n_formations
             ds = self._dataset(f"{name}/{key}", value.shape, value.dtype, per_formation=per_formation)
-            ds[...] = value
+            ds[...] = _as_stored(value)
 
     def commit(self) -> None:
-        """Close, fsync and rename the temporary file to ``path``."""
+        """Attach the dimension scales; close, fsync and rename the temporary file to ``path``."""
+        attach_dimension_scales(self.file, self._dims)
         self._handles.clear()
         self.file.close()
         _fsync(self.tmp)
@@ -326,7 +449,7 @@ def _result_from(f, rows=slice(None)) -> Result:
     stats = {name: f["stats"][name][rows] for name in f["stats"] if name != "t"}
     return Result(
         t=f["t"][()], X=f["X"][rows], U=f["U"][rows],
-        status=np.char.decode(f["status"][rows], "ascii").astype(str),
+        status=read_strings(f["status"], rows),
         event_time=f["event_time"][rows], event_flyer=f["event_flyer"][rows],
         n_alive=f["n_alive"][rows], units=str(f.attrs["units"]), geometry=str(f.attrs["geometry"]),
         stats=stats, t_stats=f["stats"]["t"][()],
@@ -498,7 +621,9 @@ def _dataset_lines(f):
     def visit(name, obj):
         if isinstance(obj, h5py.Dataset):
             comp = obj.compression or "-"
-            unit = obj.attrs.get("unit", "")
+            if NOT_A_VARIABLE in str(obj.attrs.get("NAME", b"")):
+                return                      # a dimension without a variable
+            unit = obj.attrs.get("units", obj.attrs.get("unit", ""))
             lines.append(f"  /{name:<32} {str(obj.shape):<16} {str(obj.dtype):<8} {comp:<5} {unit}")
     f.visititems(visit)
     return lines
@@ -531,7 +656,7 @@ def describe(path) -> str:
         e = f["X"].shape[0]
         nt, n = f["X"].shape[1:]
         t = f["t"][()]
-        status = np.char.decode(f["status"][()], "ascii")
+        status = read_strings(f["status"])
         kinds, counts = np.unique(status, return_counts=True)
         out = [
             f"{path}: flonon_ti {a.get('version', '?')} {a.get('kind', 'result')} file "

@@ -51,14 +51,15 @@ import numpy as np
 
 from . import backend
 from .config import FLYER_KEYS, FORMATION_KEYS, Config, ConfigError, PhysicsSpec, SweepSpec
-from .params import PARAMETERS, build_problem
+from .params import PARAMETERS, build_problem, keys_of
 from .result import Result
-from .store import EnsembleWriter, Journal, LockedError
+from .store import EnsembleWriter, Journal, LockedError, read_strings
 
 __all__ = ["Plan", "plan_sweep", "run_sweep", "run_config", "run_chunk", "SweepError",
            "default_chunk_size"]
 
 _FORCING_PREFIX = "forcing["
+BOND_KEYS = keys_of("bond")
 # Defaults of the flyer arguments that have one (for draws limited to some flyers).
 _FLYER_DEFAULTS = {p.name: p.default for p in PARAMETERS if p.kind == "flyer" and p.default is not None}
 # Tasks submitted ahead of the writer per worker thread: enough to keep every
@@ -93,8 +94,8 @@ def _set(kwargs: dict, key: str, values: np.ndarray, n_flyers: int) -> None:
         terms = list(kwargs["forcing"])
         terms[i] = replace(terms[i], **{name: values})
         kwargs["forcing"] = terms
-    elif key in FLYER_KEYS and values.ndim == 1:
-        kwargs[key] = values[:, None]          # (M, 1): one value for all flyers of a formation
+    elif (key in FLYER_KEYS or key in BOND_KEYS) and values.ndim == 1:
+        kwargs[key] = values[:, None]          # (M, 1): one value for all flyers (bonds) of a formation
     else:
         kwargs[key] = values
 
@@ -119,9 +120,7 @@ def _check_single_formation(base: dict, source: str) -> None:
         nd = np.ndim(value) if not isinstance(value, str) and value is not None else 0
         if key in FORMATION_KEYS and nd >= 1 and np.size(value) > 1:
             raise ConfigError(f"{source}: {key}: {hint}")
-        if key == "spacing" and ((nd == 1 and np.size(value) > 1) or (nd == 2 and np.shape(value)[0] > 1)):
-            raise ConfigError(f"{source}: spacing: {hint} (one formation's per-bond spacings are [[s1, s2, ...]])")
-        if key in FLYER_KEYS and nd == 2 and np.shape(value)[0] > 1:
+        if (key in FLYER_KEYS or key in BOND_KEYS) and nd == 2 and np.shape(value)[0] > 1:
             raise ConfigError(f"{source}: {key}: {hint}")
 
 
@@ -310,10 +309,12 @@ def plan_sweep(config: Config) -> Plan:
         if spec.random[key].flyers:
             base.pop(key, None)           # the draw carries the other flyers' top-level value
     chunk_size = spec.chunk_size or default_chunk_size(e)
-    identity = {"document": config.document, "n_formations": e, "chunk_size": chunk_size}
+    # Key order does not matter (Python and TOML write it differently), except the grid's.
+    identity = {"document": config.document, "grid_order": list(axes), "n_formations": e,
+                "chunk_size": chunk_size}
     if config.physics is not None:
         identity["physics_sha256"] = config.physics.digest      # edited laws: another sweep
-    digest = hashlib.sha256(json.dumps(identity, default=str).encode()).hexdigest()
+    digest = hashlib.sha256(json.dumps(identity, default=str, sort_keys=True).encode()).hexdigest()
     return Plan(config=config, base=base, axes=axes, grid_shape=grid_shape, repeats=spec.repeats,
                 point=index // spec.repeats, repeat=index % spec.repeats, draws=draws, n_formations=e,
                 chunk_size=chunk_size, fingerprint=digest, spec=spec)
@@ -382,7 +383,7 @@ def run_chunk(kwargs: dict, arch: str = "cpu", version: str | None = None, threa
 # ----------------------------------------------------------------- running a sweep
 
 def _bar(total, initial, quiet, desc, unit):
-    from tqdm import tqdm
+    from tqdm.auto import tqdm               # a widget in a notebook, text in a terminal
     return tqdm(total=total, initial=initial, disable=quiet, desc=desc, unit=unit, dynamic_ncols=True,
                 smoothing=0.1)
 
@@ -630,7 +631,7 @@ def _physics_attrs(config: Config) -> dict:
 def _status_counts(path) -> dict:
     import h5py
     with h5py.File(path, "r") as f:
-        kinds, counts = np.unique(np.char.decode(f["status"][()], "ascii"), return_counts=True)
+        kinds, counts = np.unique(read_strings(f["status"]), return_counts=True)
     return {str(k): int(c) for k, c in zip(kinds, counts)}
 
 

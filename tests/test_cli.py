@@ -17,7 +17,8 @@ import pytest
 
 import flonon_ti as fl
 from flonon_ti import cli, params
-from flonon_ti import sweep as sweep_module
+import importlib
+sweep_module = importlib.import_module("flonon_ti.sweep")
 from flonon_ti.config import CONFIG_KEYS, NOT_IN_FILES, load_config, parse_config
 from flonon_ti.sweep import plan_sweep
 
@@ -85,8 +86,9 @@ def test_run_entry_point_writes_a_self_describing_file(tmp_path):
         assert a["config_toml"] == PAIR and a["units"] == "dimensionless"
         assert a["time_unit"] == "leader flapping periods" and a["length_unit"] == "leader amplitudes A"
         assert "/parameters/<name>" in a["layout"]
-        assert f["X"].attrs["unit"] == "leader amplitudes A" and f["X"].attrs["dims"] == "formation, save, flyer"
-        assert f["t"].attrs["unit"] == "leader flapping periods"
+        assert f["X"].attrs["units"] == "leader amplitudes A"
+        assert [d.label for d in f["X"].dims] == ["formation", "time", "flyer"]
+        assert f["t"].attrs["units"] == "leader flapping periods"
         assert f["X"].chunks is not None and f["X"].compression == "gzip"
         assert np.array_equal(f["X"][()], ref.X, equal_nan=True)
         assert np.array_equal(f["stats/S_mean"][()], ref.stats["S_mean"], equal_nan=True)
@@ -103,7 +105,7 @@ def test_sweep_on_local_workers_equals_one_run(tmp_path, capsys):
     assert sorted(da) == sorted(db)
     for name in da:
         same = np.array_equal(da[name], db[name], equal_nan=da[name].dtype.kind == "f")
-        assert same or name == "sweep/chunk_start", name
+        assert same or name in ("sweep/chunk_start", "sweep/chunk", "sweep/chunk_boundary"), name  # chunking
     with h5py.File(a, "r") as f:
         assert f["sweep/chunk_start"][()].tolist() == [0, 2, 4, 6]
         assert len(set(f["sweep/chunk_pid"][()])) == 2               # both workers took chunks

@@ -88,7 +88,7 @@ spacing = [1.1, 1.2, 1.3, 1.4]
 
 # Per-chunk bookkeeping differs between one run and a chunked sweep.
 CHUNKING = ("sweep/chunk_pid", "sweep/chunk_rss_bytes", "sweep/chunk_seconds", "sweep/chunk_snode_trees",
-            "sweep/chunk_start", "sweep/done")
+            "sweep/chunk_start", "sweep/done", "sweep/chunk", "sweep/chunk_boundary")   # the last two: dimensions
 
 
 @pytest.fixture

@@ -77,3 +77,31 @@ def test_valid_shapes_broadcast():
     assert p.n_formations == 2 and p.n_flyers == 3
     assert math.isclose(p.flyer[1, 2, 1], 1.1)
     assert np.allclose(p.flyer[0, :, 3], [0.0, 0.1, 0.2])
+
+
+def test_one_dimensional_spacing_is_per_bond():
+    # n_flyers=3: a 1-D spacing of length N-1 = 2 gives each bond its own S0 (one formation).
+    p = problem(spacing=[1.2, 1.3])
+    u = p.u0[0, 0]
+    assert p.n_formations == 1
+    assert p.per_formation["spacing"].tolist() == [[1.2, 1.3]]
+    # Positions from S0 in upstream wavelengths U0 / f (f = 1): X_2 = -1.2 U0, X_3 = -(1.2 + 1.3) U0.
+    assert np.allclose(p.x0[0], [0.0, -1.2 * u, -2.5 * u], rtol=0, atol=1e-14)
+
+
+def test_per_formation_spacing_is_a_column():
+    p = problem(spacing=[[1.2], [1.3]])
+    assert p.n_formations == 2
+    assert p.per_formation["spacing"].tolist() == [[1.2, 1.2], [1.3, 1.3]]
+    p = problem(spacing=np.array([[1.2, 1.5], [1.3, 1.6]]), m_star=[0.1, 0.2])
+    assert p.per_formation["spacing"].tolist() == [[1.2, 1.5], [1.3, 1.6]]
+
+
+@pytest.mark.parametrize("n,spacing", [(3, [1.2, 1.3, 1.4]), (2, [1.2, 1.3]), (3, np.ones((2, 3))),
+                                       (3, np.ones((2, 2, 1)))])
+def test_spacing_of_another_shape_names_both_shapes(n, spacing):
+    with pytest.raises(ValueError) as info:
+        problem(n_flyers=n, spacing=spacing)
+    text = str(info.value)
+    assert text.startswith("spacing=")
+    assert f"({n - 1},)" in text and "(E, 1)" in text

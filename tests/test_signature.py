@@ -1,5 +1,6 @@
 """simulate()'s explicit signature, its parameter table, the config keys and the README agree."""
 
+import importlib
 import inspect
 import math
 import os
@@ -8,7 +9,9 @@ import re
 import pytest
 
 import flonon_ti as fl
-from flonon_ti import config, params, sweep
+from flonon_ti import config, params
+
+sweep = importlib.import_module("flonon_ti.sweep")
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

@@ -23,7 +23,8 @@ import flonon_ti as fl
 from flonon_ti.config import ConfigError, parse_config
 from flonon_ti.params import build_problem
 from flonon_ti.sweep import SweepError, plan_sweep, run_sweep
-from flonon_ti import sweep as sweep_module
+import importlib
+sweep_module = importlib.import_module("flonon_ti.sweep")
 
 FLONON = os.path.join(os.path.dirname(sys.executable), "flonon")
 TWO_PI = 2 * np.pi
@@ -105,9 +106,7 @@ def assert_file_equals_result(path, ref):
     with h5py.File(path, "r") as f:
         assert_same(f["t"][()], ref.t, "t")
         for name in RESULT_DATASETS:
-            value = f[name][()]
-            if name == "status":
-                value = np.char.decode(value, "ascii")
+            value = f[name].asstr()[()].astype(str) if name == "status" else f[name][()]
             assert_same(np.asarray(value), np.asarray(getattr(ref, name)), name)
         for name, value in ref.stats.items():
             assert_same(f["stats"][name][()], value, f"stats/{name}")
@@ -133,7 +132,7 @@ def test_grid_is_full_factorial_first_key_slowest_repeats_innermost():
     assert plan.n_formations == 2 * 2 * 2 and plan.n_chunks == 3
     assert [plan.chunk(i) for i in range(3)] == [(0, 3), (3, 6), (6, 8)]
     kw = plan.kwargs_for(0, 8)
-    assert kw["spacing"].tolist() == [0.9] * 4 + [1.25] * 4
+    assert kw["spacing"].tolist() == [[0.9]] * 4 + [[1.25]] * 4      # (E, 1): one spacing per formation
     assert kw["forcing"][0].force.tolist() == [0.0, 0.0, 0.05, 0.05] * 2
     assert plan.repeat.tolist() == [0, 1] * 4 and plan.point.tolist() == [0, 0, 1, 1, 2, 2, 3, 3]
     # A slice is the same formations as the whole (no chunk-dependent values).
