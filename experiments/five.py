@@ -38,7 +38,7 @@ AC forcing of the leader, open (Fig. 9e)
     Also overlaid: the linearised delayed chain (``fl.theory.linear_chain``,
     ``transfer_function``), sqrt(sigma_0^2 + |dS_N|^2/2).
 
-Parameter choices (DESIGN Sec. 6)
+Parameter choices (where the paper is silent; listed in experiments/GALLERY.md)
     Mass M = 29.4 g (M* = 0.267), chosen so that the paper's theoretical
     resonance is 0.77 Hz (``fl.theory.mass_for_resonance`` at the finite-tau
     state S* = 1.22); the simulated peak is then compared with the paper's

@@ -11,7 +11,7 @@ the whole forcing periods at the end of the run, after ``SETTLE``.  Compared
 with the classical gain G = 1/sqrt((1 - w^2)^2 + (2 zeta w)^2)
 (``fl.theory.gain``); the shaded band is min/max over phi, the line the mean.
 
-Parameter choices (DESIGN Sec. 6)
+Parameter choices (where the paper is silent; listed in experiments/GALLERY.md)
     The paper quotes zeta = 0.1, 0.2, 0.4 with A = 1.5 cm, f = 2.5 Hz and
     M* = 0.16, but in this model zeta is not free: it is the drag derivative
     over 2 M omega_0 (``fl.theory.damping_ratio``), 0.33 at M* = 0.16.  We set

@@ -12,7 +12,7 @@ Frequency sweep (Fig. 4a, b)
     user law plugged into the kernel through ``fl.Physics.phase_rate``
     (:class:`FrequencyStaircase`), so the wake the flyer meets was laid down by
     its own earlier laps at the earlier frequencies, and the history records
-    the flapping phase and its rate (DESIGN Sec. 3).  The terminal speed of a
+    the flapping phase and its rate (README, Numerics).  The terminal speed of a
     level is the mean U over the last quarter of its hold; S = f L/U.
     A hysteresis loop is a maximal run of frequencies where the up- and
     down-sweep spacings differ by more than ``LOOP_THRESHOLD`` (the two
@@ -33,7 +33,7 @@ Ensemble of initial speeds (Fig. 4c)
     period-averaged balance, blue stable / red unstable branches) and the
     isolated flyer's S0(f) = f L/U* (dotted cyan).
 
-Parameter choices (DESIGN Sec. 6)
+Parameter choices (where the paper is silent; listed in experiments/GALLERY.md)
     The paper does not give L.  We take L = 230 cm because it reproduces the
     paper's own statements about Fig. 4: the fast high-frequency plateaus sit
     on the j = 2 and j = 3 lattice states (S ~ 2.35 and 3.35 here, the

@@ -8,7 +8,7 @@ closed form U* (paper Eq. Ueqm, ``fl.theory.equilibrium_speed``); Re = rho U c/m
 is shown against Re_f = rho A f c/mu, and the Strouhal number St = A f/U over
 the grid.
 
-Parameter choices (paper Sec. III.A; DESIGN Sec. 6)
+Parameter choices (paper Sec. III.A; where it is silent, see experiments/GALLERY.md)
     rho = 1, mu = 0.01, c = 3.8 cm, C_T = 1, C_D = 10 as in the paper.  The
     grid spans A = 0.5-2.5 cm and f = 0.5-4 Hz: the paper does not list it,
     and because St = A f/U* = (A f)^(-1/3) / K depends on A f alone

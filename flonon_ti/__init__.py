@@ -19,5 +19,7 @@ from .backend import init
 from .forcing import AC, DC, Impulse
 from .physics import Physics
 from .result import Result
+from . import sweep as _sweep_module            # noqa: F401  (bound before fl.sweep, the function, below)
+from .sweep_api import SweepResult, load_sweep, sweep
 
-__all__ = ["simulate", "load", "init", "DC", "AC", "Impulse", "Physics", "Result", "theory", "controllers", "__version__"]
+__all__ = ["simulate", "sweep", "load", "load_sweep", "SweepResult", "init", "DC", "AC", "Impulse", "Physics", "Result", "theory", "controllers", "__version__"]

@@ -1,0 +1,208 @@
+"""``fl.sweep``: the command line's sweep engine from Python, and its result.
+
+:func:`sweep` writes its arguments as the TOML configuration that ``flonon
+sweep`` would read (stored in the output file as ``config_toml``), parses it
+with the same checker and runs it with the same engine
+(:func:`flonon_ti.sweep.run_sweep`): the same plan, chunk files, journal and
+resume, and the same fingerprint, so either face can resume the other's
+interrupted sweep.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from .forcing import FORCING_KINDS
+from .physics import Physics
+
+__all__ = ["sweep", "SweepResult", "load_sweep", "sweep_toml"]
+
+
+def _key(name) -> str:
+    return name if name.replace("_", "").isalnum() else json.dumps(name)
+
+
+def _value(name, value) -> str:
+    """One TOML value; ValueError naming ``name`` for anything TOML cannot hold."""
+    if value is None:
+        return '"none"'
+    if isinstance(value, (bool, np.bool_)):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return json.dumps(value)
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf") if math.isinf(v) else repr(v)
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{_key(k)} = {_value(f'{name}.{k}', v)}" for k, v in value.items()) + "}"
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_value(name, v) for v in list(np.asarray(value, dtype=object)
+                                                              if isinstance(value, np.ndarray) else value)) + "]"
+    raise ValueError(f"{name}={value!r} is not allowed: fl.sweep takes numbers, strings, lists, "
+                     "fl.DC/AC/Impulse terms and a physics named as 'FILE.py:CLASS'")
+
+
+def sweep_toml(*, grid=None, random=None, repeats=1, seed=None, chunk_size=None, physics_args=None,
+               **keywords) -> str:
+    """The TOML configuration ``flonon sweep`` reads for these :func:`sweep` arguments."""
+    physics = keywords.get("physics")
+    if isinstance(physics, Physics):
+        raise ValueError(f"physics={physics!r} is not allowed in fl.sweep: the workers build the laws from "
+                         "a name; pass physics='FILE.py:CLASS' or 'MODULE:CLASS' and physics_args={...}")
+    if "progress" in keywords:
+        raise ValueError("progress is not a keyword of each chunk's simulate() in fl.sweep: "
+                         "use fl.sweep(progress=...) for the sweep's bar")
+    lines = [f"{_key(k)} = {_value(k, v)}" for k, v in keywords.items() if k != "forcing"]
+    forcing = keywords.get("forcing", ())
+    for i, term in enumerate(forcing if isinstance(forcing, (list, tuple)) else (forcing,)):
+        if not isinstance(term, FORCING_KINDS):
+            raise ValueError(f"forcing[{i}]={term!r} is not allowed: use fl.DC, fl.AC or fl.Impulse")
+        lines += ["", "[[forcing]]", f'type = "{type(term).__name__}"']
+        lines += [f"{k} = {_value(f'forcing[{i}].{k}', getattr(term, k))}" for k in term.fields]
+    if physics_args:
+        lines += ["", "[physics_args]"] + [f"{_key(k)} = {_value(k, v)}" for k, v in physics_args.items()]
+    lines += ["", "[sweep]", f"repeats = {_value('repeats', repeats)}"]
+    lines += [] if seed is None else [f"seed = {_value('seed', seed)}"]
+    lines += [] if chunk_size is None else [f"chunk_size = {_value('chunk_size', chunk_size)}"]
+    for table, entries in (("grid", grid), ("random", random)):
+        if entries:
+            lines += ["", f"[sweep.{table}]"]
+            lines += [f"{_key(k)} = {_value(f'{table}.{k}', v)}" for k, v in entries.items()]
+    return "\n".join(lines) + "\n"
+
+
+def sweep(*, grid=None, random=None, repeats=1, seed=None, out, chunk_size=None, workers=None,
+          scheduler=None, resume=False, force=False, arch="cpu", progress=True, physics_args=None,
+          **simulate_keywords) -> "SweepResult":
+    """Run a sweep of :func:`flonon_ti.simulate` calls in chunks, on Dask, into the HDF5 file ``out``.
+
+    Parameters
+    ----------
+    grid : dict, optional
+        Key -> list of values: a full-factorial grid, the first key varying
+        slowest.  Keys are simulate keywords (formation, flyer or bond
+        arguments) or forcing arguments such as ``"forcing[0].magnitude"``;
+        a value is what simulate accepts for one formation.
+    random : dict, optional
+        Key -> distribution, e.g. ``{"phase": {"uniform": [0, 6.28], "flyers": [2, 3]}}``
+        (see docs/running_at_scale.md); drawn per formation from ``seed``.
+    repeats : int, default 1
+        Formations per grid point (the ``repeat`` coordinate).
+    seed : int, optional
+        Root seed of the random draws (required with ``random``).
+    out : path
+        The output file; its journal lives in ``out + ".parts"`` while running.
+    chunk_size : int, optional
+        Formations per task (default: about 64 chunks).
+    workers : int, optional
+        Local worker processes (default: one per core; 0: in this process).
+    scheduler : str, optional
+        Address or scheduler file of an existing Dask cluster (instead of workers).
+    resume : bool, default False
+        Finish an interrupted sweep (from either face), computing only missing chunks.
+    force : bool, default False
+        Discard an existing output or journal.
+    arch : str, default "cpu"
+        Taichi backend of the workers.
+    progress : bool, default True
+        A progress bar (``tqdm.auto``: a widget in a notebook).
+    physics_args : dict, optional
+        Keyword arguments of a Physics named by ``physics="FILE.py:CLASS"``.
+    **simulate_keywords
+        The :func:`flonon_ti.simulate` keywords shared by every formation.
+
+    Returns
+    -------
+    SweepResult
+        The file's data; ``.to_xarray()`` has the grid keys and ``repeat`` as dimensions.
+    """
+    from .config import parse_config
+    from .sweep import run_sweep
+    text = sweep_toml(grid=grid, random=random, repeats=repeats, seed=seed, chunk_size=chunk_size,
+                      physics_args=physics_args, **simulate_keywords)
+    config = parse_config(text, source="fl.sweep", folder=os.getcwd())
+    report = run_sweep(config, out, resume=resume, force=force, workers=workers, scheduler=scheduler,
+                       arch=arch, quiet=not progress)
+    result = load_sweep(out)
+    result.report = report
+    return result
+
+
+@dataclass
+class SweepResult:
+    """A sweep file's data: the :class:`~flonon_ti.Result` of every formation and the grid.
+
+    Attributes
+    ----------
+    result : all formations, in the file's order (grid point slowest, repeat innermost).
+    axes : grid key -> values, (n_key,) or (n_key, m), in grid order.
+    repeats : formations per grid point.
+    draws : random key -> (E,) or (E, m) drawn values.
+    path : the file.
+    report : what the run did (chunks computed, seconds, status counts); None when loaded.
+    """
+
+    result: object
+    axes: dict
+    repeats: int
+    draws: dict
+    path: str
+    report: dict | None = None
+
+    @property
+    def grid_shape(self) -> tuple:
+        return tuple(len(v) for v in self.axes.values())
+
+    def to_xarray(self):
+        """An :class:`xarray.Dataset` with the grid keys and ``repeat`` as dimensions instead of formation.
+
+        ``ds.status.isin(["collision", "separation"]).mean("repeat")`` is the
+        failure fraction on the grid.  A grid key with a list per value (a
+        flyer or bond argument) gets a dimension ``<key>_index``.
+        """
+        import xarray as xr
+        flat = self.result.to_xarray().drop_vars("formation")
+        # A grid key's per-formation input is its axis, broadcast: the axis replaces it.
+        flat = flat.drop_vars([key for key in self.axes if key in flat.variables])
+        for key, values in self.draws.items():
+            flat[f"draw_{key}"] = (("formation",) + (("flyer",) if np.ndim(values) == 2 else ()), values)
+        coords = {"repeat": np.arange(self.repeats)}
+        lead = []
+        for key, values in self.axes.items():
+            values = np.asarray(values)
+            dim = key if values.ndim == 1 else f"{key}_index"
+            lead.append(dim)
+            coords[key] = (dim,) if values.ndim == 1 else (dim, "bond" if key == "spacing" else "flyer"), values
+        shape, dims = self.grid_shape + (self.repeats,), tuple(lead) + ("repeat",)
+        data = {}
+        for name, var in flat.variables.items():
+            entry = (var.dims, var.values, var.attrs)
+            if var.dims[:1] == ("formation",):      # formation i = (grid point, repeat), repeat innermost
+                entry = (dims + var.dims[1:], var.values.reshape(shape + var.shape[1:]), var.attrs)
+            (data if name in flat.data_vars else coords)[name] = entry
+        return xr.Dataset(data, coords=coords, attrs=flat.attrs)
+
+
+def load_sweep(path) -> SweepResult:
+    """Read a sweep file (from ``flonon sweep`` or :func:`sweep`) into a :class:`SweepResult`."""
+    import h5py
+
+    from .store import load
+    path = os.fspath(path)
+    result = load(path)
+    with h5py.File(path, "r") as f:
+        if "sweep" not in f:
+            raise ValueError(f"path={path!r} is not a sweep file (it has no /sweep group)")
+        s = f["sweep"]
+        keys = json.loads(s.attrs["grid_keys"])
+        axes = {k: s["axes"][k][()] for k in keys}
+        draws = {k: s["random"][k][()] for k in s["random"]} if "random" in s else {}
+        repeats = int(s.attrs["repeats"])
+    return SweepResult(result=result, axes=axes, repeats=repeats, draws=draws, path=path)
