@@ -135,12 +135,42 @@ def _status_text(counts: dict) -> str:
 
 # ----------------------------------------------------------------- commands
 
+_PROBE = """
+import sys
+import taichi as ti
+wanted = getattr(ti, sys.argv[1])
+ti.init(arch=wanted)
+sys.exit(0 if ti.lang.impl.current_cfg().arch not in (ti.x64, ti.arm64) else 3)
+"""
+
+
+def _check_arch(arch):
+    """Refuse a GPU backend this machine lacks, before this process initialises Taichi.
+
+    Taichi can crash the process (SIGSEGV) when asked for CUDA without a
+    driver, so the question is put to a throw-away child process.
+    """
+    if arch == "cpu":
+        return
+    import subprocess
+    env = {**os.environ, "ENABLE_TAICHI_HEADER_PRINT": "0"}
+    try:
+        probe = subprocess.run([sys.executable, "-c", _PROBE, arch], capture_output=True, env=env, timeout=300)
+        usable = probe.returncode == 0
+    except (OSError, subprocess.TimeoutExpired):
+        usable = False
+    if not usable:
+        raise UsageError(f"--arch {arch}: this machine has no usable {arch} backend for Taichi "
+                         "(no driver or device); use --arch cpu")
+
+
 def _cmd_run(args):
     import numpy as np
 
     from .config import load_config
     from .sweep import run_config
     config = load_config(args.config)
+    _check_arch(args.arch)
     result = run_config(config, args.output, force=args.force, arch=args.arch, threads=args.threads,
                         quiet=args.quiet)
     kinds, counts = np.unique(result.status, return_counts=True)
@@ -152,6 +182,7 @@ def _cmd_sweep(args):
     from .config import load_config
     from .sweep import run_sweep
     config = load_config(args.config)
+    _check_arch(args.arch)
     report = run_sweep(config, args.output, resume=args.resume, force=args.force, workers=args.workers,
                        scheduler=args.scheduler, arch=args.arch, quiet=args.quiet)
     skipped = report["n_chunks"] - report["computed"]
@@ -204,12 +235,18 @@ def _cmd_plot(args):
         raise UsageError(f"file {args.path!r} does not exist")
     try:
         written = plot_file(args.path, out, formation=args.formation)
+    except FormationError as exc:
+        raise UsageError(str(exc)) from None
     except (OSError, KeyError, ValueError) as exc:
         raise UsageError(f"{args.path!r} is not a flonon_ti HDF5 file ({exc})") from None
     print(written)
 
 
 # ----------------------------------------------------------------- plots
+
+class FormationError(ValueError):
+    """``plot --formation`` names a formation the file does not have."""
+
 
 STATUS_COLORS = {"ok": "#4c9a2a", "collision": "#c0392b", "separation": "#2e86c1", "stall": "#8e44ad",
                  "diverged": "#555555", "": "#ffffff"}
@@ -239,7 +276,9 @@ def plot_file(path, out, formation=None) -> str:
         if formation is None and "sweep" in f and 1 <= len(keys) <= 2 and scalar_axes:
             fig = _status_map(f, keys, plt, np)
         else:
-            fig = _trajectories(f, formation or 0, plt, np)
+            i = _pick_formation(f, formation, path, np)
+            note = f" (formations 0..{i - 1} ended at once)" if i > 0 and formation is None else ""
+            fig = _trajectories(f, i, plt, np, note)
     fig.savefig(out, dpi=120)
     plt.close(fig)
     return out
@@ -257,6 +296,7 @@ def _status_map(f, keys, plt, np):
     np.add.at(failed, point, status != "ok")
     failed = (failed / repeats).reshape(shape)
     axes = [f[f"sweep/axes/{k}"][()] for k in keys]
+    labels = [_axis_label(k, f[f"sweep/axes/{k}"].attrs.get("units", "")) for k in keys]
     fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
     if repeats == 1:
         first = np.empty(int(np.prod(shape)), dtype=object)
@@ -272,7 +312,7 @@ def _status_map(f, keys, plt, np):
             for kind in kinds:
                 i, j = np.nonzero(grid == kind)
                 ax.scatter(axes[0][i], axes[1][j], color=STATUS_COLORS[kind], label=kind, marker="s", s=60)
-            ax.set_ylabel(keys[1])
+            ax.set_ylabel(labels[1])
         ax.legend(loc="best", fontsize="small")
         ax.set_title("first event per formation")
     elif len(keys) == 1:
@@ -282,16 +322,46 @@ def _status_map(f, keys, plt, np):
     else:
         mesh = ax.pcolormesh(axes[0], axes[1], failed.T, shading="nearest", vmin=0, vmax=1, cmap="magma")
         fig.colorbar(mesh, ax=ax, label=f"fraction failed (of {repeats})")
-        ax.set_ylabel(keys[1])
-    ax.set_xlabel(keys[0])
+        ax.set_ylabel(labels[1])
+    ax.set_xlabel(labels[0])
+    for values, set_scale in zip(axes, (ax.set_xscale, ax.set_yscale)):
+        if _log_spaced(values, np):
+            set_scale("log")
     return fig
 
 
-def _trajectories(f, i, plt, np):
-    from .store import read_strings
+def _axis_label(key, units):
+    units = str(units)
+    return key if units in ("", "1") else f"{key} [{units}]"
+
+
+def _log_spaced(values, np):
+    """Positive values spanning a decade or more with (nearly) constant ratios: a log axis."""
+    v = np.sort(np.asarray(values, dtype=float))
+    if v.size < 3 or v[0] <= 0 or v[-1] / v[0] < 10:
+        return False
+    ratios = v[1:] / v[:-1]
+    return bool(np.ptp(np.log(ratios)) < 0.05 * np.mean(np.log(ratios)))
+
+
+def _pick_formation(f, formation, path, np):
+    """The formation to draw: the one asked for (checked), else the first with more than one save."""
     e = f["X"].shape[0]
-    if not 0 <= i < e:
-        raise KeyError(f"formation {i} (the file has {e})")
+    if formation is not None:
+        if not 0 <= formation < e:
+            raise FormationError(f"plot: --formation {formation} is out of range: {path} has formations "
+                                 f"0..{e - 1}")
+        return formation
+    saved = np.sum(np.isfinite(f["X"][:, :, 0]), axis=1)      # saves before each formation's event
+    with_data = np.nonzero(saved > 1)[0]
+    if with_data.size == 0:
+        raise FormationError(f"plot: no formation of {path} has trajectory data to draw "
+                             "(every one ended at its first save)")
+    return int(with_data[0])
+
+
+def _trajectories(f, i, plt, np, note=""):
+    from .store import read_strings
     t, x, u = f["t"][()], f["X"][i], f["U"][i]
     kf = f["parameters/frequency_ratio"][i] * f["parameters/leader_frequency"][i]
     s = np.full_like(x, np.nan)
@@ -307,7 +377,7 @@ def _trajectories(f, i, plt, np):
     a2.set_ylabel("S [upstream wavelengths]")
     a2.set_xlabel(f"t [{f.attrs.get('time_unit', '')}]")
     status = read_strings(f["status"], i)
-    a1.set_title(f"formation {i}: {status}")
+    a1.set_title(f"formation {i}: {status}" + note)
     if x.shape[1] <= 8:
         a1.legend(fontsize="small")
     return fig

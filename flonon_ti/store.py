@@ -151,8 +151,8 @@ def _describe(name, units):
         key = "S" if stat.startswith("S_") else "Ustat"
         text, unit, dims = DESCRIPTIONS[key]
         return f"{text}: {stat.split('_', 1)[1]}", _unit(unit, units), dims
-    if name.startswith("parameters/"):
-        pname = name.split("/", 1)[1]
+    if name.startswith(("parameters/", "sweep/axes/", "sweep/grid/", "sweep/random/")):
+        pname = name.rsplit("/", 1)[1]
         text, unit = PARAMETERS.get(pname, ("input parameter", ""))
         return text, _unit(unit, units), "formation[, flyer or bond]"
     text, unit, dims = DESCRIPTIONS.get(name, ("", "", ""))

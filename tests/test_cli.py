@@ -283,3 +283,43 @@ def test_parse_config_reads_forcing_and_special_values():
     assert kw["save_every"] is None and kw["tau"] == np.inf and kw["stall_speed"] == -np.inf
     assert kw["collision_spacing"] == "chord"
     assert kw["forcing"] == [fl.Impulse(flyer=2.0, magnitude=-0.5, t0=1.0, duration=0.5, sigma=0.1)]
+
+
+# ----------------------------------------------------------------- the CLI explains itself
+
+def test_gpu_arch_without_a_device_is_one_line_exit_2(tmp_path, capsys):
+    import taichi as ti
+    probe = subprocess.run([sys.executable, "-c", cli._PROBE, "cuda"], capture_output=True, timeout=300)
+    if probe.returncode == 0:
+        pytest.skip("this machine has CUDA")
+    cfg = write(tmp_path, PAIR)
+    for arch in ("cuda", "gpu"):
+        status, out, err = flonon(capsys, "run", cfg, "-o", tmp_path / f"{arch}.h5", "--arch", arch, "--quiet")
+        assert status == 2 and out == ""
+        assert err.count("\n") == 1 and err.startswith(f"flonon: error: --arch {arch}: ")
+        assert not os.path.exists(tmp_path / f"{arch}.h5")
+    assert ti.lang.impl.current_cfg().arch == ti.x64          # this process was never asked for CUDA
+
+
+def test_plot_names_an_out_of_range_formation_and_skips_empty_ones(tmp_path, capsys):
+    path = tmp_path / "r.h5"
+    # Formation 0 collides at once (S0 below the collision spacing); formation 1 flies.
+    res = fl.simulate(n_flyers=2, t_end=1.0, save_every=0.1, spacing=[[0.005], [1.25]])
+    assert res.status.tolist() == ["collision", "ok"] and np.isnan(res.X[0, 1:, 0]).all()
+    res.to_hdf5(path)
+    status, out, err = flonon(capsys, "plot", path, "--formation", 99)
+    assert status == 2 and err.strip() == f"flonon: error: plot: --formation 99 is out of range: {path} has formations 0..1"
+    with h5py.File(path, "r") as f:
+        assert cli._pick_formation(f, None, path, np) == 1       # the first formation with data
+    status, out, err = flonon(capsys, "plot", path, "-o", tmp_path / "r.png")
+    assert status == 0 and os.path.getsize(tmp_path / "r.png") > 0
+    import matplotlib.image
+    assert matplotlib.image.imread(tmp_path / "r.png").shape[0] > 100
+
+
+def test_status_map_axes_have_units_and_log_scale():
+    import matplotlib
+    matplotlib.use("Agg")
+    assert cli._log_spaced(np.geomspace(0.01, 10.0, 7), np) and not cli._log_spaced(np.linspace(0.1, 10, 7), np)
+    assert cli._axis_label("spacing", "upstream wavelengths U/f") == "spacing [upstream wavelengths U/f]"
+    assert cli._axis_label("m_star", "1") == "m_star"
