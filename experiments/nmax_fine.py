@@ -22,7 +22,7 @@ Small masses
     the largest value on every sub-grid of stride ``COARSE_STRIDE`` (16 x 13
     points, as coarse as the ``nmax`` map), ``coarse_*``.
 
-    python -m experiments.nmax_fine  (or: flonon reproduce nmax_fine -o out)
+    python -m flonon_ti.experiments.nmax_fine  (or: flonon reproduce nmax_fine -o out)
 """
 
 from __future__ import annotations

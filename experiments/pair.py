@@ -64,7 +64,7 @@ def run(path, quick=False):
     save_every = 4 * dt
     res = fl.simulate(n_flyers=2, geometry="cyclic", length=LENGTH, **C.CGS,
                       mass=C.mass_from_m_star(M_STAR), amplitude=amp[:, None], frequency=freq[:, None],
-                      spacing=s0, t_end=p["t_end"], dt=dt, save_every=save_every,
+                      spacing=s0[:, None], t_end=p["t_end"], dt=dt, save_every=save_every,
                       stats_every=p["window"])
     late = res.t > p["t_end"] - p["average_windows"] * p["window"] + 1e-9
     gap = np.mean(res.X[:, late, 0] - res.X[:, late, 1], axis=1)

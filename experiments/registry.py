@@ -7,9 +7,10 @@ constants, with a quick size) and three functions:
     plot(h5_path, png_path) -> None     # read ONLY the HDF5 file, write the figure
     headline(h5_path) -> dict           # flat {key: number} from the HDF5 file
 
-and registers itself with ``@register("name")`` on a module-level object, or
-by listing the module in ``MODULES`` below.  :func:`reproduce` runs all three
-and writes DIR/NAME.h5, DIR/NAME.png and DIR/NAME.json.
+and is registered by an entry in ``EXPERIMENTS`` below (module, one-line
+description, typical quick and full runtimes, which ``flonon reproduce
+--list`` prints).  :func:`reproduce` runs all three and writes DIR/NAME.h5,
+DIR/NAME.png and DIR/NAME.json.
 """
 
 from __future__ import annotations
@@ -18,43 +19,82 @@ import importlib
 import json
 import os
 import time
+from dataclasses import dataclass
 
-__all__ = ["MODULES", "names", "reproduce"]
+__all__ = ["EXPERIMENTS", "Experiment", "names", "describe_line", "reproduce"]
 
-# name -> module path (imported lazily, so listing names is instant)
-MODULES: dict[str, str] = {
-    "continuum_ac": "experiments.continuum_ac",
-    "continuum_dispersion": "experiments.continuum_dispersion",
-    "continuum_kick": "experiments.continuum_kick",
-    "continuum_lattice": "experiments.continuum_lattice",
-    "continuum_school": "experiments.continuum_school",
-    "control": "experiments.control",
-    "disorder": "experiments.disorder",
-    "failure": "experiments.failure",
-    "failure_large": "experiments.failure_large",
-    "five": "experiments.five",
-    "gain": "experiments.gain",
-    "instability": "experiments.instability",
-    "nmax": "experiments.nmax",
-    "nmax_fine": "experiments.nmax_fine",
-    "pair": "experiments.pair",
-    "pair_force": "experiments.pair_force",
-    "pair_kinematics": "experiments.pair_kinematics",
-    "propagation": "experiments.propagation",
-    "self_interacting": "experiments.self_interacting",
-    "solo": "experiments.solo",
+@dataclass(frozen=True)
+class Experiment:
+    """One registered figure: its module, a one-line description and typical runtimes.
+
+    Runtimes are wall times on the project's 2-core machine with a warm
+    kernel cache (see experiments/GALLERY.md and GALLERY_LARGE.md); they are
+    guides for planning, not measurements of this machine.
+    """
+
+    module: str
+    description: str
+    quick_s: float
+    full_s: float
+
+
+_E = Experiment
+# name -> experiment (modules are imported lazily, so listing names is instant)
+EXPERIMENTS: dict[str, Experiment] = {
+    "continuum_ac": _E("flonon_ti.experiments.continuum_ac",
+                       "continuum vs chain: response of a long school to an AC force on the leader", 10, 120),
+    "continuum_dispersion": _E("flonon_ti.experiments.continuum_dispersion",
+                               "continuum vs chain: dispersion of longitudinal waves on a ring", 10, 120),
+    "continuum_kick": _E("flonon_ti.experiments.continuum_kick",
+                         "continuum vs chain: the front a kick on the leader sends down a long chain", 15, 180),
+    "continuum_lattice": _E("flonon_ti.experiments.continuum_lattice",
+                            "continuum vs chain: the settled density of a long formation", 10, 60),
+    "continuum_school": _E("flonon_ti.experiments.continuum_school",
+                           "continuum vs chain: a dense school spreading into its lattice", 10, 120),
+    "control": _E("flonon_ti.experiments.control",
+                  "beyond the paper: amplitude feedback (GapDamper) keeps 100+ flyers together", 4, 33),
+    "disorder": _E("flonon_ti.experiments.disorder",
+                   "beyond the paper: N_max and failure with mass, amplitude, frequency disorder", 4, 175),
+    "failure": _E("flonon_ti.experiments.failure",
+                  "Fig. 15: failure percentage against size N and the forcing on the leader", 1, 11),
+    "failure_large": _E("flonon_ti.experiments.failure_large",
+                        "Fig. 15 at 10^5 realisations per map, with Wilson intervals", 5, 1800),
+    "five": _E("flonon_ti.experiments.five",
+               "Figs. 9-10: five flyers in a 92 cm ring and open, DC and AC forcing, resonance", 3, 10),
+    "gain": _E("flonon_ti.experiments.gain", "Fig. 11: the bond's gain factor against the classical curve", 3, 7),
+    "instability": _E("flonon_ti.experiments.instability",
+                      "Fig. 14a: instability time of a long chain over the (M*, Re_f) map", 2, 5),
+    "nmax": _E("flonon_ti.experiments.nmax", "Fig. 13: maximal cohesive group size N_max over (M*, Re_f)", 3, 21),
+    "nmax_fine": _E("flonon_ti.experiments.nmax_fine",
+                    "Fig. 13 on a 64 x 64 grid, with the distribution at small M*", 3, 400),
+    "pair": _E("flonon_ti.experiments.pair", "Fig. 5: the equilibrium spacings of an identical pair", 2, 2),
+    "pair_force": _E("flonon_ti.experiments.pair_force",
+                     "Fig. 6: a pair under a steady force, strains and spring constant", 2, 5),
+    "pair_kinematics": _E("flonon_ti.experiments.pair_kinematics",
+                          "Figs. 7-8: pairs with distinct phases and amplitudes", 2, 5),
+    "propagation": _E("flonon_ti.experiments.propagation",
+                      "Fig. 14b: how fast a disturbance travels down the chain", 1, 3),
+    "self_interacting": _E("flonon_ti.experiments.self_interacting",
+                           "Fig. 4: a flyer meeting its own wake in a ring, hysteresis loops", 4, 75),
+    "solo": _E("flonon_ti.experiments.solo", "Fig. 3: the isolated flyer's speed and Strouhal number", 2, 4),
 }
+
+
+def describe_line(name: str) -> str:
+    """``name<TAB>description (quick ~Q s, full ~F s)``: the name first, for scripts."""
+    exp = EXPERIMENTS[name]
+    return f"{name}\t{exp.description} (quick ~{exp.quick_s:g} s, full ~{exp.full_s:g} s)"
 
 
 def names() -> list[str]:
     """Registered experiment names, sorted."""
-    return sorted(MODULES)
+    return sorted(EXPERIMENTS)
 
 
 def load_module(name: str):
-    if name not in MODULES:
+    if name not in EXPERIMENTS:
         raise ValueError(f"experiment {name!r} is not registered; known: {', '.join(names())}")
-    return importlib.import_module(MODULES[name])
+    return importlib.import_module(EXPERIMENTS[name].module)
 
 
 def reproduce(name: str, out_dir, quick: bool = False) -> dict:

@@ -2,10 +2,16 @@
 
 Layers (each a module): physics (``physics``, ``controllers``, ``params``,
 ``forcing``, ``theory``), stepping (``history``, ``stepper``, ``reference``), running
-(``ensemble``, ``store``, ``result``), and the face (``api``).
+(``ensemble``, ``store``, ``result``), and the face (``api``).  The repository's
+``continuum/`` and ``experiments/`` are installed as ``flonon_ti.continuum`` and
+``flonon_ti.experiments``.
 """
 
 __version__ = "0.1.0"
+
+from . import _source_tree
+
+_source_tree.install(__name__, __file__)   # a checkout serves continuum/ and experiments/ as installed
 
 from . import controllers, theory
 from .api import load, simulate
@@ -13,5 +19,7 @@ from .backend import init
 from .forcing import AC, DC, Impulse
 from .physics import Physics
 from .result import Result
+from . import sweep as _sweep_module            # noqa: F401  (bound before fl.sweep, the function, below)
+from .sweep_api import SweepResult, load_sweep, sweep
 
-__all__ = ["simulate", "load", "init", "DC", "AC", "Impulse", "Physics", "Result", "theory", "controllers", "__version__"]
+__all__ = ["simulate", "sweep", "load", "load_sweep", "SweepResult", "init", "DC", "AC", "Impulse", "Physics", "Result", "theory", "controllers", "__version__"]

@@ -17,7 +17,8 @@ import pytest
 
 import flonon_ti as fl
 from flonon_ti import cli, params
-from flonon_ti import sweep as sweep_module
+import importlib
+sweep_module = importlib.import_module("flonon_ti.sweep")
 from flonon_ti.config import CONFIG_KEYS, NOT_IN_FILES, load_config, parse_config
 from flonon_ti.sweep import plan_sweep
 
@@ -85,8 +86,9 @@ def test_run_entry_point_writes_a_self_describing_file(tmp_path):
         assert a["config_toml"] == PAIR and a["units"] == "dimensionless"
         assert a["time_unit"] == "leader flapping periods" and a["length_unit"] == "leader amplitudes A"
         assert "/parameters/<name>" in a["layout"]
-        assert f["X"].attrs["unit"] == "leader amplitudes A" and f["X"].attrs["dims"] == "formation, save, flyer"
-        assert f["t"].attrs["unit"] == "leader flapping periods"
+        assert f["X"].attrs["units"] == "leader amplitudes A"
+        assert [d.label for d in f["X"].dims] == ["formation", "time", "flyer"]
+        assert f["t"].attrs["units"] == "leader flapping periods"
         assert f["X"].chunks is not None and f["X"].compression == "gzip"
         assert np.array_equal(f["X"][()], ref.X, equal_nan=True)
         assert np.array_equal(f["stats/S_mean"][()], ref.stats["S_mean"], equal_nan=True)
@@ -103,7 +105,7 @@ def test_sweep_on_local_workers_equals_one_run(tmp_path, capsys):
     assert sorted(da) == sorted(db)
     for name in da:
         same = np.array_equal(da[name], db[name], equal_nan=da[name].dtype.kind == "f")
-        assert same or name == "sweep/chunk_start", name
+        assert same or name in ("sweep/chunk_start", "sweep/chunk", "sweep/chunk_boundary"), name  # chunking
     with h5py.File(a, "r") as f:
         assert f["sweep/chunk_start"][()].tolist() == [0, 2, 4, 6]
         assert len(set(f["sweep/chunk_pid"][()])) == 2               # both workers took chunks
@@ -256,12 +258,15 @@ def headline(h5_path):
 
 
 def test_reproduce_lists_and_runs_registered_experiments(tmp_path, capsys, monkeypatch):
-    from experiments import registry
+    from flonon_ti.experiments import registry
     (tmp_path / "fake_experiment.py").write_text(FAKE_EXPERIMENT)
     monkeypatch.syspath_prepend(str(tmp_path))
-    monkeypatch.setattr(registry, "MODULES", {"fake": "fake_experiment", "zeta": "fake_experiment"})
+    fake = registry.Experiment("fake_experiment", "a fake figure", 1.5, 20)
+    monkeypatch.setattr(registry, "EXPERIMENTS", {"zeta": fake, "fake": fake})
     status, out, _ = flonon(capsys, "reproduce", "--list")
-    assert status == 0 and out == "fake\nzeta\n"
+    assert status == 0
+    assert out == ("fake\ta fake figure (quick ~1.5 s, full ~20 s)\n"
+                   "zeta\ta fake figure (quick ~1.5 s, full ~20 s)\n")
     folder = tmp_path / "figs"
     status, _, err = flonon(capsys, "reproduce", "fake", "--quick", "-o", folder, "--quiet")
     assert status == 0, err
@@ -281,3 +286,43 @@ def test_parse_config_reads_forcing_and_special_values():
     assert kw["save_every"] is None and kw["tau"] == np.inf and kw["stall_speed"] == -np.inf
     assert kw["collision_spacing"] == "chord"
     assert kw["forcing"] == [fl.Impulse(flyer=2.0, magnitude=-0.5, t0=1.0, duration=0.5, sigma=0.1)]
+
+
+# ----------------------------------------------------------------- the CLI explains itself
+
+def test_gpu_arch_without_a_device_is_one_line_exit_2(tmp_path, capsys):
+    import taichi as ti
+    probe = subprocess.run([sys.executable, "-c", cli._PROBE, "cuda"], capture_output=True, timeout=300)
+    if probe.returncode == 0:
+        pytest.skip("this machine has CUDA")
+    cfg = write(tmp_path, PAIR)
+    for arch in ("cuda", "gpu"):
+        status, out, err = flonon(capsys, "run", cfg, "-o", tmp_path / f"{arch}.h5", "--arch", arch, "--quiet")
+        assert status == 2 and out == ""
+        assert err.count("\n") == 1 and err.startswith(f"flonon: error: --arch {arch}: ")
+        assert not os.path.exists(tmp_path / f"{arch}.h5")
+    assert ti.lang.impl.current_cfg().arch == ti.x64          # this process was never asked for CUDA
+
+
+def test_plot_names_an_out_of_range_formation_and_skips_empty_ones(tmp_path, capsys):
+    path = tmp_path / "r.h5"
+    # Formation 0 collides at once (S0 below the collision spacing); formation 1 flies.
+    res = fl.simulate(n_flyers=2, t_end=1.0, save_every=0.1, spacing=[[0.005], [1.25]])
+    assert res.status.tolist() == ["collision", "ok"] and np.isnan(res.X[0, 1:, 0]).all()
+    res.to_hdf5(path)
+    status, out, err = flonon(capsys, "plot", path, "--formation", 99)
+    assert status == 2 and err.strip() == f"flonon: error: plot: --formation 99 is out of range: {path} has formations 0..1"
+    with h5py.File(path, "r") as f:
+        assert cli._pick_formation(f, None, path, np) == 1       # the first formation with data
+    status, out, err = flonon(capsys, "plot", path, "-o", tmp_path / "r.png")
+    assert status == 0 and os.path.getsize(tmp_path / "r.png") > 0
+    import matplotlib.image
+    assert matplotlib.image.imread(tmp_path / "r.png").shape[0] > 100
+
+
+def test_status_map_axes_have_units_and_log_scale():
+    import matplotlib
+    matplotlib.use("Agg")
+    assert cli._log_spaced(np.geomspace(0.01, 10.0, 7), np) and not cli._log_spaced(np.linspace(0.1, 10, 7), np)
+    assert cli._axis_label("spacing", "upstream wavelengths U/f") == "spacing [upstream wavelengths U/f]"
+    assert cli._axis_label("m_star", "1") == "m_star"

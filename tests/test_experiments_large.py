@@ -1,6 +1,6 @@
 """The large-formation experiments (paper Sec. V, Figs. 13-15, and beyond) at quick size.
 
-Each experiment runs once per session through ``experiments.registry.reproduce``.
+Each experiment runs once per session through ``flonon_ti.experiments.registry.reproduce``.
 Its numbers are checked against the paper's statements, against ``fl.theory``
 evaluated here, or against logical consequences of the model (one-way coupling:
 a stricter contact criterion can only shrink N_max) -- never against earlier
@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 
 import flonon_ti as fl
-from experiments import _large_common as L
-from experiments import registry
+from flonon_ti.experiments import _large_common as L
+from flonon_ti.experiments import registry
 
 OURS = ("disorder", "failure", "failure_large", "instability", "nmax", "nmax_fine", "propagation")
 
@@ -30,7 +30,7 @@ def _h5(reproduced, name):
 
 def test_registered_and_sorted():
     assert set(OURS) <= set(registry.names())
-    assert list(registry.MODULES) == sorted(registry.MODULES)
+    assert list(registry.EXPERIMENTS) == sorted(registry.EXPERIMENTS)
 
 
 @pytest.mark.parametrize("name", OURS)
@@ -156,7 +156,7 @@ def test_coarse_subgrids_of_a_known_map():
     # A known map: 12 at one small-M* cell, 7 elsewhere.  Of the 4 x 5 offsets of a stride-(4, 5)
     # sub-grid, the 5 with M* offset 3 hold no M* < 0.12 row (rows 0-2 are the small ones), and one
     # of the other 15 meets the 12.
-    from experiments.nmax_fine import _coarse
+    from flonon_ti.experiments.nmax_fine import _coarse
     m = np.geomspace(0.05, 32.0, 16)
     n_max = np.full((16, 15), 7)
     n_max[1, 3] = 12

@@ -79,7 +79,7 @@ def test_formation_bitwise_identical_alone_and_in_ensemble_of_1000():
     spacing = rng.uniform(1.1, 1.3, e)
     m_star[417], spacing[417] = 0.16, 7 / 6
     kw = dict(n_flyers=4, t_end=5.0, dt=0.01, save_every=0.5)
-    ensemble = fl.simulate(m_star=m_star, spacing=spacing, **kw)
+    ensemble = fl.simulate(m_star=m_star, spacing=spacing[:, None], **kw)
     alone = fl.simulate(m_star=0.16, spacing=7 / 6, **kw)
     assert np.array_equal(ensemble.X[417], alone.X[0])
     assert np.array_equal(ensemble.U[417], alone.U[0])

@@ -12,7 +12,7 @@ th = fl.theory
 def test_pair_mean_spacing_matches_theory_for_first_three_states(f_tau):
     stable, _ = th.equilibrium_spacings(f_tau, 3.5)
     stable = stable[stable > 0.5][:3]                   # j = 1, 2, 3
-    res = fl.simulate(n_flyers=2, t_end=80.0, dt=0.01, save_every=0.01, tau=f_tau, spacing=stable,
+    res = fl.simulate(n_flyers=2, t_end=80.0, dt=0.01, save_every=0.01, tau=f_tau, spacing=stable[:, None],
                       separation_spacing=4.5)
     assert list(res.status) == ["ok"] * 3
     tail = res.t >= 40.0
