@@ -4,7 +4,8 @@ Parameter block: the paper's Sec. V baseline (M* = 0.16, Re_f = 1500,
 A* = 0.375, infinite tau), flyers started at the lattice spacing 1 + 1/6 at
 the leader's U*, with a small kick on the leader after 20 periods.  The run
 writes DIR/demo.h5 (the full result) and DIR/demo.png (read back from the
-file): spacings S_n(t), and their amplitude growing down the group.
+file): the kick's response of the spacings S_n(t), measured against an
+unkicked twin in the same ensemble, and its amplitude growing down the group.
 
     python -m flonon_ti.experiments.demo --out out
 """
@@ -22,9 +23,14 @@ KICK = dict(magnitude=-0.02, t0=20.0, duration=0.5, sigma=0.1)  # F0 x period, b
 
 def run(path):
     import flonon_ti as fl
+    # Formation 0 is kicked, formation 1 is its unkicked twin: their difference
+    # is the kick's response alone, free of the start-up transient (the steady
+    # past is not the flapping lattice, so every chain rings for ~20 periods).
+    magnitude = np.array([KICK["magnitude"], 0.0])
+    kick = fl.Impulse(1, magnitude, KICK["t0"], KICK["duration"], KICK["sigma"])
     res = fl.simulate(n_flyers=N_FLYERS, t_end=T_END, dt=DT, save_every=0.05, stats_every=1.0, spacing=7 / 6,
                       m_star=0.16, re_f=1500.0, a_star=0.375, on_collision="truncate",
-                      forcing=(fl.Impulse(1, **KICK),), progress=True)
+                      forcing=(kick,), progress=True)
     res.to_hdf5(path)
     return res
 
@@ -36,23 +42,28 @@ def plot(h5_path, png_path):
 
     import flonon_ti as fl
     res = fl.load(h5_path)
-    s = res.stats["S_mean"][0]       # period-averaged spacings, (windows, N)
-    t = res.t_stats - 0.5
+    s = res.stats["S_mean"]          # period-averaged spacings, (2, windows, N)
+    t = res.t_stats - 0.5            # window centres
+    response = s[0] - s[1]           # kicked minus unkicked twin
     fig, (ax, bx) = plt.subplots(1, 2, figsize=(11, 4), gridspec_kw={"width_ratios": [2.2, 1]})
+    ax.axvspan(0.0, KICK["t0"], color="0.92", lw=0)
+    ax.text(1.0, 0.95, "start-up transient\n(both runs alike)", transform=ax.get_xaxis_transform(),
+            va="top", fontsize=8, color="0.35")
     for n in range(1, res.n_flyers):
-        ax.plot(t, s[:, n], lw=1.2, label=f"$S_{n + 1}$")
-    ax.axhline(7 / 6, color="k", ls="--", lw=0.8, label="$1+1/6$ (theory)")
+        ax.plot(t, response[:, n], lw=1.2, label=f"$S_{n + 1}$")
     ax.axvline(KICK["t0"], color="grey", ls=":", lw=0.8)
     ax.set_xlabel("time $t f$ (leader periods)")
-    ax.set_ylabel(r"period-averaged spacing $\langle S_n \rangle$")
-    ax.set_title("kick on the leader at $t f = 20$")
-    ax.legend(fontsize=8, ncol=2)
+    ax.set_ylabel(r"$\Delta\langle S_n \rangle$, kicked $-$ unkicked (upstream wavelengths $U/f$)")
+    ax.set_title(f"backward kick of {-KICK['magnitude']:g} $F_0$ periods on the leader at $t f$ = {KICK['t0']:g}")
+    ax.legend(fontsize=8, ncol=2, title="bond", title_fontsize=8)
     late = t > KICK["t0"]
-    amp = np.nanstd(s[late], axis=0)[1:]
-    bx.semilogy(np.arange(2, res.n_flyers + 1), amp, "o-")
+    amp = np.nanmax(np.abs(response[late]), axis=0)[1:]
+    flyers = np.arange(2, res.n_flyers + 1)
+    bx.semilogy(flyers, amp, "o-")
+    growth = np.exp(np.polyfit(flyers, np.log(amp), 1)[0])
     bx.set_xlabel("flyer $n$")
-    bx.set_ylabel(r"std of $\langle S_n \rangle$ after the kick")
-    bx.set_title(f"status: {res.status[0]}, {res.n_alive[0]} flyers left")
+    bx.set_ylabel(r"max $|\Delta\langle S_n \rangle|$ after the kick ($U/f$)")
+    bx.set_title(f"a flonon: x{growth:.2f} per flyer; status {res.status[0]}", fontsize=10)
     fig.tight_layout()
     fig.savefig(png_path, dpi=120)
     plt.close(fig)
