@@ -14,7 +14,7 @@ os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")   # no banner in every 
 
 import taichi as ti  # noqa: E402
 
-__all__ = ["ti", "init", "ensure_initialized", "current_arch"]
+__all__ = ["ti", "init", "ensure_initialized", "current_arch", "thread_limit"]
 
 _ARCHS = {"cpu": "cpu", "cuda": "cuda", "gpu": "gpu", "vulkan": "vulkan", "metal": "metal"}
 _state: dict = {"arch": None, "threads": None}
@@ -43,19 +43,23 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
     arch : {"cpu", "cuda", "gpu", "vulkan", "metal"}
         Backend.  The kernels assume nothing about the CPU; the tests run on it.
     threads : int, optional
-        CPU threads (default: all cores).  Results do not depend on it: each
-        formation is advanced by exactly one thread.
+        CPU threads the stepping kernel uses at most (default: all cores).
+        Results do not depend on it: each formation is advanced by exactly
+        one thread.  It is a launch argument, not a compile option, so every
+        thread count shares one compiled kernel and one offline-cache entry.
     debug : bool
         Taichi's bounds-checking debug mode.
 
-    Calling it again with the same arguments does nothing; with different ones
-    it re-initialises Taichi (kernels are recompiled, earlier arrays are lost).
+    Calling it again with the same arch and debug only changes the thread
+    limit; with another arch or debug it re-initialises Taichi (kernels are
+    recompiled, earlier arrays are lost).
     """
     if arch not in _ARCHS:
         raise ValueError(f"arch={arch!r} is not allowed; use one of {sorted(_ARCHS)}")
     if threads is not None and (int(threads) != threads or threads < 1):
         raise ValueError(f"threads={threads!r} is not allowed; use a positive integer or None")
-    key = (arch, threads, debug)
+    key = (arch, debug)
+    _state["threads"] = None if threads is None else int(threads)
     if _state["arch"] == key:
         return
     kwargs = dict(
@@ -74,10 +78,23 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
         advanced_optimization=False,
     )
     if arch == "cpu":
-        kwargs["cpu_max_num_threads"] = int(threads or os.cpu_count() or 1)
+        # Taichi bakes the pool size into every compiled parallel loop and
+        # keys its offline cache on it: a one-thread sweep worker would miss
+        # the kernels a full-machine run compiled.  The pool is always the
+        # machine's; thread_limit() caps the threads a launch uses.
+        kwargs["cpu_max_num_threads"] = _cores()
     ti.init(**kwargs)
     _free_vector_ndarrays()
     _state["arch"] = key
+
+
+def _cores() -> int:
+    return int(os.cpu_count() or 1)
+
+
+def thread_limit() -> int:
+    """Threads a stepping launch may use: ``init``'s ``threads``, else all cores."""
+    return _state["threads"] or _cores()
 
 
 def ensure_initialized() -> None:

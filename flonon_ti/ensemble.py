@@ -12,6 +12,10 @@ E x nt x N x 16 bytes, and window statistics, E x nw x N x 64 bytes.
 """
 
 
+import contextlib
+import sys
+import threading
+
 import numpy as np
 
 from . import backend
@@ -102,13 +106,27 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     stats_acc = _ndarray(ti.f64, np.zeros((e, n, N_ACC)))
     stats_out = _ndarray(ti.f64, np.full((e, max(n_windows, 1), n, len(STATS_NAMES)), np.nan))
 
+    n_lanes = e
+    if backend.current_arch() == "cpu" and backend.thread_limit() < e:
+        n_lanes = backend.thread_limit()
+    next_formation = ti.ndarray(ti.i32, shape=(1,))
+
+    def launch(first, steps):
+        next_formation.fill(n_lanes)
+        advance(state, hist, amp_hist, root_interval, last_uncertified, slopes, form, flyer, forcing, status,
+                event_time, flyer_kind, flyer_time, sep_since, control, saves, stats_acc, stats_out, next_formation,
+                first, steps, problem.save_stride, problem.stats_stride, int(problem.truncate), n_lanes,
+                METHODS[problem.method], physics)
+
+    # The first launch is one step: it is the one that may compile, so the
+    # notice covers it and the bar's rate and ETA start after it.
+    with _compile_notice(progress, (problem.method, id(physics))):
+        launch(0, min(1, problem.n_steps))
     chunk = max(1, min(problem.n_steps, FLYER_STEPS_PER_LAUNCH // max(1, e * n)))
     bar = _progress_bar(problem, progress)
-    for first in range(0, problem.n_steps, chunk):
+    for first in range(min(1, problem.n_steps), problem.n_steps, chunk):
         steps = min(chunk, problem.n_steps - first)
-        advance(state, hist, amp_hist, root_interval, last_uncertified, slopes, form, flyer, forcing, status,
-                event_time, flyer_kind, flyer_time, sep_since, control, saves, stats_acc, stats_out, first, steps, problem.save_stride,
-                problem.stats_stride, int(problem.truncate), METHODS[problem.method], physics)
+        launch(first, steps)
         if bar is not None:
             bar.update(steps)
     if bar is not None:
@@ -117,12 +135,42 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
                    flyer_kind.to_numpy(), flyer_time.to_numpy(), saves.to_numpy(), stats_out.to_numpy(), n_windows)
 
 
+COMPILE_NOTICE = "compiling the kernel (first run of this configuration; cached for later runs)"
+# A launch of one step from Taichi's offline cache returns in well under this.
+COMPILE_NOTICE_AFTER_S = 1.0
+_noticed: set = set()
+
+
+@contextlib.contextmanager
+def _compile_notice(progress, key):
+    """Say once on stderr that the kernel compiles, when the launch inside is still busy after a second.
+
+    Taichi compiles in the launch and says nothing; a frozen bar looks like a
+    hang.  Nothing is printed for a kernel already compiled or loaded.
+    """
+    if not progress or key in _noticed:
+        yield
+        return
+
+    def say():
+        _noticed.add(key)
+        print(COMPILE_NOTICE, file=sys.stderr, flush=True)
+
+    timer = threading.Timer(COMPILE_NOTICE_AFTER_S, say)
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        timer.cancel()
+
+
 def _progress_bar(problem, progress):
     if not progress:
         return None
     from tqdm import tqdm
-    return tqdm(total=problem.n_steps, unit="step", desc=f"{problem.n_formations} formations",
-                unit_scale=True, leave=False)
+    return tqdm(total=problem.n_steps, initial=min(1, problem.n_steps), unit="step",
+                desc=f"{problem.n_formations} formations", unit_scale=True, leave=False)
 
 
 def _gather(problem, state, status, event_time, flyer_kind, flyer_time, saves, stats_out, n_windows) -> Result:

@@ -88,6 +88,7 @@ ND_VEC3 = ti.types.ndarray(dtype=vec3, ndim=2)
 ND_VEC4 = ti.types.ndarray(dtype=vec4, ndim=3)
 ND_VEC4_2 = ti.types.ndarray(dtype=vec4, ndim=2)
 ND_F64_1 = ti.types.ndarray(dtype=ti.f64, ndim=1)
+ND_I32_1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
 ND_F64_2 = ti.types.ndarray(dtype=ti.f64, ndim=2)
 ND_F64_3 = ti.types.ndarray(dtype=ti.f64, ndim=3)
 ND_F64_4 = ti.types.ndarray(dtype=ti.f64, ndim=4)
@@ -690,32 +691,59 @@ def close_window(fc, status: ti.template(), stats_acc: ti.template(), stats_out:
         stats_acc[e, n, 0] = 0.0
 
 
+@ti.func
+def advance_formation(state: ti.template(), hist: ti.template(), amp_hist: ti.template(),
+                      root_interval: ti.template(), last_uncertified: ti.template(), slopes: ti.template(),
+                      form: ti.template(), flyer: ti.template(), forcing: ti.template(), status: ti.template(),
+                      event_time: ti.template(), flyer_kind: ti.template(), flyer_time: ti.template(),
+                      sep_since: ti.template(), control: ti.template(), saves: ti.template(),
+                      stats_acc: ti.template(), stats_out: ti.template(), e, first_step, n_steps, save_stride,
+                      stats_stride, truncate, method: ti.template(), physics: ti.template()):
+    """Advance formation e from step ``first_step`` by ``n_steps`` steps (one thread)."""
+    # The formation's constants, read once into registers: the ndarrays
+    # may alias as far as the compiler knows, so reads after stores repeat.
+    fc = ti.Vector([form[e, c] for c in ti.static(range(N_FORM))])
+    ctrl = ti.Vector([control[e, c] for c in ti.static(range(4))])
+    for i in range(n_steps):
+        if status[e, 3] != 0:
+            break
+        k = first_step + i
+        step_formation(state, hist, amp_hist, root_interval, last_uncertified, slopes, fc, flyer, forcing, status,
+                       event_time, flyer_kind, flyer_time, sep_since, ctrl, physics, e, k, truncate, method)
+        if status[e, 3] == 0:
+            if save_stride > 0 and (k + 1) % save_stride == 0:
+                slot = (k + 1) // save_stride
+                for n in range(status[e, 2]):
+                    saves[e, slot, n, 0] = state[e, n][0]
+                    saves[e, slot, n, 1] = state[e, n][1]
+            if stats_stride > 0:
+                accumulate_stats(hist, fc, status, stats_acc, e, k)
+                if (k + 1) % stats_stride == 0:
+                    close_window(fc, status, stats_acc, stats_out, e, (k + 1) // stats_stride - 1)
+
+
 @ti.kernel
 def advance(state: ND_VEC3, hist: ND_VEC4, amp_hist: ND_F64_3, root_interval: ND_I32_2, last_uncertified: ND_I32_2,
             slopes: ti.types.ndarray(ndim=2), form: ND_F64_2, flyer: ND_VEC4_2,
             forcing: ND_F64_3, status: ND_I32_2, event_time: ND_F64_1,
-            flyer_kind: ND_I32_2, flyer_time: ND_F64_2, sep_since: ND_F64_2, control: ND_F64_2, saves: ND_F64_4, stats_acc: ND_F64_3, stats_out: ND_F64_4,
+            flyer_kind: ND_I32_2, flyer_time: ND_F64_2, sep_since: ND_F64_2, control: ND_F64_2, saves: ND_F64_4,
+            stats_acc: ND_F64_3, stats_out: ND_F64_4, next_formation: ND_I32_1,
             first_step: ti.i32, n_steps: ti.i32, save_stride: ti.i32, stats_stride: ti.i32,
-            truncate: ti.i32, method: ti.template(), physics: ti.template()):
-    """Advance all formations from step ``first_step`` by ``n_steps`` steps."""
-    for e in range(state.shape[0]):
-        # The formation's constants, read once into registers: the ndarrays
-        # may alias as far as the compiler knows, so reads after stores repeat.
-        fc = ti.Vector([form[e, c] for c in ti.static(range(N_FORM))])
-        ctrl = ti.Vector([control[e, c] for c in ti.static(range(4))])
-        for i in range(n_steps):
-            if status[e, 3] != 0:
-                break
-            k = first_step + i
-            step_formation(state, hist, amp_hist, root_interval, last_uncertified, slopes, fc, flyer, forcing, status,
-                           event_time, flyer_kind, flyer_time, sep_since, ctrl, physics, e, k, truncate, method)
-            if status[e, 3] == 0:
-                if save_stride > 0 and (k + 1) % save_stride == 0:
-                    slot = (k + 1) // save_stride
-                    for n in range(status[e, 2]):
-                        saves[e, slot, n, 0] = state[e, n][0]
-                        saves[e, slot, n, 1] = state[e, n][1]
-                if stats_stride > 0:
-                    accumulate_stats(hist, fc, status, stats_acc, e, k)
-                    if (k + 1) % stats_stride == 0:
-                        close_window(fc, status, stats_acc, stats_out, e, (k + 1) // stats_stride - 1)
+            truncate: ti.i32, n_lanes: ti.i32, method: ti.template(), physics: ti.template()):
+    """Advance all formations from step ``first_step`` by ``n_steps`` steps.
+
+    ``n_lanes`` parallel lanes (one thread each at most) share the formations:
+    lane l takes formation l, then the next one not taken (``next_formation``
+    holds it, starting at ``n_lanes``).  With one lane per formation this is
+    the plain parallel loop; fewer lanes cap the threads without recompiling.
+    """
+    for lane in range(n_lanes):
+        e = lane
+        while e < state.shape[0]:
+            advance_formation(state, hist, amp_hist, root_interval, last_uncertified, slopes, form, flyer, forcing,
+                              status, event_time, flyer_kind, flyer_time, sep_since, control, saves, stats_acc,
+                              stats_out, e, first_step, n_steps, save_stride, stats_stride, truncate, method,
+                              physics)
+            e = state.shape[0]
+            if n_lanes < state.shape[0]:
+                e = ti.atomic_add(next_formation[0], 1)

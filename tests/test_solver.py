@@ -158,3 +158,25 @@ def test_result_does_not_depend_on_thread_count(tmp_path):
     subprocess.run([sys.executable, "-c", script, str(path)], check=True, timeout=300)
     here = fl.simulate(n_flyers=3, t_end=5.0, dt=0.01, save_every=0.5, m_star=np.linspace(0.1, 1, 64))
     assert np.array_equal(np.load(path), here.X)
+
+
+def test_a_second_process_of_the_same_config_compiles_nothing(tmp_path):
+    # A one-thread sweep worker after a full-machine run: the thread count
+    # must not enter Taichi's cache key, so the second process only loads.
+    import os
+    import subprocess
+    import sys
+    script = ("import sys, flonon_ti as fl\n"
+              "fl.init('cpu', threads=None if sys.argv[1] == 'all' else int(sys.argv[1]))\n"
+              "fl.simulate(n_flyers=2, t_end=0.05, dt=0.01, save_every=None, spacing=1.2)\n")
+    cache = tmp_path / "cache"
+    env = {**os.environ, "TI_OFFLINE_CACHE_FILE_PATH": str(cache)}
+
+    def files():
+        return sorted(str(p) for p in cache.rglob("*") if p.is_file())
+
+    subprocess.run([sys.executable, "-c", script, "all"], check=True, timeout=300, env=env)
+    first = files()
+    assert len(first) > 0                       # the cache is where the test looks
+    subprocess.run([sys.executable, "-c", script, "1"], check=True, timeout=300, env=env)
+    assert files() == first
