@@ -25,7 +25,7 @@ def _free_vector_ndarrays() -> None:
 
     Taichi 1.7's ScalarNdarray frees its memory in ``__del__`` but VectorNdarray
     and MatrixNdarray do not, so every ``simulate`` call would leak its vec3 and
-    vec4 buffers (the wake history: E x N x L x 32 bytes).  Give them the same
+    vec6 buffers (the wake history: E x N x L x 48 bytes).  Give them the same
     ``__del__``; nothing happens where Taichi already defines one.
     """
     from taichi.lang import matrix

@@ -5,9 +5,10 @@ sweep that calls :func:`run` thousands of times never meets Taichi's limit of
 512 trees, and the kernel is compiled once per Physics class, whatever the
 ensemble's shape.
 
-Memory per formation (device): N x (32 L + 120) bytes for state and history,
-L knots per flyer (``Problem.history_length``; 8 L more when a Physics law
-varies the amplitude), plus the saved trajectories,
+Memory per formation (device): N x (48 L + 176) bytes for state, history and
+bookkeeping (48 more for ABM6's accelerations), L knots per flyer
+(``Problem.history_length``; 8 L more when a Physics law varies the
+amplitude), as ``Problem.memory_bytes`` counts, plus the saved trajectories,
 E x nt x N x 16 bytes, and window statistics, E x nw x N x 64 bytes.
 """
 
@@ -35,7 +36,7 @@ FLYER_STEPS_PER_LAUNCH = 4_000_000
 
 
 @ti.kernel
-def fill_steady_past(hist: ti.types.ndarray(dtype=vec4, ndim=3), state: ti.types.ndarray(dtype=vec3, ndim=2),
+def fill_steady_past(hist: ti.types.ndarray(dtype=vec6, ndim=3), state: ti.types.ndarray(dtype=vec3, ndim=2),
                      flyer: ti.types.ndarray(dtype=vec4, ndim=2), form: ti.types.ndarray(dtype=ti.f64, ndim=2)):
     """Default past: steady cruise at the initial speed, flapping continued backwards."""
     for e, n in ti.ndrange(hist.shape[0], hist.shape[1]):
@@ -45,7 +46,8 @@ def fill_steady_past(hist: ti.types.ndarray(dtype=vec4, ndim=3), state: ti.types
         y = state[e, n]
         for j in range(length):
             t = ti.cast(j - (length - 1), ti.f64) * h
-            hist[e, n, j] = vec4(y[0] + y[1] * t, y[1], y[2] + omega * t, omega)
+            theta = y[2] + omega * t
+            hist[e, n, j] = vec6(y[0] + y[1] * t, y[1], theta, omega, ti.cos(theta), ti.sin(theta))
 
 
 def _ndarray(dtype, values, vector_length=0):
@@ -68,7 +70,7 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     form = _ndarray(ti.f64, problem.form)
     forcing = _ndarray(ti.f64, problem.forcing)
     control = _ndarray(ti.f64, problem.control)
-    hist = ti.ndarray(vec4, shape=(e, n, length))
+    hist = ti.ndarray(vec6, shape=(e, n, length))
     fill_steady_past(hist, state, flyer, form)
     # A recorded amplitude (the past: the prescribed one) only when a law varies
     # it; otherwise a placeholder the kernel never reads.

@@ -1,6 +1,10 @@
 """The past of every flyer: ring buffers of knots and the delay root on them.
 
-Each flyer keeps, at every step time t_j, a knot (X, U, theta, dtheta/dt).  The
+Each flyer keeps, at every step time t_j, a knot (X, U, theta, dtheta/dt,
+cos theta, sin theta).  The cosine and sine let every phase within a step of a
+knot be had by a rotation through the small angle from it (a short
+polynomial) instead of a cosine call: the heave speeds need one per flyer and
+evaluation, and they were the costliest part of a flyer-step.  The
 past between knots is the cubic Hermite interpolant of X (with U as its slope)
 and of the flapping phase theta (with its rate), so the wake a follower meets
 is taken from the upstream flyer's *recorded* kinematics, whatever they were.
@@ -27,12 +31,24 @@ short for this delay).  The kernel turns the last two into events.
 from .backend import ti
 
 __all__ = ["PASSAGE_FOUND", "PASSAGE_AHEAD", "PASSAGE_TOO_OLD", "NEWTON_ITERATIONS", "BISECTIONS",
-           "ring_base", "knot", "find_passage", "phase_at", "certified_monotone"]
+           "ring_base", "knot", "find_passage", "phase_at", "certified_monotone",
+           "ROTATION_LIMIT", "RESYNC_STEPS", "cos_sin_near"]
 
 PASSAGE_FOUND, PASSAGE_AHEAD, PASSAGE_TOO_OLD = 0, 1, 2
 NEWTON_ITERATIONS = 12   # safeguarded Newton, where one Halley step does not suffice
 BISECTIONS = 64          # rare non-monotone path: bisection to the last bit
 EPS = 2.220446049250313e-16
+# Rotations by at most this angle use the Taylor series below (error under
+# 1e-17); a larger one (a huge step or phase rate) calls cos and sin.
+ROTATION_LIMIT = 0.5
+# Every this many steps a knot's cosine and sine are computed afresh, so that
+# rounding does not accumulate from rotation to rotation.
+RESYNC_STEPS = 64
+# Taylor coefficients of sin(d)/d and cos(d) in d^2, to d^13 and d^14.
+SIN_SERIES = (1.0, -1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0, -1.0 / 39916800.0,
+              1.0 / 6227020800.0)
+COS_SERIES = (1.0, -0.5, 1.0 / 24.0, -1.0 / 720.0, 1.0 / 40320.0, -1.0 / 3628800.0, 1.0 / 479001600.0,
+              -1.0 / 87178291200.0)
 
 
 @ti.func
@@ -254,6 +270,29 @@ def find_passage(hist: ti.template(), e, up, x, newest, guess, last_uncertified,
                     k1 = b
                 jj -= 1
     return code, j, sigma, k0, k1
+
+
+@ti.func
+def cos_sin_near(c0, s0, theta0, theta):
+    """(cos theta, sin theta) from (cos theta0, sin theta0) by rotating through theta - theta0."""
+    d = theta - theta0
+    c = 0.0
+    s = 0.0
+    if ti.abs(d) <= ROTATION_LIMIT:
+        d2 = d * d
+        sin_d = SIN_SERIES[6]
+        for m in ti.static(range(5, -1, -1)):
+            sin_d = SIN_SERIES[m] + d2 * sin_d
+        sin_d *= d
+        cos_d = COS_SERIES[7]
+        for m in ti.static(range(6, -1, -1)):
+            cos_d = COS_SERIES[m] + d2 * cos_d
+        c = c0 * cos_d - s0 * sin_d
+        s = s0 * cos_d + c0 * sin_d
+    else:
+        c = ti.cos(theta)
+        s = ti.sin(theta)
+    return c, s
 
 
 @ti.func

@@ -80,13 +80,14 @@ class Problem:
     def memory_bytes(self) -> int:
         """Device memory of state, history and bookkeeping (outputs excluded).
 
-        Per flyer: 32 B per history knot, plus state (24), Adams-Bashforth
+        Per flyer: 48 B per history knot (X, U, theta, rate, cos and sin of
+        theta), plus state (24), Adams-Bashforth
         accelerations (24, and 48 more for ABM6), root bookkeeping (8),
         parameters (32), window sums (88).
         """
         flyers = self.n_formations * self.n_flyers
         per_flyer = 176 + (48 if self.method == "abm6" else 0)
-        return flyers * (32 * self.history_length + per_flyer) + self.form.nbytes + self.forcing.nbytes
+        return flyers * (48 * self.history_length + per_flyer) + self.form.nbytes + self.forcing.nbytes
 
 
 def _fail(name, value, allowed):
@@ -552,7 +553,7 @@ def _check_memory(problem):
     if need > 0.8 * have:
         raise ValueError(
             f"the ensemble needs {need / 2**30:.1f} GiB of history buffers "
-            f"({problem.history_length} knots x 32 B per flyer) but the machine has {have / 2**30:.1f} GiB: "
+            f"({problem.history_length} knots x 48 B per flyer) but the machine has {have / 2**30:.1f} GiB: "
             "lower separation_spacing, raise dt, or split the ensemble")
 
 

@@ -15,6 +15,7 @@ import math
 import numpy as np
 
 from .forcing import KIND_AC, KIND_DC, KIND_IMPULSE
+from .history import COS_SERIES, RESYNC_STEPS, ROTATION_LIMIT, SIN_SERIES
 from .params import FLYER, FORM, Problem
 
 __all__ = ["reference_run"]
@@ -44,13 +45,34 @@ def _hermite(p0, v0, p1, v1, h, s):
     return p0 + s * (c1 + s * (c2 + s * c3)), (c1, c2, c3)
 
 
+def _cos_sin_near(c0, s0, theta0, theta):
+    """(cos theta, sin theta) by rotating (cos theta0, sin theta0): the kernel's series, term by term."""
+    d = theta - theta0
+    if abs(d) > ROTATION_LIMIT:
+        return math.cos(theta), math.sin(theta)
+    d2 = d * d
+    sin_d = SIN_SERIES[6]
+    for m in range(5, -1, -1):
+        sin_d = SIN_SERIES[m] + d2 * sin_d
+    sin_d *= d
+    cos_d = COS_SERIES[7]
+    for m in range(6, -1, -1):
+        cos_d = COS_SERIES[m] + d2 * cos_d
+    return c0 * cos_d - s0 * sin_d, s0 * cos_d + c0 * sin_d
+
+
+def _steady_knot(x0, u0, theta0, omega, t):
+    theta = theta0 + omega * t
+    return (x0 + u0 * t, u0, theta, omega, math.cos(theta), math.sin(theta))
+
+
 class _Past:
-    """Knots (t_j, X, U, theta, theta_rate) of one flyer, oldest first."""
+    """Knots (X, U, theta, theta_rate, cos theta, sin theta) of one flyer, oldest first."""
 
     def __init__(self, x0, u0, theta0, omega, h, n_knots):
         self.h = h
         self.first = 0                # absolute index of knots[0]
-        self.knots = [(x0 + u0 * t, u0, theta0 + omega * t, omega)
+        self.knots = [_steady_knot(x0, u0, theta0, omega, t)
                       for t in ((j - (n_knots - 1)) * h for j in range(n_knots))]
         self.capacity = n_knots
         self.last_uncertified = -1
@@ -210,7 +232,8 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
         return n - 1 if cyclic else -1
 
     def rates(i, t, xi, ui, thi, newest_up):
-        own = amp[i] * omega[i] / (2 * math.pi) * math.cos(thi)
+        mine = past[i].get(j_now)     # the flyer's knot at t_k (the loop's current step)
+        own = amp[i] * omega[i] / (2 * math.pi) * _cos_sin_near(mine[4], mine[5], mine[2], thi)[0]
         wake, code = 0.0, "found"
         up = upstream(i)
         if up >= 0 and not abs(xi) <= 1e300:
@@ -225,7 +248,7 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
                 k0, k1 = past[up].get(j), past[up].get(j + 1)
                 theta_up, _ = _hermite(k0[2], k0[3], k1[2], k1[3], h, sigma)
                 rate_up = k0[3] + sigma * (k1[3] - k0[3])
-                heave_up = amp[up] * rate_up / (2 * math.pi) * math.cos(theta_up)
+                heave_up = amp[up] * rate_up / (2 * math.pi) * _cos_sin_near(k0[4], k0[5], k0[2], theta_up)[0]
                 delay = t - ((j - j0) + sigma) * h
                 wake = heave_up * math.exp(-delay * inv_tau) if inv_tau > 0 else heave_up
         rel = own - wake
@@ -338,7 +361,12 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
                 event(kind, i, time)
                 break
             x[i], u[i], th[i] = new
-            past[i].append((new[0], new[1], new[2], omega[i]))
+            old = past[i].get(j_now)
+            if (k + 1) % RESYNC_STEPS == 0:
+                c, s = math.cos(new[2]), math.sin(new[2])
+            else:
+                c, s = _cos_sin_near(old[4], old[5], old[2], new[2])
+            past[i].append((new[0], new[1], new[2], omega[i], c, s))
             i += 1
         if not frozen:
             j_new = j_now + 1

@@ -23,7 +23,8 @@ import math
 from .backend import ti
 from .forcing import KIND_AC, KIND_DC, KIND_IMPULSE
 from .history import (
-    PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, certified_monotone, find_passage, knot, phase_at, ring_base,
+    PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, RESYNC_STEPS, certified_monotone, cos_sin_near, find_passage,
+    knot, phase_at, ring_base,
 )
 from .params import FLYER, FORM
 
@@ -85,7 +86,7 @@ N_FORM = len(FORM)
 P_INV_MASS, P_AMP, P_OMEGA = FLYER["inv_mass"], FLYER["amplitude"], FLYER["omega"]
 
 ND_VEC3 = ti.types.ndarray(dtype=vec3, ndim=2)
-ND_VEC4 = ti.types.ndarray(dtype=vec4, ndim=3)
+ND_KNOTS = ti.types.ndarray(dtype=vec6, ndim=3)   # (X, U, theta, rate, cos theta, sin theta)
 ND_VEC4_2 = ti.types.ndarray(dtype=vec4, ndim=2)
 ND_F64_1 = ti.types.ndarray(dtype=ti.f64, ndim=1)
 ND_I32_1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
@@ -162,7 +163,8 @@ def wake_from_passage(amp_hist: ti.template(), fc, physics: ti.template(), e, up
     if ti.static(physics.varies_amplitude):
         a0 = knot(amp_hist, e, up, j, length, base)
         amp = a0 + sigma * (knot(amp_hist, e, up, j + 1, length, base) - a0)
-    heave_up = amp * rate_up / TWO_PI * ti.cos(theta_up)
+    cos_up, sin_up = cos_sin_near(k0[4], k0[5], k0[2], theta_up)
+    heave_up = amp * rate_up / TWO_PI * cos_up
     passed = (ti.cast(j - (length - 1), ti.f64) + sigma) * h
     return physics.wake(heave_up, t - passed, fc[F_INV_TAU])
 
@@ -170,8 +172,11 @@ def wake_from_passage(amp_hist: ti.template(), fc, physics: ti.template(), e, up
 @ti.func
 def flyer_rates(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
                 last_uncertified: ti.template(), fc, fp, amp_up, forcing: ti.template(),
-                physics: ti.template(), e, n, up, newest_up, t, x, u, theta, sensed, base):
-    """Right-hand side for flyer n at a stage: (code, dX/dt, dU/dt, dtheta/dt)."""
+                physics: ti.template(), e, n, up, newest_up, t, x, u, theta, sensed, base, own):
+    """Right-hand side for flyer n at a stage: (code, dX/dt, dU/dt, dtheta/dt).
+
+    ``own`` is the flyer's knot at the step's start, whose phase is near theta.
+    """
     length = hist.shape[2]
     rate, amp = flapping(physics, t, n, fp, sensed)
     wake = 0.0
@@ -194,8 +199,9 @@ def flyer_rates(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.
             root_interval[e, n] = j
             wake = wake_from_passage(amp_hist, fc, physics, e, up, t, j, sigma, k0, k1, amp_up, length, base)
     # After the wake, which waits on the delay root (the critical path):
-    # started first, the root overlaps with this independent cosine.
-    own_heave = amp * rate / TWO_PI * ti.cos(theta)
+    # started first, the root overlaps with this independent rotation.
+    cos_own, sin_own = cos_sin_near(own[4], own[5], own[2], theta)
+    own_heave = amp * rate / TWO_PI * cos_own
     a = fc[F_THRUST]
     force = applied_force(forcing, e, n, t) + physics.external(t, n, x, u)
     accel = (physics.thrust(a, own_heave - wake) - physics.drag(fc[F_DRAG], u) + a * force) \
@@ -206,21 +212,21 @@ def flyer_rates(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.
 @ti.func
 def rk4_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
               last_uncertified: ti.template(), fc, fp, amp_up, forcing: ti.template(),
-              physics: ti.template(), e, n, up, newest_up, t, sensed, base):
+              physics: ti.template(), e, n, up, newest_up, t, sensed, base, own):
     """One classical RK4 step of flyer n from t; returns (worst passage code, new state)."""
     h = fc[F_DT]
     y = state[e, n]
     c1, x1, u1, r1 = flyer_rates(hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up, forcing, physics,
-                                 e, n, up, newest_up, t, y[0], y[1], y[2], sensed, base)
+                                 e, n, up, newest_up, t, y[0], y[1], y[2], sensed, base, own)
     c2, x2, u2, r2 = flyer_rates(hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up, forcing, physics,
                                  e, n, up, newest_up, t + 0.5 * h,
-                                 y[0] + 0.5 * h * x1, y[1] + 0.5 * h * u1, y[2] + 0.5 * h * r1, sensed, base)
+                                 y[0] + 0.5 * h * x1, y[1] + 0.5 * h * u1, y[2] + 0.5 * h * r1, sensed, base, own)
     c3, x3, u3, r3 = flyer_rates(hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up, forcing, physics,
                                  e, n, up, newest_up, t + 0.5 * h,
-                                 y[0] + 0.5 * h * x2, y[1] + 0.5 * h * u2, y[2] + 0.5 * h * r2, sensed, base)
+                                 y[0] + 0.5 * h * x2, y[1] + 0.5 * h * u2, y[2] + 0.5 * h * r2, sensed, base, own)
     c4, x4, u4, r4 = flyer_rates(hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up, forcing, physics,
                                  e, n, up, newest_up, t + h,
-                                 y[0] + h * x3, y[1] + h * u3, y[2] + h * r3, sensed, base)
+                                 y[0] + h * x3, y[1] + h * u3, y[2] + h * r3, sensed, base, own)
     new = vec3(
         y[0] + h / 6.0 * (x1 + 2.0 * x2 + 2.0 * x3 + x4),
         y[1] + h / 6.0 * (u1 + 2.0 * u2 + 2.0 * u3 + u4),
@@ -233,7 +239,7 @@ def rk4_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template()
 def ab4_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
               last_uncertified: ti.template(), f, fc, fp, amp_up,
               forcing: ti.template(), physics: ti.template(), e, n, up, newest_up, t, j_now,
-              sensed, base):
+              sensed, base, own):
     """One fourth-order Adams-Bashforth step of flyer n from t: one evaluation.
 
     The slopes of X and theta at the three previous steps are U and
@@ -244,7 +250,7 @@ def ab4_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template()
     length = hist.shape[2]
     y = state[e, n]
     code, xd, ud, rd = flyer_rates(hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up, forcing, physics,
-                                   e, n, up, newest_up, t, y[0], y[1], y[2], sensed, base)
+                                   e, n, up, newest_up, t, y[0], y[1], y[2], sensed, base, own)
     k1 = knot(hist, e, n, j_now - 1, length, base)
     k2 = knot(hist, e, n, j_now - 2, length, base)
     k3 = knot(hist, e, n, j_now - 3, length, base)
@@ -273,7 +279,7 @@ def am6_known_sum(v):
 def abm6_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
                last_uncertified: ti.template(), f, fc, fp, amp_up,
                forcing: ti.template(), physics: ti.template(), e, n, up, newest_up, t, j_now, first,
-               sensed, base):
+               sensed, base, own):
     """One sixth-order Adams-Bashforth-Moulton step of flyer n from t, PEC mode.
 
     Predict with AB6, evaluate once at t + h, correct with AM6; the
@@ -310,7 +316,7 @@ def abm6_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template(
             at = t + h
         c, xd, ud, rd = flyer_rates(hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up, forcing,
                                     physics, e, n, up, newest_up, at, predicted[0], predicted[1], predicted[2],
-                                    sensed, base)
+                                    sensed, base, own)
         code = ti.max(code, c)
         if stage == 0:
             past[0] = ud
@@ -573,22 +579,23 @@ def step_formation(state: ti.template(), hist: ti.template(), amp_hist: ti.templ
         code = PASSAGE_FOUND
         new = vec3(0.0, 0.0, 0.0)
         accel = 0.0
+        own = knot(hist, e, n, j_now, length, base)
         # The scheme is fixed at compile time: each kernel holds only its own.
         start = ti.static(rk4_steps_first(method))
         f = slopes[e, n]              # past accelerations, newest first
         if k < start:
             code, new, accel = rk4_flyer(state, hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up,
-                                         forcing, physics, e, n, up, newest_up, t, sensed, base)
+                                         forcing, physics, e, n, up, newest_up, t, sensed, base, own)
         elif ti.static(method == METHOD_AB4):
             code, new, accel = ab4_flyer(state, hist, amp_hist, root_interval, last_uncertified, f, fc, fp,
-                                         amp_up, forcing, physics, e, n, up, newest_up, t, j_now, sensed, base)
+                                         amp_up, forcing, physics, e, n, up, newest_up, t, j_now, sensed, base, own)
         if ti.static(method == METHOD_ABM6):
             if k < start:
                 slopes[e, n] = vec6(accel, f[0], f[1], f[2], f[3], f[4])
             else:
                 code, new, slopes[e, n] = abm6_flyer(state, hist, amp_hist, root_interval, last_uncertified, f, fc,
                                                      fp, amp_up, forcing, physics, e, n, up, newest_up, t, j_now,
-                                                     k == start, sensed, base)
+                                                     k == start, sensed, base, own)
         else:
             slopes[e, n] = vec3(accel, f[0], f[1])
         if code == PASSAGE_FOUND and (is_bad(new[0]) or is_bad(new[1]) or is_bad(new[2])
@@ -600,12 +607,16 @@ def step_formation(state: ti.template(), hist: ti.template(), amp_hist: ti.templ
             n = n_flyers
         else:
             rate, amp = flapping(physics, t + h, n, fp, sensed)
-            old = knot(hist, e, n, j_now, length, base)
+            old = own
             state[e, n] = new
             slot = j_now + 1 - base
             if slot >= length:
                 slot -= length
-            hist[e, n, slot] = vec4(new[0], new[1], new[2], rate)
+            c, s = cos_sin_near(old[4], old[5], old[2], new[2])
+            if (k + 1) % RESYNC_STEPS == 0:
+                c = ti.cos(new[2])
+                s = ti.sin(new[2])
+            hist[e, n, slot] = vec6(new[0], new[1], new[2], rate, c, s)
             if ti.static(physics.varies_amplitude):
                 amp_hist[e, n, slot] = amp
             if certified_monotone(old[0], old[1], new[0], new[1], h) == 0:
@@ -723,7 +734,7 @@ def advance_formation(state: ti.template(), hist: ti.template(), amp_hist: ti.te
 
 
 @ti.kernel
-def advance(state: ND_VEC3, hist: ND_VEC4, amp_hist: ND_F64_3, root_interval: ND_I32_2, last_uncertified: ND_I32_2,
+def advance(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_interval: ND_I32_2, last_uncertified: ND_I32_2,
             slopes: ti.types.ndarray(ndim=2), form: ND_F64_2, flyer: ND_VEC4_2,
             forcing: ND_F64_3, status: ND_I32_2, event_time: ND_F64_1,
             flyer_kind: ND_I32_2, flyer_time: ND_F64_2, sep_since: ND_F64_2, control: ND_F64_2, saves: ND_F64_4,

@@ -1,4 +1,8 @@
-"""10^5 formations of 10 flyers fit in a few GB (measured, in a fresh process)."""
+"""10^5 formations of 10 flyers fit in a few GB (measured, in a fresh process).
+
+At dt = 0.02 and separation_spacing = 1.5 each flyer keeps L = 95 knots of
+48 B (X, U, theta, rate, cos and sin of theta) and 176 B more: 4.7 GB.
+"""
 
 import json
 import subprocess
@@ -25,5 +29,5 @@ def test_hundred_thousand_formations_of_ten_fit_in_a_few_gigabytes():
     numbers = json.loads(out.stdout.strip().splitlines()[-1])
     assert numbers["ok"] == 100_000
     gib = 2**30
-    assert numbers["estimate"] < 3.5 * gib                       # the documented budget
+    assert numbers["estimate"] < 4.5 * gib                       # the documented budget
     assert numbers["peak"] < numbers["estimate"] + 1.5 * gib     # the process, Python and Taichi included
