@@ -7,7 +7,8 @@ Re_f = 1500, A* = 0.375, S0 = 7/6 (jittered by up to 1 % per formation).
 Three laws, each compiled before any timing:
 
 * built-in: ``fl.Physics()``;
-* copied: a subclass whose thrust, drag, wake, phase_rate and external are
+* copied: a subclass whose heave_speed, acceleration, thrust, drag, wake,
+  phase_rate and external are
   the default bodies written out again as user ``@ti.func`` methods; it must
   cost the same (target: at most 1.10x) and give bitwise the same results;
 * controller: a genuinely different law, the phase-rate spacing controller
@@ -37,6 +38,7 @@ switches on the recorded amplitude history.
 """
 
 import argparse
+import math
 import os
 import time
 
@@ -54,6 +56,15 @@ TARGET = 1.10
 @ti.data_oriented
 class CopiedLaws(fl.Physics):
     """The built-in laws written out again: the same arithmetic, as user functions."""
+
+    @ti.func
+    def heave_speed(self, amplitude, phase_rate, cos_phase):
+        return amplitude * phase_rate / (2.0 * math.pi) * cos_phase
+
+    @ti.func
+    def acceleration(self, thrust_coeff, drag_coeff, relative_heave_speed, speed, force, inv_mass):
+        return (self.thrust(thrust_coeff, relative_heave_speed) - self.drag(drag_coeff, speed)
+                + thrust_coeff * force) * inv_mass
 
     @ti.func
     def thrust(self, thrust_coeff, relative_heave_speed):

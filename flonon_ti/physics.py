@@ -6,10 +6,12 @@ scaled with the leader's amplitude A and frequency f: time in flapping periods
 rho C_T c s (pi A f)^2 / 2.  The Newton law the stepping kernel integrates for
 flyer n is
 
-    dU/dt = [ thrust(a, V_n - W) - drag(b, U) + a (F_ext(t) + external(...)) ] / m_n
+    dU/dt = acceleration(a, b, V_n - W, U, F_ext(t) + external(...), 1 / m_n)
+          = [ thrust(a, V_n - W) - drag(b, U) + a (F_ext(t) + external(...)) ] / m_n
 
 with a = C_T pi^2 A* / (2 M*), b = C_D A* / (2 M* sqrt(Re_f)), m_n the mass
-ratio, V_n = A_n (dtheta/dt / 2 pi) cos(theta) the flyer's own heave speed
+ratio, V_n = heave_speed(A_n, dtheta/dt, cos theta) = A_n (dtheta/dt / 2 pi)
+cos(theta) the flyer's own heave speed
 (A_n = amplitude(...), kappa_A by default), and W = wake(V_{n-1}(t_n), t - t_n,
 1/tau) the upstream wake met at the flyer's position.  The flapping phase
 obeys dtheta/dt = phase_rate(...).
@@ -39,8 +41,11 @@ instance compiles its own kernel.
 """
 
 import inspect
+import math
 
 from .backend import ti
+
+TWO_PI = 2.0 * math.pi
 
 __all__ = ["Physics", "check_physics"]
 
@@ -66,6 +71,17 @@ class Physics:
     def samples(self) -> bool:
         """True when the kernel must sample the sensed quantities each step."""
         return bool(self.senses or self.senses_wake)
+
+    @ti.func
+    def heave_speed(self, amplitude, phase_rate, cos_phase):
+        """Heave speed V = A (dtheta/dt / 2 pi) cos(theta), in pi A f (own and upstream alike)."""
+        return amplitude * phase_rate / TWO_PI * cos_phase
+
+    @ti.func
+    def acceleration(self, thrust_coeff, drag_coeff, relative_heave_speed, speed, force, inv_mass):
+        """dU/dt: (thrust - drag + a force) / mass ratio; ``force`` in F0, forcing and external summed."""
+        return (self.thrust(thrust_coeff, relative_heave_speed) - self.drag(drag_coeff, speed)
+                + thrust_coeff * force) * inv_mass
 
     @ti.func
     def thrust(self, thrust_coeff, relative_heave_speed):
@@ -110,7 +126,7 @@ class Physics:
         return 0.0
 
 
-LAWS = ("thrust", "drag", "wake", "phase_rate", "amplitude", "external")
+LAWS = ("heave_speed", "acceleration", "thrust", "drag", "wake", "phase_rate", "amplitude", "external")
 
 
 def check_physics(physics) -> None:

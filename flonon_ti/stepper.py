@@ -164,7 +164,7 @@ def wake_from_passage(amp_hist: ti.template(), fc, physics: ti.template(), e, up
         a0 = knot(amp_hist, e, up, j, length, base)
         amp = a0 + sigma * (knot(amp_hist, e, up, j + 1, length, base) - a0)
     cos_up, sin_up = cos_sin_near(k0[4], k0[5], k0[2], theta_up)
-    heave_up = amp * rate_up / TWO_PI * cos_up
+    heave_up = physics.heave_speed(amp, rate_up, cos_up)
     passed = (ti.cast(j - (length - 1), ti.f64) + sigma) * h
     return physics.wake(heave_up, t - passed, fc[F_INV_TAU])
 
@@ -201,11 +201,9 @@ def flyer_rates(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.
     # After the wake, which waits on the delay root (the critical path):
     # started first, the root overlaps with this independent rotation.
     cos_own, sin_own = cos_sin_near(own[4], own[5], own[2], theta)
-    own_heave = amp * rate / TWO_PI * cos_own
-    a = fc[F_THRUST]
+    own_heave = physics.heave_speed(amp, rate, cos_own)
     force = applied_force(forcing, e, n, t) + physics.external(t, n, x, u)
-    accel = (physics.thrust(a, own_heave - wake) - physics.drag(fc[F_DRAG], u) + a * force) \
-        * fp[P_INV_MASS]
+    accel = physics.acceleration(fc[F_THRUST], fc[F_DRAG], own_heave - wake, u, force, fp[P_INV_MASS])
     return code, u, accel, rate
 
 

@@ -16,6 +16,15 @@ class CopiedDefaults(fl.Physics):
     """The default laws, written out again: must change nothing, bit for bit."""
 
     @ti.func
+    def heave_speed(self, amplitude, phase_rate, cos_phase):
+        return amplitude * phase_rate / (2.0 * math.pi) * cos_phase
+
+    @ti.func
+    def acceleration(self, thrust_coeff, drag_coeff, relative_heave_speed, speed, force, inv_mass):
+        return (self.thrust(thrust_coeff, relative_heave_speed) - self.drag(drag_coeff, speed)
+                + thrust_coeff * force) * inv_mass
+
+    @ti.func
     def thrust(self, thrust_coeff, relative_heave_speed):
         return thrust_coeff * relative_heave_speed * relative_heave_speed
 
