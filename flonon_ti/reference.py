@@ -20,9 +20,10 @@ from .params import FLYER, FORM, Problem
 
 __all__ = ["reference_run"]
 
-# Adams-Bashforth 6 and the five-step Adams-Moulton corrector (order 6), / 1440.
-_AB6 = (4277, -7923, 9982, -7298, 2877, -475)
-_AM6 = (475, 1427, -798, 482, -173, 27)
+from .schemes import AB4, ABM6, RK4_TABLEAU, SCHEMES
+
+_AB6 = ABM6.predictor
+_AM6 = ABM6.corrector
 
 
 def _ab6_sum(v):
@@ -213,7 +214,7 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
     inv_m = [fl[i, FLYER["inv_mass"]] for i in range(n)]
     past = [_Past(x[i], u[i], th[i], omega[i], h, cap) for i in range(n)]
     accel_history = [[0.0] * 6 for _ in range(n)]   # newest first
-    start = 5 if problem.method == "abm6" else 3
+    start = SCHEMES[problem.method].startup_steps
 
     stride = problem.save_stride
     n_saves = problem.n_steps // stride + 1 if stride else 1
@@ -323,7 +324,8 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
                 c3, *k3 = rates(i, t + h / 2, *(y[m] + h / 2 * k2[m] for m in range(3)), newest_up)
                 c4, *k4 = rates(i, t + h, *(y[m] + h * k3[m] for m in range(3)), newest_up)
                 codes = {c1, c2, c3, c4}
-                new = [y[m] + h / 6 * (k1[m] + 2 * k2[m] + 2 * k3[m] + k4[m]) for m in range(3)]
+                wt, w = RK4_TABLEAU["b"], h / RK4_TABLEAU["b_denominator"]
+                new = [y[m] + w * (wt[0] * k1[m] + wt[1] * k2[m] + wt[2] * k3[m] + wt[3] * k4[m]) for m in range(3)]
                 newest_accel, older = k1[1], accel_history[i]
             elif problem.method == "ab4":
                 # Adams-Bashforth 4: slopes of X and theta from the knots, of U kept.
@@ -331,9 +333,10 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
                 codes = {c1}
                 p1, p2, p3 = (past[i].get(j_now - d) for d in (1, 2, 3))
                 f1, f2, f3 = accel_history[i][:3]
-                new = [y[0] + h / 24 * (55 * k1[0] - 59 * p1[1] + 37 * p2[1] - 9 * p3[1]),
-                       y[1] + h / 24 * (55 * k1[1] - 59 * f1 + 37 * f2 - 9 * f3),
-                       y[2] + h / 24 * (55 * k1[2] - 59 * p1[3] + 37 * p2[3] - 9 * p3[3])]
+                c, w = AB4.predictor, h / AB4.denominator
+                new = [y[0] + w * (c[0] * k1[0] + c[1] * p1[1] + c[2] * p2[1] + c[3] * p3[1]),
+                       y[1] + w * (c[0] * k1[1] + c[1] * f1 + c[2] * f2 + c[3] * f3),
+                       y[2] + w * (c[0] * k1[2] + c[1] * p1[3] + c[2] * p2[3] + c[3] * p3[3])]
                 newest_accel, older = k1[1], accel_history[i]
             else:
                 # ABM6, PEC: predict (AB6), evaluate at t + h, correct (AM6); the
@@ -346,7 +349,7 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
                     acc = [f_now] + acc[:5]
                 knots = [past[i].get(j_now - d) for d in range(6)]
                 slopes = ([kn[1] for kn in knots], acc, [kn[3] for kn in knots])   # of X, U, theta
-                w = h / 1440
+                w = h / ABM6.denominator
                 guess = [y[m] + w * _ab6_sum(slopes[m]) for m in range(3)]
                 c1, *kp = rates(i, t + h, *guess, newest_up)
                 codes.add(c1)

@@ -27,31 +27,24 @@ from .history import (
     knot, phase_at, ring_base,
 )
 from .params import FLYER, FORM
+from .schemes import AB4, ABM6, CODES, RK4, RK4_TABLEAU, SCHEMES
 
 __all__ = ["advance", "STATUS_NAMES", "STATUS_OK", "STATUS_COLLISION", "STATUS_SEPARATION",
            "STATUS_STALL", "STATUS_DIVERGED", "STATUS_HISTORY", "NOT_PENDING", "STATUS_COLUMNS", "STATS_NAMES", "ORDER", "METHODS"]
 
-# Schemes: fourth-order Adams-Bashforth (one evaluation a step, started by
-# three RK4 steps, because the steady past is not on the solution's branch:
-# dU/dt jumps at t = 0); sixth-order Adams-Bashforth-Moulton in PEC mode (one
-# evaluation a step, started by five RK4 steps: it reaches AB4's error at
-# about 2.5 times the step); or classical RK4 (four evaluations).  All with
-# the cubic Hermite past, whose error (h^4 / 384) is far below AB4's and
-# RK4's at the steps used, near ABM6's at dt = 0.01, and sets the order as
-# dt -> 0: four.
-METHODS = {"ab4": 0, "rk4": 1, "abm6": 2}
-METHOD_AB4, METHOD_RK4, METHOD_ABM6 = METHODS["ab4"], METHODS["rk4"], METHODS["abm6"]
-ORDER = {"ab4": 4, "rk4": 4, "abm6": 4}
-
-# Adams-Bashforth 6 (predictor, on f_k .. f_{k-5}) and the five-step
-# Adams-Moulton formula of order 6 (corrector, on f_{k+1} .. f_{k-4}), / 1440.
-AB6 = (4277.0, -7923.0, 9982.0, -7298.0, 2877.0, -475.0)
-AM6 = (475.0, 1427.0, -798.0, 482.0, -173.0, 27.0)
+# The schemes (coefficients, start-up, order) are data in flonon_ti.schemes.
+METHODS = {name: scheme.code for name, scheme in SCHEMES.items()}
+METHOD_AB4, METHOD_RK4, METHOD_ABM6 = AB4.code, RK4.code, ABM6.code
+ORDER = {name: scheme.observed_order for name, scheme in SCHEMES.items()}
+AB4_W = AB4.predictor
+AB6 = ABM6.predictor
+AM6 = ABM6.corrector
+RK4_B = RK4_TABLEAU["b"]
 
 
 def rk4_steps_first(method):
     """Steps taken by RK4 before the multistep scheme takes over (RK4: all)."""
-    return {METHOD_AB4: 3, METHOD_ABM6: 5, METHOD_RK4: 2**31 - 1}[method]
+    return CODES[method].startup_steps
 
 
 # The physical kinds, then one that is not physical: the wake delay outgrew the
@@ -225,10 +218,12 @@ def rk4_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template()
     c4, x4, u4, r4 = flyer_rates(hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up, forcing, physics,
                                  e, n, up, newest_up, t + h,
                                  y[0] + h * x3, y[1] + h * u3, y[2] + h * r3, sensed, base, own)
+    b = RK4_B
+    w = h / RK4_TABLEAU["b_denominator"]
     new = vec3(
-        y[0] + h / 6.0 * (x1 + 2.0 * x2 + 2.0 * x3 + x4),
-        y[1] + h / 6.0 * (u1 + 2.0 * u2 + 2.0 * u3 + u4),
-        y[2] + h / 6.0 * (r1 + 2.0 * r2 + 2.0 * r3 + r4),
+        y[0] + w * (b[0] * x1 + b[1] * x2 + b[2] * x3 + b[3] * x4),
+        y[1] + w * (b[0] * u1 + b[1] * u2 + b[2] * u3 + b[3] * u4),
+        y[2] + w * (b[0] * r1 + b[1] * r2 + b[2] * r3 + b[3] * r4),
     )
     return ti.max(ti.max(c1, c2), ti.max(c3, c4)), new, u1
 
@@ -252,11 +247,12 @@ def ab4_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template()
     k1 = knot(hist, e, n, j_now - 1, length, base)
     k2 = knot(hist, e, n, j_now - 2, length, base)
     k3 = knot(hist, e, n, j_now - 3, length, base)
-    w = h / 24.0
+    w = h / AB4.denominator
+    c = AB4_W
     new = vec3(
-        y[0] + w * (55.0 * xd - 59.0 * k1[1] + 37.0 * k2[1] - 9.0 * k3[1]),
-        y[1] + w * (55.0 * ud - 59.0 * f[0] + 37.0 * f[1] - 9.0 * f[2]),
-        y[2] + w * (55.0 * rd - 59.0 * k1[3] + 37.0 * k2[3] - 9.0 * k3[3]),
+        y[0] + w * (c[0] * xd + c[1] * k1[1] + c[2] * k2[1] + c[3] * k3[1]),
+        y[1] + w * (c[0] * ud + c[1] * f[0] + c[2] * f[1] + c[3] * f[2]),
+        y[2] + w * (c[0] * rd + c[1] * k1[3] + c[2] * k2[3] + c[3] * k3[3]),
     )
     return code, new, ud
 
@@ -298,7 +294,7 @@ def abm6_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template(
     kn = [knot(hist, e, n, j_now - m, length, base) for m in ti.static(range(6))]
     speeds = vec6([kn[m][1] for m in ti.static(range(6))])
     rates_past = vec6([kn[m][3] for m in ti.static(range(6))])
-    w = h / 1440.0
+    w = h / ABM6.denominator
     code = PASSAGE_FOUND
     at_prediction = vec3(0.0, 0.0, 0.0)   # dX/dt, dU/dt, dtheta/dt there
     predicted = y

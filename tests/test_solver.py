@@ -7,6 +7,7 @@ import flonon_ti as fl
 from flonon_ti.ensemble import run
 from flonon_ti.params import build_problem
 from flonon_ti.reference import reference_run
+from flonon_ti.schemes import SCHEMES
 
 TWIN_CASES = {
     "open-three": dict(n_flyers=3, spacing=1.25),
@@ -62,7 +63,7 @@ def test_fitted_convergence_order(method):
     x = [fl.simulate(dt=dt, **kw).X[0, -1] for dt in dts]
     diffs = np.array([np.max(np.abs(x[i] - x[i + 1])) for i in range(len(dts) - 1)])
     slope = np.polyfit(np.log(dts[:-1]), np.log(diffs), 1)[0]
-    assert slope >= 3.7, (slope, diffs)
+    assert slope >= SCHEMES[method].observed_order - 0.3, (slope, diffs)
 
 
 def test_leader_is_unaffected_by_followers():
