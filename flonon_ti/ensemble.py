@@ -21,7 +21,7 @@ import numpy as np
 
 from . import backend
 from .backend import ti
-from .params import FLYER, FORM, Problem
+from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem
 from .physics import Physics
 from .result import Result
 from .stepper import METHODS, N_ACC, NOT_PENDING, STATS_NAMES, STATUS_NAMES, STATUS_OK, advance, vec3, vec4, vec6
@@ -41,8 +41,8 @@ def fill_steady_past(hist: ti.types.ndarray(dtype=vec6, ndim=3), state: ti.types
     """Default past: steady cruise at the initial speed, flapping continued backwards."""
     for e, n in ti.ndrange(hist.shape[0], hist.shape[1]):
         length = hist.shape[2]
-        h = form[e, FORM["dt"]]
-        omega = flyer[e, n][FLYER["omega"]]
+        h = form[e, FORMATION_COLUMNS["dt"]]
+        omega = flyer[e, n][FLYER_COLUMNS["omega"]]
         y = state[e, n]
         for j in range(length):
             t = ti.cast(j - (length - 1), ti.f64) * h
@@ -75,7 +75,7 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     # A recorded amplitude (the past: the prescribed one) only when a law varies
     # it; otherwise a placeholder the kernel never reads.
     if physics.varies_amplitude:
-        amp_past = np.broadcast_to(problem.flyer[:, :, FLYER["amplitude"], None], (e, n, length))
+        amp_past = np.broadcast_to(problem.flyer[:, :, FLYER_COLUMNS["amplitude"], None], (e, n, length))
     else:
         amp_past = np.zeros((1, 1, 1))
     amp_hist = _ndarray(ti.f64, amp_past)
@@ -84,7 +84,7 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     delay_steps = np.zeros((e, n))
     if n > 1:
         gaps = problem.x0[:, :-1] - problem.x0[:, 1:]
-        delay_steps[:, 1:] = gaps / problem.u0[:, 1:] / problem.form[:, [FORM["dt"]]]
+        delay_steps[:, 1:] = gaps / problem.u0[:, 1:] / problem.form[:, [FORMATION_COLUMNS["dt"]]]
     guess = np.clip(length - 2 - np.ceil(delay_steps), 0, length - 2).astype(np.int32)
     root_interval = _ndarray(ti.i32, guess)
     last_uncertified = _ndarray(ti.i32, np.full((e, n), -1, dtype=np.int32))

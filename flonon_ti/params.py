@@ -23,11 +23,11 @@ from scipy.special import ndtr
 
 from .forcing import FORCING_KINDS, KIND_AC, KIND_DC, KIND_IMPULSE, forcing_arrays
 
-__all__ = ["Problem", "build_problem", "FORM", "FLYER", "DIMENSIONLESS_ONLY", "CGS_ONLY", "FLYER_ARGS",
+__all__ = ["Problem", "build_problem", "FORMATION_COLUMNS", "FLYER_COLUMNS", "DIMENSIONLESS_ONLY", "CGS_ONLY", "FLYER_ARGS",
            "Parameter", "PARAMETERS", "PARAMETER", "DEFAULTS", "keys_of", "numpydoc_parameters", "readme_table"]
 
-# Columns of the per-formation parameter table (E, len(FORM)).
-FORM = {name: i for i, name in enumerate((
+# Columns of the per-formation parameter table (E, len(FORMATION_COLUMNS)).
+FORMATION_COLUMNS = {name: i for i, name in enumerate((
     "dt", "thrust", "drag", "inv_tau", "length", "cyclic",
     "collision_spacing", "collision_gap", "separation_spacing", "separation_dwell", "stall_speed",
     "reference_speed",
@@ -35,7 +35,7 @@ FORM = {name: i for i, name in enumerate((
 ))}
 # Columns of the per-flyer parameter table (E, N, 4): 1/mass ratio, kappa_A,
 # flapping angular frequency 2 pi kappa_f, phase.
-FLYER = {name: i for i, name in enumerate(("inv_mass", "amplitude", "omega", "phase"))}
+FLYER_COLUMNS = {name: i for i, name in enumerate(("inv_mass", "amplitude", "omega", "phase"))}
 
 # Paper's "gap slightly above zero" (Sec. V.A), as a spacing S = g f / U.
 DEFAULT_COLLISION_SPACING = 0.01
@@ -56,7 +56,7 @@ class Problem:
     save_stride: int            # steps between saves (0: final state only)
     stats_stride: int           # steps per statistics window (0: none)
     history_length: int         # knots per flyer in the ring buffer
-    form: np.ndarray            # (E, len(FORM))
+    form: np.ndarray            # (E, len(FORMATION_COLUMNS))
     flyer: np.ndarray           # (E, N, 4)
     forcing: np.ndarray         # (E, K, 6): kind, flyer (0-based), 4 parameters
     control: np.ndarray         # (E, 4) numbers for a Physics controller
@@ -413,25 +413,25 @@ def build_problem(kw: dict) -> Problem:
     stall_e = fe(stall) / speed_scale  # -inf stays -inf: never stall
 
     dt_e = dt / time_scale
-    form = np.zeros((e, len(FORM)))
-    form[:, FORM["dt"]] = dt_e
-    form[:, FORM["thrust"]] = thrust
-    form[:, FORM["drag"]] = drag
-    form[:, FORM["inv_tau"]] = np.where(np.isinf(tau_dimless), 0.0, 1.0 / tau_dimless)
-    form[:, FORM["length"]] = length_d
-    form[:, FORM["cyclic"]] = 1.0 if geometry == "cyclic" else 0.0
-    form[:, FORM["collision_spacing"]] = coll_e
-    form[:, FORM["collision_gap"]] = coll_gap
-    form[:, FORM["separation_spacing"]] = sep_e
-    form[:, FORM["separation_dwell"]] = dwell_e
-    form[:, FORM["stall_speed"]] = stall_e
-    form[:, FORM["reference_speed"]] = u0   # event spacings use the initial wavelength
+    form = np.zeros((e, len(FORMATION_COLUMNS)))
+    form[:, FORMATION_COLUMNS["dt"]] = dt_e
+    form[:, FORMATION_COLUMNS["thrust"]] = thrust
+    form[:, FORMATION_COLUMNS["drag"]] = drag
+    form[:, FORMATION_COLUMNS["inv_tau"]] = np.where(np.isinf(tau_dimless), 0.0, 1.0 / tau_dimless)
+    form[:, FORMATION_COLUMNS["length"]] = length_d
+    form[:, FORMATION_COLUMNS["cyclic"]] = 1.0 if geometry == "cyclic" else 0.0
+    form[:, FORMATION_COLUMNS["collision_spacing"]] = coll_e
+    form[:, FORMATION_COLUMNS["collision_gap"]] = coll_gap
+    form[:, FORMATION_COLUMNS["separation_spacing"]] = sep_e
+    form[:, FORMATION_COLUMNS["separation_dwell"]] = dwell_e
+    form[:, FORMATION_COLUMNS["stall_speed"]] = stall_e
+    form[:, FORMATION_COLUMNS["reference_speed"]] = u0   # event spacings use the initial wavelength
 
     flyer = np.zeros((e, n, 4))
-    flyer[..., FLYER["inv_mass"]] = 1.0 / mr
-    flyer[..., FLYER["amplitude"]] = kA
-    flyer[..., FLYER["omega"]] = omega
-    flyer[..., FLYER["phase"]] = phi
+    flyer[..., FLYER_COLUMNS["inv_mass"]] = 1.0 / mr
+    flyer[..., FLYER_COLUMNS["amplitude"]] = kA
+    flyer[..., FLYER_COLUMNS["omega"]] = omega
+    flyer[..., FLYER_COLUMNS["phase"]] = phi
 
     table = _forcing_table(forcing_terms, e, time_scale)
     control = np.zeros((e, 4))
@@ -440,9 +440,9 @@ def build_problem(kw: dict) -> Problem:
     reaction_steps = fe(reaction) / dt
     if np.any(np.abs(reaction_steps - np.round(reaction_steps)) > 1e-9 * np.maximum(1.0, reaction_steps)):
         _fail("reaction_delay", reaction, f"it must be a whole multiple of dt={dt!r}")
-    form[:, FORM["reaction_steps"]] = np.round(reaction_steps)
+    form[:, FORMATION_COLUMNS["reaction_steps"]] = np.round(reaction_steps)
     # A controller's averaging window (a Physics attribute, in leader periods): whole steps, at least one.
-    form[:, FORM["window_steps"]] = np.maximum(1.0, np.round(sensing_window / dt_e)) if sensing_window > 0 else 0.0
+    form[:, FORMATION_COLUMNS["window_steps"]] = np.maximum(1.0, np.round(sensing_window / dt_e)) if sensing_window > 0 else 0.0
 
     # --- history length: the longest delay the buffer must hold ----------------
     upstream_kf = kf[:, : n - 1] if n > 1 else np.ones((e, 1))
@@ -472,7 +472,7 @@ def build_problem(kw: dict) -> Problem:
     steps_needed = np.max(np.asarray(max_delay) / dt_e) if n > 1 or geometry == "cyclic" else 1.0
     # A controller senses (and may look for the wake felt) reaction_delay back.
     history_length = max(int(math.ceil(HISTORY_MARGIN * steps_needed)), period_knots) + HISTORY_EXTRA_KNOTS \
-        + int((form[:, FORM["reaction_steps"]] + form[:, FORM["window_steps"]]).max())
+        + int((form[:, FORMATION_COLUMNS["reaction_steps"]] + form[:, FORMATION_COLUMNS["window_steps"]]).max())
 
     problem = Problem(
         n_formations=e, n_flyers=n, n_steps=n_steps, save_stride=save_stride,

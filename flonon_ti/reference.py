@@ -16,7 +16,7 @@ import numpy as np
 
 from .forcing import KIND_AC, KIND_DC, KIND_IMPULSE
 from .history import COS_SERIES, RESYNC_STEPS, ROTATION_LIMIT, SIN_SERIES
-from .params import FLYER, FORM, Problem
+from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem
 
 __all__ = ["reference_run"]
 
@@ -199,19 +199,19 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
     fl = problem.flyer[e]
     table = [tuple(row) for row in problem.forcing[e]]
     n = problem.n_flyers
-    h = form[FORM["dt"]]
-    a, b = form[FORM["thrust"]], form[FORM["drag"]]
-    inv_tau = form[FORM["inv_tau"]]
-    cyclic = form[FORM["cyclic"]] > 0.5
-    length = form[FORM["length"]]
+    h = form[FORMATION_COLUMNS["dt"]]
+    a, b = form[FORMATION_COLUMNS["thrust"]], form[FORMATION_COLUMNS["drag"]]
+    inv_tau = form[FORMATION_COLUMNS["inv_tau"]]
+    cyclic = form[FORMATION_COLUMNS["cyclic"]] > 0.5
+    length = form[FORMATION_COLUMNS["length"]]
     cap = problem.history_length
     j0 = cap - 1
     x = list(problem.x0[e])
     u = list(problem.u0[e])
     th = list(problem.theta0[e])
-    omega = [fl[i, FLYER["omega"]] for i in range(n)]
-    amp = [fl[i, FLYER["amplitude"]] for i in range(n)]
-    inv_m = [fl[i, FLYER["inv_mass"]] for i in range(n)]
+    omega = [fl[i, FLYER_COLUMNS["omega"]] for i in range(n)]
+    amp = [fl[i, FLYER_COLUMNS["amplitude"]] for i in range(n)]
+    inv_m = [fl[i, FLYER_COLUMNS["inv_mass"]] for i in range(n)]
     past = [_Past(x[i], u[i], th[i], omega[i], h, cap) for i in range(n)]
     accel_history = [[0.0] * 6 for _ in range(n)]   # newest first
     start = SCHEMES[problem.method].startup_steps
@@ -260,7 +260,7 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
         # Event spacing: gap in units of the initial wavelength U0 / f_up.
         kn, ku = past[i].get(knot_index), past[up].get(knot_index)
         gap = ku[0] - kn[0] + (length if i == 0 else 0.0)
-        return gap, gap * (ku[3] / (2 * math.pi)) / form[FORM["reference_speed"]]
+        return gap, gap * (ku[3] / (2 * math.pi)) / form[FORMATION_COLUMNS["reference_speed"]]
 
     def physical_spacing(i, up, knot_index):
         # The paper's S with the upstream flyer's mean speed over its last period.
@@ -278,8 +278,8 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
         # Overtaking within a step: the gap closed at the knot's speeds.
         gap, _ = spacing(i, up, j)
         kn, ku = past[i].get(j), past[up].get(j)
-        thr = max(form[FORM["collision_gap"]],
-                  form[FORM["collision_spacing"]] * form[FORM["reference_speed"]] / (ku[3] / (2 * math.pi)))
+        thr = max(form[FORMATION_COLUMNS["collision_gap"]],
+                  form[FORMATION_COLUMNS["collision_spacing"]] * form[FORMATION_COLUMNS["reference_speed"]] / (ku[3] / (2 * math.pi)))
         closing = (kn[1] - ku[1]) * h
         frac = min(max((gap - thr) / closing, 0.0), 1.0) if closing > 0 else 1.0
         return (j - j0) * h + frac * h
@@ -292,7 +292,7 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
             return "collision", contact_time(i, up, j_now)
         if cyclic:
             return "stall", t + h
-        if physical_spacing(i, up, j_now) > form[FORM["separation_spacing"]]:
+        if physical_spacing(i, up, j_now) > form[FORMATION_COLUMNS["separation_spacing"]]:
             return "separation", t + h if sep_since[i] is None else sep_since[i]
         return "history_exceeded", t + h
 
@@ -382,22 +382,22 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
                 if up >= 0 and up != i:
                     gap, s = spacing(i, up, j_new)
                     gap0, s0 = spacing(i, up, j_new - 1)
-                    threshold = form[FORM["separation_spacing"]]
-                    if s < form[FORM["collision_spacing"]]:
-                        kind, time = "collision", crossing(t, s0, s, form[FORM["collision_spacing"]])
-                    elif gap < form[FORM["collision_gap"]]:
-                        kind, time = "collision", crossing(t, gap0, gap, form[FORM["collision_gap"]])
+                    threshold = form[FORMATION_COLUMNS["separation_spacing"]]
+                    if s < form[FORMATION_COLUMNS["collision_spacing"]]:
+                        kind, time = "collision", crossing(t, s0, s, form[FORMATION_COLUMNS["collision_spacing"]])
+                    elif gap < form[FORMATION_COLUMNS["collision_gap"]]:
+                        kind, time = "collision", crossing(t, gap0, gap, form[FORMATION_COLUMNS["collision_gap"]])
                     elif not cyclic and physical_spacing(i, up, j_new) > threshold:
                         # Beyond the threshold: a separation once it has stayed there a whole dwell.
                         if sep_since[i] is None:
                             sep_since[i] = crossing(t, physical_spacing(i, up, j_new - 1),
                                                     physical_spacing(i, up, j_new), threshold)
-                        if t + h - sep_since[i] >= form[FORM["separation_dwell"]]:
+                        if t + h - sep_since[i] >= form[FORMATION_COLUMNS["separation_dwell"]]:
                             kind, time = "separation", sep_since[i]
                     elif not cyclic:
                         sep_since[i] = None
-                if kind is None and kn[1] <= form[FORM["stall_speed"]]:
-                    kind, time = "stall", crossing(t, kb[1], kn[1], form[FORM["stall_speed"]])
+                if kind is None and kn[1] <= form[FORMATION_COLUMNS["stall_speed"]]:
+                    kind, time = "stall", crossing(t, kb[1], kn[1], form[FORMATION_COLUMNS["stall_speed"]])
                 if kind is not None:
                     event(kind, i, time)
         if not frozen and stride and (k + 1) % stride == 0:

@@ -26,7 +26,7 @@ from .history import (
     PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, RESYNC_STEPS, certified_monotone, cos_sin_near, find_passage,
     knot, phase_at, ring_base,
 )
-from .params import FLYER, FORM
+from .params import FLYER_COLUMNS, FORMATION_COLUMNS
 from .schemes import AB4, ABM6, CODES, RK4, RK4_TABLEAU, SCHEMES
 
 __all__ = ["advance", "STATUS_NAMES", "STATUS_OK", "STATUS_COLLISION", "STATUS_SEPARATION",
@@ -60,8 +60,11 @@ NOT_PENDING = -1.0   # no separation under way (times are >= 0)
 RUNAWAY_SPEED = 1e12
 # Integer table per formation: event kind, event flyer (1-based), flyers alive, frozen.
 STATUS_COLUMNS = ("kind", "flyer", "n_alive", "frozen")
+COL_KIND, COL_FLYER, COL_ALIVE, COL_FROZEN = range(len(STATUS_COLUMNS))
 STATS_NAMES = ("S_mean", "S_std", "S_min", "S_max", "U_mean", "U_std", "U_min", "U_max")
 N_ACC = 11  # count, then (shift, sum, sum of squares, min, max) for S and for U
+ACC_COUNT, ACC_S, ACC_U = 0, 1, 6                      # where each block starts
+SHIFT, SUM, SUM_SQ, LOW, HIGH = range(5)              # offsets inside a block
 
 TWO_PI = 2.0 * math.pi
 BIG = 1e300
@@ -70,13 +73,13 @@ vec4 = ti.types.vector(4, ti.f64)
 vec6 = ti.types.vector(6, ti.f64)   # ABM6's six past accelerations
 
 F_DT, F_THRUST, F_DRAG, F_INV_TAU, F_LENGTH, F_CYCLIC = (
-    FORM["dt"], FORM["thrust"], FORM["drag"], FORM["inv_tau"], FORM["length"], FORM["cyclic"])
-F_COLL_S, F_COLL_GAP, F_SEP_S, F_SEP_DWELL, F_STALL, F_REF_U = (
-    FORM["collision_spacing"], FORM["collision_gap"], FORM["separation_spacing"], FORM["separation_dwell"],
-    FORM["stall_speed"], FORM["reference_speed"])
-F_REACTION, F_WINDOW = FORM["reaction_steps"], FORM["window_steps"]
-N_FORM = len(FORM)
-P_INV_MASS, P_AMP, P_OMEGA = FLYER["inv_mass"], FLYER["amplitude"], FLYER["omega"]
+    FORMATION_COLUMNS["dt"], FORMATION_COLUMNS["thrust"], FORMATION_COLUMNS["drag"], FORMATION_COLUMNS["inv_tau"], FORMATION_COLUMNS["length"], FORMATION_COLUMNS["cyclic"])
+F_COLLISION_SPACING, F_COLLISION_GAP, F_SEPARATION_SPACING, F_SEPARATION_DWELL, F_STALL_SPEED, F_REFERENCE_SPEED = (
+    FORMATION_COLUMNS["collision_spacing"], FORMATION_COLUMNS["collision_gap"], FORMATION_COLUMNS["separation_spacing"], FORMATION_COLUMNS["separation_dwell"],
+    FORMATION_COLUMNS["stall_speed"], FORMATION_COLUMNS["reference_speed"])
+F_REACTION_STEPS, F_WINDOW_STEPS = FORMATION_COLUMNS["reaction_steps"], FORMATION_COLUMNS["window_steps"]
+N_FORMATION_COLUMNS = len(FORMATION_COLUMNS)
+P_INV_MASS, P_AMP, P_OMEGA = FLYER_COLUMNS["inv_mass"], FLYER_COLUMNS["amplitude"], FLYER_COLUMNS["omega"]
 
 ND_VEC3 = ti.types.ndarray(dtype=vec3, ndim=2)
 ND_KNOTS = ti.types.ndarray(dtype=vec6, ndim=3)   # (X, U, theta, rate, cos theta, sin theta)
@@ -129,28 +132,28 @@ def upstream_of(n, n_flyers, cyclic):
 
 
 @ti.func
-def flapping(physics: ti.template(), t, n, fp, sensed):
+def flapping(physics: ti.template(), t, n, flyer_params, sensed):
     """Flyer n's phase rate and heave amplitude from its laws.
 
     ``sensed`` = (gap, relative speed, felt wake, control 0..3), sampled once a step.
     """
     ctrl = ti.math.vec4(sensed[3], sensed[4], sensed[5], sensed[6])
-    rate = physics.phase_rate(t, n, fp[P_OMEGA], sensed[0], sensed[1], sensed[2], ctrl)
-    amp = fp[P_AMP]
+    rate = physics.phase_rate(t, n, flyer_params[P_OMEGA], sensed[0], sensed[1], sensed[2], ctrl)
+    amp = flyer_params[P_AMP]
     if ti.static(physics.varies_amplitude):
-        amp = physics.amplitude(t, n, fp[P_AMP], sensed[0], sensed[1], sensed[2], ctrl)
+        amp = physics.amplitude(t, n, flyer_params[P_AMP], sensed[0], sensed[1], sensed[2], ctrl)
     return rate, amp
 
 
 @ti.func
-def wake_from_passage(amp_hist: ti.template(), fc, physics: ti.template(), e, up, t, j, sigma, k0, k1, amp_up,
+def wake_from_passage(amp_hist: ti.template(), consts, physics: ti.template(), e, up, t, j, sigma, k0, k1, amp_up,
                       length, base):
     """The wake W met at time t from the upstream passage at t_j + sigma h (knots k0, k1).
 
     The upstream heave speed is the one it had when it passed, from its
     recorded phase, rate and (if it varies) amplitude.
     """
-    h = fc[F_DT]
+    h = consts[F_DT]
     theta_up, rate_up = phase_at(k0, k1, sigma, h)
     amp = amp_up
     if ti.static(physics.varies_amplitude):
@@ -159,19 +162,19 @@ def wake_from_passage(amp_hist: ti.template(), fc, physics: ti.template(), e, up
     cos_up, sin_up = cos_sin_near(k0[4], k0[5], k0[2], theta_up)
     heave_up = physics.heave_speed(amp, rate_up, cos_up)
     passed = (ti.cast(j - (length - 1), ti.f64) + sigma) * h
-    return physics.wake(heave_up, t - passed, fc[F_INV_TAU])
+    return physics.wake(heave_up, t - passed, consts[F_INV_TAU])
 
 
 @ti.func
 def flyer_rates(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
-                last_uncertified: ti.template(), fc, fp, amp_up, forcing: ti.template(),
+                last_uncertified: ti.template(), consts, flyer_params, amp_up, forcing: ti.template(),
                 physics: ti.template(), e, n, up, newest_up, t, x, u, theta, sensed, base, own):
     """Right-hand side for flyer n at a stage: (code, dX/dt, dU/dt, dtheta/dt).
 
     ``own`` is the flyer's knot at the step's start, whose phase is near theta.
     """
     length = hist.shape[2]
-    rate, amp = flapping(physics, t, n, fp, sensed)
+    rate, amp = flapping(physics, t, n, flyer_params, sensed)
     wake = 0.0
     code = PASSAGE_FOUND
     if up >= 0 and is_bad(x):
@@ -179,9 +182,9 @@ def flyer_rates(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.
     elif up >= 0:
         target = x
         if n == 0:
-            target = x - fc[F_LENGTH]  # the ring's leader follows flyer N one lap on
+            target = x - consts[F_LENGTH]  # the ring's leader follows flyer N one lap on
         code, j, sigma, k0, k1 = find_passage(hist, e, up, target, newest_up, root_interval[e, n],
-                                              last_uncertified[e, up], length, base, fc[F_DT])
+                                              last_uncertified[e, up], length, base, consts[F_DT])
         if code == PASSAGE_TOO_OLD:
             # A stage a whole buffer's span behind the oldest knot fell back that
             # far within one step: it has blown up, the buffer is not the issue.
@@ -190,32 +193,32 @@ def flyer_rates(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.
                 code = CODE_NONFINITE
         if code == PASSAGE_FOUND:
             root_interval[e, n] = j
-            wake = wake_from_passage(amp_hist, fc, physics, e, up, t, j, sigma, k0, k1, amp_up, length, base)
+            wake = wake_from_passage(amp_hist, consts, physics, e, up, t, j, sigma, k0, k1, amp_up, length, base)
     # After the wake, which waits on the delay root (the critical path):
     # started first, the root overlaps with this independent rotation.
     cos_own, sin_own = cos_sin_near(own[4], own[5], own[2], theta)
     own_heave = physics.heave_speed(amp, rate, cos_own)
     force = applied_force(forcing, e, n, t) + physics.external(t, n, x, u)
-    accel = physics.acceleration(fc[F_THRUST], fc[F_DRAG], own_heave - wake, u, force, fp[P_INV_MASS])
+    accel = physics.acceleration(consts[F_THRUST], consts[F_DRAG], own_heave - wake, u, force, flyer_params[P_INV_MASS])
     return code, u, accel, rate
 
 
 @ti.func
 def rk4_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
-              last_uncertified: ti.template(), fc, fp, amp_up, forcing: ti.template(),
+              last_uncertified: ti.template(), consts, flyer_params, amp_up, forcing: ti.template(),
               physics: ti.template(), e, n, up, newest_up, t, sensed, base, own):
     """One classical RK4 step of flyer n from t; returns (worst passage code, new state)."""
-    h = fc[F_DT]
+    h = consts[F_DT]
     y = state[e, n]
-    c1, x1, u1, r1 = flyer_rates(hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up, forcing, physics,
+    c1, x1, u1, r1 = flyer_rates(hist, amp_hist, root_interval, last_uncertified, consts, flyer_params, amp_up, forcing, physics,
                                  e, n, up, newest_up, t, y[0], y[1], y[2], sensed, base, own)
-    c2, x2, u2, r2 = flyer_rates(hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up, forcing, physics,
+    c2, x2, u2, r2 = flyer_rates(hist, amp_hist, root_interval, last_uncertified, consts, flyer_params, amp_up, forcing, physics,
                                  e, n, up, newest_up, t + 0.5 * h,
                                  y[0] + 0.5 * h * x1, y[1] + 0.5 * h * u1, y[2] + 0.5 * h * r1, sensed, base, own)
-    c3, x3, u3, r3 = flyer_rates(hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up, forcing, physics,
+    c3, x3, u3, r3 = flyer_rates(hist, amp_hist, root_interval, last_uncertified, consts, flyer_params, amp_up, forcing, physics,
                                  e, n, up, newest_up, t + 0.5 * h,
                                  y[0] + 0.5 * h * x2, y[1] + 0.5 * h * u2, y[2] + 0.5 * h * r2, sensed, base, own)
-    c4, x4, u4, r4 = flyer_rates(hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up, forcing, physics,
+    c4, x4, u4, r4 = flyer_rates(hist, amp_hist, root_interval, last_uncertified, consts, flyer_params, amp_up, forcing, physics,
                                  e, n, up, newest_up, t + h,
                                  y[0] + h * x3, y[1] + h * u3, y[2] + h * r3, sensed, base, own)
     b = RK4_B
@@ -230,7 +233,7 @@ def rk4_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template()
 
 @ti.func
 def ab4_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
-              last_uncertified: ti.template(), f, fc, fp, amp_up,
+              last_uncertified: ti.template(), f, consts, flyer_params, amp_up,
               forcing: ti.template(), physics: ti.template(), e, n, up, newest_up, t, j_now,
               sensed, base, own):
     """One fourth-order Adams-Bashforth step of flyer n from t: one evaluation.
@@ -239,10 +242,10 @@ def ab4_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template()
     d(theta)/dt, read from the flyer's own knots; those of U (accelerations)
     are ``f`` = (f_{k-1}, f_{k-2}, ...).
     """
-    h = fc[F_DT]
+    h = consts[F_DT]
     length = hist.shape[2]
     y = state[e, n]
-    code, xd, ud, rd = flyer_rates(hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up, forcing, physics,
+    code, xd, ud, rd = flyer_rates(hist, amp_hist, root_interval, last_uncertified, consts, flyer_params, amp_up, forcing, physics,
                                    e, n, up, newest_up, t, y[0], y[1], y[2], sensed, base, own)
     k1 = knot(hist, e, n, j_now - 1, length, base)
     k2 = knot(hist, e, n, j_now - 2, length, base)
@@ -271,7 +274,7 @@ def am6_known_sum(v):
 
 @ti.func
 def abm6_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
-               last_uncertified: ti.template(), f, fc, fp, amp_up,
+               last_uncertified: ti.template(), f, consts, flyer_params, amp_up,
                forcing: ti.template(), physics: ti.template(), e, n, up, newest_up, t, j_now, first,
                sensed, base, own):
     """One sixth-order Adams-Bashforth-Moulton step of flyer n from t, PEC mode.
@@ -284,7 +287,7 @@ def abm6_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template(
     and f_k is evaluated here.  Returns (code, new state, the accelerations
     (f_{k+1}, f_k, ..., f_{k-4})).
     """
-    h = fc[F_DT]
+    h = consts[F_DT]
     length = hist.shape[2]
     y = state[e, n]
     past = f
@@ -308,7 +311,7 @@ def abm6_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template(
         if stage == 1:
             predicted = y + w * vec3(ab6_sum(speeds), ab6_sum(past), ab6_sum(rates_past))
             at = t + h
-        c, xd, ud, rd = flyer_rates(hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up, forcing,
+        c, xd, ud, rd = flyer_rates(hist, amp_hist, root_interval, last_uncertified, consts, flyer_params, amp_up, forcing,
                                     physics, e, n, up, newest_up, at, predicted[0], predicted[1], predicted[2],
                                     sensed, base, own)
         code = ti.max(code, c)
@@ -331,23 +334,23 @@ def record_event(status: ti.template(), event_time: ti.template(), flyer_kind: t
 
     A dropped flyer carries the kind and time of the event that dropped it.
     """
-    if status[e, 0] == STATUS_OK:
-        status[e, 0] = kind
-        status[e, 1] = n + 1
+    if status[e, COL_KIND] == STATUS_OK:
+        status[e, COL_KIND] = kind
+        status[e, COL_FLYER] = n + 1
         event_time[e] = time
     if truncate != 0 and n >= 1:
-        for m in range(n, status[e, 2]):
+        for m in range(n, status[e, COL_ALIVE]):
             flyer_kind[e, m] = kind
             flyer_time[e, m] = time
-        status[e, 2] = ti.min(status[e, 2], n)
+        status[e, COL_ALIVE] = ti.min(status[e, COL_ALIVE], n)
     else:
         flyer_kind[e, n] = kind
         flyer_time[e, n] = time
-        status[e, 3] = 1
+        status[e, COL_FROZEN] = 1
 
 
 @ti.func
-def bond(hist: ti.template(), fc, e, n, up, j, length, base, speed):
+def bond(hist: ti.template(), consts, e, n, up, j, length, base, speed):
     """Gap to the upstream flyer at knot j, and g f_up / speed.
 
     The events use speed = U0, the initial wavelength U0 / f_up, so that a
@@ -359,24 +362,24 @@ def bond(hist: ti.template(), fc, e, n, up, j, length, base, speed):
     ku = knot(hist, e, up, j, length, base)
     gap = ku[0] - kn[0]
     if n == 0:
-        gap += fc[F_LENGTH]
+        gap += consts[F_LENGTH]
     return gap, gap * (ku[3] / TWO_PI) / speed
 
 
 @ti.func
-def physical_spacing(hist: ti.template(), fc, flyer: ti.template(), e, n, up, j, length, base):
+def physical_spacing(hist: ti.template(), consts, flyer: ti.template(), e, n, up, j, length, base):
     """The paper's S = g f_up / U_up at knot j, U_up the upstream flyer's mean over its last period.
 
     The period mean (its distance flown in the last whole number of steps
     nearest one prescribed period) removes the flapping ripple of U_up, so a
     momentary slow-down within a flap does not read as a stretched bond.
     """
-    h = fc[F_DT]
+    h = consts[F_DT]
     kn = knot(hist, e, n, j, length, base)
     ku = knot(hist, e, up, j, length, base)
     gap = ku[0] - kn[0]
     if n == 0:
-        gap += fc[F_LENGTH]
+        gap += consts[F_LENGTH]
     period_steps = ti.max(1, ti.cast(ti.round(TWO_PI / (flyer[e, up][P_OMEGA] * h)), ti.i32))
     flown = ku[0] - knot(hist, e, up, j - period_steps, length, base)[0]
     s = BIG
@@ -386,15 +389,15 @@ def physical_spacing(hist: ti.template(), fc, flyer: ti.template(), e, n, up, j,
 
 
 @ti.func
-def contact_time(hist: ti.template(), fc, e, n, up, j, length, base):
+def contact_time(hist: ti.template(), consts, e, n, up, j, length, base):
     """When, within the step from knot j, a follower that overtakes its upstream flyer crossed the
     collision threshold: the gap closed at the knot's speeds (the follower's step could not be made)."""
-    h = fc[F_DT]
-    gap, s = bond(hist, fc, e, n, up, j, length, base, fc[F_REF_U])
+    h = consts[F_DT]
+    gap, s = bond(hist, consts, e, n, up, j, length, base, consts[F_REFERENCE_SPEED])
     kn = knot(hist, e, n, j, length, base)
     ku = knot(hist, e, up, j, length, base)
     # The larger of the two thresholds, as a gap: it is met first.
-    threshold = ti.max(fc[F_COLL_GAP], fc[F_COLL_S] * fc[F_REF_U] / (ku[3] / TWO_PI))
+    threshold = ti.max(consts[F_COLLISION_GAP], consts[F_COLLISION_SPACING] * consts[F_REFERENCE_SPEED] / (ku[3] / TWO_PI))
     closing = (kn[1] - ku[1]) * h
     frac = 1.0
     if closing > 0.0:
@@ -413,7 +416,7 @@ def crossing_time(t, h, before, after, threshold):
 
 
 @ti.func
-def check_events(hist: ti.template(), fc, flyer: ti.template(), status: ti.template(), event_time: ti.template(),
+def check_events(hist: ti.template(), consts, flyer: ti.template(), status: ti.template(), event_time: ti.template(),
                  flyer_kind: ti.template(), flyer_time: ti.template(), sep_since: ti.template(), e, k,
                  truncate, base):
     """Thresholds on spacing, gap and speed after the step from t_k (first flyer wins).
@@ -425,51 +428,51 @@ def check_events(hist: ti.template(), fc, flyer: ti.template(), status: ti.templ
     the step.
     """
     length = hist.shape[2]
-    h = fc[F_DT]
+    h = consts[F_DT]
     t = k * h
     j_new = k + length       # knot of t_{k+1}
     j_old = j_new - 1
     n_flyers = hist.shape[1]
-    cyclic = fc[F_CYCLIC] > 0.5
+    cyclic = consts[F_CYCLIC] > 0.5
     n = 0
-    while n < status[e, 2] and status[e, 3] == 0:
+    while n < status[e, COL_ALIVE] and status[e, COL_FROZEN] == 0:
         kind = STATUS_OK
         time = t + h
         now = knot(hist, e, n, j_new, length, base)
         up = upstream_of(n, n_flyers, cyclic)
         if up >= 0 and up != n:
-            gap, s = bond(hist, fc, e, n, up, j_new, length, base, fc[F_REF_U])
+            gap, s = bond(hist, consts, e, n, up, j_new, length, base, consts[F_REFERENCE_SPEED])
             threshold = 0.0
             use_gap = 0
-            if s < fc[F_COLL_S]:
+            if s < consts[F_COLLISION_SPACING]:
                 kind = STATUS_COLLISION
-                threshold = fc[F_COLL_S]
-            elif gap < fc[F_COLL_GAP]:
+                threshold = consts[F_COLLISION_SPACING]
+            elif gap < consts[F_COLLISION_GAP]:
                 kind = STATUS_COLLISION
-                threshold = fc[F_COLL_GAP]
+                threshold = consts[F_COLLISION_GAP]
                 use_gap = 1
             elif not cyclic:
-                s_phys = physical_spacing(hist, fc, flyer, e, n, up, j_new, length, base)
-                if s_phys > fc[F_SEP_S]:
+                s_phys = physical_spacing(hist, consts, flyer, e, n, up, j_new, length, base)
+                if s_phys > consts[F_SEPARATION_SPACING]:
                     if sep_since[e, n] == NOT_PENDING:
-                        s_before = physical_spacing(hist, fc, flyer, e, n, up, j_old, length, base)
-                        sep_since[e, n] = crossing_time(t, h, s_before, s_phys, fc[F_SEP_S])
-                    if t + h - sep_since[e, n] >= fc[F_SEP_DWELL]:
+                        s_before = physical_spacing(hist, consts, flyer, e, n, up, j_old, length, base)
+                        sep_since[e, n] = crossing_time(t, h, s_before, s_phys, consts[F_SEPARATION_SPACING])
+                    if t + h - sep_since[e, n] >= consts[F_SEPARATION_DWELL]:
                         kind = STATUS_SEPARATION
                         time = sep_since[e, n]
                 else:
                     sep_since[e, n] = NOT_PENDING
             if kind == STATUS_COLLISION:
                 # Only now look back one knot, for the crossing time.
-                gap0, s0 = bond(hist, fc, e, n, up, j_old, length, base, fc[F_REF_U])
+                gap0, s0 = bond(hist, consts, e, n, up, j_old, length, base, consts[F_REFERENCE_SPEED])
                 if use_gap == 1:
                     time = crossing_time(t, h, gap0, gap, threshold)
                 else:
                     time = crossing_time(t, h, s0, s, threshold)
-        if kind == STATUS_OK and now[1] <= fc[F_STALL]:
+        if kind == STATUS_OK and now[1] <= consts[F_STALL_SPEED]:
             kind = STATUS_STALL
             before = knot(hist, e, n, j_old, length, base)
-            time = crossing_time(t, h, before[1], now[1], fc[F_STALL])
+            time = crossing_time(t, h, before[1], now[1], consts[F_STALL_SPEED])
         if kind != STATUS_OK:
             record_event(status, event_time, flyer_kind, flyer_time, e, kind, n, time, truncate)
         n += 1
@@ -477,7 +480,7 @@ def check_events(hist: ti.template(), fc, flyer: ti.template(), status: ti.templ
 
 @ti.func
 def sense(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
-          last_uncertified: ti.template(), fc, ctrl, physics: ti.template(), amp_up, e, n, up, j,
+          last_uncertified: ti.template(), consts, ctrl, physics: ti.template(), amp_up, e, n, up, j,
           delay_steps, length, base):
     """What flyer n's controller senses at knot j: gap, speed difference, felt wake, controls.
 
@@ -494,8 +497,8 @@ def sense(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.templa
         target = kn[0]
         newest = j + 1
         if n == 0:
-            gap += fc[F_LENGTH]
-            target -= fc[F_LENGTH]
+            gap += consts[F_LENGTH]
+            target -= consts[F_LENGTH]
             newest = j
         relative = ku[1] - kn[1]
         if ti.static(physics.sensing_window > 0.0):
@@ -503,23 +506,23 @@ def sense(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.templa
             # it (the flapping ripple averages out over whole periods).  Its
             # half-window lag also filters: a lag-free backward difference
             # amplified the light flyers' bond mode and broke more chains.
-            w = ti.cast(fc[F_WINDOW], ti.i32)
+            w = ti.cast(consts[F_WINDOW_STEPS], ti.i32)
             before = knot(hist, e, up, j - w, length, base)[0] - knot(hist, e, n, j - w, length, base)[0]
-            relative = (ku[0] - kn[0] - before) / (ti.cast(w, ti.f64) * fc[F_DT])
+            relative = (ku[0] - kn[0] - before) / (ti.cast(w, ti.f64) * consts[F_DT])
         if ti.static(physics.senses_wake):
             code, jw, sigma, k0, k1 = find_passage(hist, e, up, target, newest, root_interval[e, n] - delay_steps,
-                                                   last_uncertified[e, up], length, base, fc[F_DT])
+                                                   last_uncertified[e, up], length, base, consts[F_DT])
             if code == PASSAGE_FOUND:
-                t_j = ti.cast(j - (length - 1), ti.f64) * fc[F_DT]
-                felt = wake_from_passage(amp_hist, fc, physics, e, up, t_j, jw, sigma, k0, k1, amp_up, length, base)
+                t_j = ti.cast(j - (length - 1), ti.f64) * consts[F_DT]
+                felt = wake_from_passage(amp_hist, consts, physics, e, up, t_j, jw, sigma, k0, k1, amp_up, length, base)
     return ti.Vector([gap, relative, felt, ctrl[0], ctrl[1], ctrl[2], ctrl[3]])
 
 
 @ti.func
-def passage_event(hist: ti.template(), fc, flyer: ti.template(), sep_since: ti.template(), e, n, up, code, j_now,
+def passage_event(hist: ti.template(), consts, flyer: ti.template(), sep_since: ti.template(), e, n, up, code, j_now,
                   length, base, cyclic):
     """The event (kind, time) that ends flyer n's step from knot j_now because its wake could not be found."""
-    h = fc[F_DT]
+    h = consts[F_DT]
     t = ti.cast(j_now - (length - 1), ti.f64) * h
     kind = STATUS_HISTORY
     time = t + h
@@ -527,10 +530,10 @@ def passage_event(hist: ti.template(), fc, flyer: ti.template(), sep_since: ti.t
         kind = STATUS_DIVERGED
     elif code == PASSAGE_AHEAD:
         kind = STATUS_COLLISION   # upstream flyer not yet past: contact within a step
-        time = contact_time(hist, fc, e, n, up, j_now, length, base)
+        time = contact_time(hist, consts, e, n, up, j_now, length, base)
     elif cyclic:
         kind = STATUS_STALL       # a lap slower than the buffer allows
-    elif physical_spacing(hist, fc, flyer, e, n, up, j_now, length, base) > fc[F_SEP_S]:
+    elif physical_spacing(hist, consts, flyer, e, n, up, j_now, length, base) > consts[F_SEPARATION_SPACING]:
         # The bond is past the threshold and its delay past the buffer, which
         # holds 15 % more than the threshold's: it has left its well.
         kind = STATUS_SEPARATION
@@ -541,7 +544,7 @@ def passage_event(hist: ti.template(), fc, flyer: ti.template(), sep_since: ti.t
 
 @ti.func
 def step_formation(state: ti.template(), hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
-                   last_uncertified: ti.template(), slopes: ti.template(), fc,
+                   last_uncertified: ti.template(), slopes: ti.template(), consts,
                    flyer: ti.template(), forcing: ti.template(), status: ti.template(),
                    event_time: ti.template(), flyer_kind: ti.template(), flyer_time: ti.template(),
                    sep_since: ti.template(), ctrl, physics: ti.template(), e, k,
@@ -549,26 +552,26 @@ def step_formation(state: ti.template(), hist: ti.template(), amp_hist: ti.templ
     """Advance every live flyer of formation e from t_k to t_{k+1}, leader first."""
     length = hist.shape[2]
     n_flyers = hist.shape[1]
-    h = fc[F_DT]
+    h = consts[F_DT]
     t = k * h
     j_now = k + length - 1    # knot index of t_k
     base = ring_base(j_now, length)
-    cyclic = fc[F_CYCLIC] > 0.5
+    cyclic = consts[F_CYCLIC] > 0.5
     n = 0
-    while n < status[e, 2] and status[e, 3] == 0:
+    while n < status[e, COL_ALIVE] and status[e, COL_FROZEN] == 0:
         up = upstream_of(n, n_flyers, cyclic)
         newest_up = j_now + 1         # the upstream flyer has finished this step ...
         if n == 0:
             newest_up = j_now         # ... except the ring leader's (flyer N, or itself)
-        fp = flyer[e, n]
+        flyer_params = flyer[e, n]
         amp_up = 0.0
         if up >= 0:
             amp_up = flyer[e, up][P_AMP]
         sensed = ti.Vector([0.0, 0.0, 0.0, ctrl[0], ctrl[1], ctrl[2], ctrl[3]])
         if ti.static(physics.samples):
             # Sampled-data sensing: the knot reaction_delay before t_k.
-            delay_steps = ti.cast(fc[F_REACTION], ti.i32)
-            sensed = sense(hist, amp_hist, root_interval, last_uncertified, fc, ctrl, physics, amp_up, e, n, up,
+            delay_steps = ti.cast(consts[F_REACTION_STEPS], ti.i32)
+            sensed = sense(hist, amp_hist, root_interval, last_uncertified, consts, ctrl, physics, amp_up, e, n, up,
                            j_now - delay_steps, delay_steps, length, base)
         code = PASSAGE_FOUND
         new = vec3(0.0, 0.0, 0.0)
@@ -578,17 +581,17 @@ def step_formation(state: ti.template(), hist: ti.template(), amp_hist: ti.templ
         start = ti.static(rk4_steps_first(method))
         f = slopes[e, n]              # past accelerations, newest first
         if k < start:
-            code, new, accel = rk4_flyer(state, hist, amp_hist, root_interval, last_uncertified, fc, fp, amp_up,
+            code, new, accel = rk4_flyer(state, hist, amp_hist, root_interval, last_uncertified, consts, flyer_params, amp_up,
                                          forcing, physics, e, n, up, newest_up, t, sensed, base, own)
         elif ti.static(method == METHOD_AB4):
-            code, new, accel = ab4_flyer(state, hist, amp_hist, root_interval, last_uncertified, f, fc, fp,
+            code, new, accel = ab4_flyer(state, hist, amp_hist, root_interval, last_uncertified, f, consts, flyer_params,
                                          amp_up, forcing, physics, e, n, up, newest_up, t, j_now, sensed, base, own)
         if ti.static(method == METHOD_ABM6):
             if k < start:
                 slopes[e, n] = vec6(accel, f[0], f[1], f[2], f[3], f[4])
             else:
-                code, new, slopes[e, n] = abm6_flyer(state, hist, amp_hist, root_interval, last_uncertified, f, fc,
-                                                     fp, amp_up, forcing, physics, e, n, up, newest_up, t, j_now,
+                code, new, slopes[e, n] = abm6_flyer(state, hist, amp_hist, root_interval, last_uncertified, f, consts,
+                                                     flyer_params, amp_up, forcing, physics, e, n, up, newest_up, t, j_now,
                                                      k == start, sensed, base, own)
         else:
             slopes[e, n] = vec3(accel, f[0], f[1])
@@ -596,11 +599,11 @@ def step_formation(state: ti.template(), hist: ti.template(), amp_hist: ti.templ
                                       or ti.abs(new[1]) > RUNAWAY_SPEED):
             code = CODE_NONFINITE     # caught before a follower reads it: diverged wins
         if code != PASSAGE_FOUND:
-            kind, time = passage_event(hist, fc, flyer, sep_since, e, n, up, code, j_now, length, base, cyclic)
+            kind, time = passage_event(hist, consts, flyer, sep_since, e, n, up, code, j_now, length, base, cyclic)
             record_event(status, event_time, flyer_kind, flyer_time, e, kind, n, time, truncate)
             n = n_flyers
         else:
-            rate, amp = flapping(physics, t + h, n, fp, sensed)
+            rate, amp = flapping(physics, t + h, n, flyer_params, sensed)
             old = own
             state[e, n] = new
             slot = j_now + 1 - base
@@ -616,12 +619,12 @@ def step_formation(state: ti.template(), hist: ti.template(), amp_hist: ti.templ
             if certified_monotone(old[0], old[1], new[0], new[1], h) == 0:
                 last_uncertified[e, n] = j_now
             n += 1
-    if status[e, 3] == 0:
-        check_events(hist, fc, flyer, status, event_time, flyer_kind, flyer_time, sep_since, e, k, truncate, base)
+    if status[e, COL_FROZEN] == 0:
+        check_events(hist, consts, flyer, status, event_time, flyer_kind, flyer_time, sep_since, e, k, truncate, base)
 
 
 @ti.func
-def accumulate_stats(hist: ti.template(), fc, status: ti.template(), stats_acc: ti.template(), e,
+def accumulate_stats(hist: ti.template(), consts, status: ti.template(), stats_acc: ti.template(), e,
                      k):
     """Add gaps and speeds at t_{k+1} to the running window sums.
 
@@ -634,66 +637,62 @@ def accumulate_stats(hist: ti.template(), fc, status: ti.template(), stats_acc: 
     n_flyers = hist.shape[1]
     j_new = k + length
     base = ring_base(j_new - 1, length)
-    cyclic = fc[F_CYCLIC] > 0.5
-    for n in range(status[e, 2]):
+    cyclic = consts[F_CYCLIC] > 0.5
+    for n in range(status[e, COL_ALIVE]):
         u = knot(hist, e, n, j_new, length, base)[1]
         up = upstream_of(n, n_flyers, cyclic)
         q = 0.0
         if up >= 0:  # a lone ring flyer's S = f C / U, the paper's self-spacing
-            gap, q = bond(hist, fc, e, n, up, j_new, length, base, 1.0)
-        if stats_acc[e, n, 0] == 0.0:
+            gap, q = bond(hist, consts, e, n, up, j_new, length, base, 1.0)
+        if stats_acc[e, n, ACC_COUNT] == 0.0:
             # Shift by the window's first sample: sums of squares stay accurate.
-            stats_acc[e, n, 1] = q
-            stats_acc[e, n, 6] = u
-            for c in ti.static((2, 3, 7, 8)):
-                stats_acc[e, n, c] = 0.0
-            stats_acc[e, n, 4] = q
-            stats_acc[e, n, 5] = q
-            stats_acc[e, n, 9] = u
-            stats_acc[e, n, 10] = u
-        stats_acc[e, n, 0] += 1.0
-        dq = q - stats_acc[e, n, 1]
-        du = u - stats_acc[e, n, 6]
-        stats_acc[e, n, 2] += dq
-        stats_acc[e, n, 3] += dq * dq
-        stats_acc[e, n, 4] = ti.min(stats_acc[e, n, 4], q)
-        stats_acc[e, n, 5] = ti.max(stats_acc[e, n, 5], q)
-        stats_acc[e, n, 7] += du
-        stats_acc[e, n, 8] += du * du
-        stats_acc[e, n, 9] = ti.min(stats_acc[e, n, 9], u)
-        stats_acc[e, n, 10] = ti.max(stats_acc[e, n, 10], u)
+            for block in ti.static((ACC_S, ACC_U)):
+                value = q if ti.static(block == ACC_S) else u
+                stats_acc[e, n, block + SHIFT] = value
+                stats_acc[e, n, block + SUM] = 0.0
+                stats_acc[e, n, block + SUM_SQ] = 0.0
+                stats_acc[e, n, block + LOW] = value
+                stats_acc[e, n, block + HIGH] = value
+        stats_acc[e, n, ACC_COUNT] += 1.0
+        for block in ti.static((ACC_S, ACC_U)):
+            value = q if ti.static(block == ACC_S) else u
+            dv = value - stats_acc[e, n, block + SHIFT]
+            stats_acc[e, n, block + SUM] += dv
+            stats_acc[e, n, block + SUM_SQ] += dv * dv
+            stats_acc[e, n, block + LOW] = ti.min(stats_acc[e, n, block + LOW], value)
+            stats_acc[e, n, block + HIGH] = ti.max(stats_acc[e, n, block + HIGH], value)
 
 
 @ti.func
 def window_moments(stats_acc: ti.template(), e, n, first):
     """Mean, std, min, max of one accumulated quantity (columns from ``first``)."""
-    count = stats_acc[e, n, 0]
-    mean_shifted = stats_acc[e, n, first + 1] / count
-    var = ti.max(stats_acc[e, n, first + 2] / count - mean_shifted * mean_shifted, 0.0)
-    return ti.Vector([stats_acc[e, n, first] + mean_shifted, ti.sqrt(var),
-                      stats_acc[e, n, first + 3], stats_acc[e, n, first + 4]])
+    count = stats_acc[e, n, ACC_COUNT]
+    mean_shifted = stats_acc[e, n, first + SUM] / count
+    var = ti.max(stats_acc[e, n, first + SUM_SQ] / count - mean_shifted * mean_shifted, 0.0)
+    return ti.Vector([stats_acc[e, n, first + SHIFT] + mean_shifted, ti.sqrt(var),
+                      stats_acc[e, n, first + LOW], stats_acc[e, n, first + HIGH]])
 
 
 @ti.func
-def close_window(fc, status: ti.template(), stats_acc: ti.template(), stats_out: ti.template(), e,
+def close_window(consts, status: ti.template(), stats_acc: ti.template(), stats_out: ti.template(), e,
                  w):
     """Write window w's mean, std, min and max of S_n and U_n; reset the sums."""
     n_flyers = stats_acc.shape[1]
-    cyclic = fc[F_CYCLIC] > 0.5
-    live = status[e, 3] == 0
+    cyclic = consts[F_CYCLIC] > 0.5
+    live = status[e, COL_FROZEN] == 0
     for n in range(n_flyers):
-        if live and n < status[e, 2] and stats_acc[e, n, 0] > 0.0:
-            u = window_moments(stats_acc, e, n, 6)
+        if live and n < status[e, COL_ALIVE] and stats_acc[e, n, ACC_COUNT] > 0.0:
+            u = window_moments(stats_acc, e, n, ACC_U)
             for c in ti.static(range(4)):
                 stats_out[e, w, n, 4 + c] = u[c]
     for n in range(n_flyers):
         up = upstream_of(n, n_flyers, cyclic)
-        if live and n < status[e, 2] and stats_acc[e, n, 0] > 0.0 and up >= 0:
-            g = window_moments(stats_acc, e, n, 1) / stats_out[e, w, up, 4]
+        if live and n < status[e, COL_ALIVE] and stats_acc[e, n, ACC_COUNT] > 0.0 and up >= 0:
+            g = window_moments(stats_acc, e, n, ACC_S) / stats_out[e, w, up, 4]
             for c in ti.static(range(4)):
                 stats_out[e, w, n, c] = g[c]
     for n in range(n_flyers):
-        stats_acc[e, n, 0] = 0.0
+        stats_acc[e, n, ACC_COUNT] = 0.0
 
 
 @ti.func
@@ -707,24 +706,24 @@ def advance_formation(state: ti.template(), hist: ti.template(), amp_hist: ti.te
     """Advance formation e from step ``first_step`` by ``n_steps`` steps (one thread)."""
     # The formation's constants, read once into registers: the ndarrays
     # may alias as far as the compiler knows, so reads after stores repeat.
-    fc = ti.Vector([form[e, c] for c in ti.static(range(N_FORM))])
+    consts = ti.Vector([form[e, c] for c in ti.static(range(N_FORMATION_COLUMNS))])
     ctrl = ti.Vector([control[e, c] for c in ti.static(range(4))])
     for i in range(n_steps):
-        if status[e, 3] != 0:
+        if status[e, COL_FROZEN] != 0:
             break
         k = first_step + i
-        step_formation(state, hist, amp_hist, root_interval, last_uncertified, slopes, fc, flyer, forcing, status,
+        step_formation(state, hist, amp_hist, root_interval, last_uncertified, slopes, consts, flyer, forcing, status,
                        event_time, flyer_kind, flyer_time, sep_since, ctrl, physics, e, k, truncate, method)
-        if status[e, 3] == 0:
+        if status[e, COL_FROZEN] == 0:
             if save_stride > 0 and (k + 1) % save_stride == 0:
                 slot = (k + 1) // save_stride
-                for n in range(status[e, 2]):
+                for n in range(status[e, COL_ALIVE]):
                     saves[e, slot, n, 0] = state[e, n][0]
                     saves[e, slot, n, 1] = state[e, n][1]
             if stats_stride > 0:
-                accumulate_stats(hist, fc, status, stats_acc, e, k)
+                accumulate_stats(hist, consts, status, stats_acc, e, k)
                 if (k + 1) % stats_stride == 0:
-                    close_window(fc, status, stats_acc, stats_out, e, (k + 1) // stats_stride - 1)
+                    close_window(consts, status, stats_acc, stats_out, e, (k + 1) // stats_stride - 1)
 
 
 @ti.kernel
