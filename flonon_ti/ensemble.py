@@ -5,18 +5,23 @@ sweep that calls :func:`run` thousands of times never meets Taichi's limit of
 512 trees, and the kernel is compiled once per Physics class, whatever the
 ensemble's shape.
 
-Memory per formation (device): N x (32 L + 120) bytes for state and history,
-L knots per flyer (``Problem.history_length``; 8 L more when a Physics law
-varies the amplitude), plus the saved trajectories,
+Memory per formation (device): N x (48 L + 176) bytes for state, history and
+bookkeeping (48 more for ABM6's accelerations), L knots per flyer
+(``Problem.history_length``; 8 L more when a Physics law varies the
+amplitude), as ``Problem.memory_bytes`` counts, plus the saved trajectories,
 E x nt x N x 16 bytes, and window statistics, E x nw x N x 64 bytes.
 """
 
+
+import contextlib
+import sys
+import threading
 
 import numpy as np
 
 from . import backend
 from .backend import ti
-from .params import FLYER, FORM, Problem
+from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem
 from .physics import Physics
 from .result import Result
 from .stepper import METHODS, N_ACC, NOT_PENDING, STATS_NAMES, STATUS_NAMES, STATUS_OK, advance, vec3, vec4, vec6
@@ -31,17 +36,18 @@ FLYER_STEPS_PER_LAUNCH = 4_000_000
 
 
 @ti.kernel
-def fill_steady_past(hist: ti.types.ndarray(dtype=vec4, ndim=3), state: ti.types.ndarray(dtype=vec3, ndim=2),
+def fill_steady_past(hist: ti.types.ndarray(dtype=vec6, ndim=3), state: ti.types.ndarray(dtype=vec3, ndim=2),
                      flyer: ti.types.ndarray(dtype=vec4, ndim=2), form: ti.types.ndarray(dtype=ti.f64, ndim=2)):
     """Default past: steady cruise at the initial speed, flapping continued backwards."""
     for e, n in ti.ndrange(hist.shape[0], hist.shape[1]):
         length = hist.shape[2]
-        h = form[e, FORM["dt"]]
-        omega = flyer[e, n][FLYER["omega"]]
+        h = form[e, FORMATION_COLUMNS["dt"]]
+        omega = flyer[e, n][FLYER_COLUMNS["omega"]]
         y = state[e, n]
         for j in range(length):
             t = ti.cast(j - (length - 1), ti.f64) * h
-            hist[e, n, j] = vec4(y[0] + y[1] * t, y[1], y[2] + omega * t, omega)
+            theta = y[2] + omega * t
+            hist[e, n, j] = vec6(y[0] + y[1] * t, y[1], theta, omega, ti.cos(theta), ti.sin(theta))
 
 
 def _ndarray(dtype, values, vector_length=0):
@@ -64,12 +70,12 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     form = _ndarray(ti.f64, problem.form)
     forcing = _ndarray(ti.f64, problem.forcing)
     control = _ndarray(ti.f64, problem.control)
-    hist = ti.ndarray(vec4, shape=(e, n, length))
+    hist = ti.ndarray(vec6, shape=(e, n, length))
     fill_steady_past(hist, state, flyer, form)
     # A recorded amplitude (the past: the prescribed one) only when a law varies
     # it; otherwise a placeholder the kernel never reads.
     if physics.varies_amplitude:
-        amp_past = np.broadcast_to(problem.flyer[:, :, FLYER["amplitude"], None], (e, n, length))
+        amp_past = np.broadcast_to(problem.flyer[:, :, FLYER_COLUMNS["amplitude"], None], (e, n, length))
     else:
         amp_past = np.zeros((1, 1, 1))
     amp_hist = _ndarray(ti.f64, amp_past)
@@ -78,7 +84,7 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     delay_steps = np.zeros((e, n))
     if n > 1:
         gaps = problem.x0[:, :-1] - problem.x0[:, 1:]
-        delay_steps[:, 1:] = gaps / problem.u0[:, 1:] / problem.form[:, [FORM["dt"]]]
+        delay_steps[:, 1:] = gaps / problem.u0[:, 1:] / problem.form[:, [FORMATION_COLUMNS["dt"]]]
     guess = np.clip(length - 2 - np.ceil(delay_steps), 0, length - 2).astype(np.int32)
     root_interval = _ndarray(ti.i32, guess)
     last_uncertified = _ndarray(ti.i32, np.full((e, n), -1, dtype=np.int32))
@@ -102,13 +108,27 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     stats_acc = _ndarray(ti.f64, np.zeros((e, n, N_ACC)))
     stats_out = _ndarray(ti.f64, np.full((e, max(n_windows, 1), n, len(STATS_NAMES)), np.nan))
 
+    n_lanes = e
+    if backend.current_arch() == "cpu" and backend.thread_limit() < e:
+        n_lanes = backend.thread_limit()
+    next_formation = ti.ndarray(ti.i32, shape=(1,))
+
+    def launch(first, steps):
+        next_formation.fill(n_lanes)
+        advance(state, hist, amp_hist, root_interval, last_uncertified, slopes, form, flyer, forcing, status,
+                event_time, flyer_kind, flyer_time, sep_since, control, saves, stats_acc, stats_out, next_formation,
+                first, steps, problem.save_stride, problem.stats_stride, int(problem.truncate), n_lanes,
+                METHODS[problem.method], physics)
+
+    # The first launch is one step: it is the one that may compile, so the
+    # notice covers it and the bar's rate and ETA start after it.
+    with _compile_notice(progress, (problem.method, id(physics))):
+        launch(0, min(1, problem.n_steps))
     chunk = max(1, min(problem.n_steps, FLYER_STEPS_PER_LAUNCH // max(1, e * n)))
     bar = _progress_bar(problem, progress)
-    for first in range(0, problem.n_steps, chunk):
+    for first in range(min(1, problem.n_steps), problem.n_steps, chunk):
         steps = min(chunk, problem.n_steps - first)
-        advance(state, hist, amp_hist, root_interval, last_uncertified, slopes, form, flyer, forcing, status,
-                event_time, flyer_kind, flyer_time, sep_since, control, saves, stats_acc, stats_out, first, steps, problem.save_stride,
-                problem.stats_stride, int(problem.truncate), METHODS[problem.method], physics)
+        launch(first, steps)
         if bar is not None:
             bar.update(steps)
     if bar is not None:
@@ -117,12 +137,42 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
                    flyer_kind.to_numpy(), flyer_time.to_numpy(), saves.to_numpy(), stats_out.to_numpy(), n_windows)
 
 
+COMPILE_NOTICE = "compiling the kernel (first run of this configuration; cached for later runs)"
+# A launch of one step from Taichi's offline cache returns in well under this.
+COMPILE_NOTICE_AFTER_S = 1.0
+_noticed: set = set()
+
+
+@contextlib.contextmanager
+def _compile_notice(progress, key):
+    """Say once on stderr that the kernel compiles, when the launch inside is still busy after a second.
+
+    Taichi compiles in the launch and says nothing; a frozen bar looks like a
+    hang.  Nothing is printed for a kernel already compiled or loaded.
+    """
+    if not progress or key in _noticed:
+        yield
+        return
+
+    def say():
+        _noticed.add(key)
+        print(COMPILE_NOTICE, file=sys.stderr, flush=True)
+
+    timer = threading.Timer(COMPILE_NOTICE_AFTER_S, say)
+    timer.daemon = True
+    timer.start()
+    try:
+        yield
+    finally:
+        timer.cancel()
+
+
 def _progress_bar(problem, progress):
     if not progress:
         return None
     from tqdm import tqdm
-    return tqdm(total=problem.n_steps, unit="step", desc=f"{problem.n_formations} formations",
-                unit_scale=True, leave=False)
+    return tqdm(total=problem.n_steps, initial=min(1, problem.n_steps), unit="step",
+                desc=f"{problem.n_formations} formations", unit_scale=True, leave=False)
 
 
 def _gather(problem, state, status, event_time, flyer_kind, flyer_time, saves, stats_out, n_windows) -> Result:

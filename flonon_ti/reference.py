@@ -15,13 +15,15 @@ import math
 import numpy as np
 
 from .forcing import KIND_AC, KIND_DC, KIND_IMPULSE
-from .params import FLYER, FORM, Problem
+from .history import COS_SERIES, RESYNC_STEPS, ROTATION_LIMIT, SIN_SERIES
+from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem
 
 __all__ = ["reference_run"]
 
-# Adams-Bashforth 6 and the five-step Adams-Moulton corrector (order 6), / 1440.
-_AB6 = (4277, -7923, 9982, -7298, 2877, -475)
-_AM6 = (475, 1427, -798, 482, -173, 27)
+from .schemes import AB4, ABM6, RK4_TABLEAU, SCHEMES
+
+_AB6 = ABM6.predictor
+_AM6 = ABM6.corrector
 
 
 def _ab6_sum(v):
@@ -44,13 +46,34 @@ def _hermite(p0, v0, p1, v1, h, s):
     return p0 + s * (c1 + s * (c2 + s * c3)), (c1, c2, c3)
 
 
+def _cos_sin_near(c0, s0, theta0, theta):
+    """(cos theta, sin theta) by rotating (cos theta0, sin theta0): the kernel's series, term by term."""
+    d = theta - theta0
+    if abs(d) > ROTATION_LIMIT:
+        return math.cos(theta), math.sin(theta)
+    d2 = d * d
+    sin_d = SIN_SERIES[6]
+    for m in range(5, -1, -1):
+        sin_d = SIN_SERIES[m] + d2 * sin_d
+    sin_d *= d
+    cos_d = COS_SERIES[7]
+    for m in range(6, -1, -1):
+        cos_d = COS_SERIES[m] + d2 * cos_d
+    return c0 * cos_d - s0 * sin_d, s0 * cos_d + c0 * sin_d
+
+
+def _steady_knot(x0, u0, theta0, omega, t):
+    theta = theta0 + omega * t
+    return (x0 + u0 * t, u0, theta, omega, math.cos(theta), math.sin(theta))
+
+
 class _Past:
-    """Knots (t_j, X, U, theta, theta_rate) of one flyer, oldest first."""
+    """Knots (X, U, theta, theta_rate, cos theta, sin theta) of one flyer, oldest first."""
 
     def __init__(self, x0, u0, theta0, omega, h, n_knots):
         self.h = h
         self.first = 0                # absolute index of knots[0]
-        self.knots = [(x0 + u0 * t, u0, theta0 + omega * t, omega)
+        self.knots = [_steady_knot(x0, u0, theta0, omega, t)
                       for t in ((j - (n_knots - 1)) * h for j in range(n_knots))]
         self.capacity = n_knots
         self.last_uncertified = -1
@@ -176,22 +199,22 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
     fl = problem.flyer[e]
     table = [tuple(row) for row in problem.forcing[e]]
     n = problem.n_flyers
-    h = form[FORM["dt"]]
-    a, b = form[FORM["thrust"]], form[FORM["drag"]]
-    inv_tau = form[FORM["inv_tau"]]
-    cyclic = form[FORM["cyclic"]] > 0.5
-    length = form[FORM["length"]]
+    h = form[FORMATION_COLUMNS["dt"]]
+    a, b = form[FORMATION_COLUMNS["thrust"]], form[FORMATION_COLUMNS["drag"]]
+    inv_tau = form[FORMATION_COLUMNS["inv_tau"]]
+    cyclic = form[FORMATION_COLUMNS["cyclic"]] > 0.5
+    length = form[FORMATION_COLUMNS["length"]]
     cap = problem.history_length
     j0 = cap - 1
     x = list(problem.x0[e])
     u = list(problem.u0[e])
     th = list(problem.theta0[e])
-    omega = [fl[i, FLYER["omega"]] for i in range(n)]
-    amp = [fl[i, FLYER["amplitude"]] for i in range(n)]
-    inv_m = [fl[i, FLYER["inv_mass"]] for i in range(n)]
+    omega = [fl[i, FLYER_COLUMNS["omega"]] for i in range(n)]
+    amp = [fl[i, FLYER_COLUMNS["amplitude"]] for i in range(n)]
+    inv_m = [fl[i, FLYER_COLUMNS["inv_mass"]] for i in range(n)]
     past = [_Past(x[i], u[i], th[i], omega[i], h, cap) for i in range(n)]
     accel_history = [[0.0] * 6 for _ in range(n)]   # newest first
-    start = 5 if problem.method == "abm6" else 3
+    start = SCHEMES[problem.method].startup_steps
 
     stride = problem.save_stride
     n_saves = problem.n_steps // stride + 1 if stride else 1
@@ -210,7 +233,8 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
         return n - 1 if cyclic else -1
 
     def rates(i, t, xi, ui, thi, newest_up):
-        own = amp[i] * omega[i] / (2 * math.pi) * math.cos(thi)
+        mine = past[i].get(j_now)     # the flyer's knot at t_k (the loop's current step)
+        own = amp[i] * omega[i] / (2 * math.pi) * _cos_sin_near(mine[4], mine[5], mine[2], thi)[0]
         wake, code = 0.0, "found"
         up = upstream(i)
         if up >= 0 and not abs(xi) <= 1e300:
@@ -225,7 +249,7 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
                 k0, k1 = past[up].get(j), past[up].get(j + 1)
                 theta_up, _ = _hermite(k0[2], k0[3], k1[2], k1[3], h, sigma)
                 rate_up = k0[3] + sigma * (k1[3] - k0[3])
-                heave_up = amp[up] * rate_up / (2 * math.pi) * math.cos(theta_up)
+                heave_up = amp[up] * rate_up / (2 * math.pi) * _cos_sin_near(k0[4], k0[5], k0[2], theta_up)[0]
                 delay = t - ((j - j0) + sigma) * h
                 wake = heave_up * math.exp(-delay * inv_tau) if inv_tau > 0 else heave_up
         rel = own - wake
@@ -236,7 +260,7 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
         # Event spacing: gap in units of the initial wavelength U0 / f_up.
         kn, ku = past[i].get(knot_index), past[up].get(knot_index)
         gap = ku[0] - kn[0] + (length if i == 0 else 0.0)
-        return gap, gap * (ku[3] / (2 * math.pi)) / form[FORM["reference_speed"]]
+        return gap, gap * (ku[3] / (2 * math.pi)) / form[FORMATION_COLUMNS["reference_speed"]]
 
     def physical_spacing(i, up, knot_index):
         # The paper's S with the upstream flyer's mean speed over its last period.
@@ -254,8 +278,8 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
         # Overtaking within a step: the gap closed at the knot's speeds.
         gap, _ = spacing(i, up, j)
         kn, ku = past[i].get(j), past[up].get(j)
-        thr = max(form[FORM["collision_gap"]],
-                  form[FORM["collision_spacing"]] * form[FORM["reference_speed"]] / (ku[3] / (2 * math.pi)))
+        thr = max(form[FORMATION_COLUMNS["collision_gap"]],
+                  form[FORMATION_COLUMNS["collision_spacing"]] * form[FORMATION_COLUMNS["reference_speed"]] / (ku[3] / (2 * math.pi)))
         closing = (kn[1] - ku[1]) * h
         frac = min(max((gap - thr) / closing, 0.0), 1.0) if closing > 0 else 1.0
         return (j - j0) * h + frac * h
@@ -268,7 +292,7 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
             return "collision", contact_time(i, up, j_now)
         if cyclic:
             return "stall", t + h
-        if physical_spacing(i, up, j_now) > form[FORM["separation_spacing"]]:
+        if physical_spacing(i, up, j_now) > form[FORMATION_COLUMNS["separation_spacing"]]:
             return "separation", t + h if sep_since[i] is None else sep_since[i]
         return "history_exceeded", t + h
 
@@ -300,7 +324,8 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
                 c3, *k3 = rates(i, t + h / 2, *(y[m] + h / 2 * k2[m] for m in range(3)), newest_up)
                 c4, *k4 = rates(i, t + h, *(y[m] + h * k3[m] for m in range(3)), newest_up)
                 codes = {c1, c2, c3, c4}
-                new = [y[m] + h / 6 * (k1[m] + 2 * k2[m] + 2 * k3[m] + k4[m]) for m in range(3)]
+                wt, w = RK4_TABLEAU["b"], h / RK4_TABLEAU["b_denominator"]
+                new = [y[m] + w * (wt[0] * k1[m] + wt[1] * k2[m] + wt[2] * k3[m] + wt[3] * k4[m]) for m in range(3)]
                 newest_accel, older = k1[1], accel_history[i]
             elif problem.method == "ab4":
                 # Adams-Bashforth 4: slopes of X and theta from the knots, of U kept.
@@ -308,9 +333,10 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
                 codes = {c1}
                 p1, p2, p3 = (past[i].get(j_now - d) for d in (1, 2, 3))
                 f1, f2, f3 = accel_history[i][:3]
-                new = [y[0] + h / 24 * (55 * k1[0] - 59 * p1[1] + 37 * p2[1] - 9 * p3[1]),
-                       y[1] + h / 24 * (55 * k1[1] - 59 * f1 + 37 * f2 - 9 * f3),
-                       y[2] + h / 24 * (55 * k1[2] - 59 * p1[3] + 37 * p2[3] - 9 * p3[3])]
+                c, w = AB4.predictor, h / AB4.denominator
+                new = [y[0] + w * (c[0] * k1[0] + c[1] * p1[1] + c[2] * p2[1] + c[3] * p3[1]),
+                       y[1] + w * (c[0] * k1[1] + c[1] * f1 + c[2] * f2 + c[3] * f3),
+                       y[2] + w * (c[0] * k1[2] + c[1] * p1[3] + c[2] * p2[3] + c[3] * p3[3])]
                 newest_accel, older = k1[1], accel_history[i]
             else:
                 # ABM6, PEC: predict (AB6), evaluate at t + h, correct (AM6); the
@@ -323,7 +349,7 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
                     acc = [f_now] + acc[:5]
                 knots = [past[i].get(j_now - d) for d in range(6)]
                 slopes = ([kn[1] for kn in knots], acc, [kn[3] for kn in knots])   # of X, U, theta
-                w = h / 1440
+                w = h / ABM6.denominator
                 guess = [y[m] + w * _ab6_sum(slopes[m]) for m in range(3)]
                 c1, *kp = rates(i, t + h, *guess, newest_up)
                 codes.add(c1)
@@ -338,7 +364,12 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
                 event(kind, i, time)
                 break
             x[i], u[i], th[i] = new
-            past[i].append((new[0], new[1], new[2], omega[i]))
+            old = past[i].get(j_now)
+            if (k + 1) % RESYNC_STEPS == 0:
+                c, s = math.cos(new[2]), math.sin(new[2])
+            else:
+                c, s = _cos_sin_near(old[4], old[5], old[2], new[2])
+            past[i].append((new[0], new[1], new[2], omega[i], c, s))
             i += 1
         if not frozen:
             j_new = j_now + 1
@@ -351,22 +382,22 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
                 if up >= 0 and up != i:
                     gap, s = spacing(i, up, j_new)
                     gap0, s0 = spacing(i, up, j_new - 1)
-                    threshold = form[FORM["separation_spacing"]]
-                    if s < form[FORM["collision_spacing"]]:
-                        kind, time = "collision", crossing(t, s0, s, form[FORM["collision_spacing"]])
-                    elif gap < form[FORM["collision_gap"]]:
-                        kind, time = "collision", crossing(t, gap0, gap, form[FORM["collision_gap"]])
+                    threshold = form[FORMATION_COLUMNS["separation_spacing"]]
+                    if s < form[FORMATION_COLUMNS["collision_spacing"]]:
+                        kind, time = "collision", crossing(t, s0, s, form[FORMATION_COLUMNS["collision_spacing"]])
+                    elif gap < form[FORMATION_COLUMNS["collision_gap"]]:
+                        kind, time = "collision", crossing(t, gap0, gap, form[FORMATION_COLUMNS["collision_gap"]])
                     elif not cyclic and physical_spacing(i, up, j_new) > threshold:
                         # Beyond the threshold: a separation once it has stayed there a whole dwell.
                         if sep_since[i] is None:
                             sep_since[i] = crossing(t, physical_spacing(i, up, j_new - 1),
                                                     physical_spacing(i, up, j_new), threshold)
-                        if t + h - sep_since[i] >= form[FORM["separation_dwell"]]:
+                        if t + h - sep_since[i] >= form[FORMATION_COLUMNS["separation_dwell"]]:
                             kind, time = "separation", sep_since[i]
                     elif not cyclic:
                         sep_since[i] = None
-                if kind is None and kn[1] <= form[FORM["stall_speed"]]:
-                    kind, time = "stall", crossing(t, kb[1], kn[1], form[FORM["stall_speed"]])
+                if kind is None and kn[1] <= form[FORMATION_COLUMNS["stall_speed"]]:
+                    kind, time = "stall", crossing(t, kb[1], kn[1], form[FORMATION_COLUMNS["stall_speed"]])
                 if kind is not None:
                     event(kind, i, time)
         if not frozen and stride and (k + 1) % stride == 0:
