@@ -2,7 +2,10 @@
 
 Layers (each a module): physics (``physics``, ``controllers``, ``params``,
 ``forcing``, ``theory``), stepping (``history``, ``stepper``, ``reference``), running
-(``ensemble``, ``store``, ``result``), and the face (``api``).  The repository's
+(``ensemble``, ``result``, ``store`` for files, ``journal`` for output locks and a
+sweep's journal, ``plugins`` for a config's named Physics, ``config``,
+``sweep``, ``runs``, ``describe`` and ``cli``), and the face (``api``,
+``sweep_api``).  The repository's
 ``continuum/`` and ``experiments/`` are installed as ``flonon_ti.continuum`` and
 ``flonon_ti.experiments``.
 """
@@ -15,6 +18,7 @@ _source_tree.install(__name__, __file__)   # a checkout serves continuum/ and ex
 
 from . import controllers, theory
 from .api import load, simulate
+from .params import estimate_memory
 from .backend import init
 from .forcing import AC, DC, Impulse
 from .physics import Physics
@@ -22,4 +26,4 @@ from .result import Result
 from . import sweep as _sweep_module            # noqa: F401  (bound before fl.sweep, the function, below)
 from .sweep_api import SweepResult, load_sweep, sweep
 
-__all__ = ["simulate", "sweep", "load", "load_sweep", "SweepResult", "init", "DC", "AC", "Impulse", "Physics", "Result", "theory", "controllers", "__version__"]
+__all__ = ["simulate", "estimate_memory", "sweep", "load", "load_sweep", "SweepResult", "init", "DC", "AC", "Impulse", "Physics", "Result", "theory", "controllers", "__version__"]

@@ -2,14 +2,17 @@
 
     flonon run CONFIG.toml -o OUT.h5 [--force] [--threads N]
     flonon sweep CONFIG.toml -o OUT.h5 [--resume | --force] [--workers N | --scheduler ADDRESS]
-    flonon reproduce NAME... [--quick] -o DIR        flonon reproduce --list
+    flonon reproduce NAME... [--quick] [--force] -o DIR        flonon reproduce --list
     flonon info OUT.h5
     flonon plot OUT.h5 [-o FIGURE.png] [--formation I]
 
 Every command takes ``--quiet`` (no progress bars, for CI).  Every error is
 one line on stderr, ``flonon: error: <message naming the key>``, with exit
-status 2 for bad input (configuration, arguments, files) and 1 for a run that
-failed; no traceback.  See docs/running_at_scale.md.
+status 2 for bad input (configuration, arguments, files, an output that
+cannot be written or that another process is writing) and 1 for a run that
+failed; no traceback.  Ctrl-C exits with 130 and, for a sweep, prints the
+``--resume`` command.  No existing file is replaced without ``--force``.  See
+docs/running_at_scale.md.
 """
 
 from __future__ import annotations
@@ -86,6 +89,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="print the registered names, one a line, each with a description and runtimes")
     x.add_argument("--quick", action="store_true", help="a reduced version (well under a minute)")
     x.add_argument("-o", "--output", metavar="DIR")
+    x.add_argument("--force", action="store_true", help="replace existing DIR/NAME.h5 files")
     common(x)
     x.set_defaults(func=_cmd_reproduce)
 
@@ -105,16 +109,19 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     """Entry point of ``flonon``; returns the exit status."""
     from .config import ConfigError
-    from .sweep import SweepError
+    from .journal import LockedError, OutputError
+    from .sweep import SweepError, SweepInterrupted
     try:
         args = _parser().parse_args(argv)
         if args.command is None:
             raise UsageError("name a command: run, sweep, reproduce, info or plot (see flonon --help)")
         return args.func(args) or EXIT_OK
-    except (UsageError, ConfigError) as exc:
+    except (UsageError, ConfigError, OutputError, LockedError) as exc:
         return _fail(exc, EXIT_USAGE)
     except SweepError as exc:
         return _fail(exc, EXIT_FAILED)
+    except SweepInterrupted as exc:
+        return _fail(exc, EXIT_INTERRUPTED)
     except KeyboardInterrupt:
         return _fail("interrupted", EXIT_INTERRUPTED)
 
@@ -169,7 +176,7 @@ def _cmd_run(args):
     import numpy as np
 
     from .config import load_config
-    from .sweep import run_config
+    from .runs import run_config
     config = load_config(args.config)
     _check_arch(args.arch)
     result = run_config(config, args.output, force=args.force, arch=args.arch, threads=args.threads,
@@ -212,21 +219,35 @@ def _cmd_reproduce(args):
         raise UsageError("reproduce: -o DIR is required")
     if os.path.exists(args.output) and not os.path.isdir(args.output):
         raise UsageError(f"reproduce: -o {args.output!r} is a file, not a folder")
-    from .sweep import _init_taichi
-    _init_taichi("cpu", None)
-    for name in args.names:
-        numbers = registry.reproduce(name, args.output, quick=args.quick)
+    from .journal import OutputLock, check_output
+    os.makedirs(args.output, exist_ok=True)
+    outputs = {name: os.path.join(args.output, f"{name}.h5") for name in args.names}
+    for name, path in outputs.items():
+        check_output(path)
+        if os.path.exists(path) and not args.force:
+            raise UsageError(f"reproduce: {path!r} exists; pass --force to replace it")
+    import contextlib
+    import io
+
+    from . import backend
+    with contextlib.redirect_stdout(io.StringIO()):     # Taichi prints "Starting on arch=..."
+        backend.ensure_initialized()
+    for name, path in outputs.items():
+        with OutputLock(path):          # held while the experiment writes NAME.h5, .png and .json
+            numbers = registry.reproduce(name, args.output, quick=args.quick)
         _say(args, f"{name}: wrote {os.path.join(args.output, name)}.h5/.png/.json "
                    f"in {numbers.get('runtime_s', float('nan')):.1f} s")
 
 
 def _cmd_info(args):
-    from .store import describe
+    from .describe import describe
     try:
         print(describe(args.path))
     except FileNotFoundError:
         raise UsageError(f"file {args.path!r} does not exist") from None
-    except (OSError, ValueError, KeyError) as exc:
+    except ValueError as exc:                  # names the file and the dataset
+        raise UsageError(str(exc)) from None
+    except (OSError, KeyError) as exc:
         raise UsageError(f"{args.path!r} is not a flonon_ti HDF5 file ({exc})") from None
 
 

@@ -12,6 +12,7 @@ allowed, before any kernel is compiled.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import textwrap
@@ -21,10 +22,11 @@ from numbers import Integral
 import numpy as np
 from scipy.special import ndtr
 
-from .forcing import FORCING_KINDS, KIND_AC, KIND_DC, KIND_IMPULSE, forcing_arrays
+from .forcing import FORCING_KINDS, KIND_AC, KIND_DC, KIND_IMPULSE
 
 __all__ = ["Problem", "build_problem", "FORM", "FLYER", "DIMENSIONLESS_ONLY", "CGS_ONLY", "FLYER_ARGS",
-           "Parameter", "PARAMETERS", "PARAMETER", "DEFAULTS", "keys_of", "numpydoc_parameters", "readme_table"]
+           "Parameter", "PARAMETERS", "PARAMETER", "DEFAULTS", "keys_of", "numpydoc_parameters", "readme_table",
+           "config_text", "estimate_memory"]
 
 # Columns of the per-formation parameter table (E, len(FORM)).
 FORM = {name: i for i, name in enumerate((
@@ -89,23 +91,69 @@ class Problem:
         return flyers * (32 * self.history_length + per_flyer) + self.form.nbytes + self.forcing.nbytes
 
 
+def config_text(config: dict) -> str:
+    """The call's keywords as JSON (arrays as lists, forcing terms as dicts): a file's ``config``."""
+    def encode(value):
+        if isinstance(value, np.ndarray):
+            return encode(value.tolist())
+        if isinstance(value, (np.floating, np.integer)):
+            return encode(value.item())
+        if hasattr(value, "fields") and hasattr(value, "kind"):
+            return {"type": type(value).__name__, **{k: encode(getattr(value, k)) for k in value.fields}}
+        if isinstance(value, (list, tuple)):
+            return [encode(v) for v in value]
+        if isinstance(value, float) and not np.isfinite(value):
+            return str(value)
+        if isinstance(value, (str, int, float, bool)) or value is None:
+            return value
+        return f"{type(value).__module__}.{type(value).__qualname__}"
+    return json.dumps({k: encode(v) for k, v in config.items()}, sort_keys=True)
+
+
 def _fail(name, value, allowed):
-    raise ValueError(f"{name}={_show(value)} is not allowed: {allowed}")
+    raise ValueError(" ".join(f"{name}={_show(value)} is not allowed: {allowed}".split()))
 
 
 def _show(value):
+    """A value for a one-line message: small arrays in full, others by shape, long text cut."""
     if isinstance(value, np.ndarray) and value.size > 4:
         return f"<array of shape {value.shape}>"
     if isinstance(value, np.ndarray):
-        return np.array2string(value, separator=", ")
-    return repr(value)
+        return " ".join(np.array2string(value, separator=", ").split())
+    if isinstance(value, (list, tuple)) and len(value) > 4:
+        return f"<{type(value).__name__} of {len(value)} items>"
+    text = " ".join(repr(value).split())
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _not_real(value):
+    """Why ``value`` is not a real number or array of them (None if it is): bools, strings, complex."""
+    if isinstance(value, (bool, np.bool_)):
+        return "a boolean is not a number"
+    if isinstance(value, (str, bytes)):
+        return "a string is not a number (write 60.0, not \"60\")"
+    if isinstance(value, (complex, np.complexfloating)):
+        return "it must be real (a complex value's imaginary part would be lost)"
+    if isinstance(value, (list, tuple)):
+        for item in value:
+            why = _not_real(item)
+            if why:
+                return why
+    return None
 
 
 def _as_float_array(name, value):
+    why = _not_real(value)
+    if why:
+        _fail(name, value, why)
+    if isinstance(value, np.ndarray) and value.dtype.kind not in "iuf":
+        kinds = {"b": "a boolean array is not numbers", "c": "it must be real (complex values given)",
+                 "U": "strings are not numbers", "S": "strings are not numbers"}
+        _fail(name, value, kinds.get(value.dtype.kind, f"it must hold numbers, not {value.dtype}"))
     try:
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        _fail(name, value, "it must be a number or an array of numbers")
+        _fail(name, value, "it must be a number or an array of numbers (of one shape)")
     return arr
 
 
@@ -212,14 +260,89 @@ def _scalar_choice(name, value, choices):
     return value
 
 
-def build_problem(kw: dict) -> Problem:
-    """Validate ``simulate()``'s keywords and return the dimensionless problem."""
-    kw = dict(kw)
-    config = dict(kw)
+# ----------------------------------------------------------------- build_problem, in stages
+#
+# choices -> timing -> validated inputs (unbroadcast) -> memory estimate from
+# the shapes -> unit groups -> initial lattice -> events -> forcing table ->
+# history length -> the exact memory estimate -> Problem.  Each stage is a
+# frozen record; nothing of size E x N exists before the shapes' estimate.
 
-    def take(name):
-        return kw.pop(name, DEFAULTS[name])
 
+@dataclass(frozen=True)
+class Choices:
+    """The string choices of a call, and the names of the other unit system."""
+
+    units: str
+    geometry: str
+    on_collision: str
+    method: str
+    foreign: tuple
+
+
+@dataclass(frozen=True)
+class Timing:
+    """Flyers per formation and the step counts (dt in the call's time unit)."""
+
+    n: int
+    t_end: float
+    dt: float
+    n_steps: int
+    save_stride: int
+    stats_stride: int
+
+    @property
+    def n_saves(self) -> int:
+        return self.n_steps // self.save_stride + 1 if self.save_stride else 1
+
+    @property
+    def n_windows(self) -> int:
+        return self.n_steps // self.stats_stride if self.stats_stride else 0
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """Every array argument validated but not broadcast (each as given, scalar or small)."""
+
+    e: int
+    values: dict               # name -> validated array (or None where None is allowed)
+    gap_in_chords: bool
+    forcing: tuple             # (term, its argument arrays)
+    controls: tuple
+    sensing_window: float
+    varies_amplitude: bool
+
+
+@dataclass(frozen=True)
+class Groups:
+    """Per-formation dimensionless groups and scales, (E,) and (E, N)."""
+
+    m_star: np.ndarray
+    re_f: np.ndarray
+    a_star: np.ndarray
+    c_t: np.ndarray
+    c_d: np.ndarray
+    tau: np.ndarray            # dimensionless (periods)
+    kA: np.ndarray
+    kf: np.ndarray
+    mass_ratio: np.ndarray
+    time_scale: np.ndarray
+    length_scale: np.ndarray
+    thrust: np.ndarray
+    drag: np.ndarray
+    u0: np.ndarray
+
+
+@dataclass(frozen=True)
+class Lattice:
+    """The initial formation: positions, spacings, phases, and the ring's length (dimensionless)."""
+
+    x0: np.ndarray
+    gaps_s: np.ndarray
+    phi: np.ndarray
+    length_d: np.ndarray
+
+
+def _choices(take, kw) -> Choices:
     units = _scalar_choice("units", take("units"), ("dimensionless", "cgs"))
     geometry = _scalar_choice("geometry", take("geometry"), ("open", "cyclic"))
     on_collision = _scalar_choice("on_collision", take("on_collision"), ("stop", "truncate"))
@@ -227,91 +350,88 @@ def build_problem(kw: dict) -> Problem:
     if on_collision == "truncate" and geometry == "cyclic":
         raise ValueError("on_collision='truncate' is not allowed with geometry='cyclic': "
                          "dropping the tail of a ring changes the leader's upstream neighbour")
-
     foreign = CGS_ONLY if units == "dimensionless" else DIMENSIONLESS_ONLY
     for name in foreign:
         if name in kw:
             raise ValueError(f"{name}={_show(kw[name])} is not allowed with units={units!r}: "
                              f"it belongs to the other unit system")
+    return Choices(units, geometry, on_collision, method, foreign)
 
+
+def _single_number(name, value, **checks):
+    arr = _check_values(name, _as_float_array(name, value), **checks)
+    if arr.ndim != 0:
+        _fail(name, value, "it must be a single number")
+    return float(arr)
+
+
+def _timing(take) -> Timing:
     n = take("n_flyers")
-    if isinstance(n, bool) or not isinstance(n, Integral) or n < 1:
+    if isinstance(n, (bool, np.bool_)) or not isinstance(n, Integral) or n < 1:
         _fail("n_flyers", n, "it must be an integer >= 1")
     n = int(n)
-
-    t_end = float(_check_values("t_end", _as_float_array("t_end", take("t_end")), positive=True))
-    dt = float(_check_values("dt", _as_float_array("dt", take("dt")), positive=True))
+    t_end = _single_number("t_end", take("t_end"), positive=True)
+    dt = _single_number("dt", take("dt"), positive=True)
     ratio = t_end / dt
+    if not math.isfinite(ratio) or ratio > MAX_STEPS:
+        _fail("dt", dt, f"t_end / dt = {ratio:.3g} steps is more than {MAX_STEPS:.0e}: raise dt or shorten t_end")
     n_steps = int(round(ratio))
     if n_steps < 1 or abs(ratio - n_steps) > 1e-9 * max(1.0, ratio):
         _fail("t_end", t_end, f"it must be a whole multiple of dt={dt!r}")
     save_stride = _stride("save_every", take("save_every"), dt, t_end)
     stats_stride = _stride("stats_every", take("stats_every"), dt, t_end)
+    return Timing(n, t_end, dt, n_steps, save_stride, stats_stride)
 
-    shapes = _Shapes()
-    c_t = _formation_arg("c_t", take("c_t"), shapes, positive=True)
-    c_d = _formation_arg("c_d", take("c_d"), shapes, positive=True)
-    tau = _formation_arg("tau", take("tau"), shapes, positive=True, allow_inf=True)
-    phase = _flyer_arg("phase", take("phase"), n, shapes)
 
+def _system_inputs(take, kw, units, n, shapes) -> dict:
+    """The arguments of the call's unit system, validated."""
+    v = {}
     if units == "dimensionless":
-        m_star = _formation_arg("m_star", take("m_star"), shapes, positive=True)
-        re_f = _formation_arg("re_f", take("re_f"), shapes, positive=True)
-        a_star = _formation_arg("a_star", take("a_star"), shapes, positive=True)
-        kappa_a = _flyer_arg("amplitude_ratio", take("amplitude_ratio"), n, shapes, positive=True)
-        kappa_f = _flyer_arg("frequency_ratio", take("frequency_ratio"), n, shapes, positive=True)
-        mass_ratio = _flyer_arg("mass_ratio", take("mass_ratio"), n, shapes, positive=True)
-    else:
-        rho = _formation_arg("rho", take("rho"), shapes, positive=True)
-        mu = _formation_arg("mu", take("mu"), shapes, positive=True)
-        chord = _formation_arg("chord", take("chord"), shapes, positive=True)
-        span = _formation_arg("span", take("span"), shapes, positive=True)
-        for name in ("mass", "amplitude", "frequency"):
-            if kw.get(name) is None:
-                raise ValueError(f"{name} is required with units='cgs' ({'g' if name == 'mass' else 'cm, peak-to-peak' if name == 'amplitude' else 'Hz'})")
-        mass = _flyer_arg("mass", kw.pop("mass"), n, shapes, positive=True)
-        amplitude = _flyer_arg("amplitude", kw.pop("amplitude"), n, shapes, positive=True)
-        frequency = _flyer_arg("frequency", kw.pop("frequency"), n, shapes, positive=True)
+        for name in ("m_star", "re_f", "a_star"):
+            v[name] = _formation_arg(name, take(name), shapes, positive=True)
+        for name in ("amplitude_ratio", "frequency_ratio", "mass_ratio"):
+            v[name] = _flyer_arg(name, take(name), n, shapes, positive=True)
+        return v
+    for name in ("rho", "mu", "chord", "span"):
+        v[name] = _formation_arg(name, take(name), shapes, positive=True)
+    for name, unit in (("mass", "g"), ("amplitude", "cm, peak-to-peak"), ("frequency", "Hz")):
+        if kw.get(name) is None:
+            raise ValueError(f"{name} is required with units='cgs' ({unit})")
+        v[name] = _flyer_arg(name, kw.pop(name), n, shapes, positive=True)
+    return v
 
-    length_arg = take("length")
-    if geometry == "cyclic":
-        if length_arg is None:
-            raise ValueError("length is required with geometry='cyclic' (the domain's circumference)")
-        length = _formation_arg("length", length_arg, shapes, positive=True)
-    elif length_arg is not None:
-        _fail("length", length_arg, "it is only used with geometry='cyclic'; leave it None for 'open'")
 
-    spacing_arg = take("spacing")
-    spacing = _bond_arg("spacing", spacing_arg, n, shapes, positive=True)
-
-    speed_arg = take("speed")
-    speed = None if speed_arg is None else _formation_arg("speed", speed_arg, shapes, positive=True)
-
+def _event_inputs(take, shapes) -> tuple:
+    """collision_spacing (or "chord"), separation_spacing, separation_dwell, stall_speed."""
+    v = {}
     coll_arg = take("collision_spacing")
     gap_in_chords = isinstance(coll_arg, str)
     if gap_in_chords:
         if coll_arg != "chord":
             _fail("collision_spacing", coll_arg, "a spacing >= 0 or the string 'chord' (gap below one chord)")
-        coll_spacing = np.asarray(0.0)
+        v["collision_spacing"] = np.asarray(0.0)
     else:
-        coll_spacing = _formation_arg("collision_spacing", coll_arg, shapes, nonnegative=True)
-    sep_spacing = _formation_arg("separation_spacing", take("separation_spacing"),
-                                 shapes, positive=True, allow_inf=True)
+        v["collision_spacing"] = _formation_arg("collision_spacing", coll_arg, shapes, nonnegative=True)
+    v["separation_spacing"] = _formation_arg("separation_spacing", take("separation_spacing"),
+                                             shapes, positive=True, allow_inf=True)
     dwell_arg = take("separation_dwell")
-    dwell = None if dwell_arg is None else _formation_arg("separation_dwell", dwell_arg, shapes, nonnegative=True)
+    v["separation_dwell"] = None if dwell_arg is None else _formation_arg("separation_dwell", dwell_arg, shapes,
+                                                                          nonnegative=True)
     stall_arg = take("stall_speed")
-    stall = _formation_arg("stall_speed", stall_arg, shapes, allow_inf=True)
-    if np.any(stall == np.inf):
+    v["stall_speed"] = _formation_arg("stall_speed", stall_arg, shapes, allow_inf=True)
+    if np.any(v["stall_speed"] == np.inf):
         _fail("stall_speed", stall_arg, "it must be finite or -inf (never stall)")
+    return v, gap_in_chords
 
-    forcing = take("forcing")
+
+def _forcing_inputs(forcing, n, dt, shapes) -> tuple:
     if not isinstance(forcing, (list, tuple)):
         forcing = (forcing,)
-    forcing_terms = []
+    terms = []
     for i, term in enumerate(forcing):
         if not isinstance(term, FORCING_KINDS):
             _fail(f"forcing[{i}]", term, "use fl.DC, fl.AC or fl.Impulse")
-        args = forcing_arrays(term)
+        args = {name: _as_float_array(f"forcing[{i}].{name}", getattr(term, name)) for name in term.fields}
         for name, arr in args.items():
             label = f"forcing[{i}].{name}"
             if arr.ndim > 1:
@@ -330,164 +450,242 @@ def build_problem(kw: dict) -> Problem:
                       f"it must be at least 2 dt = {2 * dt!r}, or the kick falls between steps")
         if term.kind == KIND_AC:
             _check_values(f"forcing[{i}].frequency", args["frequency"], nonnegative=True)
-        forcing_terms.append((term, args))
+        terms.append((term, args))
+    return tuple(terms)
 
+
+SPACING_BEYOND_SEPARATION = 10.0
+
+
+def _check_widest_spacing(v, geometry, n, dt):
+    """Refuse a bond started far beyond the separation threshold: it separates at once, and the
+    wake history, which must reach back over the widest bond, would be sized by it."""
+    sep = np.asarray(v["separation_spacing"], dtype=float)
+    if geometry != "open" or n < 2 or not np.all(np.isfinite(sep)):
+        return
+    widest, limit = float(np.max(v["spacing"])), SPACING_BEYOND_SEPARATION * float(np.max(sep))
+    if widest > limit:
+        knots = HISTORY_MARGIN * widest / dt
+        _fail("spacing", v["spacing"], f"a bond {widest:.6g} wavelengths wide is more than "
+              f"{SPACING_BEYOND_SEPARATION:g} x separation_spacing={float(np.max(sep)):g}: it separates at once, "
+              f"and its wake history alone would take ~{knots * 32 * n / 2**30:.3g} GiB per formation; "
+              "start it closer or raise separation_spacing")
+
+
+def _inputs(take, kw, choices, timing) -> Inputs:
+    """Validate every remaining argument (no broadcasting) and the ensemble size E."""
+    n, shapes = timing.n, _Shapes()
+    v = {name: _formation_arg(name, take(name), shapes, positive=True) for name in ("c_t", "c_d")}
+    v["tau"] = _formation_arg("tau", take("tau"), shapes, positive=True, allow_inf=True)
+    v["phase"] = _flyer_arg("phase", take("phase"), n, shapes)
+    v.update(_system_inputs(take, kw, choices.units, n, shapes))
+    length_arg = take("length")
+    if choices.geometry == "cyclic":
+        if length_arg is None:
+            raise ValueError("length is required with geometry='cyclic' (the domain's circumference)")
+        v["length"] = _formation_arg("length", length_arg, shapes, positive=True)
+    elif length_arg is not None:
+        _fail("length", length_arg, "it is only used with geometry='cyclic'; leave it None for 'open'")
+    v["spacing"] = _bond_arg("spacing", take("spacing"), n, shapes, positive=True)
+    events, gap_in_chords = _event_inputs(take, shapes)
+    v.update(events)
+    _check_widest_spacing(v, choices.geometry, n, timing.dt)
+    speed_arg = take("speed")
+    v["speed"] = None if speed_arg is None else _formation_arg("speed", speed_arg, shapes, positive=True)
+    forcing = _forcing_inputs(take("forcing"), n, timing.dt, shapes)
     control_arg = take("control")
     if not isinstance(control_arg, (list, tuple)) or len(control_arg) > 4:
         _fail("control", control_arg, "a tuple of at most four formation arguments (scalars or (E,) arrays)")
-    controls = [_formation_arg(f"control[{i}]", c, shapes) for i, c in enumerate(control_arg)]
-    reaction = _formation_arg("reaction_delay", take("reaction_delay"), shapes, nonnegative=True)
+    controls = tuple(_formation_arg(f"control[{i}]", c, shapes) for i, c in enumerate(control_arg))
+    v["reaction_delay"] = _formation_arg("reaction_delay", take("reaction_delay"), shapes, nonnegative=True)
     history_arg = take("history")
-    progress = take("progress")
-    sensing_window = float(getattr(take("physics"), "sensing_window", 0.0) or 0.0)
+    v["history"] = None if history_arg is None else _single_number("history", history_arg, positive=True)
+    take("progress")
+    physics = take("physics")
     if kw:
         name = sorted(kw)[0]
-        allowed = sorted(set(_KNOWN) - set(foreign))
-        raise ValueError(f"{name}={_show(kw[name])} is not a parameter of simulate(); known names: {', '.join(allowed)}")
-    del progress
+        allowed = sorted(set(_KNOWN) - set(choices.foreign))
+        raise ValueError(f"{name}={_show(kw[name])} is not a parameter of simulate(); "
+                         f"known names: {', '.join(allowed)}")
+    return Inputs(e=shapes.size, values=v, gap_in_chords=gap_in_chords, forcing=forcing, controls=controls,
+                  sensing_window=float(getattr(physics, "sensing_window", 0.0) or 0.0),
+                  varies_amplitude=bool(getattr(physics, "varies_amplitude", False)))
 
-    e = shapes.size
+
+def _unit_groups(inputs, units, e, n) -> Groups:
+    """The unit system's arguments as dimensionless groups, per-flyer ratios and scales."""
+    v = inputs.values
     fe = lambda a: _to_ensemble(a, e)  # noqa: E731
     ff = lambda a: _to_flyers(a, e, n)  # noqa: E731
-
-    # --- unit systems -> dimensionless groups and per-flyer ratios ---------------
     if units == "dimensionless":
-        m_star_e, re_f_e, a_star_e = fe(m_star), fe(re_f), fe(a_star)
-        kA, kf, mr = ff(kappa_a), ff(kappa_f), ff(mass_ratio)
-        time_scale = np.ones(e)
-        length_scale = np.ones(e)
-        tau_dimless = fe(tau)
+        m_star, re_f, a_star = fe(v["m_star"]), fe(v["re_f"]), fe(v["a_star"])
+        kA, kf, mr = ff(v["amplitude_ratio"]), ff(v["frequency_ratio"]), ff(v["mass_ratio"])
+        time_scale, length_scale = np.ones(e), np.ones(e)
+        tau = fe(v["tau"])
     else:
-        rho_e, mu_e, c_e, s_e = fe(rho), fe(mu), fe(chord), fe(span)
-        M, A, F = ff(mass), ff(amplitude), ff(frequency)
+        rho, mu, c, s = fe(v["rho"]), fe(v["mu"]), fe(v["chord"]), fe(v["span"])
+        M, A, F = ff(v["mass"]), ff(v["amplitude"]), ff(v["frequency"])
         A1, f1, M1 = A[:, 0], F[:, 0], M[:, 0]
-        m_star_e = M1 / (rho_e * c_e**2 * s_e)
-        re_f_e = rho_e * A1 * f1 * c_e / mu_e
-        a_star_e = A1 / c_e
+        m_star = M1 / (rho * c**2 * s)
+        re_f = rho * A1 * f1 * c / mu
+        a_star = A1 / c
         kA, kf, mr = A / A1[:, None], F / f1[:, None], M / M1[:, None]
-        time_scale = 1.0 / f1
-        length_scale = A1.copy()
-        tau_dimless = fe(tau) * f1
-    c_t_e, c_d_e = fe(c_t), fe(c_d)
-    speed_scale = length_scale / time_scale
-
-    thrust = c_t_e * math.pi**2 * a_star_e / (2.0 * m_star_e)
-    drag = c_d_e * a_star_e / (2.0 * m_star_e * np.sqrt(re_f_e))
+        time_scale, length_scale = 1.0 / f1, A1.copy()
+        tau = fe(v["tau"]) * f1
+    c_t, c_d = fe(v["c_t"]), fe(v["c_d"])
+    thrust = c_t * math.pi**2 * a_star / (2.0 * m_star)
+    drag = c_d * a_star / (2.0 * m_star * np.sqrt(re_f))
     # Isolated leader's equilibrium speed (paper Eq. Ueqm): a <V^2> = b U^{3/2}.
     u_star = (thrust * (kA[:, 0] * kf[:, 0]) ** 2 / (2.0 * drag)) ** (2.0 / 3.0)
-    u0 = u_star if speed is None else fe(speed) / speed_scale
+    u0 = u_star if v["speed"] is None else fe(v["speed"]) / (length_scale / time_scale)
+    return Groups(m_star, re_f, a_star, c_t, c_d, tau, kA, kf, mr, time_scale, length_scale, thrust, drag, u0)
 
-    # --- initial lattice ------------------------------------------------------
-    gaps_s = _to_flyers(spacing, e, max(n - 1, 1))[:, : n - 1]
+
+def _initial_lattice(inputs, groups, geometry, e, n) -> Lattice:
+    v, g = inputs.values, groups
+    gaps_s = _to_flyers(v["spacing"], e, max(n - 1, 1))[:, : n - 1]
     # S0 is in units of the upstream wavelength U0 / f_{n-1}.
-    gaps = gaps_s * u0[:, None] / kf[:, : n - 1] if n > 1 else np.zeros((e, 0))
+    gaps = gaps_s * g.u0[:, None] / g.kf[:, : n - 1] if n > 1 else np.zeros((e, 0))
     x0 = np.zeros((e, n))
     if n > 1:
         x0[:, 1:] = -np.cumsum(gaps, axis=1)
-    omega = 2.0 * math.pi * kf
-    phi = ff(phase)
-    theta0 = -phi
-
+    length_d = np.zeros(e)
     if geometry == "cyclic":
-        length_d = fe(length) / length_scale
+        length_d = _to_ensemble(v["length"], e) / g.length_scale
         extent = -x0[:, -1]
         bad = length_d <= extent
         if np.any(bad):
             i = int(np.argmax(bad))
-            _fail("length", length_arg, f"the cyclic domain must be longer than the formation "
-                  f"(formation {i} spans {extent[i] * length_scale[i]:.6g} in the call's length unit)")
-    else:
-        length_d = np.zeros(e)
+            _fail("length", v["length"], f"the cyclic domain must be longer than the formation "
+                  f"(formation {i} spans {extent[i] * g.length_scale[i]:.6g} in the call's length unit)")
+    return Lattice(x0=x0, gaps_s=gaps_s, phi=_to_flyers(v["phase"], e, n), length_d=length_d)
 
-    # --- events -----------------------------------------------------------------
-    coll_gap = (1.0 / a_star_e) if gap_in_chords else np.zeros(e)  # one chord, in units of A_1
-    sep_e = fe(sep_spacing)
-    coll_e = fe(coll_spacing)
+
+def _event_table(inputs, groups, lattice, timing, choices, e, n) -> tuple:
+    """The per-formation table (E, len(FORM)), per-flyer table (E, N, 4) and the event thresholds."""
+    v, g, dt = inputs.values, groups, timing.dt
+    fe = lambda a: _to_ensemble(a, e)  # noqa: E731
+    coll_gap = (1.0 / g.a_star) if inputs.gap_in_chords else np.zeros(e)  # one chord, in units of A_1
+    sep_e, coll_e = fe(v["separation_spacing"]), fe(v["collision_spacing"])
     if np.any(sep_e <= coll_e):
-        _fail("separation_spacing", sep_spacing, "it must exceed collision_spacing")
-    if dwell is None:
-        dwell_e = _bond_period(m_star_e, re_f_e, a_star_e, c_t_e, c_d_e, tau_dimless)
+        _fail("separation_spacing", v["separation_spacing"], "it must exceed collision_spacing")
+    if v["separation_dwell"] is None:
+        dwell_e = _bond_period(g.m_star, g.re_f, g.a_star, g.c_t, g.c_d, g.tau)
     else:
-        dwell_e = fe(dwell) / time_scale
-    stall_e = fe(stall) / speed_scale  # -inf stays -inf: never stall
-
-    dt_e = dt / time_scale
+        dwell_e = fe(v["separation_dwell"]) / g.time_scale
+    dt_e = dt / g.time_scale
     form = np.zeros((e, len(FORM)))
     form[:, FORM["dt"]] = dt_e
-    form[:, FORM["thrust"]] = thrust
-    form[:, FORM["drag"]] = drag
-    form[:, FORM["inv_tau"]] = np.where(np.isinf(tau_dimless), 0.0, 1.0 / tau_dimless)
-    form[:, FORM["length"]] = length_d
-    form[:, FORM["cyclic"]] = 1.0 if geometry == "cyclic" else 0.0
+    form[:, FORM["thrust"]] = g.thrust
+    form[:, FORM["drag"]] = g.drag
+    form[:, FORM["inv_tau"]] = np.where(np.isinf(g.tau), 0.0, 1.0 / g.tau)
+    form[:, FORM["length"]] = lattice.length_d
+    form[:, FORM["cyclic"]] = 1.0 if choices.geometry == "cyclic" else 0.0
     form[:, FORM["collision_spacing"]] = coll_e
     form[:, FORM["collision_gap"]] = coll_gap
     form[:, FORM["separation_spacing"]] = sep_e
     form[:, FORM["separation_dwell"]] = dwell_e
-    form[:, FORM["stall_speed"]] = stall_e
-    form[:, FORM["reference_speed"]] = u0   # event spacings use the initial wavelength
-
-    flyer = np.zeros((e, n, 4))
-    flyer[..., FLYER["inv_mass"]] = 1.0 / mr
-    flyer[..., FLYER["amplitude"]] = kA
-    flyer[..., FLYER["omega"]] = omega
-    flyer[..., FLYER["phase"]] = phi
-
-    table = _forcing_table(forcing_terms, e, time_scale)
-    control = np.zeros((e, 4))
-    for i, c in enumerate(controls):
-        control[:, i] = fe(c)
-    reaction_steps = fe(reaction) / dt
+    form[:, FORM["stall_speed"]] = fe(v["stall_speed"]) / (g.length_scale / g.time_scale)  # -inf: never
+    form[:, FORM["reference_speed"]] = g.u0   # event spacings use the initial wavelength
+    reaction_steps = fe(v["reaction_delay"]) / dt
     if np.any(np.abs(reaction_steps - np.round(reaction_steps)) > 1e-9 * np.maximum(1.0, reaction_steps)):
-        _fail("reaction_delay", reaction, f"it must be a whole multiple of dt={dt!r}")
+        _fail("reaction_delay", v["reaction_delay"], f"it must be a whole multiple of dt={dt!r}")
     form[:, FORM["reaction_steps"]] = np.round(reaction_steps)
     # A controller's averaging window (a Physics attribute, in leader periods): whole steps, at least one.
-    form[:, FORM["window_steps"]] = np.maximum(1.0, np.round(sensing_window / dt_e)) if sensing_window > 0 else 0.0
+    window = inputs.sensing_window
+    form[:, FORM["window_steps"]] = np.maximum(1.0, np.round(window / dt_e)) if window > 0 else 0.0
+    flyer = np.zeros((e, n, 4))
+    flyer[..., FLYER["inv_mass"]] = 1.0 / g.mass_ratio
+    flyer[..., FLYER["amplitude"]] = g.kA
+    flyer[..., FLYER["omega"]] = 2.0 * math.pi * g.kf
+    flyer[..., FLYER["phase"]] = lattice.phi
+    return form, flyer, sep_e, coll_e, dwell_e
 
-    # --- history length: the longest delay the buffer must hold ----------------
-    upstream_kf = kf[:, : n - 1] if n > 1 else np.ones((e, 1))
+
+def _history_length(inputs, groups, lattice, form, sep_e, geometry, n) -> int:
+    """Knots per flyer: the longest delay the buffer must hold, with margins."""
+    g, history, e = groups, inputs.values["history"], form.shape[0]
+    dt_e = form[:, FORM["dt"]]
+    upstream_kf = g.kf[:, : n - 1] if n > 1 else np.ones((e, 1))
     # Separation is judged on the upstream flyer's mean speed over its last period.
     period_knots = int(np.max(np.round(1.0 / (upstream_kf * dt_e[:, None])))) + 1
-    if history_arg is not None:
-        hist = _check_values("history", _as_float_array("history", history_arg), positive=True)
-        if hist.ndim != 0:
-            _fail("history", history_arg, "a single duration in the call's time unit")
-        max_delay = float(hist) / time_scale
+    if history is not None:
+        max_delay = history / g.time_scale
         if geometry == "open" and n > 1:
             # Shorter than the threshold's delay, the buffer would end bonds
             # before any physical criterion could.
-            need = np.max(sep_e[:, None] / upstream_kf, axis=1) * time_scale
+            need = np.max(sep_e[:, None] / upstream_kf, axis=1) * g.time_scale
             need = need[np.isfinite(need)]     # an infinite threshold never separates
-            if np.any(hist < need):
-                _fail("history", history_arg, f"it must cover the delay at separation_spacing, at least "
+            if np.any(history < need):
+                _fail("history", history, f"it must cover the delay at separation_spacing, at least "
                       f"{float(np.max(need)):.6g} in the call's time unit (or leave it None)")
     elif geometry == "open" and n > 1 and np.any(np.isinf(sep_e)):
-        _fail("history", history_arg, "give it (a duration in the call's time unit) when separation_spacing is inf")
+        _fail("history", history, "give it (a duration in the call's time unit) when separation_spacing is inf")
     elif geometry == "cyclic":
         # A lap at a quarter of the initial speed: the ring's delays are C / U.
-        max_delay = 4.0 * length_d / u0
+        max_delay = 4.0 * lattice.length_d / g.u0
     else:
-        s_max = np.maximum(sep_e[:, None], gaps_s if n > 1 else 0.0)
+        s_max = np.maximum(sep_e[:, None], lattice.gaps_s if n > 1 else 0.0)
         max_delay = np.max(s_max / upstream_kf, axis=1)
     steps_needed = np.max(np.asarray(max_delay) / dt_e) if n > 1 or geometry == "cyclic" else 1.0
     # A controller senses (and may look for the wake felt) reaction_delay back.
-    history_length = max(int(math.ceil(HISTORY_MARGIN * steps_needed)), period_knots) + HISTORY_EXTRA_KNOTS \
+    return max(int(math.ceil(HISTORY_MARGIN * steps_needed)), period_knots) + HISTORY_EXTRA_KNOTS \
         + int((form[:, FORM["reaction_steps"]] + form[:, FORM["window_steps"]]).max())
 
-    problem = Problem(
-        n_formations=e, n_flyers=n, n_steps=n_steps, save_stride=save_stride,
-        stats_stride=stats_stride, history_length=history_length, form=form, flyer=flyer,
-        forcing=table, control=control, x0=x0, u0=np.broadcast_to(u0[:, None], (e, n)).copy(), theta0=theta0,
-        time_scale=time_scale, length_scale=length_scale, dt=dt, units=units, geometry=geometry,
-        truncate=(on_collision == "truncate"), method=method, config=config,
-    )
-    problem.per_formation = {
-        "m_star": m_star_e, "re_f": re_f_e, "a_star": a_star_e, "c_t": c_t_e, "c_d": c_d_e,
-        "tau": fe(tau), "amplitude_ratio": kA, "frequency_ratio": kf, "mass_ratio": mr, "phase": phi,
-        "speed": u0 * speed_scale, "spacing": gaps_s, "length": length_d * length_scale,
-        "collision_spacing": coll_e, "separation_spacing": sep_e, "separation_dwell": dwell_e * time_scale,
+
+def _stages(kw: dict) -> tuple:
+    """Choices, timing and validated inputs of ``simulate``'s keywords (nothing per flyer built)."""
+    kw = dict(kw)
+
+    def take(name):
+        return kw.pop(name, DEFAULTS[name])
+
+    choices = _choices(take, kw)
+    timing = _timing(take)
+    return choices, timing, _inputs(take, kw, choices, timing)
+
+
+def build_problem(kw: dict, check_memory: bool = True) -> Problem:
+    """Validate ``simulate()``'s keywords and return the dimensionless problem.
+
+    Raises
+    ------
+    ValueError
+        One line naming the parameter, its value and what is allowed; or the
+        memory the call would need, when it exceeds the machine's (checked
+        from the shapes before anything per flyer is built, and again once
+        the history length is known).
+    """
+    choices, timing, inputs = _stages(kw)
+    e, n = inputs.e, timing.n
+    if check_memory:
+        _refuse_memory(_memory_parts(inputs, timing, choices, _history_lower_bound(inputs, timing, choices)))
+    groups = _unit_groups(inputs, choices.units, e, n)
+    lattice = _initial_lattice(inputs, groups, choices.geometry, e, n)
+    form, flyer, sep_e, coll_e, dwell_e = _event_table(inputs, groups, lattice, timing, choices, e, n)
+    history_length = _history_length(inputs, groups, lattice, form, sep_e, choices.geometry, n)
+    if check_memory:
+        _refuse_memory(_memory_parts(inputs, timing, choices, history_length))
+    control = np.zeros((e, 4))
+    for i, c in enumerate(inputs.controls):
+        control[:, i] = _to_ensemble(c, e)
+    g, v = groups, inputs.values
+    per_formation = {
+        "m_star": g.m_star, "re_f": g.re_f, "a_star": g.a_star, "c_t": g.c_t, "c_d": g.c_d,
+        "tau": _to_ensemble(v["tau"], e), "amplitude_ratio": g.kA, "frequency_ratio": g.kf,
+        "mass_ratio": g.mass_ratio, "phase": lattice.phi, "speed": g.u0 * g.length_scale / g.time_scale,
+        "spacing": lattice.gaps_s, "length": lattice.length_d * g.length_scale,
+        "collision_spacing": coll_e, "separation_spacing": sep_e, "separation_dwell": dwell_e * g.time_scale,
     }
-    _check_memory(problem)
-    return problem
+    return Problem(
+        n_formations=e, n_flyers=n, n_steps=timing.n_steps, save_stride=timing.save_stride,
+        stats_stride=timing.stats_stride, history_length=history_length, form=form, flyer=flyer,
+        forcing=_forcing_table(inputs.forcing, e, g.time_scale), control=control, x0=lattice.x0,
+        u0=np.broadcast_to(g.u0[:, None], (e, n)).copy(), theta0=-lattice.phi,
+        time_scale=g.time_scale, length_scale=g.length_scale, dt=timing.dt, units=choices.units,
+        geometry=choices.geometry, truncate=(choices.on_collision == "truncate"), method=choices.method,
+        config=dict(kw), per_formation=per_formation,
+    )
 
 
 def _bond_period(m_star, re_f, a_star, c_t, c_d, f_tau):
@@ -543,17 +741,114 @@ def _forcing_table(terms, e, time_scale):
     return table
 
 
-def _check_memory(problem):
-    need = problem.memory_bytes()
+# ----------------------------------------------------------------- memory, from the shapes alone
+
+MAX_STEPS = 2**53           # step counts beyond this are not exact in a float64 time
+_STATS = 8                  # window statistics per flyer (S and U: mean, std, min, max)
+_STATS_ACC = 11             # their running accumulators per flyer
+_HDF5_CACHE = 64 << 20      # the writer's chunk cache (store._CACHE_BYTES)
+_MEMORY_FRACTION = 0.8      # of the machine's memory a call may plan to use
+
+
+def machine_memory() -> int | None:
+    """Physical memory in bytes (None where the system does not say)."""
     try:
-        have = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        return int(os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"))
     except (ValueError, OSError, AttributeError):
+        return None
+
+
+def _history_lower_bound(inputs, timing, choices) -> int:
+    """Knots per flyer at least, from the unbroadcast inputs (no per-flyer array built).
+
+    The delay in steps is S / (f dt) with f the upstream flyer's frequency in
+    the call's unit, so the widest spacing over the fastest flyer bounds it
+    from below in either unit system.
+    """
+    v, dt, n = inputs.values, timing.dt, timing.n
+    f = v["frequency_ratio"] if choices.units == "dimensionless" else v["frequency"]
+    f_max = float(np.max(f)) if np.size(f) else 1.0
+    knots = 1.0 / (f_max * dt)                    # one period of the upstream flyer
+    if v["history"] is not None:
+        knots = max(knots, v["history"] / dt)
+    elif choices.geometry == "open" and n > 1:
+        sep = np.asarray(v["separation_spacing"], dtype=float)
+        finite = sep[np.isfinite(sep)]
+        widest = max(float(np.max(v["spacing"])), float(np.max(finite)) if finite.size else 0.0)
+        knots = max(knots, HISTORY_MARGIN * widest / (f_max * dt))
+    return int(min(knots, 1e300)) + HISTORY_EXTRA_KNOTS
+
+
+def _memory_parts(inputs, timing, choices, history_length) -> dict:
+    """Bytes of every allocation of one call: device buffers, saves, statistics, host copies, the write."""
+    e, n, k = inputs.e, timing.n, max(len(inputs.forcing), 1)
+    flyers = float(e) * n
+    saves = flyers * timing.n_saves * 2 * 8                       # X and U, float64
+    stats = flyers * max(timing.n_windows, 1) * _STATS * 8
+    knot = 32 + (8 if inputs.varies_amplitude else 0)
+    state = 24 + 24 + (48 if choices.method == "abm6" else 0) + 8 + 32 + _STATS_ACC * 8 + 4 + 8 + 8
+    parts = {
+        "history": flyers * knot * float(history_length),
+        "state": flyers * state + e * (len(FORM) + 4 + 4 + 6 * k + 1) * 8.0,
+        # Saves and statistics: on the device, and on the host the initial fill,
+        # the copy back and the Result's arrays in the call's units.
+        "saves": 4.0 * saves,
+        "statistics": 4.0 * stats,
+        "host_copies": flyers * 8 * 6,           # the final state and outcomes
+        "inputs": flyers * 8 * 24 + e * 8.0 * 40,             # build_problem's per-flyer tables
+        "hdf5_write": float(_HDF5_CACHE) + 2.0 * (1 << 20) * (20 + k),
+    }
+    parts["total"] = sum(parts.values())
+    params = flyers * 8 * 8 + e * 8.0 * 14
+    parts["file"] = saves + (stats if timing.n_windows else 0.0) + flyers * 8 * 4 + e * 8.0 * 4 + params
+    return parts
+
+
+_ADVICE = {
+    "saves": "raise save_every (None keeps only the last state), shorten t_end, or split the ensemble",
+    "statistics": "raise stats_every (None: no statistics) or split the ensemble",
+    "history": "lower separation_spacing or spacing (the history covers the widest bond), set history, "
+               "raise dt, or split the ensemble",
+}
+
+
+def _refuse_memory(parts) -> None:
+    have = machine_memory()
+    if have is None or parts["total"] <= _MEMORY_FRACTION * have:
         return
-    if need > 0.8 * have:
-        raise ValueError(
-            f"the ensemble needs {need / 2**30:.1f} GiB of history buffers "
-            f"({problem.history_length} knots x 32 B per flyer) but the machine has {have / 2**30:.1f} GiB: "
-            "lower separation_spacing, raise dt, or split the ensemble")
+    biggest = max((k for k in parts if k not in ("total", "file")), key=parts.get)
+    advice = _ADVICE.get(biggest, "split the ensemble (fewer formations per call)")
+    raise ValueError(f"this call needs about {_gib(parts['total'])} of memory ({biggest} "
+                     f"{_gib(parts[biggest])}) but this machine has {_gib(have)}: {advice}")
+
+
+def _gib(n) -> str:
+    return f"{n / 2**30:.3g} GiB"
+
+
+def estimate_memory(**simulate_keywords) -> dict:
+    """What :func:`flonon_ti.simulate` with these keywords would allocate, in bytes; nothing runs.
+
+    The inputs are validated as ``simulate`` validates them (the same
+    ``ValueError``).  Keys: ``history``, ``state`` (device buffers),
+    ``saves``, ``statistics`` (on the device), ``host_copies``, ``inputs``,
+    ``hdf5_write``, ``total``, ``file`` (the HDF5 file, uncompressed),
+    ``machine`` (physical memory, or None), ``history_length`` (knots per
+    flyer) and ``exact`` (False when the history length is a lower bound:
+    the call would be refused from its shapes alone).  ``simulate`` refuses
+    a call whose ``total`` exceeds 80 % of ``machine``.
+    """
+    choices, timing, inputs = _stages({k: v for k, v in simulate_keywords.items()})
+    lower = _history_lower_bound(inputs, timing, choices)
+    parts = _memory_parts(inputs, timing, choices, lower)
+    have = machine_memory()
+    exact = have is None or parts["total"] <= _MEMORY_FRACTION * have
+    length = build_problem(simulate_keywords, check_memory=False).history_length if exact else lower
+    if exact:
+        parts = _memory_parts(inputs, timing, choices, length)
+    out = {k: int(min(v, 2**63 - 1)) for k, v in parts.items()}
+    out.update(machine=have, history_length=int(length), exact=bool(exact))
+    return out
 
 
 # ----------------------------------------------------------------- the parameter table

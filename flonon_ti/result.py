@@ -78,10 +78,16 @@ class Result:
             s[:, :, 0] = gap * kf[:, None, -1] * f1[:, :, 0] / u[:, :, -1]
         return s
 
-    def to_hdf5(self, path) -> None:
-        """Write a self-describing HDF5 file (see :mod:`flonon_ti.store`)."""
+    def to_hdf5(self, path, overwrite: bool = True) -> None:
+        """Write a self-describing HDF5 file (see :mod:`flonon_ti.store`), atomically.
+
+        With ``overwrite=False`` an existing ``path`` is a ``FileExistsError``,
+        and the output's lock is held while writing, so another writer of the
+        same file (``flonon run``, ``flonon sweep``) is refused, or refuses this
+        one (:class:`flonon_ti.journal.LockedError`).
+        """
         from .store import write_result
-        write_result(self, path)
+        write_result(self, path, overwrite=overwrite)
 
     def to_xarray(self):
         """The result as an :class:`xarray.Dataset` (needs ``pip install "flonon_ti[xarray]"``).

@@ -10,7 +10,8 @@ Layout (one file per run or sweep; E formations, N flyers)::
                           written by the command line), physics (JSON naming
                           the config's Physics class: spec, path or module,
                           arguments, the file's SHA-256; only when one is
-                          named), layout (this text)
+                          named), code_sha256 (the package code that
+                          wrote it), layout (this text)
     /t                    (nt,) save times
     /X, /U                (E, nt, N) positions and speeds
     /status               (E,) first event (ASCII: ok, collision, separation,
@@ -61,15 +62,24 @@ file is ever modified in place:
   (again through a temporary name) and removes the sidecar folder.
 
 A sweep killed at any moment thus loses at most the chunks in flight; a file
-named ``OUT.h5`` is always complete.  A ``lock`` file in the sidecar folder,
-held with ``flock`` (released by the kernel when its holder dies, even by
-SIGKILL), keeps two writers off one sweep.
+named ``OUT.h5`` is always complete.  Every writer of ``OUT.h5`` holds its
+lock ``OUT.h5.lock`` (``flock``, released by the kernel when its holder
+dies, even by SIGKILL): two writers never share an output.  The journal and
+the lock live in :mod:`flonon_ti.journal`.
+
+Reading (:func:`load`) verifies every dataset it returns (Fletcher-32), checks
+the shapes against each other and refuses external or virtual storage; any
+malformed file is one ``ValueError`` naming the file and the dataset.  Every
+file records ``code_sha256`` (:func:`code_fingerprint`), the package code
+that wrote it.
 """
 
 from __future__ import annotations
 
 import contextlib
 import datetime as _dt
+import functools
+import hashlib
 import json
 import os
 import re
@@ -80,8 +90,8 @@ import numpy as np
 
 from .result import Result
 
-__all__ = ["write_result", "load", "UNIT_NAMES", "EnsembleWriter", "Journal", "describe",
-           "config_text", "FORMAT_VERSION", "LockedError", "read_strings", "variable_attrs",
+__all__ = ["write_result", "load", "UNIT_NAMES", "EnsembleWriter", "config_text", "FORMAT_VERSION",
+           "read_strings", "variable_attrs", "code_fingerprint", "verify_datasets", "atomic_text",
            "attach_dimension_scales"]
 
 FORMAT_VERSION = 3          # 3: dimension scales, CF units and long_name, UTF-8 strings, Fletcher-32
@@ -133,13 +143,30 @@ STATUS_DTYPE = "S16"            # the longest kind, "history_exceeded"
 LAYOUT = (__doc__ or "").split("Crash safety.")[0].split("\n\n", 1)[-1].strip()
 
 
-class LockedError(RuntimeError):
-    """Another process holds a sweep's journal."""
-
-
 def _package_version() -> str:
     from . import __version__
     return __version__
+
+
+@functools.lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """SHA-256 of the package's own code: every ``.py`` file of the ``flonon_ti`` folder, by name.
+
+    Computed once per process.  Stored in every file (``code_sha256``) and in a
+    sweep's journal, so that a sweep is never resumed, nor a chunk computed,
+    by code other than the code that started it.  The subpackages
+    (``continuum``, ``experiments``) compute nothing a sweep stores and are
+    left out, so a checkout and an install of the same code agree.
+    """
+    folder = os.path.dirname(os.path.abspath(__file__))
+    digest = hashlib.sha256()
+    for name in sorted(os.listdir(folder)):
+        if name.endswith(".py"):
+            with open(os.path.join(folder, name), "rb") as f:
+                data = f.read()
+            digest.update(f"{name}\0{len(data)}\0".encode())
+            digest.update(data)
+    return digest.hexdigest()
 
 
 def _now() -> str:
@@ -173,7 +200,7 @@ def _fsync(path):
         os.close(fd)
 
 
-def _atomic_text(path, text):
+def atomic_text(path, text):
     tmp = f"{path}.tmp-{os.getpid()}"
     with open(tmp, "w") as f:
         f.write(text)
@@ -313,7 +340,12 @@ class EnsembleWriter:
         self.n_formations = int(n_formations)
         self.rows = rows
         self.compress = compress
-        self.file = h5py.File(self.tmp, "w", rdcc_nbytes=_CACHE_BYTES, rdcc_w0=1.0)
+        try:
+            self.file = h5py.File(self.tmp, "w", rdcc_nbytes=_CACHE_BYTES, rdcc_w0=1.0)
+        except BaseException:
+            with contextlib.suppress(FileNotFoundError):
+                os.remove(self.tmp)
+            raise
         self._units = None
         self._handles = {}
         self._n_flyers = None
@@ -321,6 +353,7 @@ class EnsembleWriter:
         a = self.file.attrs
         a["package"] = "flonon_ti"
         a["version"] = _package_version()
+        a["code_sha256"] = code_fingerprint()
         a["format_version"] = FORMAT_VERSION
         a["created"] = _now()
         a["kind"] = "result"
@@ -439,261 +472,178 @@ class EnsembleWriter:
 
     def __exit__(self, kind, value, tb):
         if kind is None:
-            self.commit()
+            try:
+                self.commit()
+            except BaseException:
+                self.abort()          # a failed close or rename (disk full) leaves no temporary file
+                raise
         else:
             self.abort()
         return False
 
 
-def write_result(result: Result, path, attrs: dict | None = None) -> None:
-    """Write ``result`` to ``path`` atomically (temporary file, fsync, rename)."""
-    with EnsembleWriter(path, result.n_formations, attrs=attrs) as writer:
-        writer.write(0, result)
+def write_result(result: Result, path, attrs: dict | None = None, overwrite: bool = True) -> None:
+    """Write ``result`` to ``path`` atomically (temporary file, fsync, rename).
+
+    With ``overwrite=False`` the output's lock is held while writing (see
+    :mod:`flonon_ti.journal`) and an existing file is an error: ``FileExistsError``,
+    or :class:`~flonon_ti.journal.LockedError` while another writer has it.
+    """
+    if overwrite:
+        with EnsembleWriter(path, result.n_formations, attrs=attrs) as writer:
+            writer.write(0, result)
+        return
+    from .journal import OutputLock
+    with OutputLock(path):
+        if os.path.exists(path):
+            raise FileExistsError(f"{os.fspath(path)!r} exists; pass overwrite=True to replace it")
+        with EnsembleWriter(path, result.n_formations, attrs=attrs) as writer:
+            writer.write(0, result)
 
 
-# ----------------------------------------------------------------- reading
+# ----------------------------------------------------------------- reading (every byte checked)
 
-def _result_from(f, rows=slice(None)) -> Result:
-    stats = {name: f["stats"][name][rows] for name in f["stats"] if name != "t"}
+_REQUIRED_ATTRS = ("units", "geometry")
+_PER_FORMATION = ("status", "event_time", "event_flyer", "n_alive")
+_PER_FLYER = ("flyer_status", "flyer_event_time")
+_STRINGS = ("status", "flyer_status")
+
+
+def _bad(path, where, why):
+    return ValueError(f"{path}: {where}: {why}")
+
+
+def _storage_check(ds, path):
+    """Refuse data stored outside the file (external raw files, virtual datasets)."""
+    if ds.external:
+        raise _bad(path, ds.name, "the data is stored in external files, which flonon_ti does not read")
+    if ds.is_virtual:
+        raise _bad(path, ds.name, "a virtual dataset (data in other files), which flonon_ti does not read")
+
+
+def _read(f, name, path, rows=slice(None)):
+    """Dataset ``name`` read in full (every Fletcher-32 checksum verified), or one ValueError naming it."""
+    if name not in f or not isinstance(f[name], h5py.Dataset):
+        raise _bad(path, f"/{name}", "missing")
+    ds = f[name]
+    _storage_check(ds, path)
+    try:
+        if name.rpartition("/")[2] in _STRINGS:
+            if h5py.check_string_dtype(ds.dtype) is None and ds.dtype.kind != "S":
+                raise _bad(path, ds.name, f"expected strings, found {ds.dtype}")
+            return read_strings(ds, rows)
+        if ds.dtype.kind not in "fiub":
+            raise _bad(path, ds.name, f"expected numbers, found {ds.dtype}")
+        return ds[rows] if ds.ndim else ds[()]
+    except ValueError as exc:
+        if str(exc).startswith(path):
+            raise
+        raise _bad(path, ds.name, f"cannot be read ({exc})") from None
+    except (OSError, RuntimeError, KeyError, UnicodeDecodeError) as exc:
+        raise _bad(path, ds.name, f"cannot be read: checksum or storage error ({' '.join(str(exc).split())})") \
+            from None
+
+
+def verify_datasets(f, path) -> None:
+    """Read every dataset of an open file block by block (checksums verified, memory bounded)."""
+    def visit(name, obj):
+        if not isinstance(obj, h5py.Dataset):
+            return
+        _storage_check(obj, path)
+        if obj.size == 0:
+            return
+        try:
+            if obj.chunks is None or obj.ndim == 0:
+                obj[()]
+            else:
+                for block in obj.iter_chunks():
+                    obj[block]
+        except (OSError, RuntimeError, ValueError, UnicodeDecodeError) as exc:
+            raise _bad(path, obj.name, f"cannot be read: checksum or storage error "
+                                       f"({' '.join(str(exc).split())})") from None
+    f.visititems(visit)
+
+
+def _expect(path, name, shape, wanted, against):
+    if tuple(shape) != tuple(wanted):
+        raise _bad(path, f"/{name}", f"shape {tuple(shape)} does not fit {against} (expected {tuple(wanted)})")
+
+
+def check_layout(f, path) -> None:
+    """The root attributes and dataset shapes agree with each other (no data read)."""
+    for key in ("package",) + _REQUIRED_ATTRS:
+        if key not in f.attrs:
+            raise _bad(path, f"attribute {key!r}", "missing")
+    if str(f.attrs["units"]) not in UNIT_NAMES:
+        raise _bad(path, "attribute 'units'", f"{f.attrs['units']!r} is not one of {sorted(UNIT_NAMES)}")
+    for name in ("t", "X", "U", "stats/t") + _PER_FORMATION + _PER_FLYER:
+        if name not in f or not isinstance(f[name], h5py.Dataset):
+            raise _bad(path, f"/{name}", "missing")
+    x = f["X"].shape
+    if len(x) != 3:
+        raise _bad(path, "/X", f"shape {x}: expected (formations, saves, flyers)")
+    e, nt, n = x
+    _expect(path, "t", f["t"].shape, (nt,), "/X's saves")
+    _expect(path, "U", f["U"].shape, x, "/X")
+    for name in _PER_FORMATION:
+        _expect(path, name, f[name].shape, (e,), "/X's formations")
+    for name in _PER_FLYER:
+        _expect(path, name, f[name].shape, (e, n), "/X's formations and flyers")
+    nw = f["stats/t"].shape[0] if f["stats/t"].ndim == 1 else -1
+    _expect(path, "stats/t", f["stats/t"].shape, (max(nw, 0),), "a list of window times")
+    for name in f["stats"]:
+        if name != "t":
+            _expect(path, f"stats/{name}", f["stats"][name].shape, (e, nw, n), "/X and /stats/t")
+    for name in f.get("parameters", {}):
+        shape = f["parameters"][name].shape
+        if not shape or shape[0] != e:
+            raise _bad(path, f"/parameters/{name}", f"shape {shape} does not have /X's {e} formations first")
+
+
+def _result_from(f, path, rows=slice(None)) -> Result:
+    check_layout(f, path)
+    stats = {name: _read(f, f"stats/{name}", path, rows) for name in f["stats"] if name != "t"}
     return Result(
-        t=f["t"][()], X=f["X"][rows], U=f["U"][rows],
-        status=read_strings(f["status"], rows),
-        event_time=f["event_time"][rows], event_flyer=f["event_flyer"][rows],
-        n_alive=f["n_alive"][rows], units=str(f.attrs["units"]), geometry=str(f.attrs["geometry"]),
-        flyer_status=read_strings(f["flyer_status"], rows), flyer_event_time=f["flyer_event_time"][rows],
-        stats=stats, t_stats=f["stats"]["t"][()],
-        parameters={name: f["parameters"][name][rows] for name in f["parameters"]},
+        t=_read(f, "t", path), X=_read(f, "X", path, rows), U=_read(f, "U", path, rows),
+        status=_read(f, "status", path, rows),
+        event_time=_read(f, "event_time", path, rows), event_flyer=_read(f, "event_flyer", path, rows),
+        n_alive=_read(f, "n_alive", path, rows), units=str(f.attrs["units"]), geometry=str(f.attrs["geometry"]),
+        flyer_status=_read(f, "flyer_status", path, rows),
+        flyer_event_time=_read(f, "flyer_event_time", path, rows),
+        stats=stats, t_stats=_read(f, "stats/t", path),
+        parameters={name: _read(f, f"parameters/{name}", path, rows) for name in f.get("parameters", {})},
         config=str(f.attrs.get("config", "")),
     )
 
 
 def load(path) -> Result:
-    """Read a result or sweep file back into a :class:`Result` (all formations)."""
+    """Read a result or sweep file back into a :class:`Result` (all formations).
+
+    Every dataset read is checked (Fletcher-32 where stored), shapes are
+    checked against each other and external storage is refused.
+
+    Raises
+    ------
+    ValueError
+        One line naming the file and the dataset or attribute, for any
+        malformed, corrupted or foreign file.
+    FileNotFoundError
+        If ``path`` does not exist.
+    """
     path = os.fspath(path)
-    with h5py.File(path, "r") as f:
+    if not os.path.exists(path):
+        raise FileNotFoundError(path)
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise ValueError(f"{path}: not an HDF5 file ({' '.join(str(exc).split())})") from None
+    with f:
         if f.attrs.get("package") != "flonon_ti":
-            raise ValueError(f"path={path!r} is not a flonon_ti result file")
-        return _result_from(f)
+            raise ValueError(f"{path}: not a flonon_ti result file (no package='flonon_ti' attribute)")
+        return _result_from(f, path)
 
 
 def config_text(config: dict) -> str:
-    """The call's keywords as JSON (arrays as lists, forcing terms as dicts)."""
-    def encode(value):
-        if isinstance(value, np.ndarray):
-            return encode(value.tolist())
-        if isinstance(value, (np.floating, np.integer)):
-            return encode(value.item())
-        if hasattr(value, "fields") and hasattr(value, "kind"):
-            return {"type": type(value).__name__, **{k: encode(getattr(value, k)) for k in value.fields}}
-        if isinstance(value, (list, tuple)):
-            return [encode(v) for v in value]
-        if isinstance(value, float) and not np.isfinite(value):
-            return str(value)
-        if isinstance(value, (str, int, float, bool)) or value is None:
-            return value
-        return f"{type(value).__module__}.{type(value).__qualname__}"
-    return json.dumps({k: encode(v) for k, v in config.items()}, sort_keys=True)
-
-
-# ----------------------------------------------------------------- the journal
-
-class Journal:
-    """The sidecar folder ``OUT.h5.parts/`` of a sweep in progress.
-
-    It holds ``plan.json`` (the sweep's fingerprint and size), one file
-    ``chunk-NNNNNNN.npz`` per finished chunk (the per-formation arrays under
-    their HDF5 names, and ``meta``: JSON of the chunk's rows and worker
-    diagnostics) and ``lock``.  Every file appears atomically, so the set of chunk files is
-    exactly the set of finished chunks.
-    """
-
-    _CHUNK = re.compile(r"^chunk-(\d+)\.npz$")
-
-    def __init__(self, out_path):
-        self.out_path = os.fspath(out_path)
-        self.folder = self.out_path + ".parts"
-        self._lock_fd = None
-
-    def exists(self) -> bool:
-        return os.path.isdir(self.folder)
-
-    def create(self) -> None:
-        os.makedirs(self.folder, exist_ok=True)
-
-    @property
-    def plan_path(self) -> str:
-        return os.path.join(self.folder, "plan.json")
-
-    def read_plan(self) -> dict | None:
-        """The stored plan, or None if the sweep was killed before writing it."""
-        try:
-            with open(self.plan_path) as f:
-                return json.load(f)
-        except FileNotFoundError:
-            return None
-
-    def write_plan(self, plan: dict) -> None:
-        _atomic_text(self.plan_path, json.dumps(plan, indent=1))
-
-    def chunk_path(self, index: int) -> str:
-        return os.path.join(self.folder, f"chunk-{index:07d}.npz")
-
-    def done(self) -> set[int]:
-        """Indices of the chunks whose files are present."""
-        if not self.exists():
-            return set()
-        found = (self._CHUNK.match(name) for name in os.listdir(self.folder))
-        return {int(m.group(1)) for m in found if m}
-
-    def write_chunk(self, index: int, result: Result, attrs: dict) -> None:
-        """Journal chunk ``index`` (atomically; its presence marks it done).
-
-        A lean, uncompressed ``.npz`` (numpy's zip of arrays): it lives only
-        until the merge, and the single writer must keep up with many workers
-        (it writes in ~1 ms what HDF5 writes in ~10).
-        """
-        path = self.chunk_path(index)
-        tmp = f"{path}.tmp-{os.getpid()}"
-        meta = {"units": result.units, "geometry": result.geometry, "config": result.config, **attrs}
-        arrays = {"t": result.t, "stats/t": result.t_stats, "meta": np.array(json.dumps(meta, default=float))}
-        arrays.update(EnsembleWriter._rows(result))
-        try:
-            with open(tmp, "wb") as f:
-                np.savez(f, **arrays)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        finally:
-            with contextlib.suppress(FileNotFoundError):
-                os.remove(tmp)
-
-    def read_chunk(self, index: int) -> tuple[Result, dict]:
-        """The chunk's result and its attributes (``start``, ``stop``, ``worker_*`` ...)."""
-        with np.load(self.chunk_path(index), allow_pickle=False) as z:
-            a = {name: z[name] for name in z.files}
-        meta = json.loads(str(a.pop("meta")))
-        stats = {k[6:]: v for k, v in a.items() if k.startswith("stats/") and k != "stats/t"}
-        params = {k[11:]: v for k, v in a.items() if k.startswith("parameters/")}
-        result = Result(t=a["t"], X=a["X"], U=a["U"], status=np.char.decode(a["status"], "ascii").astype(str),
-                        event_time=a["event_time"], event_flyer=a["event_flyer"], n_alive=a["n_alive"],
-                        flyer_status=np.char.decode(a["flyer_status"], "ascii").astype(str),
-                        flyer_event_time=a["flyer_event_time"], units=meta["units"], geometry=meta["geometry"],
-                        stats=stats, t_stats=a["stats/t"],
-                        parameters=params, config=meta["config"])
-        return result, meta
-
-    def drop_chunk(self, index: int) -> None:
-        with contextlib.suppress(FileNotFoundError):
-            os.remove(self.chunk_path(index))
-
-    def clean_temporaries(self) -> None:
-        """Remove temporary files left by a killed writer (call only while holding the lock)."""
-        folder = os.path.dirname(os.path.abspath(self.out_path))
-        prefix = os.path.basename(self.out_path) + ".tmp-"
-        for name in os.listdir(folder):
-            if name.startswith(prefix):
-                with contextlib.suppress(FileNotFoundError):
-                    os.remove(os.path.join(folder, name))
-        if self.exists():
-            for name in os.listdir(self.folder):
-                if ".tmp-" in name:
-                    with contextlib.suppress(FileNotFoundError):
-                        os.remove(os.path.join(self.folder, name))
-
-    def lock(self) -> None:
-        """Take the journal's lock, or raise :class:`LockedError` if another process has it."""
-        import fcntl
-        self.create()
-        fd = os.open(os.path.join(self.folder, "lock"), os.O_RDWR | os.O_CREAT, 0o644)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            os.close(fd)
-            raise LockedError(f"another process is writing {self.out_path!r} "
-                              f"(it holds {os.path.join(self.folder, 'lock')!r})") from None
-        self._lock_fd = fd
-
-    def unlock(self) -> None:
-        if self._lock_fd is not None:
-            os.close(self._lock_fd)
-            self._lock_fd = None
-
-    def remove(self) -> None:
-        """Delete the folder (after a successful merge, or for --force)."""
-        self.unlock()
-        shutil.rmtree(self.folder, ignore_errors=True)
-
-
-# ----------------------------------------------------------------- describing
-
-def _dataset_lines(f):
-    lines = []
-
-    def visit(name, obj):
-        if isinstance(obj, h5py.Dataset):
-            comp = obj.compression or "-"
-            if NOT_A_VARIABLE in str(obj.attrs.get("NAME", b"")):
-                return                      # a dimension without a variable
-            unit = obj.attrs.get("units", obj.attrs.get("unit", ""))
-            lines.append(f"  /{name:<32} {str(obj.shape):<16} {str(obj.dtype):<8} {comp:<5} {unit}")
-    f.visititems(visit)
-    return lines
-
-
-def _draw_text(key, d):
-    args = ", ".join(f"{a:g}" for a in d["args"])
-    flyers = f" (flyers {', '.join(map(str, d['flyers']))})" if d.get("flyers") else ""
-    return f"{key} ~ {d['distribution']}({args}) per {d['per']}{flyers}"
-
-
-def describe(path) -> str:
-    """A readable summary of a flonon_ti file, or of a sweep in progress (``flonon info``)."""
-    path = os.fspath(path)
-    journal = Journal(path)
-    if not os.path.exists(path):
-        if journal.exists():
-            plan = journal.read_plan() or {}
-            n = plan.get("n_chunks", "?")
-            done = len(journal.done())
-            return (f"{path}: not written yet; a sweep is in progress or was interrupted: "
-                    f"{done}/{n} chunks done in {journal.folder}\n"
-                    f"  finish it with: flonon sweep CONFIG.toml -o {path} --resume")
-        raise FileNotFoundError(path)
-    with h5py.File(path, "r") as f:
-        a = f.attrs
-        if a.get("package") != "flonon_ti":
-            raise ValueError(f"{path!r} is not a flonon_ti file")
-        units = str(a.get("units", "?"))
-        e = f["X"].shape[0]
-        nt, n = f["X"].shape[1:]
-        t = f["t"][()]
-        status = read_strings(f["status"])
-        kinds, counts = np.unique(status, return_counts=True)
-        out = [
-            f"{path}: flonon_ti {a.get('version', '?')} {a.get('kind', 'result')} file "
-            f"(format {a.get('format_version', 1)}), created {a.get('created', '?')}",
-            f"  units: {units} (time: {a.get('time_unit', '?')}, length: {a.get('length_unit', '?')}, "
-            f"speed: {a.get('speed_unit', '?')}); geometry: {a.get('geometry', '?')}",
-            f"  formations: {e}, flyers: {n}, saves: {nt}"
-            + (f" (t = {t[0]:g} .. {t[-1]:g})" if t.size else "")
-            + f", statistics windows: {f['stats']['t'].shape[0]}",
-            "  status: " + ", ".join(f"{k or 'not computed'} {c}" for k, c in zip(kinds, counts)),
-        ]
-        if "sweep" in f:
-            s = f["sweep"]
-            keys = json.loads(s.attrs["grid_keys"])
-            shape = json.loads(s.attrs["grid_shape"])
-            grid = " x ".join(f"{k}[{m}]" for k, m in zip(keys, shape)) or "none"
-            random = json.loads(s.attrs.get("random", "{}"))
-            draws = ", ".join(_draw_text(k, v) for k, v in random.items()) or "none"
-            done = s["done"][()]
-            out.append(f"  sweep: grid {grid}; repeats {s.attrs['repeats']}; seed {s.attrs['seed']}; "
-                       f"random: {draws}")
-            out.append(f"  chunks: {int(done.sum())}/{done.size} done, {s.attrs['chunk_size']} formations each")
-        out.append("  datasets:")
-        out.extend(_dataset_lines(f))
-        text = str(a.get("config_toml", "")) or str(a.get("config", ""))
-        if text:
-            out.append("  config:")
-            out.extend("    " + line for line in text.rstrip().splitlines())
-    return "\n".join(out)
+    """The call's keywords as JSON (kept here for old imports; see :func:`flonon_ti.params.config_text`)."""
+    from .params import config_text as text
+    return text(config)

@@ -52,10 +52,10 @@ import numpy as np
 from . import backend
 from .config import FLYER_KEYS, FORMATION_KEYS, Config, ConfigError, PhysicsSpec, SweepSpec
 from .params import PARAMETERS, build_problem, keys_of
-from .result import Result
-from .store import EnsembleWriter, Journal, LockedError, read_strings
+from .journal import Journal, LockedError, OutputError, check_output
+from .store import EnsembleWriter, code_fingerprint, read_strings
 
-__all__ = ["Plan", "plan_sweep", "run_sweep", "run_config", "run_chunk", "SweepError",
+__all__ = ["Plan", "plan_sweep", "run_sweep", "run_chunk", "SweepError", "SweepInterrupted",
            "default_chunk_size"]
 
 _FORCING_PREFIX = "forcing["
@@ -69,6 +69,10 @@ _IN_FLIGHT_PER_THREAD = 3
 
 class SweepError(RuntimeError):
     """A sweep could not finish (a chunk failed, the scheduler went away, ...)."""
+
+
+class SweepInterrupted(KeyboardInterrupt):
+    """Ctrl-C during a sweep; the message says how to finish it."""
 
 
 def default_chunk_size(n_formations: int) -> int:
@@ -225,7 +229,7 @@ class Plan:
     def record(self) -> dict:
         """What ``plan.json`` stores."""
         from . import __version__
-        return {"format": 1, "fingerprint": self.fingerprint, "version": __version__,
+        return {"format": 1, "fingerprint": self.fingerprint, "version": __version__, "code": code_fingerprint(),
                 "n_formations": self.n_formations, "chunk_size": self.chunk_size,
                 "n_chunks": self.n_chunks, "config_source": self.config.source,
                 "config_toml": self.config.text}
@@ -325,13 +329,6 @@ def plan_sweep(config: Config) -> Plan:
 _CHUNK_LOCK = threading.Lock()
 
 
-def _init_taichi(arch: str, threads: int | None) -> None:
-    """Initialise Taichi once per process (keep an existing initialisation, e.g. a test's)."""
-    if backend.current_arch() is None:
-        with contextlib.redirect_stdout(io.StringIO()):   # Taichi prints "Starting on arch=..."
-            backend.init(arch, threads)
-
-
 def _rss_bytes() -> int:
     try:
         import psutil
@@ -349,7 +346,8 @@ def _snode_trees() -> int:
         return -1
 
 
-def run_chunk(kwargs: dict, arch: str = "cpu", version: str | None = None, threads: int | None = 1):
+def run_chunk(kwargs: dict, arch: str = "cpu", version: str | None = None, threads: int | None = 1,
+              code: str | None = None):
     """Simulate one chunk; return ``(Result, diagnostics)``.
 
     The first call in a process initialises Taichi (``threads`` CPU threads;
@@ -361,15 +359,21 @@ def run_chunk(kwargs: dict, arch: str = "cpu", version: str | None = None, threa
     kwargs : ``simulate`` keywords (from :meth:`Plan.task_kwargs`); a
         :class:`PhysicsSpec` as ``physics`` is turned into its instance here.
     arch : Taichi backend for a fresh process.
-    version : the client's flonon_ti version; a worker with another one
-        refuses, because its results could differ.
+    version, code : the client's flonon_ti version and code fingerprint
+        (:func:`~flonon_ti.store.code_fingerprint`); a worker with other
+        ones refuses, because its results could differ.
     """
     from . import __version__
     from .api import simulate
     if version is not None and version != __version__:
         raise RuntimeError(f"this worker has flonon_ti {__version__} but the sweep needs {version}")
+    if code is not None and code != code_fingerprint():
+        raise RuntimeError(f"this worker's flonon_ti code ({code_fingerprint()[:12]}) differs from the "
+                           f"client's ({code[:12]}): install the same code on every worker")
     with _CHUNK_LOCK:
-        _init_taichi(arch, threads)
+        if backend.current_arch() is None:      # keep an existing initialisation (a test's, the CLI's)
+            with contextlib.redirect_stdout(io.StringIO()):     # Taichi prints "Starting on arch=..."
+                backend.init(arch, threads)
         if isinstance(kwargs.get("physics"), PhysicsSpec):
             kwargs = {**kwargs, "physics": kwargs["physics"].create()}
         started = time.perf_counter()
@@ -397,12 +401,6 @@ def _is_this_sweep(path, fingerprint) -> bool:
                     and bool(np.all(f["sweep/done"][()])))
     except OSError:
         return False
-
-
-def _check_output_folder(out):
-    folder = os.path.dirname(os.path.abspath(out))
-    if not os.path.isdir(folder):
-        raise ConfigError(f"output folder {folder!r} does not exist")
 
 
 @contextlib.contextmanager
@@ -438,9 +436,18 @@ def _client(workers, scheduler, quiet):
     client = Client(cluster)
     try:
         yield client
+    except BaseException:
+        _silence_dask()               # closing on Ctrl-C or an error: no CommClosedError tracebacks
+        raise
     finally:
         client.close()
         cluster.close()
+
+
+def _silence_dask() -> None:
+    import logging
+    for name in ("distributed", "tornado", "asyncio"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
 
 
 def _compute(plan, pending, journal, *, workers, scheduler, arch, bar, quiet):
@@ -477,8 +484,8 @@ def _compute(plan, pending, journal, *, workers, scheduler, arch, bar, quiet):
 
         def submit(index):
             future = client.submit(run_chunk, plan.task_kwargs(*plan.chunk(index)), arch, __version__,
-                                   key=f"flonon-chunk-{plan.fingerprint[:12]}-{index}", retries=2,
-                                   pure=False)
+                                   code=code_fingerprint(), key=f"flonon-chunk-{plan.fingerprint[:12]}-{index}",
+                                   retries=2, pure=False)
             keys[future.key] = index
             return future
 
@@ -509,6 +516,17 @@ def _merge(plan, journal, out, quiet):
     attrs = {"kind": "sweep", "config": plan.config.document_json(), "config_toml": plan.config.text,
              "config_source": plan.config.source, **_physics_attrs(plan.config)}
     bar = _bar(n, 0, quiet or n < 20, "merging", "chunk")
+    try:
+        _write_merged(plan, journal, out, attrs, diag, bar)
+    except OSError as exc:       # disk full, I/O error: the writer removed its temporary file
+        raise OutputError(f"writing {out!r} failed: {exc.strerror or ' '.join(str(exc).split())}; "
+                          "the partial file was removed and " + _resume_hint(plan, journal, "")) from None
+    finally:
+        bar.close()
+
+
+def _write_merged(plan, journal, out, attrs, diag, bar):
+    n = plan.n_chunks
     with EnsembleWriter(out, plan.n_formations, attrs=attrs) as writer:
         for index in range(n):
             try:
@@ -525,7 +543,6 @@ def _merge(plan, journal, out, quiet):
         arrays["done"] = np.ones(n, np.uint8)
         arrays.update({f"chunk_{k}": v for k, v in diag.items()})
         writer.add_group("sweep", group_attrs, arrays)
-    bar.close()
 
 
 def run_sweep(config: Config, out, *, resume: bool = False, force: bool = False, workers: int | None = None,
@@ -536,7 +553,8 @@ def run_sweep(config: Config, out, *, resume: bool = False, force: bool = False,
     ----------
     config : a parsed configuration (its ``[sweep]`` table may be absent:
         one formation).
-    out : output file; its journal lives in ``out + ".parts"`` while running.
+    out : output file; its journal lives in ``out + ".parts"`` while running,
+        its lock in ``out + ".lock"``.
     resume : finish an interrupted sweep (or start one if there is none).
     force : discard an existing output or journal and start over.
     workers : local worker processes (default: one per core); 0 runs the
@@ -553,35 +571,34 @@ def run_sweep(config: Config, out, *, resume: bool = False, force: bool = False,
     Raises
     ------
     ConfigError
-        A bad configuration, or an existing output without resume or force.
+        A bad configuration, an existing output without resume or force, a
+        journal started by another configuration or other code, a locked
+        output.
+    OutputError
+        The output cannot be created, or writing failed (disk full ...);
+        finished chunks are kept.
     SweepError
         A chunk failed after its retries.
+    SweepInterrupted
+        Ctrl-C; its message says how to resume.
     """
     started = time.perf_counter()
     out = os.fspath(out)
-    _check_output_folder(out)
     plan = plan_sweep(config)
     plan.validate()
     journal = Journal(out)
-    if not (resume or force):
-        if os.path.exists(out):
-            raise ConfigError(f"output {out!r} exists; pass --resume to finish it or --force to start over")
-        if journal.exists():
-            raise ConfigError(f"an interrupted sweep of {out!r} exists ({journal.folder}); "
-                              "pass --resume to finish it or --force to start over")
+    # Before anything runs: the output can be created, the journal and the file fit on the disk.
+    check_output(out, 2 * _file_bytes(plan), force=force)
     try:
         journal.lock()
     except LockedError as exc:
         raise ConfigError(str(exc)) from None
     try:
+        if not (resume or force):
+            _refuse_existing(out, journal)
         journal.clean_temporaries()
         if force:
-            with contextlib.suppress(FileNotFoundError):
-                os.remove(out)
-            for index in journal.done():
-                journal.drop_chunk(index)
-            with contextlib.suppress(FileNotFoundError):
-                os.remove(journal.plan_path)
+            _start_over(out, journal)
         elif os.path.exists(out):
             if not _is_this_sweep(out, plan.fingerprint):
                 raise ConfigError(f"output {out!r} exists but is not this configuration's finished sweep; "
@@ -589,32 +606,90 @@ def run_sweep(config: Config, out, *, resume: bool = False, force: bool = False,
             journal.remove()
             return {"n_formations": plan.n_formations, "n_chunks": plan.n_chunks, "computed": 0,
                     "seconds": time.perf_counter() - started, "status": _status_counts(out)}
-        stored = journal.read_plan()
-        if stored is None:
-            journal.write_plan(plan.record())
-        elif stored.get("fingerprint") != plan.fingerprint:
-            raise ConfigError(f"the interrupted sweep in {journal.folder} was started from another "
-                              "configuration (or chunk size); pass --force to start over")
-        elif stored.get("version") != plan.record()["version"]:
-            raise ConfigError(f"the interrupted sweep in {journal.folder} was started by flonon_ti "
-                              f"{stored.get('version')}; results could differ: pass --force to start over")
-        done = {i for i in journal.done() if i < plan.n_chunks}
-        pending = [i for i in range(plan.n_chunks) if i not in done]
-        initial = sum(plan.chunk(i)[1] - plan.chunk(i)[0] for i in done)
-        n_workers = (os.cpu_count() or 1) if workers is None else int(workers)
-        bar = _bar(plan.n_formations, initial, quiet, os.path.basename(out), "formation")
-        try:
-            if pending:
-                _compute(plan, pending, journal, workers=n_workers, scheduler=scheduler, arch=arch,
-                         bar=bar, quiet=quiet)
-        finally:
-            bar.close()
+        _check_journal(plan, journal)
+        pending = _run_pending(plan, journal, workers=workers, scheduler=scheduler, arch=arch, quiet=quiet)
         _merge(plan, journal, out, quiet)
         journal.remove()
     finally:
         journal.unlock()
     return {"n_formations": plan.n_formations, "n_chunks": plan.n_chunks, "computed": len(pending),
             "seconds": time.perf_counter() - started, "status": _status_counts(out)}
+
+
+def _file_bytes(plan) -> int:
+    """Uncompressed bytes of the sweep's output (its journal needs as much again)."""
+    from .params import estimate_memory
+    start, stop = plan.chunk(0)
+    one = estimate_memory(**plan.kwargs_for(start, stop))["file"]
+    return int(one * math.ceil(plan.n_formations / (stop - start)))
+
+
+def _refuse_existing(out, journal):
+    if os.path.exists(out):
+        raise ConfigError(f"output {out!r} exists; pass --resume to finish it or --force to start over")
+    if journal.done():
+        raise ConfigError(f"an interrupted sweep of {out!r} exists ({journal.folder}); "
+                          "pass --resume to finish it or --force to start over")
+    journal.remove()            # a journal without a finished chunk holds nothing to keep
+
+
+def _start_over(out, journal):
+    with contextlib.suppress(FileNotFoundError):
+        os.remove(out)
+    journal.remove()
+
+
+def _check_journal(plan, journal):
+    """Write the plan, or check that the stored one is this sweep's, made by this code."""
+    stored = journal.read_plan()
+    if stored is None:
+        journal.write_plan(plan.record())
+        return
+    if stored.get("fingerprint") != plan.fingerprint:
+        raise ConfigError(f"the interrupted sweep in {journal.folder} was started from another "
+                          "configuration (or chunk size); pass --force to start over")
+    if stored.get("version") != plan.record()["version"]:
+        raise ConfigError(f"the interrupted sweep in {journal.folder} was started by flonon_ti "
+                          f"{stored.get('version')}; results could differ: pass --force to start over")
+    if stored.get("code") != code_fingerprint():
+        then = str(stored.get("code") or "not recorded")[:12]
+        raise ConfigError(f"the interrupted sweep in {journal.folder} was computed by other flonon_ti code "
+                          f"(code fingerprint {then}, now {code_fingerprint()[:12]}: the package's files changed "
+                          "since); resuming would mix results of two codes: pass --force to start over, "
+                          "or restore that code and --resume")
+
+
+def _run_pending(plan, journal, *, workers, scheduler, arch, quiet):
+    """Compute the chunks that have no journal file; return their indices."""
+    done = {i for i in journal.done() if i < plan.n_chunks}
+    pending = [i for i in range(plan.n_chunks) if i not in done]
+    initial = sum(plan.chunk(i)[1] - plan.chunk(i)[0] for i in done)
+    n_workers = (os.cpu_count() or 1) if workers is None else int(workers)
+    bar = _bar(plan.n_formations, initial, quiet, os.path.basename(journal.out_path), "formation")
+    try:
+        if pending:
+            _compute(plan, pending, journal, workers=n_workers, scheduler=scheduler, arch=arch,
+                     bar=bar, quiet=quiet)
+    except KeyboardInterrupt:
+        raise SweepInterrupted(_resume_hint(plan, journal, "interrupted")) from None
+    except OSError as exc:
+        raise OutputError(f"writing the journal of {journal.out_path!r} failed: {exc.strerror or exc}; "
+                          + _resume_hint(plan, journal, "")) from None
+    except BaseException:
+        if not journal.done():
+            journal.remove()     # e.g. no scheduler: nothing finished, so nothing blocks the next run
+        raise
+    finally:
+        bar.close()
+    return pending
+
+
+def _resume_hint(plan, journal, what):
+    n = len(journal.done())
+    command = (f"flonon sweep {plan.config.source} -o {journal.out_path} --resume"
+               if plan.config.source.endswith(".toml") else "the same fl.sweep(...) call with resume=True")
+    kept = f"{n}/{plan.n_chunks} chunks are kept in {journal.folder}" if n else "no chunk had finished"
+    return f"{what + ': ' if what else ''}{kept}; finish with: {command}"
 
 
 def _innermost(message: str) -> str:
@@ -633,58 +708,3 @@ def _status_counts(path) -> dict:
     with h5py.File(path, "r") as f:
         kinds, counts = np.unique(read_strings(f["status"]), return_counts=True)
     return {str(k): int(c) for k, c in zip(kinds, counts)}
-
-
-# ----------------------------------------------------------------- one call
-
-def run_config(config: Config, out, *, force: bool = False, arch: str = "cpu", threads: int | None = None,
-               quiet: bool = False) -> Result:
-    """Run ``config`` as one ``simulate`` call (a ``[sweep]`` ensemble too) and write ``out``.
-
-    The file has the sweep layout when the config has a ``[sweep]`` table
-    (one chunk holding every formation), so it can be compared with, and
-    plotted like, the output of :func:`run_sweep`.
-    """
-    out = os.fspath(out)
-    _check_output_folder(out)
-    if os.path.exists(out) and not force:
-        raise ConfigError(f"output {out!r} exists; pass --force to overwrite it")
-    plan = plan_sweep(config) if config.sweep is not None else None
-    kwargs = plan.kwargs_for(0, plan.n_formations) if plan else dict(config.simulate)
-    if plan:
-        plan.validate()             # messages that name the grid key
-    try:
-        build_problem(kwargs)
-    except ValueError as exc:
-        raise ConfigError(f"{config.source}: {exc}") from None
-    _init_taichi(arch, threads)
-    from .api import simulate
-    started = time.perf_counter()
-    try:
-        result = simulate(**kwargs, progress=not quiet)
-    except backend.ti.TaichiCompilationError as exc:
-        if config.physics is None:
-            raise
-        raise ConfigError(f"{config.source}: physics: the laws of {config.physics.text!r} do not compile: "
-                          f"{type(exc).__name__}: {_innermost(str(exc))}") from None
-    seconds = time.perf_counter() - started
-    attrs = {"config_toml": config.text, "config_source": config.source, **_physics_attrs(config)}
-    if plan:
-        attrs.update(kind="sweep", config=config.document_json())
-    elif config.physics is not None:
-        # The call's keywords, with the physics named as in the file rather than by its module.
-        keywords = json.loads(result.config)
-        keywords["physics"] = config.physics.text
-        keywords["physics_args"] = config.physics.args
-        attrs["config"] = json.dumps(keywords, sort_keys=True, default=str)
-    with EnsembleWriter(out, result.n_formations, attrs=attrs) as writer:
-        writer.write(0, result)
-        if plan:
-            one = replace(plan, chunk_size=plan.n_formations)
-            group_attrs, arrays = one.sweep_group()
-            group_attrs["fingerprint"] = plan.fingerprint
-            arrays.update(done=np.ones(1, np.uint8), chunk_pid=np.array([os.getpid()]),
-                          chunk_rss_bytes=np.array([_rss_bytes()]), chunk_snode_trees=np.array([_snode_trees()]),
-                          chunk_seconds=np.array([seconds]))
-            writer.add_group("sweep", group_attrs, arrays)
-    return result

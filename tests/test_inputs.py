@@ -51,6 +51,15 @@ CASES = [
     ("speed", dict(speed=-1.0)),
     ("collision_spacing", dict(collision_spacing="touch")),
     ("bogus", dict(bogus=1)),
+    ("t_end", dict(t_end="60")),                              # a string is not a number
+    ("m_star", dict(m_star=True)),                            # nor a boolean
+    ("m_star", dict(m_star=0.16 + 0.01j)),                    # complex: the imaginary part would be lost
+    ("phase", dict(phase=np.array([0.0, 1j, 0.0]))),
+    ("mass_ratio", dict(mass_ratio=[1.0, True, 1.0])),
+    ("t_end", dict(t_end=[60, 30])),                          # one duration
+    ("dt", dict(dt=1e-300)),                                  # 10^300 steps
+    ("spacing", dict(spacing=1e5)),                           # separates at once; a 0.9 GiB history
+    ("forcing[0].force", dict(forcing=(fl.DC(2, "0.1"),))),
 ]
 
 
@@ -58,6 +67,7 @@ CASES = [
 def test_invalid_argument_names_the_parameter(name, kw):
     with pytest.raises(ValueError) as info:
         problem(**kw)
+    assert "\n" not in str(info.value) and len(str(info.value)) < 400, str(info.value)
     assert name in str(info.value)
 
 

@@ -213,7 +213,8 @@ def test_resume_recovers_from_a_corrupt_journal_file_and_stale_temporaries(tmp_p
     monkeypatch.undo()
     parts = out + ".parts"
     assert sorted(os.listdir(parts)) == ["chunk-0000000.npz", "chunk-0000001.npz", "chunk-0000002.npz",
-                                         "lock", "plan.json"]
+                                         "plan.json"]
+    assert not os.path.exists(out + ".lock")                          # released, and removed
     with pytest.raises(ConfigError, match="interrupted sweep"):
         run_sweep(config, out, workers=0, quiet=True)
     with open(os.path.join(parts, "chunk-0000001.npz"), "wb") as f:
@@ -386,7 +387,7 @@ repeats = 2000
 
 
 def test_a_sweep_being_written_by_another_process_is_left_alone(tmp_path):
-    from flonon_ti.store import Journal
+    from flonon_ti.journal import Journal
     out = str(tmp_path / "s.h5")
     other = Journal(out)
     other.lock()                                  # as a running `flonon sweep` holds it

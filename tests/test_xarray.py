@@ -6,7 +6,7 @@ import pytest
 
 import flonon_ti as fl
 from flonon_ti.config import parse_config
-from flonon_ti.sweep import run_config
+from flonon_ti.runs import run_config
 
 xr = pytest.importorskip("xarray")
 pytest.importorskip("h5netcdf")
