@@ -49,7 +49,9 @@ for a config given as text) or ``"MODULE:CLASS"`` (imported with the normal
 (numbers, strings, booleans, lists, tables).  The file or module is
 imported, the class checked, its arguments bound and one instance built (and
 its laws' signatures checked) while the config is parsed, so a bad name or
-argument is reported before anything runs.  The parsed :class:`Config`
+argument is reported before anything runs (the loader is
+:mod:`flonon_ti.plugins`).  Naming a file runs it, when the config is read:
+treat a config from elsewhere like a script.  The parsed :class:`Config`
 keeps the name as a :class:`PhysicsSpec` (``Config.physics``: plain data) and
 the instance in ``Config.simulate["physics"]``; sweep workers re-create the
 instance from the spec (:meth:`PhysicsSpec.create`), once per process, and
@@ -82,15 +84,10 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
-import hashlib
-import importlib
-import importlib.util
-import inspect
 import json
 import math
 import os
 import re
-import sys
 import tomllib
 from dataclasses import dataclass, field
 from numbers import Integral, Real
@@ -99,6 +96,7 @@ import numpy as np
 
 from .forcing import AC, DC, Impulse
 from .params import CGS_ONLY, DIMENSIONLESS_ONLY, PARAMETERS, keys_of
+from .plugins import PhysicsSpec, physics_spec  # noqa: F401  (names of this module too)
 
 __all__ = [
     "Config", "SweepSpec", "Draw", "PhysicsSpec", "ConfigError", "load_config", "parse_config",
@@ -151,57 +149,6 @@ class SweepSpec:
     seed: int | None = None
     random: dict = field(default_factory=dict)     # key -> Draw
     chunk_size: int | None = None
-
-
-@dataclass(frozen=True)
-class PhysicsSpec:
-    """A Physics class named in a config: plain data that any process can turn into an instance.
-
-    Attributes
-    ----------
-    text : the config's value, e.g. ``"my_laws.py:SpacingController"``.
-    class_name : the class's name (``Outer.Inner`` for a nested class).
-    path : absolute path of the ``.py`` file, or None for a module.
-    module : the module's name, or None for a file.
-    args : the constructor's keyword arguments (``[physics_args]``).
-    digest : SHA-256 of the file (of the module's file) when it was parsed.
-    """
-
-    text: str
-    class_name: str
-    path: str | None = None
-    module: str | None = None
-    args: dict = field(default_factory=dict)
-    digest: str = ""
-
-    def create(self):
-        """The Physics instance, built once per process and spec (so its kernel compiles once).
-
-        Raises
-        ------
-        ConfigError
-            If the file is gone or changed since the spec was made, or the
-            class or its arguments no longer fit.
-        """
-        key = self._key()
-        instance = _INSTANCES.get(key)
-        if instance is None:
-            cls, digest = _physics_class(self.path or self.module, self.class_name, self.path is not None)
-            if self.digest and digest != self.digest:
-                where = self.path or self.module
-                raise ConfigError(f"physics: {where!r} changed since the configuration was read "
-                                  "(its results would differ); read the configuration again")
-            instance = _INSTANCES[key] = _physics_instance(cls, self.class_name, self.args)
-        return instance
-
-    def _key(self):
-        return (self.path or self.module, self.class_name, json.dumps(self.args, sort_keys=True, default=str),
-                self.digest)
-
-    def record(self) -> str:
-        """JSON of what names the class: stored in output files (``physics`` attribute)."""
-        return json.dumps({"physics": self.text, "class": self.class_name, "path": self.path,
-                           "module": self.module, "args": self.args, "sha256": self.digest}, default=str)
 
 
 @dataclass(frozen=True)
@@ -573,150 +520,3 @@ def _draw(key, label, spec, n, kwargs):
         raise ConfigError(f"{label}: {key} is also set at the top level; set it in one place "
                           f"(a top-level value is kept only for the flyers not listed in {label}.flyers)")
     return Draw(key=key, distribution=dist, args=args, per=per, flyers=tuple(int(i) for i in flyers))
-
-
-# ----------------------------------------------------------------- physics
-
-_MODULE_NAME = re.compile(r"^[A-Za-z_]\w*(\.[A-Za-z_]\w*)*$")
-_FORMS = '"FILE.py:CLASS" (a path relative to the config file) or "MODULE:CLASS"'
-# One instance per (class, arguments, source) and process: each compiles its kernel once.
-_INSTANCES: dict = {}
-
-
-def physics_spec(value, args, folder) -> PhysicsSpec:
-    """Check the ``physics`` key and ``[physics_args]``; return the spec (the class is imported here).
-
-    Raises
-    ------
-    ConfigError
-        Naming ``physics`` (or ``physics_args``) on a malformed value, a
-        missing file or module, a missing class, a class that is not a
-        subclass of fl.Physics, or arguments its constructor does not take.
-    """
-    if not isinstance(value, str):
-        raise ConfigError(f"physics has the wrong type: expected a string {_FORMS}, "
-                          f"found {_kind(value)} ({value!r})")
-    where, sep, class_name = value.strip().rpartition(":")
-    if not sep or not where or not class_name:
-        raise ConfigError(f"physics = {value!r}: expected {_FORMS}")
-    if not all(part.isidentifier() for part in class_name.split(".")):
-        raise ConfigError(f"physics = {value!r}: {class_name!r} is not a class name")
-    if not isinstance(args, dict):
-        raise ConfigError(f"physics_args has the wrong type: expected a table ([physics_args]), "
-                          f"found {_kind(args)} ({args!r})")
-    is_file = where.endswith(".py")
-    if is_file:
-        where = os.path.normpath(os.path.join(folder, os.path.expanduser(where)))
-    elif not _MODULE_NAME.match(where):
-        raise ConfigError(f"physics = {value!r}: {where!r} is neither a file ending in .py nor a module name")
-    cls, digest = _physics_class(where, class_name, is_file)
-    spec = PhysicsSpec(text=value, class_name=class_name, path=where if is_file else None,
-                       module=None if is_file else where, args=dict(args), digest=digest)
-    if spec._key() not in _INSTANCES:
-        # Built here: the arguments fit and the laws check out before anything runs.
-        _INSTANCES[spec._key()] = _physics_instance(cls, class_name, args)
-    return spec
-
-
-def _file_digest(path):
-    with open(path, "rb") as f:
-        return hashlib.sha256(f.read()).hexdigest()
-
-
-def _import_file(path):
-    """Import the file at ``path`` as a module (once per content); return (module, digest)."""
-    if not os.path.exists(path):
-        raise ConfigError(f"physics: file {path!r} does not exist")
-    if not os.path.isfile(path):
-        raise ConfigError(f"physics: {path!r} is not a file")
-    try:
-        digest = _file_digest(path)
-    except OSError as exc:
-        raise ConfigError(f"physics: file {path!r} cannot be read: {exc}") from None
-    stem = re.sub(r"\W", "_", os.path.splitext(os.path.basename(path))[0])
-    name = f"flonon_physics_{stem}_{digest[:12]}"
-    module = sys.modules.get(name)
-    if module is None:
-        spec = importlib.util.spec_from_file_location(name, path)
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module          # Taichi reads the laws' source through it
-        try:
-            spec.loader.exec_module(module)
-        except BaseException as exc:
-            del sys.modules[name]
-            if not isinstance(exc, Exception):
-                raise
-            raise ConfigError(f"physics: file {path!r} cannot be imported: {type(exc).__name__}: {exc}") from None
-    return module, digest
-
-
-def _import_module(name):
-    try:
-        module = importlib.import_module(name)
-    except ModuleNotFoundError as exc:
-        if exc.name and (name == exc.name or name.startswith(exc.name + ".")):
-            raise ConfigError(f"physics: no module named {name!r} (a module must be importable, e.g. on "
-                              "PYTHONPATH; a file path must end in .py)") from None
-        raise ConfigError(f"physics: module {name!r} cannot be imported: ModuleNotFoundError: {exc}") from None
-    except Exception as exc:
-        raise ConfigError(f"physics: module {name!r} cannot be imported: {type(exc).__name__}: {exc}") from None
-    source = getattr(module, "__file__", None)
-    try:
-        digest = _file_digest(source) if source else ""
-    except OSError:
-        digest = ""
-    return module, digest
-
-
-def _physics_class(where, class_name, is_file):
-    """The class named ``class_name`` in the file or module ``where``, and the source's digest."""
-    from .physics import Physics
-    module, digest = _import_file(where) if is_file else _import_module(where)
-    shown = f"file {where!r}" if is_file else f"module {where!r}"
-    obj = module
-    for part in class_name.split("."):
-        obj = getattr(obj, part, None)
-        if obj is None:
-            found = sorted(k for k, v in vars(module).items()
-                           if isinstance(v, type) and issubclass(v, Physics) and v.__module__ == module.__name__)
-            hint = f" (it defines {', '.join(found)})" if found else " (it defines no subclass of fl.Physics)"
-            raise ConfigError(f"physics: {shown} has no class {class_name!r}{hint}")
-    if not isinstance(obj, type):
-        raise ConfigError(f"physics: {class_name!r} in {shown} is not a class but {_kind(obj)}")
-    if not issubclass(obj, Physics):
-        raise ConfigError(f"physics: {class_name} in {shown} is not a subclass of fl.Physics")
-    return obj, digest
-
-
-def _physics_instance(cls, class_name, args):
-    """``cls(**args)``, its laws checked; ConfigError naming physics_args or physics otherwise."""
-    from .physics import check_physics
-    try:
-        signature = inspect.signature(cls)
-    except (TypeError, ValueError):
-        signature = None
-    if signature is not None:
-        params = signature.parameters.values()
-        if not any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params):
-            names = [p.name for p in params if p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD,
-                                                          inspect.Parameter.KEYWORD_ONLY)]
-            for key in args:
-                if key not in names:
-                    close = difflib.get_close_matches(key, names, n=1)
-                    hint = f" (did you mean {close[0]!r}?)" if close else ""
-                    raise ConfigError(f"physics_args.{key}: {class_name}{signature} has no argument "
-                                      f"{key!r}{hint}")
-        try:
-            signature.bind(**args)
-        except TypeError as exc:
-            raise ConfigError(f"physics_args: {class_name}{signature}: {exc}") from None
-    try:
-        instance = cls(**args)
-    except Exception as exc:
-        shown = ", ".join(f"{k}={v!r}" for k, v in args.items())
-        raise ConfigError(f"physics_args: {class_name}({shown}) failed: {type(exc).__name__}: {exc}") from None
-    try:
-        check_physics(instance)
-    except ValueError as exc:
-        raise ConfigError(f"physics: {class_name}: {exc}") from None
-    return instance

@@ -647,3 +647,6 @@ def config_text(config: dict) -> str:
     """The call's keywords as JSON (kept here for old imports; see :func:`flonon_ti.params.config_text`)."""
     from .params import config_text as text
     return text(config)
+
+
+code_fingerprint()      # at import: the fingerprint of the code this process actually loaded

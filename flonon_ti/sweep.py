@@ -18,7 +18,12 @@ any kernel runs), then submits the chunks to Dask: an embedded
 forked, Taichi initialised in each by the first task), or an existing
 cluster at ``scheduler``.  Finished chunks stream back to the client, the
 single writer, which journals each in ``OUT.h5.parts/`` (see
-:mod:`flonon_ti.store`); when all are in it merges them into ``OUT.h5``.
+:mod:`flonon_ti.journal`) while holding the output's lock; when all are in it
+merges them into ``OUT.h5``.  The journal records the code fingerprint
+(:func:`flonon_ti.store.code_fingerprint`): a sweep is resumed, and its
+chunks computed by workers, only with the code that started it.  The
+output's folder and free space are checked before anything is computed.
+``flonon run``'s single-call writer is :mod:`flonon_ti.runs`.
 A killed worker's chunk is rescheduled by Dask (an exception is retried
 twice); a killed client loses only the chunks in flight, and ``resume=True``
 computes only the chunks that have no journal file.
