@@ -25,7 +25,7 @@ from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem
 from .physics import Physics
 from .result import Result
 from .stepper import METHODS, N_ACC, NOT_PENDING, STATS_NAMES, STATUS_NAMES, STATUS_OK, advance, vec3, vec4, vec6
-from .store import config_text
+from .params import config_text
 
 __all__ = ["run", "DEFAULT_PHYSICS", "FLYER_STEPS_PER_LAUNCH"]
 
