@@ -1,6 +1,8 @@
 """A pure-Python twin of the stepping kernel, for small problems and tests.
 
-It implements the same schemes as :mod:`flonon_ti.stepper` (Adams-Bashforth 4
+The class :class:`Twin` carries the kernel's function names (``flyer_rates``,
+``rk4_flyer``, ``check_events``, ``step_formation``, ...) so the two read side
+by side.  It implements the same schemes as :mod:`flonon_ti.stepper` (Adams-Bashforth 4
 or Adams-Bashforth-Moulton 6 in PEC mode, started by RK4, or RK4 throughout;
 the steady past, cubic Hermite knots, the latest-passage root on them, the same
 events), written plainly with Python floats and lists so that it can be read
@@ -18,9 +20,9 @@ from .forcing import KIND_AC, KIND_DC, KIND_IMPULSE
 from .history import COS_SERIES, RESYNC_STEPS, ROTATION_LIMIT, SIN_SERIES
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem
 
-__all__ = ["reference_run"]
-
 from .schemes import AB4, ABM6, RK4_TABLEAU, SCHEMES
+
+__all__ = ["reference_run", "Twin"]
 
 _AB6 = ABM6.predictor
 _AM6 = ABM6.corrector
@@ -187,6 +189,293 @@ def _applied_force(table, n, t):
     return total
 
 
+# The passage codes (the kernel's PASSAGE_* and CODE_NONFINITE); of several in
+# one step, the worst (first here) names the event.
+PASSAGE_FOUND = "found"
+WORST_FIRST = ("nonfinite", "too_old", "ahead")
+
+
+class Twin:
+    """One formation stepped in plain Python; each method is the kernel's function of the same name.
+
+    State: ``x``, ``u``, ``theta`` (lists over flyers), one :class:`_Past` per
+    flyer, the past accelerations (newest first), the event bookkeeping, and
+    the saved positions and speeds (n_saves, N).
+    """
+
+    def __init__(self, problem: Problem, formation: int = 0):
+        e = formation
+        form = problem.form[e]
+        fl = problem.flyer[e]
+        n = problem.n_flyers
+        self.problem, self.form, self.n_flyers = problem, form, n
+        self.forcing = [tuple(row) for row in problem.forcing[e]]
+        self.h = form[FORMATION_COLUMNS["dt"]]
+        self.thrust, self.drag = form[FORMATION_COLUMNS["thrust"]], form[FORMATION_COLUMNS["drag"]]
+        self.inv_tau = form[FORMATION_COLUMNS["inv_tau"]]
+        self.cyclic = form[FORMATION_COLUMNS["cyclic"]] > 0.5
+        self.length = form[FORMATION_COLUMNS["length"]]
+        self.capacity = problem.history_length
+        self.j0 = self.capacity - 1           # knot index of t = 0
+        self.x, self.u, self.theta = list(problem.x0[e]), list(problem.u0[e]), list(problem.theta0[e])
+        self.omega = [fl[i, FLYER_COLUMNS["omega"]] for i in range(n)]
+        self.amp = [fl[i, FLYER_COLUMNS["amplitude"]] for i in range(n)]
+        self.inv_mass = [fl[i, FLYER_COLUMNS["inv_mass"]] for i in range(n)]
+        self.past = [_Past(self.x[i], self.u[i], self.theta[i], self.omega[i], self.h, self.capacity)
+                     for i in range(n)]
+        self.accel_history = [[0.0] * 6 for _ in range(n)]   # newest first
+        self.start = SCHEMES[problem.method].startup_steps
+        self.stride = problem.save_stride
+        n_saves = problem.n_steps // self.stride + 1 if self.stride else 1
+        self.xs, self.us = np.full((n_saves, n), np.nan), np.full((n_saves, n), np.nan)
+        if self.stride:
+            self.xs[0], self.us[0] = self.x, self.u
+        self.status, self.event_time, self.event_flyer, self.alive = "ok", math.nan, 0, n
+        self.flyer_status, self.flyer_event_time = ["ok"] * n, [math.nan] * n
+        self.sep_since = [None] * n       # when a pending separation crossed its threshold
+        self.frozen = False
+
+    def column(self, name):
+        """The formation table's entry ``name``."""
+        return self.form[FORMATION_COLUMNS[name]]
+
+    def upstream_of(self, i):
+        if i > 0:
+            return i - 1
+        return self.n_flyers - 1 if self.cyclic else -1
+
+    # The right-hand side.
+
+    def wake_from_passage(self, up, t, j, sigma):
+        """The wake met at time t from flyer up's passage at t_j + sigma h."""
+        h = self.h
+        k0, k1 = self.past[up].get(j), self.past[up].get(j + 1)
+        theta_up, _ = _hermite(k0[2], k0[3], k1[2], k1[3], h, sigma)
+        rate_up = k0[3] + sigma * (k1[3] - k0[3])
+        heave_up = self.amp[up] * rate_up / (2 * math.pi) * _cos_sin_near(k0[4], k0[5], k0[2], theta_up)[0]
+        delay = t - ((j - self.j0) + sigma) * h
+        return heave_up * math.exp(-delay * self.inv_tau) if self.inv_tau > 0 else heave_up
+
+    def flyer_rates(self, i, t, xi, ui, thi, newest_up, own):
+        """(code, dX/dt, dU/dt, dtheta/dt) of flyer i; ``own`` its knot at the step's start."""
+        own_heave = self.amp[i] * self.omega[i] / (2 * math.pi) * _cos_sin_near(own[4], own[5], own[2], thi)[0]
+        wake, code = 0.0, PASSAGE_FOUND
+        up = self.upstream_of(i)
+        if up >= 0 and not abs(xi) <= 1e300:
+            code = "nonfinite"
+        elif up >= 0:
+            upstream = self.past[up]
+            target = xi - self.length if i == 0 else xi
+            code, j, sigma = _latest_passage(upstream, target, newest_up)
+            oldest = upstream.get(newest_up - self.capacity + 1)[0]
+            if code == "too_old" and oldest - target > upstream.get(newest_up)[0] - oldest:
+                code = "nonfinite"        # a whole buffer's span behind in one step: blown up
+            if code == PASSAGE_FOUND:
+                wake = self.wake_from_passage(up, t, j, sigma)
+        rel = own_heave - wake
+        a, b = self.thrust, self.drag
+        acc = (a * rel * rel - b * math.sqrt(abs(ui)) * ui + a * _applied_force(self.forcing, i, t)) * self.inv_mass[i]
+        return code, ui, acc, self.omega[i]
+
+    # The schemes: each returns (codes, new state, newest acceleration, older ones).
+
+    def rk4_flyer(self, i, t, y, newest_up, own):
+        h = self.h
+        c1, *k1 = self.flyer_rates(i, t, *y, newest_up, own)
+        c2, *k2 = self.flyer_rates(i, t + h / 2, *(y[m] + h / 2 * k1[m] for m in range(3)), newest_up, own)
+        c3, *k3 = self.flyer_rates(i, t + h / 2, *(y[m] + h / 2 * k2[m] for m in range(3)), newest_up, own)
+        c4, *k4 = self.flyer_rates(i, t + h, *(y[m] + h * k3[m] for m in range(3)), newest_up, own)
+        wt, w = RK4_TABLEAU["b"], h / RK4_TABLEAU["b_denominator"]
+        new = [y[m] + w * (wt[0] * k1[m] + wt[1] * k2[m] + wt[2] * k3[m] + wt[3] * k4[m]) for m in range(3)]
+        return {c1, c2, c3, c4}, new, k1[1], self.accel_history[i]
+
+    def ab4_flyer(self, i, t, y, newest_up, own, j_now):
+        """Adams-Bashforth 4: slopes of X and theta from the knots, of U kept."""
+        c1, *k1 = self.flyer_rates(i, t, *y, newest_up, own)
+        p1, p2, p3 = (self.past[i].get(j_now - d) for d in (1, 2, 3))
+        f1, f2, f3 = self.accel_history[i][:3]
+        c, w = AB4.predictor, self.h / AB4.denominator
+        new = [y[0] + w * (c[0] * k1[0] + c[1] * p1[1] + c[2] * p2[1] + c[3] * p3[1]),
+               y[1] + w * (c[0] * k1[1] + c[1] * f1 + c[2] * f2 + c[3] * f3),
+               y[2] + w * (c[0] * k1[2] + c[1] * p1[3] + c[2] * p2[3] + c[3] * p3[3])]
+        return {c1}, new, k1[1], self.accel_history[i]
+
+    def abm6_flyer(self, i, t, y, newest_up, own, j_now, first):
+        """ABM6, PEC: predict (AB6), evaluate at t + h, correct (AM6).
+
+        The acceleration at the prediction is kept as the next step's f_k; on
+        the first step after the RK4 start (``first``) f_k is evaluated here.
+        """
+        h = self.h
+        codes = set()
+        acc = self.accel_history[i]
+        if first:
+            c0, _, f_now, _ = self.flyer_rates(i, t, *y, newest_up, own)
+            codes.add(c0)
+            acc = [f_now] + acc[:5]
+        knots = [self.past[i].get(j_now - d) for d in range(6)]
+        slopes = ([kn[1] for kn in knots], acc, [kn[3] for kn in knots])   # of X, U, theta
+        w = h / ABM6.denominator
+        guess = [y[m] + w * _ab6_sum(slopes[m]) for m in range(3)]
+        c1, *kp = self.flyer_rates(i, t + h, *guess, newest_up, own)
+        codes.add(c1)
+        new = [(y[m] + w * _am6_known_sum(slopes[m])) + (w * _AM6[0]) * kp[m] for m in range(3)]
+        return codes, new, kp[1], acc
+
+    # Spacings and events.
+
+    def bond(self, i, up, j):
+        """Gap at knot j, and the event spacing: in units of the initial wavelength U0 / f_up."""
+        kn, ku = self.past[i].get(j), self.past[up].get(j)
+        gap = ku[0] - kn[0] + (self.length if i == 0 else 0.0)
+        return gap, gap * (ku[3] / (2 * math.pi)) / self.column("reference_speed")
+
+    def physical_spacing(self, i, up, j):
+        """The paper's S with the upstream flyer's mean speed over its last period."""
+        kn, ku = self.past[i].get(j), self.past[up].get(j)
+        gap = ku[0] - kn[0] + (self.length if i == 0 else 0.0)
+        m = max(1, math.floor(2 * math.pi / (self.omega[up] * self.h) + 0.5))
+        flown = ku[0] - self.past[up].get(j - m)[0]
+        return gap * (ku[3] / (2 * math.pi)) * (m * self.h) / flown if flown > 0 else 1e300
+
+    def crossing_time(self, t, before, after, thr):
+        frac = 1.0 if before == after else min(max((before - thr) / (before - after), 0.0), 1.0)
+        return t + frac * self.h
+
+    def contact_time(self, i, up, j):
+        """Overtaking within a step: the gap closed at the knot's speeds."""
+        h = self.h
+        gap, _ = self.bond(i, up, j)
+        kn, ku = self.past[i].get(j), self.past[up].get(j)
+        thr = max(self.column("collision_gap"),
+                  self.column("collision_spacing") * self.column("reference_speed") / (ku[3] / (2 * math.pi)))
+        closing = (kn[1] - ku[1]) * h
+        frac = min(max((gap - thr) / closing, 0.0), 1.0) if closing > 0 else 1.0
+        return (j - self.j0) * h + frac * h
+
+    def passage_event(self, i, code, j_now):
+        up, t = self.upstream_of(i), (j_now - self.j0) * self.h
+        if code == "nonfinite":
+            return "diverged", t + self.h
+        if code == "ahead":
+            return "collision", self.contact_time(i, up, j_now)
+        if self.cyclic:
+            return "stall", t + self.h
+        if self.physical_spacing(i, up, j_now) > self.column("separation_spacing"):
+            return "separation", t + self.h if self.sep_since[i] is None else self.sep_since[i]
+        return "history_exceeded", t + self.h
+
+    def record_event(self, kind, i, time):
+        if self.status == "ok":
+            self.status, self.event_time, self.event_flyer = kind, time, i + 1
+        if self.problem.truncate and i >= 1:
+            for m in range(i, self.alive):
+                self.flyer_status[m], self.flyer_event_time[m] = kind, time
+            self.alive = min(self.alive, i)
+        else:
+            self.flyer_status[i], self.flyer_event_time[i] = kind, time
+            self.frozen = True
+
+    def bond_event(self, i, up, t, j_new):
+        """Collision or separation of flyer i's bond after the step: (kind or None, time)."""
+        gap, s = self.bond(i, up, j_new)
+        gap0, s0 = self.bond(i, up, j_new - 1)
+        threshold = self.column("separation_spacing")
+        if s < self.column("collision_spacing"):
+            return "collision", self.crossing_time(t, s0, s, self.column("collision_spacing"))
+        if gap < self.column("collision_gap"):
+            return "collision", self.crossing_time(t, gap0, gap, self.column("collision_gap"))
+        if not self.cyclic and self.physical_spacing(i, up, j_new) > threshold:
+            # Beyond the threshold: a separation once it has stayed there a whole dwell.
+            if self.sep_since[i] is None:
+                self.sep_since[i] = self.crossing_time(t, self.physical_spacing(i, up, j_new - 1),
+                                                       self.physical_spacing(i, up, j_new), threshold)
+            if t + self.h - self.sep_since[i] >= self.column("separation_dwell"):
+                return "separation", self.sep_since[i]
+        elif not self.cyclic:
+            self.sep_since[i] = None
+        return None, t + self.h
+
+    def check_events(self, k):
+        """Thresholds on spacing, gap and speed after the step from t_k (first flyer wins)."""
+        t = k * self.h
+        j_new = k + self.j0 + 1
+        for i in range(self.alive):
+            if self.frozen:
+                break
+            kn, kb = self.past[i].get(j_new), self.past[i].get(j_new - 1)
+            up = self.upstream_of(i)
+            kind, time = None, t + self.h
+            if up >= 0 and up != i:
+                kind, time = self.bond_event(i, up, t, j_new)
+            if kind is None and kn[1] <= self.column("stall_speed"):
+                kind, time = "stall", self.crossing_time(t, kb[1], kn[1], self.column("stall_speed"))
+            if kind is not None:
+                self.record_event(kind, i, time)
+
+    # The step.
+
+    def step_flyer(self, i, k, j_now):
+        """Flyer i's step with the problem's scheme: (codes, new state)."""
+        t = k * self.h
+        newest_up = j_now if i == 0 else j_now + 1
+        y = (self.x[i], self.u[i], self.theta[i])
+        own = self.past[i].get(j_now)
+        if self.problem.method == "rk4" or k < self.start:
+            codes, new, newest_accel, older = self.rk4_flyer(i, t, y, newest_up, own)
+        elif self.problem.method == "ab4":
+            codes, new, newest_accel, older = self.ab4_flyer(i, t, y, newest_up, own, j_now)
+        else:
+            codes, new, newest_accel, older = self.abm6_flyer(i, t, y, newest_up, own, j_now, k == self.start)
+        self.accel_history[i] = [newest_accel] + older[:5]
+        if codes == {PASSAGE_FOUND} and not (all(abs(v) <= 1e300 for v in new) and abs(new[1]) <= 1e12):
+            codes = {"nonfinite"}
+        return codes, new
+
+    def append_knot(self, i, k, j_now, new):
+        self.x[i], self.u[i], self.theta[i] = new
+        old = self.past[i].get(j_now)
+        if (k + 1) % RESYNC_STEPS == 0:
+            c, s = math.cos(new[2]), math.sin(new[2])
+        else:
+            c, s = _cos_sin_near(old[4], old[5], old[2], new[2])
+        self.past[i].append((new[0], new[1], new[2], self.omega[i], c, s))
+
+    def step_formation(self, k):
+        """Every live flyer from t_k to t_{k+1}, leader first, then the events."""
+        j_now = k + self.j0
+        i = 0
+        while i < self.alive and not self.frozen:
+            codes, new = self.step_flyer(i, k, j_now)
+            if codes != {PASSAGE_FOUND}:
+                worst = next(c for c in WORST_FIRST if c in codes)
+                kind, time = self.passage_event(i, worst, j_now)
+                self.record_event(kind, i, time)
+                break                     # flyers behind wait; a truncated formation still checks events
+            self.append_knot(i, k, j_now, new)
+            i += 1
+        if not self.frozen:
+            self.check_events(k)
+
+    def save(self, k):
+        if not self.frozen and self.stride and (k + 1) % self.stride == 0:
+            slot = (k + 1) // self.stride
+            self.xs[slot, :self.alive] = self.x[:self.alive]
+            self.us[slot, :self.alive] = self.u[:self.alive]
+
+    def run(self) -> dict:
+        for k in range(self.problem.n_steps):
+            if self.frozen:
+                break
+            self.step_formation(k)
+            self.save(k)
+        if not self.stride:
+            self.xs[0, :self.alive], self.us[0, :self.alive] = self.x[:self.alive], self.u[:self.alive]
+        return {"X": self.xs, "U": self.us, "status": self.status, "event_time": self.event_time,
+                "event_flyer": self.event_flyer, "n_alive": self.flyer_status.count("ok"),
+                "flyer_status": self.flyer_status, "flyer_event_time": self.flyer_event_time}
+
+
 def reference_run(problem: Problem, formation: int = 0) -> dict:
     """Run one formation of ``problem`` with the twin; dimensionless outputs.
 
@@ -194,218 +483,4 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
     (NaN after an event), "status" (str), "event_time", "event_flyer", "n_alive",
     "flyer_status" (list of str), "flyer_event_time" (list).
     """
-    e = formation
-    form = problem.form[e]
-    fl = problem.flyer[e]
-    table = [tuple(row) for row in problem.forcing[e]]
-    n = problem.n_flyers
-    h = form[FORMATION_COLUMNS["dt"]]
-    a, b = form[FORMATION_COLUMNS["thrust"]], form[FORMATION_COLUMNS["drag"]]
-    inv_tau = form[FORMATION_COLUMNS["inv_tau"]]
-    cyclic = form[FORMATION_COLUMNS["cyclic"]] > 0.5
-    length = form[FORMATION_COLUMNS["length"]]
-    cap = problem.history_length
-    j0 = cap - 1
-    x = list(problem.x0[e])
-    u = list(problem.u0[e])
-    th = list(problem.theta0[e])
-    omega = [fl[i, FLYER_COLUMNS["omega"]] for i in range(n)]
-    amp = [fl[i, FLYER_COLUMNS["amplitude"]] for i in range(n)]
-    inv_m = [fl[i, FLYER_COLUMNS["inv_mass"]] for i in range(n)]
-    past = [_Past(x[i], u[i], th[i], omega[i], h, cap) for i in range(n)]
-    accel_history = [[0.0] * 6 for _ in range(n)]   # newest first
-    start = SCHEMES[problem.method].startup_steps
-
-    stride = problem.save_stride
-    n_saves = problem.n_steps // stride + 1 if stride else 1
-    xs = np.full((n_saves, n), np.nan)
-    us = np.full((n_saves, n), np.nan)
-    if stride:
-        xs[0], us[0] = x, u
-    status, event_time, event_flyer, alive = "ok", math.nan, 0, n
-    flyer_status, flyer_event_time = ["ok"] * n, [math.nan] * n
-    sep_since = [None] * n          # when a pending separation crossed its threshold
-    frozen = False
-
-    def upstream(i):
-        if i > 0:
-            return i - 1
-        return n - 1 if cyclic else -1
-
-    def rates(i, t, xi, ui, thi, newest_up):
-        mine = past[i].get(j_now)     # the flyer's knot at t_k (the loop's current step)
-        own = amp[i] * omega[i] / (2 * math.pi) * _cos_sin_near(mine[4], mine[5], mine[2], thi)[0]
-        wake, code = 0.0, "found"
-        up = upstream(i)
-        if up >= 0 and not abs(xi) <= 1e300:
-            code = "nonfinite"
-        elif up >= 0:
-            target = xi - length if i == 0 else xi
-            code, j, sigma = _latest_passage(past[up], target, newest_up)
-            oldest = past[up].get(newest_up - cap + 1)[0]
-            if code == "too_old" and oldest - target > past[up].get(newest_up)[0] - oldest:
-                code = "nonfinite"        # a whole buffer's span behind in one step: blown up
-            if code == "found":
-                k0, k1 = past[up].get(j), past[up].get(j + 1)
-                theta_up, _ = _hermite(k0[2], k0[3], k1[2], k1[3], h, sigma)
-                rate_up = k0[3] + sigma * (k1[3] - k0[3])
-                heave_up = amp[up] * rate_up / (2 * math.pi) * _cos_sin_near(k0[4], k0[5], k0[2], theta_up)[0]
-                delay = t - ((j - j0) + sigma) * h
-                wake = heave_up * math.exp(-delay * inv_tau) if inv_tau > 0 else heave_up
-        rel = own - wake
-        acc = (a * rel * rel - b * math.sqrt(abs(ui)) * ui + a * _applied_force(table, i, t)) * inv_m[i]
-        return code, ui, acc, omega[i]
-
-    def spacing(i, up, knot_index):
-        # Event spacing: gap in units of the initial wavelength U0 / f_up.
-        kn, ku = past[i].get(knot_index), past[up].get(knot_index)
-        gap = ku[0] - kn[0] + (length if i == 0 else 0.0)
-        return gap, gap * (ku[3] / (2 * math.pi)) / form[FORMATION_COLUMNS["reference_speed"]]
-
-    def physical_spacing(i, up, knot_index):
-        # The paper's S with the upstream flyer's mean speed over its last period.
-        kn, ku = past[i].get(knot_index), past[up].get(knot_index)
-        gap = ku[0] - kn[0] + (length if i == 0 else 0.0)
-        m = max(1, math.floor(2 * math.pi / (omega[up] * h) + 0.5))
-        flown = ku[0] - past[up].get(knot_index - m)[0]
-        return gap * (ku[3] / (2 * math.pi)) * (m * h) / flown if flown > 0 else 1e300
-
-    def crossing(t, before, after, thr):
-        frac = 1.0 if before == after else min(max((before - thr) / (before - after), 0.0), 1.0)
-        return t + frac * h
-
-    def contact_time(i, up, j):
-        # Overtaking within a step: the gap closed at the knot's speeds.
-        gap, _ = spacing(i, up, j)
-        kn, ku = past[i].get(j), past[up].get(j)
-        thr = max(form[FORMATION_COLUMNS["collision_gap"]],
-                  form[FORMATION_COLUMNS["collision_spacing"]] * form[FORMATION_COLUMNS["reference_speed"]] / (ku[3] / (2 * math.pi)))
-        closing = (kn[1] - ku[1]) * h
-        frac = min(max((gap - thr) / closing, 0.0), 1.0) if closing > 0 else 1.0
-        return (j - j0) * h + frac * h
-
-    def passage_event(i, code, j_now):
-        up, t = upstream(i), (j_now - j0) * h
-        if code == "nonfinite":
-            return "diverged", t + h
-        if code == "ahead":
-            return "collision", contact_time(i, up, j_now)
-        if cyclic:
-            return "stall", t + h
-        if physical_spacing(i, up, j_now) > form[FORMATION_COLUMNS["separation_spacing"]]:
-            return "separation", t + h if sep_since[i] is None else sep_since[i]
-        return "history_exceeded", t + h
-
-    def event(kind, i, time):
-        nonlocal status, event_time, event_flyer, alive, frozen
-        if status == "ok":
-            status, event_time, event_flyer = kind, time, i + 1
-        if problem.truncate and i >= 1:
-            for m in range(i, alive):
-                flyer_status[m], flyer_event_time[m] = kind, time
-            alive = min(alive, i)
-        else:
-            flyer_status[i], flyer_event_time[i] = kind, time
-            frozen = True
-
-    for k in range(problem.n_steps):
-        if frozen:
-            break
-        t = k * h
-        j_now = k + j0
-        i = 0
-        while i < alive and not frozen:
-            up = upstream(i)
-            newest_up = j_now if i == 0 else j_now + 1
-            y = (x[i], u[i], th[i])
-            if problem.method == "rk4" or k < start:
-                c1, *k1 = rates(i, t, *y, newest_up)
-                c2, *k2 = rates(i, t + h / 2, *(y[m] + h / 2 * k1[m] for m in range(3)), newest_up)
-                c3, *k3 = rates(i, t + h / 2, *(y[m] + h / 2 * k2[m] for m in range(3)), newest_up)
-                c4, *k4 = rates(i, t + h, *(y[m] + h * k3[m] for m in range(3)), newest_up)
-                codes = {c1, c2, c3, c4}
-                wt, w = RK4_TABLEAU["b"], h / RK4_TABLEAU["b_denominator"]
-                new = [y[m] + w * (wt[0] * k1[m] + wt[1] * k2[m] + wt[2] * k3[m] + wt[3] * k4[m]) for m in range(3)]
-                newest_accel, older = k1[1], accel_history[i]
-            elif problem.method == "ab4":
-                # Adams-Bashforth 4: slopes of X and theta from the knots, of U kept.
-                c1, *k1 = rates(i, t, *y, newest_up)
-                codes = {c1}
-                p1, p2, p3 = (past[i].get(j_now - d) for d in (1, 2, 3))
-                f1, f2, f3 = accel_history[i][:3]
-                c, w = AB4.predictor, h / AB4.denominator
-                new = [y[0] + w * (c[0] * k1[0] + c[1] * p1[1] + c[2] * p2[1] + c[3] * p3[1]),
-                       y[1] + w * (c[0] * k1[1] + c[1] * f1 + c[2] * f2 + c[3] * f3),
-                       y[2] + w * (c[0] * k1[2] + c[1] * p1[3] + c[2] * p2[3] + c[3] * p3[3])]
-                newest_accel, older = k1[1], accel_history[i]
-            else:
-                # ABM6, PEC: predict (AB6), evaluate at t + h, correct (AM6); the
-                # acceleration at the prediction is kept as the next step's f_k.
-                codes = set()
-                acc = accel_history[i]
-                if k == start:
-                    c0, _, f_now, _ = rates(i, t, *y, newest_up)
-                    codes.add(c0)
-                    acc = [f_now] + acc[:5]
-                knots = [past[i].get(j_now - d) for d in range(6)]
-                slopes = ([kn[1] for kn in knots], acc, [kn[3] for kn in knots])   # of X, U, theta
-                w = h / ABM6.denominator
-                guess = [y[m] + w * _ab6_sum(slopes[m]) for m in range(3)]
-                c1, *kp = rates(i, t + h, *guess, newest_up)
-                codes.add(c1)
-                new = [(y[m] + w * _am6_known_sum(slopes[m])) + (w * _AM6[0]) * kp[m] for m in range(3)]
-                newest_accel, older = kp[1], acc
-            accel_history[i] = [newest_accel] + older[:5]
-            if codes == {"found"} and not (all(abs(v) <= 1e300 for v in new) and abs(new[1]) <= 1e12):
-                codes = {"nonfinite"}
-            if codes != {"found"}:
-                worst = next(c for c in ("nonfinite", "too_old", "ahead") if c in codes)
-                kind, time = passage_event(i, worst, j_now)
-                event(kind, i, time)
-                break
-            x[i], u[i], th[i] = new
-            old = past[i].get(j_now)
-            if (k + 1) % RESYNC_STEPS == 0:
-                c, s = math.cos(new[2]), math.sin(new[2])
-            else:
-                c, s = _cos_sin_near(old[4], old[5], old[2], new[2])
-            past[i].append((new[0], new[1], new[2], omega[i], c, s))
-            i += 1
-        if not frozen:
-            j_new = j_now + 1
-            for i in range(alive):
-                if frozen:
-                    break
-                kn, kb = past[i].get(j_new), past[i].get(j_new - 1)
-                up = upstream(i)
-                kind, time = None, t + h
-                if up >= 0 and up != i:
-                    gap, s = spacing(i, up, j_new)
-                    gap0, s0 = spacing(i, up, j_new - 1)
-                    threshold = form[FORMATION_COLUMNS["separation_spacing"]]
-                    if s < form[FORMATION_COLUMNS["collision_spacing"]]:
-                        kind, time = "collision", crossing(t, s0, s, form[FORMATION_COLUMNS["collision_spacing"]])
-                    elif gap < form[FORMATION_COLUMNS["collision_gap"]]:
-                        kind, time = "collision", crossing(t, gap0, gap, form[FORMATION_COLUMNS["collision_gap"]])
-                    elif not cyclic and physical_spacing(i, up, j_new) > threshold:
-                        # Beyond the threshold: a separation once it has stayed there a whole dwell.
-                        if sep_since[i] is None:
-                            sep_since[i] = crossing(t, physical_spacing(i, up, j_new - 1),
-                                                    physical_spacing(i, up, j_new), threshold)
-                        if t + h - sep_since[i] >= form[FORMATION_COLUMNS["separation_dwell"]]:
-                            kind, time = "separation", sep_since[i]
-                    elif not cyclic:
-                        sep_since[i] = None
-                if kind is None and kn[1] <= form[FORMATION_COLUMNS["stall_speed"]]:
-                    kind, time = "stall", crossing(t, kb[1], kn[1], form[FORMATION_COLUMNS["stall_speed"]])
-                if kind is not None:
-                    event(kind, i, time)
-        if not frozen and stride and (k + 1) % stride == 0:
-            slot = (k + 1) // stride
-            xs[slot, :alive] = x[:alive]
-            us[slot, :alive] = u[:alive]
-    if not stride:
-        xs[0, :alive], us[0, :alive] = x[:alive], u[:alive]
-    return {"X": xs, "U": us, "status": status, "event_time": event_time,
-            "event_flyer": event_flyer, "n_alive": flyer_status.count("ok"),
-            "flyer_status": flyer_status, "flyer_event_time": flyer_event_time}
+    return Twin(problem, formation).run()
