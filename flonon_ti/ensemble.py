@@ -24,7 +24,10 @@ from .backend import ti
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem
 from .physics import Physics
 from .result import Result
-from .stepper import METHODS, N_ACC, NOT_PENDING, STATS_NAMES, STATUS_NAMES, STATUS_OK, advance, vec3, vec4, vec6
+from .stepper import (
+    METHODS, N_ACC, NOT_PENDING, STATS_NAMES, STATUS_COLUMNS, STATUS_NAMES, STATUS_OK, KernelArrays, advance, vec3, vec4,
+    vec6,
+)
 from .store import config_text
 
 __all__ = ["run", "DEFAULT_PHYSICS", "FLYER_STEPS_PER_LAUNCH"]
@@ -33,6 +36,8 @@ DEFAULT_PHYSICS = Physics()
 # Work per kernel launch: long enough to hide the launch, short enough for a
 # responsive progress bar and Ctrl-C.
 FLYER_STEPS_PER_LAUNCH = 4_000_000
+# The arrays read back after the last launch, in _gather's order.
+GATHERED = ("state", "status", "event_time", "flyer_kind", "flyer_time", "saves", "stats_out")
 
 
 @ti.kernel
@@ -58,12 +63,9 @@ def _ndarray(dtype, values, vector_length=0):
     return arr
 
 
-def run(problem: Problem, physics: "Physics | None" = None, progress: bool = False) -> Result:
-    """Advance ``problem`` to its end and return the :class:`Result`."""
-    backend.ensure_initialized()
-    physics = DEFAULT_PHYSICS if physics is None else physics
+def _device_arrays(problem: Problem, physics: Physics) -> KernelArrays:
+    """The kernel's arrays for ``problem``: initial state, steady past, empty event and output tables."""
     e, n, length = problem.n_formations, problem.n_flyers, problem.history_length
-
     state_np = np.stack([problem.x0, problem.u0, problem.theta0], axis=-1)
     state = _ndarray(vec3, state_np, 3)
     flyer = _ndarray(vec4, problem.flyer, 4)
@@ -91,7 +93,7 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     slopes_type = vec6 if problem.method == "abm6" else vec3      # past accelerations kept
     slopes = _ndarray(slopes_type, np.zeros((e, n, slopes_type.n)), slopes_type.n)
     status_np = np.zeros((e, 4), dtype=np.int32)
-    status_np[:, 2] = n
+    status_np[:, STATUS_COLUMNS.index("n_alive")] = n
     status = _ndarray(ti.i32, status_np)
     event_time = _ndarray(ti.f64, np.full(e, np.nan))
     flyer_kind = _ndarray(ti.i32, np.full((e, n), STATUS_OK, dtype=np.int32))
@@ -108,23 +110,34 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     stats_acc = _ndarray(ti.f64, np.zeros((e, n, N_ACC)))
     stats_out = _ndarray(ti.f64, np.full((e, max(n_windows, 1), n, len(STATS_NAMES)), np.nan))
 
+    return KernelArrays(
+        state=state, hist=hist, amp_hist=amp_hist, root_interval=root_interval, last_uncertified=last_uncertified,
+        slopes=slopes, form=form, flyer=flyer, forcing=forcing, status=status, event_time=event_time,
+        flyer_kind=flyer_kind, flyer_time=flyer_time, sep_since=sep_since, control=control, saves=saves,
+        stats_acc=stats_acc, stats_out=stats_out, next_formation=ti.ndarray(ti.i32, shape=(1,)))
+
+
+def run(problem: Problem, physics: "Physics | None" = None, progress: bool = False) -> Result:
+    """Advance ``problem`` to its end and return the :class:`Result`."""
+    backend.ensure_initialized()
+    physics = DEFAULT_PHYSICS if physics is None else physics
+    e = problem.n_formations
+    arrays = _device_arrays(problem, physics)
     n_lanes = e
     if backend.current_arch() == "cpu" and backend.thread_limit() < e:
         n_lanes = backend.thread_limit()
-    next_formation = ti.ndarray(ti.i32, shape=(1,))
 
     def launch(first, steps):
-        next_formation.fill(n_lanes)
-        advance(state, hist, amp_hist, root_interval, last_uncertified, slopes, form, flyer, forcing, status,
-                event_time, flyer_kind, flyer_time, sep_since, control, saves, stats_acc, stats_out, next_formation,
-                first, steps, problem.save_stride, problem.stats_stride, int(problem.truncate), n_lanes,
-                METHODS[problem.method], physics)
+        arrays.next_formation.fill(n_lanes)
+        advance(**arrays._asdict(), first_step=first, n_steps=steps, save_stride=problem.save_stride,
+                stats_stride=problem.stats_stride, truncate=int(problem.truncate), n_lanes=n_lanes,
+                method=METHODS[problem.method], physics=physics)
 
     # The first launch is one step: it is the one that may compile, so the
     # notice covers it and the bar's rate and ETA start after it.
     with _compile_notice(progress, (problem.method, id(physics))):
         launch(0, min(1, problem.n_steps))
-    chunk = max(1, min(problem.n_steps, FLYER_STEPS_PER_LAUNCH // max(1, e * n)))
+    chunk = max(1, min(problem.n_steps, FLYER_STEPS_PER_LAUNCH // max(1, e * problem.n_flyers)))
     bar = _progress_bar(problem, progress)
     for first in range(min(1, problem.n_steps), problem.n_steps, chunk):
         steps = min(chunk, problem.n_steps - first)
@@ -133,8 +146,8 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
             bar.update(steps)
     if bar is not None:
         bar.close()
-    return _gather(problem, state.to_numpy(), status.to_numpy(), event_time.to_numpy(),
-                   flyer_kind.to_numpy(), flyer_time.to_numpy(), saves.to_numpy(), stats_out.to_numpy(), n_windows)
+    n_windows = problem.n_steps // problem.stats_stride if problem.stats_stride else 0
+    return _gather(problem, *(getattr(arrays, name).to_numpy() for name in GATHERED), n_windows)
 
 
 COMPILE_NOTICE = "compiling the kernel (first run of this configuration; cached for later runs)"

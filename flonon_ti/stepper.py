@@ -19,6 +19,7 @@ threshold is interpolated linearly within the step.
 """
 
 import math
+from typing import NamedTuple
 
 from .backend import ti
 from .forcing import KIND_AC, KIND_DC, KIND_IMPULSE
@@ -29,7 +30,7 @@ from .history import (
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS
 from .schemes import AB4, ABM6, CODES, RK4, RK4_TABLEAU, SCHEMES
 
-__all__ = ["advance", "STATUS_NAMES", "STATUS_OK", "STATUS_COLLISION", "STATUS_SEPARATION",
+__all__ = ["advance", "KernelArrays", "STATUS_NAMES", "STATUS_OK", "STATUS_COLLISION", "STATUS_SEPARATION",
            "STATUS_STALL", "STATUS_DIVERGED", "STATUS_HISTORY", "NOT_PENDING", "STATUS_COLUMNS", "STATS_NAMES", "ORDER", "METHODS"]
 
 # The schemes (coefficients, start-up, order) are data in flonon_ti.schemes.
@@ -146,7 +147,7 @@ def flapping(physics: ti.template(), t, n, flyer_params, sensed):
 
 
 @ti.func
-def wake_from_passage(amp_hist: ti.template(), consts, physics: ti.template(), e, up, t, j, sigma, k0, k1, amp_up,
+def wake_from_passage(arrays: ti.template(), consts, physics: ti.template(), e, up, t, j, sigma, k0, k1, amp_up,
                       length, base):
     """The wake W met at time t from the upstream passage at t_j + sigma h (knots k0, k1).
 
@@ -157,8 +158,8 @@ def wake_from_passage(amp_hist: ti.template(), consts, physics: ti.template(), e
     theta_up, rate_up = phase_at(k0, k1, sigma, h)
     amp = amp_up
     if ti.static(physics.varies_amplitude):
-        a0 = knot(amp_hist, e, up, j, length, base)
-        amp = a0 + sigma * (knot(amp_hist, e, up, j + 1, length, base) - a0)
+        a0 = knot(arrays.amp_hist, e, up, j, length, base)
+        amp = a0 + sigma * (knot(arrays.amp_hist, e, up, j + 1, length, base) - a0)
     cos_up, sin_up = cos_sin_near(k0[4], k0[5], k0[2], theta_up)
     heave_up = physics.heave_speed(amp, rate_up, cos_up)
     passed = (ti.cast(j - (length - 1), ti.f64) + sigma) * h
@@ -166,14 +167,13 @@ def wake_from_passage(amp_hist: ti.template(), consts, physics: ti.template(), e
 
 
 @ti.func
-def flyer_rates(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
-                last_uncertified: ti.template(), consts, flyer_params, amp_up, forcing: ti.template(),
-                physics: ti.template(), e, n, up, newest_up, t, x, u, theta, sensed, base, own):
+def flyer_rates(arrays: ti.template(), consts, flyer_params, amp_up, physics: ti.template(), e, n, up, newest_up, t,
+                x, u, theta, sensed, base, own):
     """Right-hand side for flyer n at a stage: (code, dX/dt, dU/dt, dtheta/dt).
 
     ``own`` is the flyer's knot at the step's start, whose phase is near theta.
     """
-    length = hist.shape[2]
+    length = arrays.hist.shape[2]
     rate, amp = flapping(physics, t, n, flyer_params, sensed)
     wake = 0.0
     code = PASSAGE_FOUND
@@ -183,43 +183,39 @@ def flyer_rates(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.
         target = x
         if n == 0:
             target = x - consts[F_LENGTH]  # the ring's leader follows flyer N one lap on
-        code, j, sigma, k0, k1 = find_passage(hist, e, up, target, newest_up, root_interval[e, n],
-                                              last_uncertified[e, up], length, base, consts[F_DT])
+        code, j, sigma, k0, k1 = find_passage(arrays.hist, e, up, target, newest_up, arrays.root_interval[e, n],
+                                              arrays.last_uncertified[e, up], length, base, consts[F_DT])
         if code == PASSAGE_TOO_OLD:
             # A stage a whole buffer's span behind the oldest knot fell back that
             # far within one step: it has blown up, the buffer is not the issue.
-            oldest = knot(hist, e, up, newest_up - length + 1, length, base)[0]
-            if oldest - target > knot(hist, e, up, newest_up, length, base)[0] - oldest:
+            oldest = knot(arrays.hist, e, up, newest_up - length + 1, length, base)[0]
+            if oldest - target > knot(arrays.hist, e, up, newest_up, length, base)[0] - oldest:
                 code = CODE_NONFINITE
         if code == PASSAGE_FOUND:
-            root_interval[e, n] = j
-            wake = wake_from_passage(amp_hist, consts, physics, e, up, t, j, sigma, k0, k1, amp_up, length, base)
+            arrays.root_interval[e, n] = j
+            wake = wake_from_passage(arrays, consts, physics, e, up, t, j, sigma, k0, k1, amp_up, length, base)
     # After the wake, which waits on the delay root (the critical path):
     # started first, the root overlaps with this independent rotation.
     cos_own, sin_own = cos_sin_near(own[4], own[5], own[2], theta)
     own_heave = physics.heave_speed(amp, rate, cos_own)
-    force = applied_force(forcing, e, n, t) + physics.external(t, n, x, u)
+    force = applied_force(arrays.forcing, e, n, t) + physics.external(t, n, x, u)
     accel = physics.acceleration(consts[F_THRUST], consts[F_DRAG], own_heave - wake, u, force, flyer_params[P_INV_MASS])
     return code, u, accel, rate
 
 
 @ti.func
-def rk4_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
-              last_uncertified: ti.template(), consts, flyer_params, amp_up, forcing: ti.template(),
-              physics: ti.template(), e, n, up, newest_up, t, sensed, base, own):
+def rk4_flyer(arrays: ti.template(), consts, flyer_params, amp_up, physics: ti.template(), e, n, up, newest_up, t,
+              sensed, base, own):
     """One classical RK4 step of flyer n from t; returns (worst passage code, new state)."""
     h = consts[F_DT]
-    y = state[e, n]
-    c1, x1, u1, r1 = flyer_rates(hist, amp_hist, root_interval, last_uncertified, consts, flyer_params, amp_up, forcing, physics,
-                                 e, n, up, newest_up, t, y[0], y[1], y[2], sensed, base, own)
-    c2, x2, u2, r2 = flyer_rates(hist, amp_hist, root_interval, last_uncertified, consts, flyer_params, amp_up, forcing, physics,
-                                 e, n, up, newest_up, t + 0.5 * h,
+    y = arrays.state[e, n]
+    c1, x1, u1, r1 = flyer_rates(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t, y[0], y[1],
+                                 y[2], sensed, base, own)
+    c2, x2, u2, r2 = flyer_rates(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t + 0.5 * h,
                                  y[0] + 0.5 * h * x1, y[1] + 0.5 * h * u1, y[2] + 0.5 * h * r1, sensed, base, own)
-    c3, x3, u3, r3 = flyer_rates(hist, amp_hist, root_interval, last_uncertified, consts, flyer_params, amp_up, forcing, physics,
-                                 e, n, up, newest_up, t + 0.5 * h,
+    c3, x3, u3, r3 = flyer_rates(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t + 0.5 * h,
                                  y[0] + 0.5 * h * x2, y[1] + 0.5 * h * u2, y[2] + 0.5 * h * r2, sensed, base, own)
-    c4, x4, u4, r4 = flyer_rates(hist, amp_hist, root_interval, last_uncertified, consts, flyer_params, amp_up, forcing, physics,
-                                 e, n, up, newest_up, t + h,
+    c4, x4, u4, r4 = flyer_rates(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t + h,
                                  y[0] + h * x3, y[1] + h * u3, y[2] + h * r3, sensed, base, own)
     b = RK4_B
     w = h / RK4_TABLEAU["b_denominator"]
@@ -232,10 +228,8 @@ def rk4_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template()
 
 
 @ti.func
-def ab4_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
-              last_uncertified: ti.template(), f, consts, flyer_params, amp_up,
-              forcing: ti.template(), physics: ti.template(), e, n, up, newest_up, t, j_now,
-              sensed, base, own):
+def ab4_flyer(arrays: ti.template(), f, consts, flyer_params, amp_up, physics: ti.template(), e, n, up, newest_up, t,
+              j_now, sensed, base, own):
     """One fourth-order Adams-Bashforth step of flyer n from t: one evaluation.
 
     The slopes of X and theta at the three previous steps are U and
@@ -243,13 +237,13 @@ def ab4_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template()
     are ``f`` = (f_{k-1}, f_{k-2}, ...).
     """
     h = consts[F_DT]
-    length = hist.shape[2]
-    y = state[e, n]
-    code, xd, ud, rd = flyer_rates(hist, amp_hist, root_interval, last_uncertified, consts, flyer_params, amp_up, forcing, physics,
-                                   e, n, up, newest_up, t, y[0], y[1], y[2], sensed, base, own)
-    k1 = knot(hist, e, n, j_now - 1, length, base)
-    k2 = knot(hist, e, n, j_now - 2, length, base)
-    k3 = knot(hist, e, n, j_now - 3, length, base)
+    length = arrays.hist.shape[2]
+    y = arrays.state[e, n]
+    code, xd, ud, rd = flyer_rates(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t, y[0], y[1],
+                                   y[2], sensed, base, own)
+    k1 = knot(arrays.hist, e, n, j_now - 1, length, base)
+    k2 = knot(arrays.hist, e, n, j_now - 2, length, base)
+    k3 = knot(arrays.hist, e, n, j_now - 3, length, base)
     w = h / AB4.denominator
     c = AB4_W
     new = vec3(
@@ -273,10 +267,8 @@ def am6_known_sum(v):
 
 
 @ti.func
-def abm6_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
-               last_uncertified: ti.template(), f, consts, flyer_params, amp_up,
-               forcing: ti.template(), physics: ti.template(), e, n, up, newest_up, t, j_now, first,
-               sensed, base, own):
+def abm6_flyer(arrays: ti.template(), f, consts, flyer_params, amp_up, physics: ti.template(), e, n, up, newest_up,
+               t, j_now, first, sensed, base, own):
     """One sixth-order Adams-Bashforth-Moulton step of flyer n from t, PEC mode.
 
     Predict with AB6, evaluate once at t + h, correct with AM6; the
@@ -288,13 +280,13 @@ def abm6_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template(
     (f_{k+1}, f_k, ..., f_{k-4})).
     """
     h = consts[F_DT]
-    length = hist.shape[2]
-    y = state[e, n]
+    length = arrays.hist.shape[2]
+    y = arrays.state[e, n]
     past = f
     if first:
         past = vec6(0.0, f[0], f[1], f[2], f[3], f[4])
     # Knots of t_k, t_{k-1}, ..., t_{k-5}: their U and rates are the slopes of X and theta.
-    kn = [knot(hist, e, n, j_now - m, length, base) for m in ti.static(range(6))]
+    kn = [knot(arrays.hist, e, n, j_now - m, length, base) for m in ti.static(range(6))]
     speeds = vec6([kn[m][1] for m in ti.static(range(6))])
     rates_past = vec6([kn[m][3] for m in ti.static(range(6))])
     w = h / ABM6.denominator
@@ -311,9 +303,8 @@ def abm6_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template(
         if stage == 1:
             predicted = y + w * vec3(ab6_sum(speeds), ab6_sum(past), ab6_sum(rates_past))
             at = t + h
-        c, xd, ud, rd = flyer_rates(hist, amp_hist, root_interval, last_uncertified, consts, flyer_params, amp_up, forcing,
-                                    physics, e, n, up, newest_up, at, predicted[0], predicted[1], predicted[2],
-                                    sensed, base, own)
+        c, xd, ud, rd = flyer_rates(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, at,
+                                    predicted[0], predicted[1], predicted[2], sensed, base, own)
         code = ti.max(code, c)
         if stage == 0:
             past[0] = ud
@@ -328,25 +319,24 @@ def abm6_flyer(state: ti.template(), hist: ti.template(), amp_hist: ti.template(
 
 
 @ti.func
-def record_event(status: ti.template(), event_time: ti.template(), flyer_kind: ti.template(),
-                 flyer_time: ti.template(), e, kind, n, time, truncate):
+def record_event(arrays: ti.template(), e, kind, n, time, truncate):
     """Keep the formation's first event and every flyer's own; drop flyer n and those behind it, or freeze.
 
     A dropped flyer carries the kind and time of the event that dropped it.
     """
-    if status[e, COL_KIND] == STATUS_OK:
-        status[e, COL_KIND] = kind
-        status[e, COL_FLYER] = n + 1
-        event_time[e] = time
+    if arrays.status[e, COL_KIND] == STATUS_OK:
+        arrays.status[e, COL_KIND] = kind
+        arrays.status[e, COL_FLYER] = n + 1
+        arrays.event_time[e] = time
     if truncate != 0 and n >= 1:
-        for m in range(n, status[e, COL_ALIVE]):
-            flyer_kind[e, m] = kind
-            flyer_time[e, m] = time
-        status[e, COL_ALIVE] = ti.min(status[e, COL_ALIVE], n)
+        for m in range(n, arrays.status[e, COL_ALIVE]):
+            arrays.flyer_kind[e, m] = kind
+            arrays.flyer_time[e, m] = time
+        arrays.status[e, COL_ALIVE] = ti.min(arrays.status[e, COL_ALIVE], n)
     else:
-        flyer_kind[e, n] = kind
-        flyer_time[e, n] = time
-        status[e, COL_FROZEN] = 1
+        arrays.flyer_kind[e, n] = kind
+        arrays.flyer_time[e, n] = time
+        arrays.status[e, COL_FROZEN] = 1
 
 
 @ti.func
@@ -416,9 +406,7 @@ def crossing_time(t, h, before, after, threshold):
 
 
 @ti.func
-def check_events(hist: ti.template(), consts, flyer: ti.template(), status: ti.template(), event_time: ti.template(),
-                 flyer_kind: ti.template(), flyer_time: ti.template(), sep_since: ti.template(), e, k,
-                 truncate, base):
+def check_events(arrays: ti.template(), consts, e, k, truncate, base):
     """Thresholds on spacing, gap and speed after the step from t_k (first flyer wins).
 
     Collision: the event spacing (initial wavelength) or the gap below its
@@ -427,21 +415,21 @@ def check_events(hist: ti.template(), consts, flyer: ti.template(), status: ti.t
     crossed the threshold for the last time.  Non-finite states were caught in
     the step.
     """
-    length = hist.shape[2]
+    length = arrays.hist.shape[2]
     h = consts[F_DT]
     t = k * h
     j_new = k + length       # knot of t_{k+1}
     j_old = j_new - 1
-    n_flyers = hist.shape[1]
+    n_flyers = arrays.hist.shape[1]
     cyclic = consts[F_CYCLIC] > 0.5
     n = 0
-    while n < status[e, COL_ALIVE] and status[e, COL_FROZEN] == 0:
+    while n < arrays.status[e, COL_ALIVE] and arrays.status[e, COL_FROZEN] == 0:
         kind = STATUS_OK
         time = t + h
-        now = knot(hist, e, n, j_new, length, base)
+        now = knot(arrays.hist, e, n, j_new, length, base)
         up = upstream_of(n, n_flyers, cyclic)
         if up >= 0 and up != n:
-            gap, s = bond(hist, consts, e, n, up, j_new, length, base, consts[F_REFERENCE_SPEED])
+            gap, s = bond(arrays.hist, consts, e, n, up, j_new, length, base, consts[F_REFERENCE_SPEED])
             threshold = 0.0
             use_gap = 0
             if s < consts[F_COLLISION_SPACING]:
@@ -452,36 +440,35 @@ def check_events(hist: ti.template(), consts, flyer: ti.template(), status: ti.t
                 threshold = consts[F_COLLISION_GAP]
                 use_gap = 1
             elif not cyclic:
-                s_phys = physical_spacing(hist, consts, flyer, e, n, up, j_new, length, base)
+                s_phys = physical_spacing(arrays.hist, consts, arrays.flyer, e, n, up, j_new, length, base)
                 if s_phys > consts[F_SEPARATION_SPACING]:
-                    if sep_since[e, n] == NOT_PENDING:
-                        s_before = physical_spacing(hist, consts, flyer, e, n, up, j_old, length, base)
-                        sep_since[e, n] = crossing_time(t, h, s_before, s_phys, consts[F_SEPARATION_SPACING])
-                    if t + h - sep_since[e, n] >= consts[F_SEPARATION_DWELL]:
+                    if arrays.sep_since[e, n] == NOT_PENDING:
+                        s_before = physical_spacing(arrays.hist, consts, arrays.flyer, e, n, up, j_old, length, base)
+                        arrays.sep_since[e, n] = crossing_time(t, h, s_before, s_phys, consts[F_SEPARATION_SPACING])
+                    if t + h - arrays.sep_since[e, n] >= consts[F_SEPARATION_DWELL]:
                         kind = STATUS_SEPARATION
-                        time = sep_since[e, n]
+                        time = arrays.sep_since[e, n]
                 else:
-                    sep_since[e, n] = NOT_PENDING
+                    arrays.sep_since[e, n] = NOT_PENDING
             if kind == STATUS_COLLISION:
                 # Only now look back one knot, for the crossing time.
-                gap0, s0 = bond(hist, consts, e, n, up, j_old, length, base, consts[F_REFERENCE_SPEED])
+                gap0, s0 = bond(arrays.hist, consts, e, n, up, j_old, length, base, consts[F_REFERENCE_SPEED])
                 if use_gap == 1:
                     time = crossing_time(t, h, gap0, gap, threshold)
                 else:
                     time = crossing_time(t, h, s0, s, threshold)
         if kind == STATUS_OK and now[1] <= consts[F_STALL_SPEED]:
             kind = STATUS_STALL
-            before = knot(hist, e, n, j_old, length, base)
+            before = knot(arrays.hist, e, n, j_old, length, base)
             time = crossing_time(t, h, before[1], now[1], consts[F_STALL_SPEED])
         if kind != STATUS_OK:
-            record_event(status, event_time, flyer_kind, flyer_time, e, kind, n, time, truncate)
+            record_event(arrays, e, kind, n, time, truncate)
         n += 1
 
 
 @ti.func
-def sense(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
-          last_uncertified: ti.template(), consts, ctrl, physics: ti.template(), amp_up, e, n, up, j,
-          delay_steps, length, base):
+def sense(arrays: ti.template(), consts, ctrl, physics: ti.template(), amp_up, e, n, up, j, delay_steps, length,
+          base):
     """What flyer n's controller senses at knot j: gap, speed difference, felt wake, controls.
 
     The felt wake is found as in the step from t_j (same newest upstream
@@ -491,8 +478,8 @@ def sense(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.templa
     relative = 0.0
     felt = 0.0
     if up >= 0:
-        kn = knot(hist, e, n, j, length, base)
-        ku = knot(hist, e, up, j, length, base)
+        kn = knot(arrays.hist, e, n, j, length, base)
+        ku = knot(arrays.hist, e, up, j, length, base)
         gap = ku[0] - kn[0]
         target = kn[0]
         newest = j + 1
@@ -507,20 +494,19 @@ def sense(hist: ti.template(), amp_hist: ti.template(), root_interval: ti.templa
             # half-window lag also filters: a lag-free backward difference
             # amplified the light flyers' bond mode and broke more chains.
             w = ti.cast(consts[F_WINDOW_STEPS], ti.i32)
-            before = knot(hist, e, up, j - w, length, base)[0] - knot(hist, e, n, j - w, length, base)[0]
+            before = knot(arrays.hist, e, up, j - w, length, base)[0] - knot(arrays.hist, e, n, j - w, length, base)[0]
             relative = (ku[0] - kn[0] - before) / (ti.cast(w, ti.f64) * consts[F_DT])
         if ti.static(physics.senses_wake):
-            code, jw, sigma, k0, k1 = find_passage(hist, e, up, target, newest, root_interval[e, n] - delay_steps,
-                                                   last_uncertified[e, up], length, base, consts[F_DT])
+            code, jw, sigma, k0, k1 = find_passage(arrays.hist, e, up, target, newest, arrays.root_interval[e, n] - delay_steps,
+                                                   arrays.last_uncertified[e, up], length, base, consts[F_DT])
             if code == PASSAGE_FOUND:
                 t_j = ti.cast(j - (length - 1), ti.f64) * consts[F_DT]
-                felt = wake_from_passage(amp_hist, consts, physics, e, up, t_j, jw, sigma, k0, k1, amp_up, length, base)
+                felt = wake_from_passage(arrays, consts, physics, e, up, t_j, jw, sigma, k0, k1, amp_up, length, base)
     return ti.Vector([gap, relative, felt, ctrl[0], ctrl[1], ctrl[2], ctrl[3]])
 
 
 @ti.func
-def passage_event(hist: ti.template(), consts, flyer: ti.template(), sep_since: ti.template(), e, n, up, code, j_now,
-                  length, base, cyclic):
+def passage_event(arrays: ti.template(), consts, e, n, up, code, j_now, length, base, cyclic):
     """The event (kind, time) that ends flyer n's step from knot j_now because its wake could not be found."""
     h = consts[F_DT]
     t = ti.cast(j_now - (length - 1), ti.f64) * h
@@ -530,82 +516,77 @@ def passage_event(hist: ti.template(), consts, flyer: ti.template(), sep_since: 
         kind = STATUS_DIVERGED
     elif code == PASSAGE_AHEAD:
         kind = STATUS_COLLISION   # upstream flyer not yet past: contact within a step
-        time = contact_time(hist, consts, e, n, up, j_now, length, base)
+        time = contact_time(arrays.hist, consts, e, n, up, j_now, length, base)
     elif cyclic:
         kind = STATUS_STALL       # a lap slower than the buffer allows
-    elif physical_spacing(hist, consts, flyer, e, n, up, j_now, length, base) > consts[F_SEPARATION_SPACING]:
+    elif physical_spacing(arrays.hist, consts, arrays.flyer, e, n, up, j_now, length, base) > consts[F_SEPARATION_SPACING]:
         # The bond is past the threshold and its delay past the buffer, which
         # holds 15 % more than the threshold's: it has left its well.
         kind = STATUS_SEPARATION
-        if sep_since[e, n] != NOT_PENDING:
-            time = sep_since[e, n]
+        if arrays.sep_since[e, n] != NOT_PENDING:
+            time = arrays.sep_since[e, n]
     return kind, time
 
 
 @ti.func
-def step_formation(state: ti.template(), hist: ti.template(), amp_hist: ti.template(), root_interval: ti.template(),
-                   last_uncertified: ti.template(), slopes: ti.template(), consts,
-                   flyer: ti.template(), forcing: ti.template(), status: ti.template(),
-                   event_time: ti.template(), flyer_kind: ti.template(), flyer_time: ti.template(),
-                   sep_since: ti.template(), ctrl, physics: ti.template(), e, k,
-                   truncate, method: ti.template()):
+def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), e, k, truncate,
+                   method: ti.template()):
     """Advance every live flyer of formation e from t_k to t_{k+1}, leader first."""
-    length = hist.shape[2]
-    n_flyers = hist.shape[1]
+    length = arrays.hist.shape[2]
+    n_flyers = arrays.hist.shape[1]
     h = consts[F_DT]
     t = k * h
     j_now = k + length - 1    # knot index of t_k
     base = ring_base(j_now, length)
     cyclic = consts[F_CYCLIC] > 0.5
     n = 0
-    while n < status[e, COL_ALIVE] and status[e, COL_FROZEN] == 0:
+    while n < arrays.status[e, COL_ALIVE] and arrays.status[e, COL_FROZEN] == 0:
         up = upstream_of(n, n_flyers, cyclic)
         newest_up = j_now + 1         # the upstream flyer has finished this step ...
         if n == 0:
             newest_up = j_now         # ... except the ring leader's (flyer N, or itself)
-        flyer_params = flyer[e, n]
+        flyer_params = arrays.flyer[e, n]
         amp_up = 0.0
         if up >= 0:
-            amp_up = flyer[e, up][P_AMP]
+            amp_up = arrays.flyer[e, up][P_AMP]
         sensed = ti.Vector([0.0, 0.0, 0.0, ctrl[0], ctrl[1], ctrl[2], ctrl[3]])
         if ti.static(physics.samples):
             # Sampled-data sensing: the knot reaction_delay before t_k.
             delay_steps = ti.cast(consts[F_REACTION_STEPS], ti.i32)
-            sensed = sense(hist, amp_hist, root_interval, last_uncertified, consts, ctrl, physics, amp_up, e, n, up,
-                           j_now - delay_steps, delay_steps, length, base)
+            sensed = sense(arrays, consts, ctrl, physics, amp_up, e, n, up, j_now - delay_steps, delay_steps, length,
+                           base)
         code = PASSAGE_FOUND
         new = vec3(0.0, 0.0, 0.0)
         accel = 0.0
-        own = knot(hist, e, n, j_now, length, base)
+        own = knot(arrays.hist, e, n, j_now, length, base)
         # The scheme is fixed at compile time: each kernel holds only its own.
         start = ti.static(rk4_steps_first(method))
-        f = slopes[e, n]              # past accelerations, newest first
+        f = arrays.slopes[e, n]              # past accelerations, newest first
         if k < start:
-            code, new, accel = rk4_flyer(state, hist, amp_hist, root_interval, last_uncertified, consts, flyer_params, amp_up,
-                                         forcing, physics, e, n, up, newest_up, t, sensed, base, own)
+            code, new, accel = rk4_flyer(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t,
+                                         sensed, base, own)
         elif ti.static(method == METHOD_AB4):
-            code, new, accel = ab4_flyer(state, hist, amp_hist, root_interval, last_uncertified, f, consts, flyer_params,
-                                         amp_up, forcing, physics, e, n, up, newest_up, t, j_now, sensed, base, own)
+            code, new, accel = ab4_flyer(arrays, f, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t,
+                                         j_now, sensed, base, own)
         if ti.static(method == METHOD_ABM6):
             if k < start:
-                slopes[e, n] = vec6(accel, f[0], f[1], f[2], f[3], f[4])
+                arrays.slopes[e, n] = vec6(accel, f[0], f[1], f[2], f[3], f[4])
             else:
-                code, new, slopes[e, n] = abm6_flyer(state, hist, amp_hist, root_interval, last_uncertified, f, consts,
-                                                     flyer_params, amp_up, forcing, physics, e, n, up, newest_up, t, j_now,
-                                                     k == start, sensed, base, own)
+                code, new, arrays.slopes[e, n] = abm6_flyer(arrays, f, consts, flyer_params, amp_up, physics, e, n,
+                                                            up, newest_up, t, j_now, k == start, sensed, base, own)
         else:
-            slopes[e, n] = vec3(accel, f[0], f[1])
+            arrays.slopes[e, n] = vec3(accel, f[0], f[1])
         if code == PASSAGE_FOUND and (is_bad(new[0]) or is_bad(new[1]) or is_bad(new[2])
                                       or ti.abs(new[1]) > RUNAWAY_SPEED):
             code = CODE_NONFINITE     # caught before a follower reads it: diverged wins
         if code != PASSAGE_FOUND:
-            kind, time = passage_event(hist, consts, flyer, sep_since, e, n, up, code, j_now, length, base, cyclic)
-            record_event(status, event_time, flyer_kind, flyer_time, e, kind, n, time, truncate)
+            kind, time = passage_event(arrays, consts, e, n, up, code, j_now, length, base, cyclic)
+            record_event(arrays, e, kind, n, time, truncate)
             n = n_flyers
         else:
             rate, amp = flapping(physics, t + h, n, flyer_params, sensed)
             old = own
-            state[e, n] = new
+            arrays.state[e, n] = new
             slot = j_now + 1 - base
             if slot >= length:
                 slot -= length
@@ -613,19 +594,18 @@ def step_formation(state: ti.template(), hist: ti.template(), amp_hist: ti.templ
             if (k + 1) % RESYNC_STEPS == 0:
                 c = ti.cos(new[2])
                 s = ti.sin(new[2])
-            hist[e, n, slot] = vec6(new[0], new[1], new[2], rate, c, s)
+            arrays.hist[e, n, slot] = vec6(new[0], new[1], new[2], rate, c, s)
             if ti.static(physics.varies_amplitude):
-                amp_hist[e, n, slot] = amp
+                arrays.amp_hist[e, n, slot] = amp
             if certified_monotone(old[0], old[1], new[0], new[1], h) == 0:
-                last_uncertified[e, n] = j_now
+                arrays.last_uncertified[e, n] = j_now
             n += 1
-    if status[e, COL_FROZEN] == 0:
-        check_events(hist, consts, flyer, status, event_time, flyer_kind, flyer_time, sep_since, e, k, truncate, base)
+    if arrays.status[e, COL_FROZEN] == 0:
+        check_events(arrays, consts, e, k, truncate, base)
 
 
 @ti.func
-def accumulate_stats(hist: ti.template(), consts, status: ti.template(), stats_acc: ti.template(), e,
-                     k):
+def accumulate_stats(arrays: ti.template(), consts, e, k):
     """Add gaps and speeds at t_{k+1} to the running window sums.
 
     The spacing is accumulated as q = g f_up (a gap in units of the upstream
@@ -633,34 +613,34 @@ def accumulate_stats(hist: ti.template(), consts, status: ti.template(), stats_a
     mean upstream speed, since reported averages of S use the time-averaged
     speed, not the speed's ripple within each flap.
     """
-    length = hist.shape[2]
-    n_flyers = hist.shape[1]
+    length = arrays.hist.shape[2]
+    n_flyers = arrays.hist.shape[1]
     j_new = k + length
     base = ring_base(j_new - 1, length)
     cyclic = consts[F_CYCLIC] > 0.5
-    for n in range(status[e, COL_ALIVE]):
-        u = knot(hist, e, n, j_new, length, base)[1]
+    for n in range(arrays.status[e, COL_ALIVE]):
+        u = knot(arrays.hist, e, n, j_new, length, base)[1]
         up = upstream_of(n, n_flyers, cyclic)
         q = 0.0
         if up >= 0:  # a lone ring flyer's S = f C / U, the paper's self-spacing
-            gap, q = bond(hist, consts, e, n, up, j_new, length, base, 1.0)
-        if stats_acc[e, n, ACC_COUNT] == 0.0:
+            gap, q = bond(arrays.hist, consts, e, n, up, j_new, length, base, 1.0)
+        if arrays.stats_acc[e, n, ACC_COUNT] == 0.0:
             # Shift by the window's first sample: sums of squares stay accurate.
             for block in ti.static((ACC_S, ACC_U)):
                 value = q if ti.static(block == ACC_S) else u
-                stats_acc[e, n, block + SHIFT] = value
-                stats_acc[e, n, block + SUM] = 0.0
-                stats_acc[e, n, block + SUM_SQ] = 0.0
-                stats_acc[e, n, block + LOW] = value
-                stats_acc[e, n, block + HIGH] = value
-        stats_acc[e, n, ACC_COUNT] += 1.0
+                arrays.stats_acc[e, n, block + SHIFT] = value
+                arrays.stats_acc[e, n, block + SUM] = 0.0
+                arrays.stats_acc[e, n, block + SUM_SQ] = 0.0
+                arrays.stats_acc[e, n, block + LOW] = value
+                arrays.stats_acc[e, n, block + HIGH] = value
+        arrays.stats_acc[e, n, ACC_COUNT] += 1.0
         for block in ti.static((ACC_S, ACC_U)):
             value = q if ti.static(block == ACC_S) else u
-            dv = value - stats_acc[e, n, block + SHIFT]
-            stats_acc[e, n, block + SUM] += dv
-            stats_acc[e, n, block + SUM_SQ] += dv * dv
-            stats_acc[e, n, block + LOW] = ti.min(stats_acc[e, n, block + LOW], value)
-            stats_acc[e, n, block + HIGH] = ti.max(stats_acc[e, n, block + HIGH], value)
+            dv = value - arrays.stats_acc[e, n, block + SHIFT]
+            arrays.stats_acc[e, n, block + SUM] += dv
+            arrays.stats_acc[e, n, block + SUM_SQ] += dv * dv
+            arrays.stats_acc[e, n, block + LOW] = ti.min(arrays.stats_acc[e, n, block + LOW], value)
+            arrays.stats_acc[e, n, block + HIGH] = ti.max(arrays.stats_acc[e, n, block + HIGH], value)
 
 
 @ti.func
@@ -674,56 +654,77 @@ def window_moments(stats_acc: ti.template(), e, n, first):
 
 
 @ti.func
-def close_window(consts, status: ti.template(), stats_acc: ti.template(), stats_out: ti.template(), e,
-                 w):
+def close_window(arrays: ti.template(), consts, e, w):
     """Write window w's mean, std, min and max of S_n and U_n; reset the sums."""
-    n_flyers = stats_acc.shape[1]
+    n_flyers = arrays.stats_acc.shape[1]
     cyclic = consts[F_CYCLIC] > 0.5
-    live = status[e, COL_FROZEN] == 0
+    live = arrays.status[e, COL_FROZEN] == 0
     for n in range(n_flyers):
-        if live and n < status[e, COL_ALIVE] and stats_acc[e, n, ACC_COUNT] > 0.0:
-            u = window_moments(stats_acc, e, n, ACC_U)
+        if live and n < arrays.status[e, COL_ALIVE] and arrays.stats_acc[e, n, ACC_COUNT] > 0.0:
+            u = window_moments(arrays.stats_acc, e, n, ACC_U)
             for c in ti.static(range(4)):
-                stats_out[e, w, n, 4 + c] = u[c]
+                arrays.stats_out[e, w, n, 4 + c] = u[c]
     for n in range(n_flyers):
         up = upstream_of(n, n_flyers, cyclic)
-        if live and n < status[e, COL_ALIVE] and stats_acc[e, n, ACC_COUNT] > 0.0 and up >= 0:
-            g = window_moments(stats_acc, e, n, ACC_S) / stats_out[e, w, up, 4]
+        if live and n < arrays.status[e, COL_ALIVE] and arrays.stats_acc[e, n, ACC_COUNT] > 0.0 and up >= 0:
+            g = window_moments(arrays.stats_acc, e, n, ACC_S) / arrays.stats_out[e, w, up, 4]
             for c in ti.static(range(4)):
-                stats_out[e, w, n, c] = g[c]
+                arrays.stats_out[e, w, n, c] = g[c]
     for n in range(n_flyers):
-        stats_acc[e, n, ACC_COUNT] = 0.0
+        arrays.stats_acc[e, n, ACC_COUNT] = 0.0
 
 
 @ti.func
-def advance_formation(state: ti.template(), hist: ti.template(), amp_hist: ti.template(),
-                      root_interval: ti.template(), last_uncertified: ti.template(), slopes: ti.template(),
-                      form: ti.template(), flyer: ti.template(), forcing: ti.template(), status: ti.template(),
-                      event_time: ti.template(), flyer_kind: ti.template(), flyer_time: ti.template(),
-                      sep_since: ti.template(), control: ti.template(), saves: ti.template(),
-                      stats_acc: ti.template(), stats_out: ti.template(), e, first_step, n_steps, save_stride,
-                      stats_stride, truncate, method: ti.template(), physics: ti.template()):
+def advance_formation(arrays: ti.template(), e, first_step, n_steps, save_stride, stats_stride, truncate,
+                      method: ti.template(), physics: ti.template()):
     """Advance formation e from step ``first_step`` by ``n_steps`` steps (one thread)."""
     # The formation's constants, read once into registers: the ndarrays
     # may alias as far as the compiler knows, so reads after stores repeat.
-    consts = ti.Vector([form[e, c] for c in ti.static(range(N_FORMATION_COLUMNS))])
-    ctrl = ti.Vector([control[e, c] for c in ti.static(range(4))])
+    consts = ti.Vector([arrays.form[e, c] for c in ti.static(range(N_FORMATION_COLUMNS))])
+    ctrl = ti.Vector([arrays.control[e, c] for c in ti.static(range(4))])
     for i in range(n_steps):
-        if status[e, COL_FROZEN] != 0:
+        if arrays.status[e, COL_FROZEN] != 0:
             break
         k = first_step + i
-        step_formation(state, hist, amp_hist, root_interval, last_uncertified, slopes, consts, flyer, forcing, status,
-                       event_time, flyer_kind, flyer_time, sep_since, ctrl, physics, e, k, truncate, method)
-        if status[e, COL_FROZEN] == 0:
+        step_formation(arrays, consts, ctrl, physics, e, k, truncate, method)
+        if arrays.status[e, COL_FROZEN] == 0:
             if save_stride > 0 and (k + 1) % save_stride == 0:
                 slot = (k + 1) // save_stride
-                for n in range(status[e, COL_ALIVE]):
-                    saves[e, slot, n, 0] = state[e, n][0]
-                    saves[e, slot, n, 1] = state[e, n][1]
+                for n in range(arrays.status[e, COL_ALIVE]):
+                    arrays.saves[e, slot, n, 0] = arrays.state[e, n][0]
+                    arrays.saves[e, slot, n, 1] = arrays.state[e, n][1]
             if stats_stride > 0:
-                accumulate_stats(hist, consts, status, stats_acc, e, k)
+                accumulate_stats(arrays, consts, e, k)
                 if (k + 1) % stats_stride == 0:
-                    close_window(consts, status, stats_acc, stats_out, e, (k + 1) // stats_stride - 1)
+                    close_window(arrays, consts, e, (k + 1) // stats_stride - 1)
+
+
+class KernelArrays(NamedTuple):
+    """The device arrays of one run, by name: built by ``ensemble.run``, passed to :func:`advance`
+    by keyword, and carried through the ``ti.func``s as one compile-time record.
+
+    Shapes: E formations, N flyers, L knots, K forcing terms, S saves, W windows.
+    """
+
+    state: object             # (E, N) vec3: X, U, theta now
+    hist: object              # (E, N, L) vec6 knots: X, U, theta, dtheta/dt, cos theta, sin theta
+    amp_hist: object          # (E, N, L) amplitude at each knot, or (1, 1, 1) when no law varies it
+    root_interval: object     # (E, N) i32: the knot where the last delay root was found
+    last_uncertified: object  # (E, N) i32: newest knot whose piece is not certified monotone
+    slopes: object            # (E, N) vec3 or vec6: past accelerations, newest first
+    form: object              # (E, FORMATION_COLUMNS)
+    flyer: object             # (E, N) vec4: FLYER_COLUMNS
+    forcing: object           # (E, K, 6): forcing terms
+    status: object            # (E, STATUS_COLUMNS) i32
+    event_time: object        # (E,)
+    flyer_kind: object        # (E, N) i32: each flyer's status
+    flyer_time: object        # (E, N)
+    sep_since: object         # (E, N): when a pending separation crossed its threshold, or NOT_PENDING
+    control: object           # (E, 4)
+    saves: object             # (E, S, N, 2): X, U
+    stats_acc: object         # (E, N, N_ACC): running window sums
+    stats_out: object         # (E, W, N, STATS_NAMES)
+    next_formation: object    # (1,) i32: the next formation a free lane takes
 
 
 @ti.kernel
@@ -736,18 +737,23 @@ def advance(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_interval: N
             truncate: ti.i32, n_lanes: ti.i32, method: ti.template(), physics: ti.template()):
     """Advance all formations from step ``first_step`` by ``n_steps`` steps.
 
+    Call it with the arrays by keyword: ``advance(**arrays._asdict(), first_step=...)``.
     ``n_lanes`` parallel lanes (one thread each at most) share the formations:
     lane l takes formation l, then the next one not taken (``next_formation``
     holds it, starting at ``n_lanes``).  With one lane per formation this is
     the plain parallel loop; fewer lanes cap the threads without recompiling.
     """
+    # The one place the arrays are named: by keyword, so no order can slip.
+    arrays = ti.static(KernelArrays(
+        state=state, hist=hist, amp_hist=amp_hist, root_interval=root_interval, last_uncertified=last_uncertified,
+        slopes=slopes, form=form, flyer=flyer, forcing=forcing, status=status, event_time=event_time,
+        flyer_kind=flyer_kind, flyer_time=flyer_time, sep_since=sep_since, control=control, saves=saves,
+        stats_acc=stats_acc, stats_out=stats_out, next_formation=next_formation))
     for lane in range(n_lanes):
         e = lane
         while e < state.shape[0]:
-            advance_formation(state, hist, amp_hist, root_interval, last_uncertified, slopes, form, flyer, forcing,
-                              status, event_time, flyer_kind, flyer_time, sep_since, control, saves, stats_acc,
-                              stats_out, e, first_step, n_steps, save_stride, stats_stride, truncate, method,
-                              physics)
+            advance_formation(arrays, e, first_step, n_steps, save_stride, stats_stride, truncate, method, physics)
             e = state.shape[0]
             if n_lanes < state.shape[0]:
                 e = ti.atomic_add(next_formation[0], 1)
+
