@@ -438,25 +438,58 @@ def jitcdde_solve(n_flyers, times, *, units="dimensionless", geometry="open",
     the adaptive step control (``step_on_discontinuities`` needs fixed delays).
     """
     n = int(n_flyers)
-    if n < 1:
-        raise ValueError("n_flyers must be >= 1")
-    if geometry not in ("open", "cyclic"):
-        raise ValueError(f"geometry must be 'open' or 'cyclic', got {geometry!r}")
-    cyclic = geometry == "cyclic"
+    cyclic = _check_geometry_and_times(n, geometry, times)
     times = np.asarray(times, dtype=float)
-    if times.ndim != 1 or times.size == 0:
-        raise ValueError("times must be a non-empty 1-D array")
-    if times[0] < 0 or np.any(np.diff(times) < 0):
-        raise ValueError("times must be non-negative and non-decreasing")
-
     co = _coefficients(n, units, float(c_t), float(c_d), system)
-    period = co["period"]
     tau = float(tau)
     if not tau > 0:
         raise ValueError("tau must be positive (or inf)")
     finite_tau = math.isfinite(tau) and (cyclic or n > 1)
     terms = _parse_forcing(forcing, n)
+    past = _steady_past(n, co, spacing, speed, cyclic, length)
 
+    (dde, names, compile_seconds), fresh = _get_model((n, cyclic, finite_tau,
+                                                       tuple((term["kind"], term["flyer"]) for term in terms)))
+    t_end = float(times[-1])
+    values, switches = _parameter_values(n, co, tau if finite_tau else None, terms, t_end)
+    # keep (almost) the whole history: delays may grow in transients and the
+    # diagnostics read it; the bound only matters for very long runs
+    period = co["period"]
+    max_delay = max(min(t_end + past["t_past"], max(50.0 * past["max_delay0"], 200.0 * period)), past["t_past"])
+    start = _time.perf_counter()
+    out = _integrate(dde, names, values, switches, times, past, max_delay, period,
+                     dict(atol=atol, rtol=rtol, max_step=0.1 * period if max_step is None else float(max_step)))
+    wall = _time.perf_counter() - start
+    result, residual = _outputs(dde, times, out, n, past["tn_index"], max_delay, diagnostics,
+                                float(length) if cyclic else 0.0)
+    result.update(wall_time=wall, compile_time=compile_seconds if fresh else 0.0)
+    if diagnostics:
+        result["gap_residual"] = residual
+    return result
+
+
+def _check_geometry_and_times(n, geometry, times):
+    """Validate the call's size, geometry and output times; True for the cyclic geometry."""
+    if n < 1:
+        raise ValueError("n_flyers must be >= 1")
+    if geometry not in ("open", "cyclic"):
+        raise ValueError(f"geometry must be 'open' or 'cyclic', got {geometry!r}")
+    times = np.asarray(times, dtype=float)
+    if times.ndim != 1 or times.size == 0:
+        raise ValueError("times must be a non-empty 1-D array")
+    if times[0] < 0 or np.any(np.diff(times) < 0):
+        raise ValueError("times must be non-negative and non-decreasing")
+    return geometry == "cyclic"
+
+
+def _steady_past(n, co, spacing, speed, cyclic, length):
+    """The past (t <= 0): steady cruise at U0 from the initial lattice.
+
+    Returns a dict: ``points`` (two Hermite anchors (t, state, derivative),
+    exact for this linear past), ``t_past`` (how far back they reach),
+    ``max_delay0`` (the longest initial delay), ``size`` (the state's length)
+    and ``tn_index`` (where each flyer's t_n sits in it, None for the open leader).
+    """
     # initial speed: isolated leader balance K_T w_1^2 / 2 = K_D U^{3/2}
     if speed is None:
         if not co["kD"] > 0:
@@ -467,7 +500,6 @@ def jitcdde_solve(n_flyers, times, *, units="dimensionless", geometry="open",
     if not u0 > 0:
         raise ValueError("initial speed must be positive")
 
-    # initial positions and past delays
     s0 = _per_flyer(spacing, n - 1, "spacing") if n > 1 else np.zeros(0)
     gaps = s0 * u0 / co["freq"][:-1]                # g_n = S0_n U0 / f_{n-1}
     x0 = -np.concatenate(([0.0], np.cumsum(gaps)))
@@ -482,9 +514,9 @@ def jitcdde_solve(n_flyers, times, *, units="dimensionless", geometry="open",
             raise ValueError("cyclic length too small for the initial spacings")
         delay0[0] = lead_gap / u0
 
-    # past: linear in t, exact with two anchors; extra margin below -max delay
-    max_delay0 = np.nanmax(delay0) if np.any(np.isfinite(delay0)) else period
-    t_past = 1.5 * max_delay0 + period
+    # linear in t, exact with two anchors; extra margin below -max delay
+    max_delay0 = np.nanmax(delay0) if np.any(np.isfinite(delay0)) else co["period"]
+    t_past = 1.5 * max_delay0 + co["period"]
 
     def past_state(tp):
         state = np.empty(size)
@@ -500,16 +532,17 @@ def jitcdde_solve(n_flyers, times, *, units="dimensionless", geometry="open",
     for idx in tn_index:
         if idx is not None:
             past_diff[idx] = 1.0
+    return {"points": [(tp, past_state(tp), past_diff) for tp in (-t_past, 0.0)], "t_past": t_past,
+            "max_delay0": max_delay0, "tn_index": tn_index, "size": size}
 
-    # control parameters in the order used by _build_model
-    fsig = tuple((term["kind"], term["flyer"]) for term in terms)
-    key = (n, cyclic, finite_tau, fsig)
-    (dde, names, compile_seconds), fresh = _get_model(key)
-    compile_time = compile_seconds if fresh else 0.0
 
-    t_end = float(times[-1])
+def _parameter_values(n, co, tau, terms, t_end):
+    """The model's control parameters by name, and the forcing switches (time, term, gate) before t_end.
+
+    ``tau`` is None where the wake does not decay (the model has no inv_tau).
+    """
     values = {"kT": co["kT"], "kD": co["kD"], "kF": co["kF"]}
-    if finite_tau:
+    if tau is not None:
         values["inv_tau"] = 1.0 / tau
     for k in range(n):
         values[f"w_{k}"] = co["w"][k]
@@ -531,27 +564,27 @@ def jitcdde_solve(n_flyers, times, *, units="dimensionless", geometry="open",
             if 0.0 < when < t_end:
                 switches.append((when, j, gate))
     switches.sort()
+    return values, switches
 
-    # keep (almost) the whole history: delays may grow in transients and the
-    # diagnostics read it; the bound only matters for very long runs
-    max_delay = max(min(t_end + t_past, max(50.0 * max_delay0, 200.0 * period)),
-                    t_past)
+
+def _integrate(dde, names, values, switches, times, past, max_delay, period, steps):
+    """Integrate from the past to every output time, landing exactly on each forcing switch.
+
+    ``steps``: atol, rtol, max_step.  Returns the states at ``times``, shape (nt, size).
+    """
+    t_end = float(times[-1])
+    tn_index = past["tn_index"]
     eps_t = 1e-12 * period * max(1.0, t_end / period)
     eps_dent = 1e-9 * period
     tiny_step = 1e-7 * period
-
-    start = _time.perf_counter()
     dde.purge_past()
     dde.max_delay = max_delay
-    dde.add_past_points([(tp, past_state(tp), past_diff) for tp in (-t_past, 0.0)])
-    dde.set_integration_parameters(
-        atol=atol, rtol=rtol, first_step=1e-3 * period,
-        max_step=0.1 * period if max_step is None else float(max_step),
-        min_step=1e-13 * period)
+    dde.add_past_points(past["points"])
+    dde.set_integration_parameters(first_step=1e-3 * period, min_step=1e-13 * period, **steps)
     dde.set_parameters([values[name] for name in names])
-    dde.adjust_diff(shift_ratio=eps_dent / t_past)
+    dde.adjust_diff(shift_ratio=eps_dent / past["t_past"])
 
-    out = np.empty((times.size, size))
+    out = np.empty((times.size, past["size"]))
     k_switch = 0
     last_step = eps_dent            # distance between the two newest anchors
     for i, target in enumerate(times):
@@ -576,8 +609,14 @@ def jitcdde_solve(n_flyers, times, *, units="dimensionless", geometry="open",
         _check_order(dde.DDE, tn_index)
         out[i] = dde.DDE.get_recent_state(target)
         dde.DDE.forget(dde.max_delay)
-    wall = _time.perf_counter() - start
+    return out
 
+
+def _outputs(dde, times, out, n, tn_index, max_delay, diagnostics, shift):
+    """The result dict from the states at ``times`` (t, X, U, tn), and the gap residual (or None).
+
+    ``shift`` is the cyclic length C (0 for the open geometry).
+    """
     tn = np.full((times.size, n), np.nan)
     for k, idx in enumerate(tn_index):
         if idx is not None:
@@ -587,13 +626,12 @@ def jitcdde_solve(n_flyers, times, *, units="dimensionless", geometry="open",
         raise RuntimeError("a delay exceeded the stored history; "
                            "the solution is invalid")
 
-    result = {"t": times.copy(), "X": out[:, :n].copy(), "U": out[:, n:2 * n].copy(),
-              "tn": tn, "wall_time": wall, "compile_time": compile_time}
+    result = {"t": times.copy(), "X": out[:, :n].copy(), "U": out[:, n:2 * n].copy(), "tn": tn}
+    resid = None
     if diagnostics:
         spline = dde.get_state()
         t_first = spline[0][0]
         resid = np.full((times.size, n), np.nan)
-        shift = float(length) if cyclic else 0.0
         for k, idx in enumerate(tn_index):
             if idx is None:
                 continue
@@ -602,5 +640,4 @@ def jitcdde_solve(n_flyers, times, *, units="dimensionless", geometry="open",
                 if tn[i, k] >= t_first:
                     x_up = spline.get_state(tn[i, k])[up]
                     resid[i, k] = x_up + (shift if k == 0 else 0.0) - out[i, k]
-        result["gap_residual"] = resid
-    return result
+    return result, resid

@@ -181,3 +181,12 @@ def test_a_second_process_of_the_same_config_compiles_nothing(tmp_path):
     assert len(first) > 0                       # the cache is where the test looks
     subprocess.run([sys.executable, "-c", script, "1"], check=True, timeout=300, env=env)
     assert files() == first
+
+
+def test_the_kernel_arrays_record_names_the_kernels_array_parameters():
+    # ensemble passes the record by keyword; the kernel repacks it by keyword.
+    import inspect
+    from flonon_ti.stepper import KernelArrays, advance
+    names = list(inspect.signature(advance).parameters)
+    assert names[:len(KernelArrays._fields)] == list(KernelArrays._fields)
+    assert "first_step" in names[len(KernelArrays._fields):]
