@@ -39,6 +39,7 @@ Pure NumPy; rates per flapping period, ``q`` in radians per member.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -47,7 +48,8 @@ from flonon_ti import theory
 
 __all__ = ["CLOSURES", "shift_symbol", "closure_phase", "characteristic", "delay_roots",
            "growth_rate", "ring_rates", "LongWave", "long_wave", "local_model_rates",
-           "open_spatial_rate", "transfer_per_member", "short_wave_growth"]
+           "open_spatial_rate", "transfer_per_member", "short_wave_growth", "impulse_transform",
+           "kick_response"]
 
 CLOSURES = ("exact", "box", "taylor1", "taylor2")
 
@@ -285,3 +287,75 @@ def short_wave_growth(chain, closure, q_max=np.pi * 8):
     if closure in CLOSURES:
         return float(np.nanmax(growth_rate(chain, q, closure)))
     return float(np.nanmax(local_model_rates(chain, q, closure)[..., 0].real))
+
+
+def impulse_transform(s, magnitude, t0, duration, sigma, nodes=64):
+    """Laplace transform of ``fl.Impulse``'s truncated Gaussian (time integral ``magnitude``).
+
+    Gauss-Legendre quadrature over its support ``|t - t0| <= duration/2``; ``s``
+    complex array [1/period].
+    """
+    s = np.asarray(s, complex)
+    x, w = np.polynomial.legendre.leggauss(nodes)
+    lag = 0.5 * duration * x
+    pulse = np.exp(-lag * lag / (2.0 * sigma * sigma))
+    pulse *= magnitude / np.sum(0.5 * duration * w * pulse)
+    return np.exp(-s * t0) * ((0.5 * duration * w * pulse) * np.exp(-s[..., None] * lag)).sum(-1)
+
+
+def kick_response(chain, thrust_coefficient, impulse, members, t_end, closure="box", time_step=1.0 / 64):
+    """Linear displacement response of an open chain to an impulse on its leader.
+
+    An independent route to the linearised continuum (no label grid, no time
+    stepping): Laplace transforms, inverted numerically.  The leader obeys
+    ``x_1'' + gamma x_1' = a F(t)``; member ``n`` responds with
+    ``x_n(s) = x_1(s) exp(-(n - 1) kappa(s))``, where ``exp(kappa)`` is the closure's
+    shift symbol at ``1/H(s)`` (``H`` of ``fl.theory.transfer_function``):
+    ``"exact"`` the discrete chain, ``kappa = -ln H``; ``"box"`` the continuum,
+    ``kappa = 2 (1 - H)/(1 + H)``.  The Bromwich integral is summed on the line
+    ``Re s = sigma`` by the trapezoidal rule (Dubner-Abate), period ``2 T`` with
+    ``T >= 2 t_end``, so the aliased copies are damped by ``e^{-2 sigma T} ~ 1e-9``;
+    frequencies up to ``pi / time_step``.
+
+    Parameters
+    ----------
+    chain : fl.theory.LinearChain
+    thrust_coefficient : float
+        ``a`` (the force's scale in the momentum equation).
+    impulse : fl.Impulse with scalar arguments.
+    members : (k,) member numbers (1 = leader; any real label for ``"box"``).
+    t_end : float
+        Latest time wanted [periods].
+    closure : {"exact", "box"}
+    time_step : float
+        Spacing of the output times (a power of two keeps whole periods on the grid).
+
+    Returns
+    -------
+    t : (n_t,) times ``0, time_step, ...`` up to ``t_end``; x : (n_t, k) displacements [A].
+    """
+    if closure not in ("exact", "box"):
+        raise ValueError(f"closure={closure!r} is not allowed: use 'exact' or 'box'")
+    n_freq = 1 << int(math.ceil(math.log2(4.0 * float(t_end) / time_step)))
+    half_period = 0.5 * n_freq * time_step
+    sigma = 10.0 / half_period
+    s = sigma + 1j * np.pi * np.arange(n_freq) / half_period
+    force = impulse_transform(s, float(impulse.magnitude), float(impulse.t0), float(impulse.duration),
+                              float(impulse.sigma))
+    lead = thrust_coefficient * force / (s * (s + chain.damping))
+    h = theory.transfer_function(s, chain)
+    m = np.asarray(members, float)[None, :] - 1.0
+    if closure == "exact":
+        spectrum = lead[:, None] * h[:, None] ** m
+    else:
+        kappa = 2.0 * (1.0 - h) / (1.0 + h)
+        # the boundary condition is on the flux, Phi(1) = U_1, so the field at label 1
+        # is x_1 (1 - kappa/2) (a leader effectively half a member ahead), not x_1
+        spectrum = (lead * (1.0 - 0.5 * kappa))[:, None] * np.exp(-m * kappa[:, None])
+        spectrum[:, m[0] == 0.0] = lead[:, None]
+    spectrum[0] *= 0.5
+    # Sum over k of Re(F_k e^{i pi k t / T}) on t_j = 2 T j / n_freq: an inverse FFT.
+    series = np.real(np.fft.ifft(spectrum, axis=0)) * n_freq
+    t = time_step * np.arange(n_freq)
+    keep = t <= t_end + 1e-12
+    return t[keep], np.exp(sigma * t[keep])[:, None] * series[keep] / half_period

@@ -253,3 +253,26 @@ def test_long_wave_growth_rates_of_pde_and_discrete_chain_agree(params):
         rel_errors.append(re_rel)
     # agreement improves as q^2 (factor 4 when q halves), the long-wave limit
     assert rel_errors[1] < rel_errors[0] / 2.5
+
+
+def test_small_kick_matches_the_laplace_inverted_linear_continuum():
+    """The nonlinear finite-volume PDE at small amplitude against the linearised
+    continuum solved without a grid (Laplace transform of the box closure,
+    inverted numerically); the discrete chain's transfer function (closure
+    "exact") is far off at the same members, so the check tells the closures apart."""
+    model = Model(**STABLE)
+    chain, a = model.linear_chain(), model.thrust_coefficient
+    kick = fl.Impulse(1, -1e-4, 5.0, 0.5, 0.1)
+    members = np.array([2.0, 5.0, 10.0, 20.0])
+    t, box = linear.kick_response(chain, a, kick, np.r_[1.0, members], 60.0, "box")
+    _, exact = linear.kick_response(chain, a, kick, members, 60.0, "exact")
+    shift = abs(a * kick.magnitude / chain.damping)
+    assert box[-1, 0] == pytest.approx(-shift, rel=1e-6)   # the leader's drag-limited shift
+    res = solve(model, Grid(30, "open", 8), 60.0, 0.02, save_every=1.0, forcing=kick, backend="numpy")
+    pde = res.at_members(res.displacement, members)
+    idx = np.searchsorted(t, res.t - 1e-9)
+    assert np.max(np.abs(t[idx] - res.t)) < 1e-6
+    err_box = np.max(np.abs(pde - box[idx, 1:])) / shift
+    err_exact = np.max(np.abs(pde - exact[idx])) / shift
+    assert err_box < 0.01
+    assert err_exact > 0.2
