@@ -16,6 +16,12 @@ Regimes (dimensionless, ``Re_f = 1500``, ``A* = 0.375``, ``C_T = 1``, ``C_D = 10
     threshold ``zeta = 1/sqrt 2`` needs ``M* ~ 0.013``, where flapping modulates the
     speed by ~80 % and the averaging premise fails.
 
+Resolution study: every continuum headline is computed at the chosen resolution
+(``cells_per_member``, ``dt``), at twice the cells and at twice the steps
+(:data:`RESOLUTIONS`); the file keeps all three under ``/analysis/resolution``
+and the JSON gives each headline with its ``_2x_cells`` and ``_2x_steps`` twins
+plus the largest relative change, which must stay below :data:`STUDY_TOLERANCE`.
+
 Files: the root and dataset conventions of :mod:`experiments._common`; the
 discrete runs under ``/discrete/<run>`` (:func:`experiments._common.put_result`),
 the continuum runs under ``/continuum/<run>`` (:func:`put_continuum`), derived
@@ -33,7 +39,8 @@ from . import _common as C
 
 __all__ = ["BASELINE", "STABLE", "WEAK", "REGIMES", "UNITS", "output_file", "discrete_kwargs",
            "continuum_model", "put_continuum", "read_continuum", "lockin", "period_mean",
-           "mode_amplitude", "fit_rate"]
+           "mode_amplitude", "fit_rate", "RESOLUTIONS", "resolutions", "put_study", "study_headline",
+           "STUDY_TOLERANCE"]
 
 BASELINE = dict(m_star=0.16, re_f=1500.0, a_star=0.375, f_tau=math.inf)
 STABLE = dict(m_star=0.1, re_f=1500.0, a_star=0.375, f_tau=0.5)
@@ -130,3 +137,48 @@ def fit_rate(t, amp, t0, t1=np.inf):
     growth = np.polyfit(t[sel], np.log(np.abs(amp[sel])), 1)[0]
     freq = np.polyfit(t[sel], np.unwrap(np.angle(amp[sel])), 1)[0]
     return complex(growth, freq)
+
+
+# Suffix of each resolution of the study, with its factor on cells per member and on steps.
+RESOLUTIONS = (("", 1, 1), ("_2x_cells", 2, 1), ("_2x_steps", 1, 2))
+STUDY_TOLERANCE = 0.02
+
+
+def resolutions(cells_per_member, dt):
+    """``(suffix, cells_per_member, dt)`` of the chosen resolution and its two refinements."""
+    return [(suffix, cells_per_member * fc, dt / fs) for suffix, fc, fs in RESOLUTIONS]
+
+
+def put_study(analysis, suffix, numbers, cells_per_member, dt):
+    """Store one resolution's continuum headline numbers as attributes."""
+    group = analysis.require_group("resolution").create_group(suffix.lstrip("_") or "chosen")
+    group.attrs["cells_per_member"] = float(cells_per_member)
+    group.attrs["dt"] = float(dt)
+    for k, v in numbers.items():
+        group.attrs[k] = float(v)
+
+
+def study_headline(analysis):
+    """Flat headline of the study: ``key``, ``key_2x_cells``, ``key_2x_steps`` and the changes.
+
+    ``resolution_max_change_rel`` is the largest relative change of any headline on
+    either refinement (NaN-valued headlines, such as an event that did not happen,
+    count when only one side is NaN).
+    """
+    study = analysis["resolution"]
+    out, worst = {}, 0.0
+    chosen = study["chosen"].attrs
+    keys = [k for k in chosen if k not in ("cells_per_member", "dt")]
+    for suffix, _, _ in RESOLUTIONS:
+        attrs = study[suffix.lstrip("_") or "chosen"].attrs
+        for k in keys:
+            out[k + suffix] = float(attrs[k])
+            a, b = float(chosen[k]), float(attrs[k])
+            if math.isnan(a) and math.isnan(b):
+                continue
+            change = abs(b - a) / max(abs(a), 1e-300)
+            worst = max(worst, change if math.isfinite(change) else math.inf)
+    out["resolution_cells_per_member"] = float(chosen["cells_per_member"])
+    out["resolution_dt"] = float(chosen["dt"])
+    out["resolution_max_change_rel"] = worst
+    return out
