@@ -28,6 +28,12 @@ long-wave speed ``c1 = K/(gamma + K S*)`` members per period while spreading as
 * front position and width from the gap perturbation ``dg = -d_n(dX)``: its
   first moment (members) and variance, fitted against time.
 
+The flapping chain started on the averaged lattice is not at its own (flapping)
+equilibrium: it relaxes to it through a front that runs down the chain at
+``c1``.  The kick comes late enough (``KICK_T0``) for its front to trail that one
+by ~20 members; a kick at t = 5 rides on it, and the chain's front diffusion
+then reads 16 % lower.
+
 Baseline regime (``/discrete/baseline``, ``/continuum/baseline<suffix>``): a chain of
 ``N_UNSTABLE = 6`` (longer flapping chains break by themselves: their own
 flapping seeds the instability, paper Sec. V.A) with a small kick.  The
@@ -48,14 +54,19 @@ NAME = "continuum_kick"
 # ------------------------------------------------------------------ parameter block
 N = (1000, 150)                 # discrete and continuum chain, full / quick
 N_LONG = (10000, 1000)          # continuum only
-T_END = (400.0, 100.0)
+T_END = (460.0, 160.0)
 # KICK slows the leader by a |KICK| ~ 0.019 A f (0.26 %): the linear regime, where the
 # long-wave theory applies.  At KICK_LARGE (2.6 %) the measured front diffusion of the
 # PDE is 8.7 % below the small-kick value (quick size): the pulse's own nonlinearity
 # (c(g) depends on g) reshapes it, so it is kept as a second, nonlinear case.
 KICK = -0.001                   # F0 x periods
 KICK_LARGE = -0.01
-KICK_T0, KICK_DURATION, KICK_SIGMA = 5.0, 0.5, 0.1
+# The flapping chain, started on the averaged lattice S*, relaxes to its own flapping
+# equilibrium (period-strobed gaps 0.7 % below g*) through a front that runs down the
+# chain at c1 itself.  A kick at t = 5 rides on that front (its diffusion then reads
+# 16 % low at quick size); at t = 60 the kick's front trails it by c1 * 60 = 22 members.
+KICK_T0, KICK_DURATION, KICK_SIGMA = 60.0, 0.5, 0.1
+KICK_T0_UNSTABLE = 5.0
 DT_DISCRETE = 0.01
 # Resolution: at 2 cells per member the front (a few members wide) is under-resolved
 # and the limited reconstruction sharpens it (front diffusion -57 % at quick size);
@@ -71,16 +82,16 @@ T_UNSTABLE = 40.0
 # at 4 cells per member it collides at label 2.9, at 8 at 1.3; from 16 on the collision
 # time and label move < 2 % (16 -> 32 cells: t 32.6 -> 32.9, label 1.094 -> 1.078).
 CELLS_UNSTABLE, DT_UNSTABLE = 16, 0.02
-# A1 family: M* doubled at each step, f tau from zeta = zeta(STABLE); run times scaled
-# with 1/c1 so that the front travels the same number of members.
+# A1 family: M* doubled at each step, f tau from zeta = zeta(STABLE); kick time and run
+# time scaled with 1/c1 so that the fronts travel the same numbers of members.
 MODULATION_M_STAR = ((0.1, 0.2, 0.4, 0.8), (0.1, 0.4))
 MODULATION_N = 80
 MODULATION_KICK = -1e-4
 
 
-def _kick(magnitude):
+def _kick(magnitude, t0=KICK_T0):
     import flonon_ti as fl
-    return fl.Impulse(1, magnitude, KICK_T0, KICK_DURATION, KICK_SIGMA)
+    return fl.Impulse(1, magnitude, t0, KICK_DURATION, KICK_SIGMA)
 
 
 def _moments(labels, dg):
@@ -93,11 +104,14 @@ def _moments(labels, dg):
     return mean, var
 
 
-def _front_fit(t, disp, t_end):
-    """Front speed and diffusion of a displacement response ``disp`` (nt, members 1..)."""
+def _front_fit(t, disp, t_end, t0=KICK_T0):
+    """Front speed and diffusion of a displacement response ``disp`` (nt, members 1..).
+
+    Fitted over the last three quarters of the time after the kick at ``t0``.
+    """
     members = np.arange(2, disp.shape[1] + 1, dtype=float)
     mean, var = _moments(members, disp[:, :-1] - disp[:, 1:])
-    ok = (t >= max(0.25 * t_end, KICK_T0 + 5.0)) & np.isfinite(mean)
+    ok = (t >= t0 + 0.25 * (t_end - t0)) & np.isfinite(mean)
     return float(np.polyfit(t[ok], mean[ok], 1)[0]), float(0.5 * np.polyfit(t[ok], var[ok], 1)[0])
 
 
@@ -150,16 +164,19 @@ def _modulation(f, m_stars):
         reg = dict(CC.STABLE, m_star=m_star, f_tau=f_tau)
         model = CC.continuum_model(reg)
         chain, lat, lw = model.linear_chain(), model.lattice(), long_wave(model.linear_chain())
-        t_end = float(np.ceil(100.0 * 0.3705 / lw.c1))
+        # the same members travelled as in the stable regime's quick run
+        scale = CC.continuum_model(CC.STABLE).linear_chain()
+        scale = long_wave(scale).c1 / lw.c1
+        t0, t_end = float(np.ceil(KICK_T0 * scale)), float(np.ceil((KICK_T0 + 100.0) * scale))
         res = fl.simulate(n_flyers=MODULATION_N, t_end=t_end, dt=DT_DISCRETE, save_every=SAVE_EVERY,
-                          spacing=lat.spacing, forcing=(fl.Impulse(1, np.array([MODULATION_KICK, 0.0]), KICK_T0,
+                          spacing=lat.spacing, forcing=(fl.Impulse(1, np.array([MODULATION_KICK, 0.0]), t0,
                                                                   KICK_DURATION, KICK_SIGMA),),
                           **CC.discrete_kwargs(reg))
-        c_chain, d_chain = _front_fit(res.t, res.X[0] - res.X[1], t_end)
-        t, x = kick_response(chain, model.thrust_coefficient, _kick(MODULATION_KICK),
+        c_chain, d_chain = _front_fit(res.t, res.X[0] - res.X[1], t_end, t0)
+        t, x = kick_response(chain, model.thrust_coefficient, _kick(MODULATION_KICK, t0),
                              np.arange(1, MODULATION_N + 1, dtype=float), t_end, "exact")
         whole = np.abs(t - np.round(t)) < 1e-9
-        c_lin, d_lin = _front_fit(t[whole], x[whole], t_end)
+        c_lin, d_lin = _front_fit(t[whole], x[whole], t_end, t0)
         rows.append([m_star, f_tau, model.thrust_coefficient / (8 * np.pi * lat.speed), lw.c1,
                      lw.diffusion, c_lin, d_lin, c_chain, d_chain, t_end])
     cols = ("m_star", "f_tau", "modulation", "c1", "diffusion", "linear_front_speed", "linear_diffusion",
@@ -176,8 +193,8 @@ def _baseline(f):
     base = CC.continuum_model(CC.BASELINE)
     blat = base.lattice()
     bres = fl.simulate(n_flyers=N_UNSTABLE, t_end=T_UNSTABLE, dt=DT_DISCRETE, save_every=0.05,
-                       spacing=blat.spacing, forcing=(fl.Impulse(1, np.array([KICK_UNSTABLE, 0.0]), KICK_T0,
-                                                                KICK_DURATION, KICK_SIGMA),),
+                       spacing=blat.spacing, forcing=(fl.Impulse(1, np.array([KICK_UNSTABLE, 0.0]),
+                                                                KICK_T0_UNSTABLE, KICK_DURATION, KICK_SIGMA),),
                        **CC.discrete_kwargs(CC.BASELINE))
     C.put_result(f["discrete"].create_group("baseline"), bres, description="kicked and twin")
     b = f["analysis"].create_group("baseline")
@@ -189,7 +206,7 @@ def _baseline(f):
     numbers = {}
     for suffix, cpm, dt in CC.resolutions(CELLS_UNSTABLE, DT_UNSTABLE):
         bc = solve(base, Grid(N_UNSTABLE, "open", cpm), T_UNSTABLE, dt, save_every=0.1,
-                   forcing=_kick(KICK_UNSTABLE))
+                   forcing=_kick(KICK_UNSTABLE, KICK_T0_UNSTABLE))
         CC.put_continuum(f["continuum"].create_group("baseline" + suffix), bc, description="PDE, same kick")
         peak = np.nanmax(np.abs(_member_response(bc, N_UNSTABLE)), axis=0)
         C.put(b, "continuum_peak" + suffix, peak, "A", "max |X - X*| at the members", "member")
@@ -212,7 +229,7 @@ def run(path, quick=False):
     k = 1 if quick else 0
     n, n_long, t_end = N[k], N_LONG[k], T_END[k]
     params = dict(regime=CC.STABLE, n=n, n_long=n_long, t_end=t_end, kick=KICK, kick_large=KICK_LARGE,
-                  kick_t0=KICK_T0, kick_duration=KICK_DURATION, kick_sigma=KICK_SIGMA,
+                  kick_t0=KICK_T0, kick_t0_unstable=KICK_T0_UNSTABLE, kick_duration=KICK_DURATION, kick_sigma=KICK_SIGMA,
                   dt_discrete=DT_DISCRETE, dt_continuum=DT_CONTINUUM, cells_per_member=CELLS_PER_MEMBER,
                   resolution_reason="2 cells per member under-resolve the front (diffusion -57 %); "
                                     "from 4 on every headline moves < 2 % on refinement; the baseline "
@@ -319,11 +336,11 @@ def plot(h5_path, png_path):
         ax = axes[0][0]
         members = np.arange(1, dd.shape[1] + 1)
         for j, frac in enumerate((0.25, 0.5, 0.75, 1.0)):
-            i = min(int(frac * (t.size - 1)), t.size - 1)
+            i = int(np.argmin(np.abs(t - (KICK_T0 + frac * (t[-1] - KICK_T0)))))
             ax.plot(members, dd[i] / shift, "-", color=C.COLORS[j], lw=2, alpha=0.6, label=f"chain t = {t[i]:.0f}")
             ax.plot(members, cd[i] / shift, "k--", lw=0.8)
         ax.plot([], [], "k--", lw=0.8, label="continuum (same times)")
-        ax.set_xlim(0, min(members[-1], 1.3 * a.attrs["c1"] * t[-1] + 20))
+        ax.set_xlim(0, min(members[-1], 1.2 * a.attrs["c1"] * (t[-1] - KICK_T0) + 20))
         ax.set_xlabel("member n")
         ax.set_ylabel("displacement response / leader's final shift")
         ax.set_title(f"max |chain - continuum| at t = {t[-1]:.0f}: {h['max_profile_difference_rel']:.3f}", fontsize=8)
