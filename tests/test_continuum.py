@@ -276,3 +276,31 @@ def test_small_kick_matches_the_laplace_inverted_linear_continuum():
     err_exact = np.max(np.abs(pde - exact[idx])) / shift
     assert err_box < 0.01
     assert err_exact > 0.2
+
+
+def test_laplace_inversion_of_the_chain_matches_a_direct_delay_integration():
+    """``kick_response(..., "exact")`` against the linear DDE chain
+    ``x_n'' + gamma x_n' + K x_n = K x_{n-1}(t - Delta)`` stepped directly
+    (semi-implicit Euler, linear interpolation of the delayed term)."""
+    model = Model(**STABLE)
+    chain, a = model.linear_chain(), model.thrust_coefficient
+    kick = fl.Impulse(1, -1e-4, 5.0, 0.5, 0.1)
+    k, g, delay = chain.stiffness, chain.damping, chain.delay
+    dt, n_members, t_end = 1e-3, 5, 25.0
+    steps = int(round(t_end / dt))
+    x = np.zeros((steps + 1, n_members))
+    v = np.zeros(n_members)
+    lag, frac = int(delay / dt), delay / dt - int(delay / dt)
+    for i in range(steps):
+        j = i - lag
+        upstream = (1 - frac) * x[j, :-1] + frac * x[j - 1, :-1] if j >= 1 else 0.0
+        acc = np.empty(n_members)
+        acc[0] = a * leader_force((kick,), i * dt) - g * v[0]
+        acc[1:] = k * (upstream - x[i, 1:]) - g * v[1:]
+        v = v + dt * acc
+        x[i + 1] = x[i] + dt * v
+    t, lap = linear.kick_response(chain, a, kick, np.arange(1.0, n_members + 1), t_end, "exact")
+    idx = np.round(t / dt).astype(int)
+    shift = abs(a * kick.magnitude / g)
+    assert np.max(np.abs(lap - x[idx])) < 1e-3 * shift
+    assert np.max(np.abs(lap[-1, -1])) > 0.5 * shift      # the front has reached the last member
