@@ -344,18 +344,22 @@ def kick_response(chain, thrust_coefficient, impulse, members, t_end, closure="b
                               float(impulse.sigma))
     lead = thrust_coefficient * force / (s * (s + chain.damping))
     h = theory.transfer_function(s, chain)
-    m = np.asarray(members, float)[None, :] - 1.0
-    if closure == "exact":
-        spectrum = lead[:, None] * h[:, None] ** m
-    else:
-        kappa = 2.0 * (1.0 - h) / (1.0 + h)
-        # the boundary condition is on the flux, Phi(1) = U_1, so the field at label 1
-        # is x_1 (1 - kappa/2) (a leader effectively half a member ahead), not x_1
-        spectrum = (lead * (1.0 - 0.5 * kappa))[:, None] * np.exp(-m * kappa[:, None])
-        spectrum[:, m[0] == 0.0] = lead[:, None]
-    spectrum[0] *= 0.5
-    # Sum over k of Re(F_k e^{i pi k t / T}) on t_j = 2 T j / n_freq: an inverse FFT.
-    series = np.real(np.fft.ifft(spectrum, axis=0)) * n_freq
     t = time_step * np.arange(n_freq)
     keep = t <= t_end + 1e-12
-    return t[keep], np.exp(sigma * t[keep])[:, None] * series[keep] / half_period
+    labels = np.asarray(members, float) - 1.0
+    x = np.empty((int(keep.sum()), labels.size))
+    kappa = None if closure == "exact" else 2.0 * (1.0 - h) / (1.0 + h)
+    for lo in range(0, labels.size, 32):          # blocks of members bound the memory
+        m = labels[None, lo:lo + 32]
+        if closure == "exact":
+            spectrum = lead[:, None] * h[:, None] ** m
+        else:
+            # the boundary condition is on the flux, Phi(1) = U_1, so the field at label 1
+            # is x_1 (1 - kappa/2) (a leader effectively half a member ahead), not x_1
+            spectrum = (lead * (1.0 - 0.5 * kappa))[:, None] * np.exp(-m * kappa[:, None])
+            spectrum[:, m[0] == 0.0] = lead[:, None]
+        spectrum[0] *= 0.5
+        # sum over k of Re(F_k e^{i pi k t / T}) on t_j = j time_step: an inverse FFT
+        x[:, lo:lo + 32] = (np.real(np.fft.ifft(spectrum, axis=0))[keep] * n_freq
+                            * np.exp(sigma * t[keep])[:, None] / half_period)
+    return t[keep], x

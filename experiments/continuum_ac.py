@@ -46,7 +46,18 @@ FIT_MEMBERS = (2, 16)
 DT_DISCRETE = 0.01
 SAVE_DISCRETE = 0.1
 DT_CONTINUUM = 0.05
-CELLS_PER_MEMBER = 2
+# Resolution (the study: /analysis/resolution, JSON _2x_cells/_2x_steps).  Near the
+# chain's resonance the PDE's response decays by e^3 - e^4 per member, a label scale of
+# a quarter member: kappa at f_AC = 0.16 is -2.63 / -3.47 / -3.40 / -3.40 at 4 / 8 / 16 /
+# 32 cells per member (quick size), so 16 (16 -> 32: < 0.3 % at every frequency).
+CELLS_PER_MEMBER = 16
+RESOLUTION_REASON = ("16 cells per member: the response near resonance decays on a quarter of a "
+                     "member; 16 -> 32 cells and dt 0.05 -> 0.025 move every stable-regime kappa < 2 %")
+# The baseline continuum is absolutely unstable at the label scale (DERIVATION.md Sec. 8.2):
+# its response depends on the grid at any resolution (1 -> 2 cells: kappa 0.74 -> 0.85 at
+# f_AC = 0.4).  One cell per member cuts its label wave numbers at pi; the study records
+# how far these numbers are from converged (resolution_max_change_rel_baseline).
+CELLS_BASE, DT_BASE = 1, 0.02
 N_BASE = 6
 FREQ_BASE = (np.array([0.3, 0.4, 0.45, 0.5, 0.6]), np.array([0.4, 0.47]))
 AMP_BASE = 1e-5
@@ -72,20 +83,21 @@ def _fit_kappa(amp, members):
 
 def run(path, quick=False):
     import flonon_ti as fl
-    from continuum.solver import Grid, solve
     from continuum import linear as L
 
     k = 1 if quick else 0
     n, freqs, t_end, window = N[k], FREQUENCIES[k], T_END[k], WINDOW[k]
     params = dict(regime=CC.STABLE, n=n, frequencies=freqs, amplitude=AMPLITUDE, t_end=t_end,
                   window=window, fit_members=FIT_MEMBERS, phase=PHASE, dt_discrete=DT_DISCRETE, dt_continuum=DT_CONTINUUM,
-                  cells_per_member=CELLS_PER_MEMBER, baseline=CC.BASELINE, n_base=N_BASE,
+                  cells_per_member=CELLS_PER_MEMBER, resolution_reason=RESOLUTION_REASON,
+                  cells_base=CELLS_BASE, dt_base=DT_BASE, baseline=CC.BASELINE, n_base=N_BASE,
                   freq_base=FREQ_BASE[k], amp_base=AMP_BASE, t_base=T_BASE, window_base=WINDOW_BASE)
     with CC.output_file(path, experiment=NAME, quick=quick, parameters=params,
                         description="AC forcing of the leader: spatial growth, chain vs continuum") as f:
+        study = {suffix: {} for suffix, _, _ in CC.RESOLUTIONS}
         for regime_name, regime, nn, fr, amp0, te, win, cpm, dtc in (
                 ("stable", CC.STABLE, n, freqs, AMPLITUDE, t_end, window, CELLS_PER_MEMBER, DT_CONTINUUM),
-                ("baseline", CC.BASELINE, N_BASE, FREQ_BASE[k], AMP_BASE, T_BASE, WINDOW_BASE, 1, 0.02)):
+                ("baseline", CC.BASELINE, N_BASE, FREQ_BASE[k], AMP_BASE, T_BASE, WINDOW_BASE, CELLS_BASE, DT_BASE)):
             model = CC.continuum_model(regime)
             lat, chain = model.lattice(), model.linear_chain()
             e = fr.size
@@ -100,24 +112,18 @@ def run(path, quick=False):
             a = f["analysis"].create_group(regime_name)
             sel = res.t >= te - win
             disc = np.full((e, nn), np.nan + 0j)
-            cont = np.full((e, nn), np.nan + 0j)
             for j, fa in enumerate(fr):
-                omega = 2 * np.pi * fa
-                dx = res.X[j] - res.X[-1]
-                disc[j] = CC.lockin(res.t[sel], dx[sel], omega, axis=0)
-                cres = solve(model, Grid(nn, "open", cpm), te, dtc, save_every=0.1,
-                             forcing=fl.AC(1, amp0, fa, PHASE))
-                CC.put_continuum(f["continuum"].create_group(f"{regime_name}_{j}"), cres,
-                                 description=f"PDE, f_AC = {fa}")
-                csel = cres.t >= te - win
-                cdx = cres.at_members(cres.displacement, members[1:])
-                lead = (cres.leader_position - lat.speed * cres.t)[:, None]
-                cdx = np.concatenate([lead, cdx], axis=1)
-                if cres.status == "ok":
-                    cont[j] = CC.lockin(cres.t[csel], cdx[csel], omega, axis=0)
+                disc[j] = CC.lockin(res.t[sel], (res.X[j] - res.X[-1])[sel], 2 * np.pi * fa, axis=0)
+            for suffix, c_cells, c_dt in CC.resolutions(cpm, dtc):
+                cont = _continuum_amplitudes(f, regime_name, model, nn, fr, amp0, te, win, c_cells, c_dt, suffix)
+                C.put(a, "continuum_amplitude" + suffix, cont, "A", "lock-in amplitude of X - X* (PDE)",
+                      "freq, member")
+                kc = [_fit_kappa(cont[j], members) for j in range(e)]
+                C.put(a, "kappa_continuum" + suffix, kc, "1/member", "fitted (PDE)", "freq")
+                for j, fa in enumerate(fr):
+                    study[suffix][f"{regime_name}_f{fa:.3f}_kappa_continuum_sim"] = kc[j]
             C.put(a, "frequency", fr, "1/period", "f_AC", "freq")
             C.put(a, "discrete_amplitude", disc, "A", "lock-in amplitude of dX_n (chain)", "freq, member")
-            C.put(a, "continuum_amplitude", cont, "A", "lock-in amplitude of X - X* (PDE)", "freq, member")
             omega = 2 * np.pi * fr
             C.put(a, "kappa_chain_theory", L.open_spatial_rate(omega, chain, "exact"), "1/member",
                   "ln|H(i omega)|", "freq")
@@ -127,20 +133,53 @@ def run(path, quick=False):
                   "second-order Taylor closure", "freq")
             C.put(a, "kappa_discrete", [_fit_kappa(disc[j], members) for j in range(e)], "1/member",
                   "fitted (flapping chain)", "freq")
-            C.put(a, "kappa_continuum", [_fit_kappa(cont[j], members) for j in range(e)], "1/member",
-                  "fitted (PDE)", "freq")
             phase = -np.angle(L.transfer_per_member(omega, chain))
             C.put(a, "phase_per_member", np.mod(phase, 2 * np.pi), "rad", "chain's phase lag per member", "freq")
             wf = np.linspace(0.002, 1.5 * max(fr.max(), 0.05), 200)
             C.put(a, "f_fine", wf, "1/period", "fine frequency grid", "fine")
             C.put(a, "kappa_chain_fine", L.open_spatial_rate(2 * np.pi * wf, chain, "exact"), "1/member", "", "fine")
             C.put(a, "kappa_continuum_fine", L.open_spatial_rate(2 * np.pi * wf, chain, "box"), "1/member", "", "fine")
+        for suffix, cpm, dtc in CC.resolutions(CELLS_PER_MEMBER, DT_CONTINUUM):
+            CC.put_study(f["analysis"], suffix, study[suffix], cpm, dtc)
+
+
+def _continuum_amplitudes(f, regime_name, model, nn, fr, amp0, te, win, cpm, dtc, suffix):
+    """Lock-in amplitudes (freq, member) of the PDE's ``X - X*`` at one resolution."""
+    import flonon_ti as fl
+    from continuum.solver import Grid, solve
+    lat = model.lattice()
+    members = np.arange(1, nn + 1, dtype=float)
+    cont = np.full((fr.size, nn), np.nan + 0j)
+    for j, fa in enumerate(fr):
+        cres = solve(model, Grid(nn, "open", cpm), te, dtc, save_every=0.1, forcing=fl.AC(1, amp0, fa, PHASE))
+        CC.put_continuum(f["continuum"].create_group(f"{regime_name}_{j}{suffix}"), cres,
+                         description=f"PDE, f_AC = {fa}, {cpm} cells per member, dt {dtc}")
+        csel = cres.t >= te - win
+        cdx = np.concatenate([(cres.leader_position - lat.speed * cres.t)[:, None],
+                              cres.at_members(cres.displacement, members[1:])], axis=1)
+        if cres.status == "ok":
+            cont[j] = CC.lockin(cres.t[csel], cdx[csel], 2 * np.pi * fa, axis=0)
+    return cont
+
+
+def _max_change(out, prefix):
+    """Largest relative change on refinement among the study keys starting with ``prefix``."""
+    worst = 0.0
+    for key in (k for k in out if k.startswith(prefix) and k.endswith("_kappa_continuum_sim")):
+        for suffix in ("_2x_cells", "_2x_steps"):
+            a, b = out[key], out[key + suffix]
+            if np.isfinite(a) or np.isfinite(b):
+                worst = max(worst, abs(b - a) / abs(a) if np.isfinite(b - a) else np.inf)
+    return float(worst)
 
 
 def headline(h5_path):
     import h5py
     out = {}
     with h5py.File(h5_path, "r") as f:
+        out.update(CC.study_headline(f["analysis"]))
+        out["resolution_max_change_rel_stable"] = _max_change(out, "stable_")
+        out["resolution_max_change_rel_baseline"] = _max_change(out, "baseline_")
         for regime in ("stable", "baseline"):
             a = f["analysis"][regime]
             fr = C.get(a, "frequency")
@@ -150,7 +189,6 @@ def headline(h5_path):
                 tag = f"{regime}_f{fa:.3f}"
                 out[f"{tag}_kappa_chain_sim"] = float(kd[j])
                 out[f"{tag}_kappa_chain_theory"] = float(td[j])
-                out[f"{tag}_kappa_continuum_sim"] = float(kc[j])
                 out[f"{tag}_kappa_continuum_theory"] = float(tc[j])
             if regime == "stable":
                 # lowest frequency where the continuum's theory is 10 % off the chain's
@@ -183,7 +221,10 @@ def plot(h5_path, png_path):
             ax.set_ylim(min(lo, -0.05) * 1.6, max(hi, 0.05) * 1.6)
             ax.set_xlabel("f_AC (per flapping period)")
             ax.set_ylabel("kappa (e-folds per member)")
-            ax.set_title(regime, fontsize=9)
+            dev_c = np.nanmax(np.abs(C.get(a, "kappa_continuum") - C.get(a, "kappa_continuum_theory")))
+            dev_d = np.nanmax(np.abs(C.get(a, "kappa_discrete") - C.get(a, "kappa_chain_theory")))
+            ax.set_title(f"{regime}: max |PDE - continuum theory| = {dev_c:.3f}\n"
+                         f"max |chain - chain theory| = {dev_d:.3f} (per member)", fontsize=7)
         axes[0][0].legend(fontsize=7)
         ax = axes[0][2]
         a = f["analysis"]["stable"]
@@ -194,6 +235,7 @@ def plot(h5_path, png_path):
             ax.semilogy(m, np.abs(c[j]), "--", color=C.COLORS[j % 8])
         ax.set_xlim(1, 40)
         ax.set_xlabel("member n")
-        ax.set_ylabel("|amplitude| (A); dashed: PDE")
+        ax.set_ylabel("|amplitude of the displacement response| (A)")
+        ax.set_title("solid: chain (kicked - twin), dashed: PDE (X - X*)", fontsize=7)
         ax.legend(fontsize=6)
     C.save_figure(fig, png_path, "AC forcing of the leader: spatial growth per member")

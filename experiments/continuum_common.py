@@ -158,13 +158,16 @@ def put_study(analysis, suffix, numbers, cells_per_member, dt):
         group.attrs[k] = float(v)
 
 
-def study_headline(analysis):
+def study_headline(analysis, floors=None):
     """Flat headline of the study: ``key``, ``key_2x_cells``, ``key_2x_steps`` and the changes.
 
     ``resolution_max_change_rel`` is the largest relative change of any headline on
     either refinement (NaN-valued headlines, such as an event that did not happen,
-    count when only one side is NaN).
+    count when only one side is NaN).  ``floors`` maps a key to the scale below
+    which its value counts as zero (a saturated wave's growth rate, say): its
+    change is taken relative to ``max(|value|, floor)``.
     """
+    floors = floors or {}
     study = analysis["resolution"]
     out, worst = {}, 0.0
     chosen = study["chosen"].attrs
@@ -176,7 +179,7 @@ def study_headline(analysis):
             a, b = float(chosen[k]), float(attrs[k])
             if math.isnan(a) and math.isnan(b):
                 continue
-            change = abs(b - a) / max(abs(a), 1e-300)
+            change = abs(b - a) / max(abs(a), floors.get(k, 0.0), 1e-300)
             worst = max(worst, change if math.isfinite(change) else math.inf)
     out["resolution_cells_per_member"] = float(chosen["cells_per_member"])
     out["resolution_dt"] = float(chosen["dt"])

@@ -40,8 +40,11 @@ THEORY_REGIMES = ("stable", "baseline")
 N_Q = (40, 8)                       # theory grid points in (0, pi], full / quick
 Q_MAX_CONTINUUM = 3.0 * np.pi       # the continuum's q has no Brillouin zone
 PDE_RINGS = {"stable": ((8, 16, 32, 64), (32,)), "baseline": ((8, 16), (8,))}
+# Resolution (the study: /analysis/resolution, JSON _2x_cells/_2x_steps): smooth m = 1
+# modes, whose fitted rates move < 0.01 % on either refinement (quick size).
 PDE_CELLS_PER_MEMBER = 4
 PDE_DT = 0.02
+RESOLUTION_REASON = "smooth m = 1 ring modes: 8 cells per member or dt 0.01 move the rates < 0.01 %"
 PDE_EPS = {"stable": 1e-6, "baseline": 1e-9}
 PDE_WINDOW = {"stable": (20.0, 45.0), "baseline": (15.0, 40.0)}   # fit window [t0, t_end]
 DISCRETE_RINGS = ((16, 32), (16,))
@@ -91,10 +94,11 @@ def run(path, quick=False):
     k = 1 if quick else 0
     params = dict(regimes={r: CC.REGIMES[r] for r in THEORY_REGIMES}, n_q=N_Q[k],
                   pde_rings={r: v[k] for r, v in PDE_RINGS.items()}, pde_cells_per_member=PDE_CELLS_PER_MEMBER,
-                  pde_dt=PDE_DT, pde_eps=PDE_EPS, pde_window=PDE_WINDOW, discrete_rings=DISCRETE_RINGS[k],
+                  pde_dt=PDE_DT, resolution_reason=RESOLUTION_REASON, pde_eps=PDE_EPS, pde_window=PDE_WINDOW, discrete_rings=DISCRETE_RINGS[k],
                   discrete_eps=DISCRETE_EPS, discrete_window=DISCRETE_WINDOW[k], discrete_dt=DISCRETE_DT)
     with CC.output_file(path, experiment=NAME, quick=quick, parameters=params,
                         description="Bloch-mode rates: chain theory, continuum theory and both simulated") as f:
+        study = {suffix: {} for suffix, _, _ in CC.RESOLUTIONS}
         for regime in THEORY_REGIMES:
             model, chain = _theory(f["analysis"].create_group(regime), regime, N_Q[k])
             lat = model.lattice()
@@ -104,12 +108,16 @@ def run(path, quick=False):
                 q = 2 * np.pi / n
                 eps = PDE_EPS[regime]
                 t0, t1 = PDE_WINDOW[regime]
-                res = solve(model, Grid(n, "cyclic", PDE_CELLS_PER_MEMBER), t1, PDE_DT, save_every=0.1,
-                            initial_gap=lambda lab: lat.gap * (1 + eps * np.cos(q * (lab - 1.0))))
-                CC.put_continuum(f["continuum"].create_group(f"ring_{regime}_{n}"), res,
-                                 description=f"ring of {n}, m = 1 mode seeded at {eps}")
-                amp = CC.mode_amplitude(res.gap - lat.gap, res.labels, q)
-                s = CC.fit_rate(res.t, amp, t0, t1)
+                rates = {}
+                for suffix, cpm, dt in CC.resolutions(PDE_CELLS_PER_MEMBER, PDE_DT):
+                    res = solve(model, Grid(n, "cyclic", cpm), t1, dt, save_every=0.1,
+                                initial_gap=lambda lab: lat.gap * (1 + eps * np.cos(q * (lab - 1.0))))
+                    CC.put_continuum(f["continuum"].create_group(f"ring_{regime}_{n}{suffix}"), res,
+                                     description=f"ring of {n}, m = 1 mode seeded at {eps}")
+                    rates[suffix] = CC.fit_rate(res.t, CC.mode_amplitude(res.gap - lat.gap, res.labels, q), t0, t1)
+                    study[suffix][f"{regime}_pde_N{n}_growth"] = rates[suffix].real
+                    study[suffix][f"{regime}_pde_N{n}_freq"] = rates[suffix].imag
+                s = rates[""]
                 rows.append((n, q, s, L.ring_rates(chain, q, "exact", 1)[0], L.ring_rates(chain, q, "box", 1)[0]))
             C.put(meas, "n", [r[0] for r in rows], "members", "ring size", "ring")
             C.put(meas, "q", [r[1] for r in rows], "rad/member", "m = 1 wave number", "ring")
@@ -139,6 +147,8 @@ def run(path, quick=False):
             amp = CC.mode_amplitude(gbar - np.nanmean(gbar[res.t > t0], axis=0).mean(), np.arange(1, n + 1), q)
             rows.append((n, q, CC.fit_rate(res.t, amp, t0, t1 - 1.0),
                          L.ring_rates(chain, q, "exact", 1)[0], L.ring_rates(chain, q, "box", 1)[0]))
+        for suffix, cpm, dt in CC.resolutions(PDE_CELLS_PER_MEMBER, PDE_DT):
+            CC.put_study(f["analysis"], suffix, study[suffix], cpm, dt)
         meas = f["analysis"].create_group("discrete_stable")
         C.put(meas, "n", [r[0] for r in rows], "members", "ring size", "ring")
         C.put(meas, "q", [r[1] for r in rows], "rad/member", "m = 1 wave number", "ring")
@@ -151,6 +161,7 @@ def headline(h5_path):
     import h5py
     out = {}
     with h5py.File(h5_path, "r") as f:
+        out.update(CC.study_headline(f["analysis"]))
         for regime in THEORY_REGIMES:
             a = f["analysis"][regime]
             for key in ("c1", "diffusion", "relaxation", "relative_speed", "threshold", "zeta",
@@ -168,7 +179,6 @@ def headline(h5_path):
             out[f"{regime}_max_growth_aw_rascle"] = float(np.max(C.get(a, "aw_rascle_rate").real))
             m = f["analysis"][f"pde_{regime}"]
             for n, s, e, b in zip(C.get(m, "n"), C.get(m, "measured"), C.get(m, "exact"), C.get(m, "box")):
-                out[f"{regime}_pde_N{n}_growth"] = float(s.real)
                 out[f"{regime}_pde_N{n}_chain_growth"] = float(e.real)
                 out[f"{regime}_pde_N{n}_rel_err_vs_chain"] = float(abs(s.real - e.real) / abs(e.real))
                 out[f"{regime}_pde_N{n}_rel_err_vs_continuum_theory"] = float(abs(s.real - b.real) / abs(b.real))
@@ -218,5 +228,6 @@ def plot(h5_path, png_path):
         ax.loglog(qq, qq**2 / 6, "k:", label="q^2/6 (closure error)")
         ax.set_xlabel("q")
         ax.set_ylabel("relative error of Re s")
+        ax.set_title("PDE (finite volumes) vs the chain's theory", fontsize=8)
         ax.legend(fontsize=7)
     C.save_figure(fig, png_path, "Dispersion: chain vs continuum vs traffic-type continua")

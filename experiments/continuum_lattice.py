@@ -38,7 +38,9 @@ AVERAGE_WINDOW = (40.0, 15.0)     # periods, full / quick
 DT_DISCRETE = 0.01
 SAVE_DISCRETE = 0.05
 DT_CONTINUUM = 0.05
-CELLS_PER_MEMBER = 2
+# The lattice is a steady state of the scheme at any resolution; 4 cells per member as
+# in the other continuum experiments (the study: /analysis/resolution, JSON _2x_cells/_2x_steps).
+CELLS_PER_MEMBER = 4
 
 
 def _runs(quick):
@@ -57,9 +59,11 @@ def run(path, quick=False):
     runs = _runs(quick)
     window = AVERAGE_WINDOW[1 if quick else 0]
     params = dict(runs=runs, average_window=window, dt_discrete=DT_DISCRETE, dt_continuum=DT_CONTINUUM,
-                  cells_per_member=CELLS_PER_MEMBER, regimes=CC.REGIMES)
+                  cells_per_member=CELLS_PER_MEMBER, regimes=CC.REGIMES,
+                  resolution_reason="a steady state of the scheme: exact at any resolution")
     with CC.output_file(path, experiment=NAME, quick=quick, parameters=params,
                         description="uniform lattice: discrete chain (flapping) vs continuum") as f:
+        study = {suffix: {} for suffix, _, _ in CC.RESOLUTIONS}
         for name, spec in runs.items():
             regime = CC.REGIMES[spec.get("regime", name)]
             model = CC.continuum_model(regime)
@@ -71,9 +75,14 @@ def run(path, quick=False):
                               save_every=SAVE_DISCRETE, spacing=lat.spacing, **kw)
             C.put_result(f["discrete"].create_group(name), res,
                          description=f"{spec['geometry']} chain of {spec['n']} on the lattice")
-            cres = solve(model, Grid(spec["n"], spec["geometry"], CELLS_PER_MEMBER), spec["t_end"],
-                         DT_CONTINUUM, save_every=spec["t_end"] / 10)
-            CC.put_continuum(f["continuum"].create_group(name), cres, description="continuum on the lattice")
+            for suffix, cpm, dt in CC.resolutions(CELLS_PER_MEMBER, DT_CONTINUUM):
+                cres = solve(model, Grid(spec["n"], spec["geometry"], cpm), spec["t_end"], dt,
+                             save_every=spec["t_end"] / 10)
+                CC.put_continuum(f["continuum"].create_group(name + suffix), cres,
+                                 description="continuum on the lattice")
+                study[suffix][f"{name}_spacing_continuum"] = float(np.mean(cres.spacing[-1]))
+                study[suffix][f"{name}_speed_continuum"] = float(np.mean(cres.speed[-1]))
+                study[suffix][f"{name}_continuum_ok"] = float(cres.status == "ok")
             # bond means over the window
             sel = res.t >= res.t[-1] - window
             s = res.spacing[0][sel]
@@ -86,27 +95,28 @@ def run(path, quick=False):
             g.attrs["theory_spacing"] = lat.spacing
             g.attrs["theory_speed"] = lat.speed
             g.attrs["discrete_status"] = str(res.status[0])
+        for suffix, cpm, dt in CC.resolutions(CELLS_PER_MEMBER, DT_CONTINUUM):
+            CC.put_study(f["analysis"], suffix, study[suffix], cpm, dt)
 
 
 def headline(h5_path):
     import h5py
     out = {}
     with h5py.File(h5_path, "r") as f:
-        for name in f["analysis"]:
+        out.update(CC.study_headline(f["analysis"]))
+        for name in (n for n in f["analysis"] if n != "resolution"):
             a = f["analysis"][name]
             ms = C.get(a, "mean_spacing")
             followers = ms[np.isfinite(ms)]
             cont = CC.read_continuum(f["continuum"][name])
-            s_cont = cont["gap"][-1] / cont["upstream_speed"][-1]
+            s_cont = out[f"{name}_spacing_continuum"]
             s_star = a.attrs["theory_spacing"]
             out[f"{name}_spacing_theory"] = float(s_star)
-            out[f"{name}_spacing_continuum"] = float(np.mean(s_cont))
             out[f"{name}_spacing_continuum_max_dev"] = float(np.max(np.abs(cont["gap"] / a.attrs["theory_speed"] - s_star)))
             out[f"{name}_spacing_discrete"] = float(np.mean(followers))
             out[f"{name}_spacing_discrete_spread"] = float(np.ptp(followers))
-            out[f"{name}_spacing_rel_diff"] = float(np.mean(followers) / np.mean(s_cont) - 1.0)
+            out[f"{name}_spacing_rel_diff"] = float(np.mean(followers) / s_cont - 1.0)
             out[f"{name}_speed_discrete"] = float(np.nanmean(C.get(a, "mean_speed")))
-            out[f"{name}_speed_continuum"] = float(np.mean(cont["speed"][-1]))
             out[f"{name}_discrete_ok"] = float(a.attrs["discrete_status"] == "ok")
     return out
 
@@ -114,7 +124,8 @@ def headline(h5_path):
 def plot(h5_path, png_path):
     import h5py
     with h5py.File(h5_path, "r") as f:
-        names = list(f["analysis"])
+        names = [n for n in f["analysis"] if n != "resolution"]
+        h = headline(h5_path)
         fig, axes = C.figure(len(names), 1, width=4.0, height=3.4)
         for ax, name in zip(axes[0], names):
             a = f["analysis"][name]
@@ -128,6 +139,7 @@ def plot(h5_path, png_path):
             ax.axhline(a.attrs["theory_spacing"], ls=":", color="k", label="steady theory S*")
             ax.set_xlabel("member n")
             ax.set_ylabel("spacing S")
-            ax.set_title(name, fontsize=9)
+            ax.set_title(f"{name}: mean S chain {h[name + '_spacing_discrete']:.4f}, continuum "
+                         f"{h[name + '_spacing_continuum']:.4f}\n({h[name + '_spacing_rel_diff']:+.2%})", fontsize=8)
         axes[0][0].legend(fontsize=7)
     C.save_figure(fig, png_path, "Uniform lattice: chain (flapping) vs continuum")

@@ -17,8 +17,8 @@ Block (stable regime, ``/discrete/block``, ``/continuum/block``)
     rarefaction plus a shock.  Gaps of the chain are averaged over a flapping
     period; edges are where the gap crosses 10 %, 50 % and 90 % of the jump.
     The chain's shock is monotone; the continuum's is dispersive (the box
-    closure is BBM-like): it rings behind the shock, undershooting by 25-30 % of
-    the jump, converged in ``dn`` -- a short-wave failure of the PDE.
+    closure is BBM-like): it rings behind the shock (the undershoot below the
+    block, in units of the jump, is a headline) -- a short-wave failure of the PDE.
 
 Ring (weakly unstable regime, ``/discrete/ring``, ``/continuum/ring``)
     ``N_RING`` members on a ring of ``N_RING g*`` seeded with the ``m = RING_MODE``
@@ -48,8 +48,12 @@ RING_SEED = (0.02, 0.08)
 T_RING = (3000.0, 900.0)
 DT_DISCRETE = 0.01
 DT_CONTINUUM = 0.05
-CELLS_PER_MEMBER = 2
+# Resolution (the study: /analysis/resolution, JSON _2x_cells/_2x_steps).
+CELLS_PER_MEMBER = 4
+RESOLUTION_REASON = ("4 -> 8 cells per member and dt 0.05 -> 0.025 move every continuum headline < 2 % "
+                     "(quick size: 1.2 %, the mid-fan edge, quantised by the label grid)")
 SNAPSHOTS = 6
+LATE_GROWTH_FLOOR = 1e-4           # per period: a late growth below this is "saturated"
 
 
 def _reduced_waves(model, s_block):
@@ -73,6 +77,42 @@ def _reduced_waves(model, s_block):
                 shock_speed=shock, block_wake_age=h_block)
 
 
+def _block_numbers(name, times, labels, rows, attrs):
+    """Fan-edge and shock speeds: where the gap crosses 10/50/90 % of the jump, fitted in time."""
+    g_star, g_block = float(attrs["g_star"]), float(attrs["g_block"])
+    mid = 0.5 * (attrs["front_label"] + attrs["back_label"])
+    edges = {}
+    for tag, frac, side in (("fan_fast", 0.9, "front"), ("fan_mid", 0.5, "front"),
+                            ("fan_slow", 0.1, "front"), ("shock", 0.5, "back")):
+        level = g_star - frac * (g_star - g_block)
+        pts = []
+        for i in range(1, len(times)):
+            inside = np.isfinite(rows[i]) & (rows[i] < level)
+            cand = labels[inside & (labels < mid)] if side == "front" else labels[inside & (labels >= mid)]
+            if cand.size:
+                pts.append((times[i], cand.min() if side == "front" else cand.max()))
+        if len(pts) >= 2:
+            pts = np.array(pts)
+            edges[f"block_{name}_{tag}_speed"] = float(np.polyfit(pts[:, 0], pts[:, 1], 1)[0])
+    return edges
+
+
+def _undershoot(row, attrs):
+    """Dispersive ringing behind the shock: undershoot below the block, relative to the jump."""
+    g_star, g_block = float(attrs["g_star"]), float(attrs["g_block"])
+    return float((g_block - np.nanmin(row)) / (g_star - g_block))
+
+
+def _ring_numbers(t, g, labels, lattice, q):
+    """Mode amplitude and the late travelling wave's spacing range, label speed and growth."""
+    amp = CC.mode_amplitude(g - lattice.gap, labels, q)
+    late = t >= 0.8 * t[-1]
+    s_late = g[late] / lattice.speed
+    rate = CC.fit_rate(t, amp, 0.8 * t[-1], t[-1])
+    return amp, dict(spacing_min=float(np.nanmin(s_late)), spacing_max=float(np.nanmax(s_late)),
+                     label_speed=float(rate.imag / q), late_growth=float(rate.real))
+
+
 def run(path, quick=False):
     import flonon_ti as fl
     from continuum.solver import Grid, solve
@@ -81,7 +121,7 @@ def run(path, quick=False):
     params = dict(stable=CC.STABLE, weak=CC.WEAK, n_block=N_BLOCK[k], block=BLOCK[k], s_block=S_BLOCK,
                   t_block=T_BLOCK[k], n_ring=N_RING, ring_mode=RING_MODE, ring_seed=RING_SEED[k],
                   t_ring=T_RING[k], dt_discrete=DT_DISCRETE, dt_continuum=DT_CONTINUUM,
-                  cells_per_member=CELLS_PER_MEMBER)
+                  cells_per_member=CELLS_PER_MEMBER, resolution_reason=RESOLUTION_REASON)
     with CC.output_file(path, experiment=NAME, quick=quick, parameters=params,
                         description="block spreading (shock + rarefaction) and ring travelling waves") as f:
         # ---------------------------------------------------------------- block
@@ -104,14 +144,17 @@ def run(path, quick=False):
         def g_init(lab):
             return np.where((lab >= b0 - 0.5) & (lab < b1 + 0.5), S_BLOCK, lat.spacing) * lat.speed
 
-        cres = solve(model, Grid(n, "open", CELLS_PER_MEMBER), t_end, DT_CONTINUUM, save_every=snap,
-                     initial_gap=g_init)
-        CC.put_continuum(f["continuum"].create_group("block"), cres, description="PDE, same block")
         a = f["analysis"].create_group("block")
         for key, v in _reduced_waves(model, S_BLOCK).items():
             a.attrs[key] = v
         a.attrs["front_label"] = b0 - 0.5
         a.attrs["back_label"] = b1 + 0.5
+        study = {}
+        for suffix, cpm, dt in CC.resolutions(CELLS_PER_MEMBER, DT_CONTINUUM):
+            cres = solve(model, Grid(n, "open", cpm), t_end, dt, save_every=snap, initial_gap=g_init)
+            CC.put_continuum(f["continuum"].create_group("block" + suffix), cres, description="PDE, same block")
+            study[suffix] = _block_numbers("continuum", cres.t, cres.labels, cres.gap, a.attrs)
+            study[suffix]["block_continuum_undershoot"] = _undershoot(cres.gap[-1], a.attrs)
 
         # ---------------------------------------------------------------- ring
         wmodel = CC.continuum_model(CC.WEAK)
@@ -123,31 +166,29 @@ def run(path, quick=False):
         rres = fl.simulate(n_flyers=N_RING, t_end=t_ring, dt=DT_DISCRETE, save_every=1.0, geometry="cyclic",
                            length=N_RING * wl.gap, spacing=spacing[None, :], **CC.discrete_kwargs(CC.WEAK))
         C.put_result(f["discrete"].create_group("ring"), rres, description="ring seeded with a Bloch mode")
-        cring = solve(wmodel, Grid(N_RING, "cyclic", CELLS_PER_MEMBER), t_ring, DT_CONTINUUM, save_every=1.0,
-                      initial_gap=lambda n_: wl.gap * (1 + seed * np.cos(q * (n_ - 1.0))))
-        CC.put_continuum(f["continuum"].create_group("ring"), cring, description="PDE ring, same seed")
         r = f["analysis"].create_group("ring")
+        for suffix, cpm, dt in CC.resolutions(CELLS_PER_MEMBER, DT_CONTINUUM):
+            cring = solve(wmodel, Grid(N_RING, "cyclic", cpm), t_ring, dt, save_every=1.0,
+                          initial_gap=lambda n_: wl.gap * (1 + seed * np.cos(q * (n_ - 1.0))))
+            CC.put_continuum(f["continuum"].create_group("ring" + suffix), cring, description="PDE ring, same seed")
+            amp, numbers = _ring_numbers(cring.t, cring.gap, cring.labels, wl, q)
+            C.put(r, "continuum_mode" + suffix, amp, "A", f"m = {RING_MODE} Bloch amplitude of the gaps", "save")
+            study[suffix].update({f"ring_continuum_{k}": v for k, v in numbers.items()})
+            study[suffix]["ring_continuum_ok"] = float(cring.status == "ok")
+            CC.put_study(f["analysis"], suffix, study[suffix], cpm, dt)
         x = rres.X[0]
         rg = np.empty_like(x)
         rg[:, 1:] = x[:, :-1] - x[:, 1:]
         rg[:, 0] = x[:, -1] + N_RING * wl.gap - x[:, 0]
         C.put(r, "discrete_gap", rg, "A", "ring gaps at whole periods", "save, member")
-        for name, t, g, labels in (("discrete", rres.t, rg, np.arange(1, N_RING + 1.0)),
-                                   ("continuum", cring.t, cring.gap, cring.labels)):
-            amp = CC.mode_amplitude(g - wl.gap, labels, q)
-            C.put(r, f"{name}_mode", amp, "A", f"m = {RING_MODE} Bloch amplitude of the gaps", "save")
-            late = t >= 0.8 * t[-1]
-            s_late = g[late] / wl.speed
-            r.attrs[f"{name}_spacing_min"] = float(np.nanmin(s_late))
-            r.attrs[f"{name}_spacing_max"] = float(np.nanmax(s_late))
-            rate = CC.fit_rate(t, amp, 0.8 * t[-1], t[-1])
-            r.attrs[f"{name}_label_speed"] = float(rate.imag / q)
-            r.attrs[f"{name}_late_growth"] = float(rate.real)
+        amp, numbers = _ring_numbers(rres.t, rg, np.arange(1, N_RING + 1.0), wl, q)
+        C.put(r, "discrete_mode", amp, "A", f"m = {RING_MODE} Bloch amplitude of the gaps", "save")
+        for key, v in numbers.items():
+            r.attrs[f"discrete_{key}"] = v
         r.attrs["linear_label_speed"] = float(
             __import__("continuum.linear", fromlist=["ring_rates"]).ring_rates(
                 wmodel.linear_chain(), q, "exact", 1)[0].imag / q)
         r.attrs["discrete_status"] = str(rres.status[0])
-        r.attrs["continuum_status"] = cring.status
 
 
 def headline(h5_path):
@@ -159,47 +200,31 @@ def headline(h5_path):
             out[f"block_theory_{key}"] = float(a.attrs[key])
         d = f["discrete"]["block"]
         t, gd = C.get(d, "t"), C.get(d, "gap_mean")
-        c = CC.read_continuum(f["continuum"]["block"])
-        g_star, g_block = float(a.attrs["g_star"]), float(a.attrs["g_block"])
-        members = np.arange(2, gd.shape[1] + 2, dtype=float)
-        mid = 0.5 * (a.attrs["front_label"] + a.attrs["back_label"])
-        edges = {}
-        for name, times, labels, rows in (("discrete", t, members, gd), ("continuum", c["t"], c["labels"], c["gap"])):
-            for tag, frac, side in (("fan_fast", 0.9, "front"), ("fan_mid", 0.5, "front"),
-                                    ("fan_slow", 0.1, "front"), ("shock", 0.5, "back")):
-                level = g_star - frac * (g_star - g_block)
-                pts = []
-                for i in range(1, len(times)):
-                    row = rows[i]
-                    inside = np.isfinite(row) & (row < level)
-                    part = (labels < mid) if side == "front" else (labels > mid)
-                    cand = labels[inside & part] if side == "front" else labels[inside & ~(labels < mid)]
-                    if cand.size:
-                        pts.append((times[i], cand.min() if side == "front" else cand.max()))
-                if len(pts) >= 2:
-                    pts = np.array(pts)
-                    edges[f"block_{name}_{tag}_speed"] = float(np.polyfit(pts[:, 0], pts[:, 1], 1)[0])
-        out.update(edges)
-        # dispersive ringing behind the shock: undershoot below the block, relative to the jump
-        jump = g_star - g_block
+        out.update(_block_numbers("discrete", t, np.arange(2, gd.shape[1] + 2, dtype=float), gd, a.attrs))
         last = max(i for i in range(len(gd)) if np.isfinite(gd[i]).any())   # the period mean ends early
-        out["block_discrete_undershoot"] = float((g_block - np.nanmin(gd[last])) / jump)
-        out["block_continuum_undershoot"] = float((g_block - np.nanmin(c["gap"][-1])) / jump)
+        out["block_discrete_undershoot"] = _undershoot(gd[last], a.attrs)
+        # a saturated wave's late growth is zero up to the fit's noise: compare it on the
+        # scale of the linear long-wave growth of the ring's mode (~1e-2 per period)
+        out.update(CC.study_headline(f["analysis"], floors={"ring_continuum_late_growth": LATE_GROWTH_FLOOR}))
         r = f["analysis"]["ring"]
-        for name in ("discrete", "continuum"):
-            out[f"ring_{name}_spacing_min"] = float(r.attrs[f"{name}_spacing_min"])
-            out[f"ring_{name}_spacing_max"] = float(r.attrs[f"{name}_spacing_max"])
-            out[f"ring_{name}_label_speed"] = float(r.attrs[f"{name}_label_speed"])
-            out[f"ring_{name}_late_growth"] = float(r.attrs[f"{name}_late_growth"])
-            out[f"ring_{name}_ok"] = float(r.attrs[f"{name}_status"] == "ok")
+        for key in ("spacing_min", "spacing_max", "label_speed", "late_growth"):
+            out[f"ring_discrete_{key}"] = float(r.attrs[f"discrete_{key}"])
+        out["ring_discrete_ok"] = float(r.attrs["discrete_status"] == "ok")
         out["ring_linear_label_speed"] = float(r.attrs["linear_label_speed"])
+        for name in ("discrete", "continuum"):
+            out[f"ring_{name}_peak_to_peak"] = out[f"ring_{name}_spacing_max"] - out[f"ring_{name}_spacing_min"]
+        out["ring_continuum_vs_discrete_speed_rel"] = (out["ring_continuum_label_speed"]
+                                                       / out["ring_discrete_label_speed"] - 1.0)
+        out["ring_continuum_vs_discrete_peak_to_peak_rel"] = (out["ring_continuum_peak_to_peak"]
+                                                              / out["ring_discrete_peak_to_peak"] - 1.0)
     return out
 
 
 def plot(h5_path, png_path):
     import h5py
+    h = headline(h5_path)
     with h5py.File(h5_path, "r") as f:
-        fig, axes = C.figure(3, 1, width=4.6, height=3.6)
+        fig, axes = C.figure(3, 1, width=4.6, height=3.8)
         a = f["analysis"]["block"]
         d = f["discrete"]["block"]
         t, gd = C.get(d, "t"), C.get(d, "gap_mean")
@@ -219,7 +244,11 @@ def plot(h5_path, png_path):
         ax.plot([], [], "k--", lw=0.8, label="continuum")
         ax.plot([], [], "k:", lw=0.8, label="shock (RH) / fan (shaded), reduced law")
         ax.set_xlabel("member n")
-        ax.set_ylabel("g / g*")
+        ax.set_ylabel("g / g* (chain: period mean)")
+        ax.set_title(f"shock speed: chain {h.get('block_discrete_shock_speed', np.nan):.3f}, continuum "
+                     f"{h.get('block_continuum_shock_speed', np.nan):.3f}, RH {h['block_theory_shock_speed']:.3f}\n"
+                     f"undershoot / jump: chain {h['block_discrete_undershoot']:.2f}, "
+                     f"continuum {h['block_continuum_undershoot']:.2f}", fontsize=7)
         ax.legend(fontsize=6)
         r = f["analysis"]["ring"]
         ax = axes[0][1]
@@ -231,6 +260,9 @@ def plot(h5_path, png_path):
         ax.semilogy(cr["t"], np.abs(cm), "--", color=C.COLORS[1], label="continuum |mode|")
         ax.set_xlabel("t (periods)")
         ax.set_ylabel(f"|m={RING_MODE} amplitude| (A)")
+        ax.set_title(f"late label speed: chain {h['ring_discrete_label_speed']:.4f}, continuum "
+                     f"{h['ring_continuum_label_speed']:.4f} ({h['ring_continuum_vs_discrete_speed_rel']:+.1%})",
+                     fontsize=7)
         ax.legend(fontsize=7)
         ax = axes[0][2]
         rg = C.get(r, "discrete_gap")
@@ -238,6 +270,8 @@ def plot(h5_path, png_path):
         ax.plot(cr["labels"], cr["gap"][-1], "--", color=C.COLORS[1], label="continuum, final")
         ax.set_xlabel("member n")
         ax.set_ylabel("gap (A)")
-        ax.set_title("ring: travelling wave", fontsize=9)
+        ax.set_title(f"ring: late spacing peak to peak: chain {h['ring_discrete_peak_to_peak']:.3f}, "
+                     f"continuum {h['ring_continuum_peak_to_peak']:.3f} "
+                     f"({h['ring_continuum_vs_discrete_peak_to_peak_rel']:+.1%})", fontsize=7)
         ax.legend(fontsize=7)
     C.save_figure(fig, png_path, "Nonlinear: block spreading and ring travelling waves")
