@@ -216,7 +216,11 @@ def plot(h5_path, png_path):
             ax.axhline(0, color="#999999", lw=0.5)
             ax.set_xlabel("q (rad per member)")
             ax.set_ylabel("growth rate Re s (1/period)")
-            ax.set_title(f"{regime}: zeta = {a.attrs['zeta']:.2f}", fontsize=9)
+            meas = C.get(m, "measured").real
+            vs_box = np.max(np.abs(meas - C.get(m, "box").real) / np.abs(C.get(m, "box").real))
+            vs_chain = np.max(np.abs(meas - C.get(m, "exact").real) / np.abs(C.get(m, "exact").real))
+            ax.set_title(f"{regime}: zeta = {a.attrs['zeta']:.2f}; PDE Re s vs box theory {vs_box:.2%}, "
+                         f"vs chain {vs_chain:.2%}", fontsize=7)
         axes[0][0].legend(fontsize=6)
         ax = axes[0][2]
         for regime, col in zip(THEORY_REGIMES, C.COLORS):

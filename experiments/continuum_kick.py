@@ -57,8 +57,8 @@ N_LONG = (10000, 1000)          # continuum only
 T_END = (460.0, 160.0)
 # KICK slows the leader by a |KICK| ~ 0.019 A f (0.26 %): the linear regime, where the
 # long-wave theory applies.  At KICK_LARGE (2.6 %) the measured front diffusion of the
-# PDE is 8.7 % below the small-kick value (quick size): the pulse's own nonlinearity
-# (c(g) depends on g) reshapes it, so it is kept as a second, nonlinear case.
+# PDE is 4.0 % (full size; quick 7.0 %) below the small-kick value: the pulse's own
+# nonlinearity (c(g) depends on g) reshapes it, so it is kept as a second, nonlinear case.
 KICK = -0.001                   # F0 x periods
 KICK_LARGE = -0.01
 # The flapping chain, started on the averaged lattice S*, relaxes to its own flapping
