@@ -165,7 +165,8 @@ def study_headline(analysis, floors=None):
     either refinement (NaN-valued headlines, such as an event that did not happen,
     count when only one side is NaN).  ``floors`` maps a key to the scale below
     which its value counts as zero (a saturated wave's growth rate, say): its
-    change is taken relative to ``max(|value|, floor)``.
+    change is taken relative to ``max(|value|, floor)``.  ``resolution_converged`` is 1
+    when that change stays below :data:`STUDY_TOLERANCE`.
     """
     floors = floors or {}
     study = analysis["resolution"]
@@ -184,4 +185,5 @@ def study_headline(analysis, floors=None):
     out["resolution_cells_per_member"] = float(chosen["cells_per_member"])
     out["resolution_dt"] = float(chosen["dt"])
     out["resolution_max_change_rel"] = worst
+    out["resolution_converged"] = float(worst < STUDY_TOLERANCE)
     return out
