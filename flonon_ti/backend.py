@@ -82,19 +82,20 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
         # keys its offline cache on it: a one-thread sweep worker would miss
         # the kernels a full-machine run compiled.  The pool is always the
         # machine's; thread_limit() caps the threads a launch uses.
-        kwargs["cpu_max_num_threads"] = _cores()
+        kwargs["cpu_max_num_threads"] = core_count()
     ti.init(**kwargs)
     _free_vector_ndarrays()
     _state["arch"] = key
 
 
-def _cores() -> int:
+def core_count() -> int:
+    """The CPU cores of this machine: the size of the Taichi thread pool."""
     return int(os.cpu_count() or 1)
 
 
 def thread_limit() -> int:
     """Threads a stepping launch may use: ``init``'s ``threads``, else all cores."""
-    return _state["threads"] or _cores()
+    return _state["threads"] or core_count()
 
 
 def ensure_initialized() -> None:

@@ -122,9 +122,14 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     physics = DEFAULT_PHYSICS if physics is None else physics
     e = problem.n_formations
     arrays = _device_arrays(problem, physics)
+    # One lane per formation uses the whole pool.  Fewer lanes cap the threads
+    # (Taichi's CPU loop does not split a range of a few iterations, so a
+    # handful of lanes runs on at most that many threads): only for a limit
+    # below the machine's cores, e.g. one thread per sweep worker.
     n_lanes = e
-    if backend.current_arch() == "cpu" and backend.thread_limit() < e:
-        n_lanes = backend.thread_limit()
+    limit = backend.thread_limit()
+    if backend.current_arch() == "cpu" and limit < backend.core_count() and limit < e:
+        n_lanes = limit
 
     def launch(first, steps):
         arrays.next_formation.fill(n_lanes)
