@@ -28,10 +28,11 @@ Files
     Each experiment writes one HDF5 file through :func:`output_file`: root
     attributes name the package, version, creation time, experiment, figure,
     size (quick or full), units and the parameter block (JSON); groups hold
-    the simulations (:func:`put_result`) and the derived arrays
-    (:func:`put`), every dataset with ``unit``, ``description`` and ``dims``
-    attributes, so a reader needs nothing but h5py.  ``plot`` and ``headline``
-    read only that file.
+    the simulations (:func:`put_result`, each a Result in the layout of a
+    result file, read by ``fl.load(path, group=...)``) and the derived arrays
+    (:func:`put`), every dataset with CF ``units`` and ``long_name`` and its
+    axes named by HDF5 dimension scales, so h5py, xarray and ``flonon info``
+    read it as it is.  ``plot`` and ``headline`` read only that file.
 
 Analysis
     Small NumPy helpers shared by several figures (clustering of spacings,
@@ -41,7 +42,6 @@ Analysis
 from __future__ import annotations
 
 import contextlib
-import datetime as _dt
 import json
 import math
 import os
@@ -54,7 +54,7 @@ __all__ = [
     "BASELINE_M_STAR", "BASELINE_RE_F", "BASELINE_A_STAR", "BASELINE_FREQUENCY", "BASELINE_CHORD",
     "BASELINE_AMPLITUDE", "BASELINE_SPAN", "BASELINE_CGS",
     "mass_from_m_star", "m_star_from_mass", "output_file", "put", "put_result", "get",
-    "read_group", "read_parameters", "cluster", "true_runs", "figure", "save_figure",
+    "read_group", "read_parameters", "described", "cluster", "true_runs", "figure", "save_figure",
     "COLORS", "parabolic_peak",
 ]
 
@@ -115,6 +115,33 @@ def _jsonable(value):
 
 CGS_UNITS = "cgs: cm, s, g, Hz; forces in F0 = rho C_T c s (pi A f)^2 / 2"
 
+EXPERIMENT_LAYOUT = """An experiment file (flonon reproduce NAME writes NAME.h5).
+
+    /                     attrs: package ("flonon_ti"), version, format_version,
+                          created (UTC, ISO 8601), kind ("experiment"),
+                          code_sha256, experiment, figure, paper, quick,
+                          units (text), parameters (the experiment's parameter
+                          block as JSON), description, runtime_s, layout
+    /<group>              a group with attrs kind = "result" holds one Result
+                          in the layout of a result file's root (below), its
+                          dimension scales inside the group; fl.load(path,
+                          group="<group>") reads it
+    /<group>/<name>       derived arrays of the figure
+
+Every dataset carries CF ``units`` and ``long_name``; HDF5 dimension scales
+name its axes (formation, time, flyer, bond, window, and the experiment's
+own: cell, realisation, ...), each group holding the scales of its own
+datasets.  Strings are variable-length UTF-8; every other array is
+Fletcher-32 checksummed.
+
+A Result group (as the root of a result file):
+
+"""
+
+
+# Open experiment files: the path of each temporary file -> {dataset path: dims}.
+_PENDING: dict[str, dict[str, tuple]] = {}
+
 
 @contextlib.contextmanager
 def output_file(path, *, experiment, figure, quick, parameters, description, units=CGS_UNITS,
@@ -123,6 +150,9 @@ def output_file(path, *, experiment, figure, quick, parameters, description, uni
 
     The file is written under ``path.tmp-PID`` and renamed on success, so an
     interrupted run never leaves a half-written file under the final name.
+    The root attributes are those of every file the package writes
+    (:func:`flonon_ti.store.root_attrs`, kind "experiment"); the dimension
+    scales of the datasets written with :func:`put` are attached on close.
 
     Parameters
     ----------
@@ -138,16 +168,17 @@ def output_file(path, *, experiment, figure, quick, parameters, description, uni
     description : str
         What the file holds, in a sentence or two.
     """
-    from flonon_ti import __version__
+    from flonon_ti import store
 
     path = os.fspath(path)
     tmp = f"{path}.tmp-{os.getpid()}"
+    key = None
     try:
         with h5py.File(tmp, "w") as f:
-            f.attrs["package"] = "flonon_ti"
-            f.attrs["version"] = __version__
-            f.attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat()
-            f.attrs["kind"] = "experiment"
+            key = f.filename
+            _PENDING[key] = {}
+            store.root_attrs(f, "experiment")
+            f.attrs["layout"] = EXPERIMENT_LAYOUT + store.LAYOUT
             f.attrs["experiment"] = experiment
             f.attrs["figure"] = figure
             f.attrs["paper"] = "Mavroyiakoumou, Wu, Ristroph: Modeling flying formations as flow-mediated matter"
@@ -158,77 +189,112 @@ def output_file(path, *, experiment, figure, quick, parameters, description, uni
             if runtime_s is not None:
                 f.attrs["runtime_s"] = float(runtime_s)
             yield f
+            _attach_scales(f, _PENDING[key])
         os.replace(tmp, path)
     finally:
+        _PENDING.pop(key, None)
         if os.path.exists(tmp):
             os.remove(tmp)
 
 
+def _dim_names(text, name, shape):
+    """Dimension names of a dataset from its ``dims`` text ("save" is "time"); axes it leaves out by name."""
+    given = [d.strip() for d in text.replace("[", "").replace("]", "").split(",") if d.strip()]
+    given = ["time" if d == "save" else d for d in given]
+    return tuple(given[i] if i < len(given) else f"{name}_axis{i}" for i in range(len(shape)))
+
+
+def _attach_scales(f, dims):
+    """Attach the scales of ``put``'s datasets, group by group (a group's dims are its own).
+
+    A dimension whose name is taken by another dataset of its group, or that
+    has two lengths there, gets a distinct name (``NAME_axis``, ``NAME_LENGTH``).
+    """
+    from flonon_ti import store
+
+    by_group = {}
+    for full, names in dims.items():
+        parent, _, leaf = full.rpartition("/")
+        by_group.setdefault(parent or "/", {})[leaf] = names
+    for parent, entries in by_group.items():
+        group = f[parent]
+        coords = {leaf for leaf, names in entries.items() if names == (leaf,)}
+        sizes = {}
+        renamed = {leaf: tuple(_dim_in(group, d, m, coords, sizes) for d, m in zip(names, group[leaf].shape))
+                   for leaf, names in entries.items()}
+        store.attach_dimension_scales(group, renamed)
+
+
+def _dim_in(group, d, m, coords, sizes):
+    """The name dimension ``d`` of length ``m`` gets in ``group`` (see :func:`_attach_scales`)."""
+    there = group.get(d)
+    if there is not None and d not in coords and not (isinstance(there, h5py.Dataset) and there.is_scale):
+        d = f"{d}_axis"                       # a dataset of another meaning has the name
+    elif isinstance(there, h5py.Dataset) and there.is_scale and there.shape != (m,):
+        d = f"{d}_{m}"                        # the group's Result already has the name at another length
+    if sizes.setdefault(d, m) != m:
+        d = f"{d}_{m}"
+        sizes.setdefault(d, m)
+    return d
+
+
 def put(group, name, data, unit="", description="", dims=""):
-    """Write one dataset with its ``unit``, ``description`` and ``dims`` attributes."""
-    data = np.asarray(data)
-    if data.dtype.kind == "U":
-        data = data.astype("S")
-    if data.ndim >= 1 and data.size > 256 and data.dtype.kind in "fiub":
-        ds = group.create_dataset(name, data=data, compression="gzip", compression_opts=4, shuffle=True)
+    """Write one dataset with CF ``units`` and ``long_name``; ``dims`` names its axes.
+
+    ``dims`` ("formation, save, flyer"; "save" is stored as the dimension
+    ``time``) becomes HDF5 dimension scales when :func:`output_file` closes.
+    """
+    from flonon_ti import store
+
+    ds = store.write_array(group, name, data, units=unit, long_name=description)
+    names = _dim_names(dims, name, ds.shape)
+    pending = _PENDING.get(group.file.filename)
+    if pending is None:                      # a file not opened by output_file: attach at once
+        _attach_scales(group.file, {ds.name: names})
     else:
-        ds = group.create_dataset(name, data=data)
-    ds.attrs["unit"] = unit
-    ds.attrs["description"] = description
-    ds.attrs["dims"] = dims
+        pending[ds.name] = names
     return ds
 
 
 def put_result(group, res, *, trajectories=True, description=""):
-    """Store a :class:`flonon_ti.Result` in ``group`` (the package's file layout, in a group).
+    """Store a :class:`flonon_ti.Result` in ``group`` in the layout of a result file's root.
 
     ``trajectories=False`` keeps the events, window statistics and parameters
-    but drops ``t``, ``X``, ``U`` (large ensembles need only the statistics).
+    and stores ``t``, ``X``, ``U`` without saves (large ensembles need only
+    the statistics).  ``fl.load(path, group=NAME)`` reads the group back.
     """
-    time_unit = "s" if res.units == "cgs" else "leader periods"
-    length_unit = "cm" if res.units == "cgs" else "A"
-    speed_unit = "cm/s" if res.units == "cgs" else "A f"
-    group.attrs["kind"] = "result"
-    group.attrs["description"] = description
-    group.attrs["units"] = res.units
-    group.attrs["geometry"] = res.geometry
-    group.attrs["time_unit"] = time_unit
-    group.attrs["length_unit"] = length_unit
-    group.attrs["config"] = res.config
-    group.attrs["n_formations"] = res.n_formations
-    group.attrs["n_flyers"] = res.n_flyers
-    if trajectories:
-        put(group, "t", res.t, time_unit, "save times", "save")
-        put(group, "X", res.X, length_unit, "positions X_n; NaN after an event", "formation, save, flyer")
-        put(group, "U", res.U, speed_unit, "speeds U_n; NaN after an event", "formation, save, flyer")
-    put(group, "status", np.asarray(res.status).astype("S10"), "",
-        "first event: ok, collision, separation, stall, diverged", "formation")
-    put(group, "event_time", res.event_time, time_unit, "time of the first event (NaN: none)", "formation")
-    put(group, "event_flyer", res.event_flyer, "", "1-based flyer of the first event (0: none)", "formation")
-    put(group, "n_alive", res.n_alive, "", "flyers left at the end", "formation")
-    stats = group.create_group("stats")
-    put(stats, "t", res.t_stats, time_unit, "end time of each statistics window", "window")
-    for name, value in res.stats.items():
-        unit = speed_unit if name.startswith("U") else "upstream wavelengths U/f"
-        put(stats, name, value, unit, f"window statistic {name} of S_n or U_n", "formation, window, flyer")
-    params = group.create_group("parameters")
-    for name, value in res.parameters.items():
-        put(params, name, value, "", f"per-formation input {name} after broadcasting", "formation[, flyer]")
+    from flonon_ti import store
+
+    store.write_result_group(group, res, trajectories=trajectories, attrs={"description": description})
 
 
 def get(group, name):
-    """A dataset as a NumPy array (byte strings decoded)."""
-    data = group[name][()]
-    if isinstance(data, bytes):
-        return data.decode()
-    if isinstance(data, np.ndarray) and data.dtype.kind == "S":
-        return np.char.decode(data, "ascii")
-    return data
+    """A dataset as a NumPy array (strings as ``str``: a str array, or a str for a scalar)."""
+    ds = group[name]
+    if h5py.check_string_dtype(ds.dtype) is not None:
+        data = ds.asstr()[()]
+        return data if isinstance(data, str) else np.asarray(data, dtype=str)
+    return ds[()]
 
 
 def read_group(group):
-    """All datasets of a group (not recursive) as a dict of arrays."""
-    return {k: get(group, k) for k, v in group.items() if isinstance(v, h5py.Dataset)}
+    """All datasets of a group (not recursive; dimensions without values left out) as a dict of arrays."""
+    from flonon_ti.store import NOT_A_VARIABLE
+
+    return {k: get(group, k) for k, v in group.items()
+            if isinstance(v, h5py.Dataset) and NOT_A_VARIABLE not in str(v.attrs.get("NAME", b""))}
+
+
+def described(obj) -> bool:
+    """True for a group, a dimension without values, or a dataset with ``long_name``,
+    ``units`` (numbers) and a named dimension on every axis: what every dataset of a file carries."""
+    from flonon_ti.store import NOT_A_VARIABLE
+
+    if not isinstance(obj, h5py.Dataset) or NOT_A_VARIABLE in str(obj.attrs.get("NAME", b"")):
+        return True
+    numeric = h5py.check_string_dtype(obj.dtype) is None
+    axes = obj.is_scale or all(len(obj.dims[i]) for i in range(obj.ndim))
+    return "long_name" in obj.attrs and ("units" in obj.attrs or not numeric) and axes
 
 
 def read_parameters(f):

@@ -31,8 +31,9 @@ Protocols
 Files
     :func:`output_file` writes the experiment's HDF5 atomically; root attributes
     carry the package, version, creation time, experiment, figure, size, units,
-    the parameter block (JSON) and the wall time of the simulations.  Every
-    dataset has ``unit``, ``description`` and ``dims`` attributes.
+    the parameter block (JSON) and the wall time of the simulations, in the
+    layout of every experiment file (``_common.output_file``): CF ``units``
+    and ``long_name`` on every dataset, axes named by dimension scales.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@
     flonon sweep CONFIG.toml -o OUT.h5 [--resume | --force] [--workers N | --scheduler ADDRESS]
     flonon reproduce NAME... [--quick] [--force] -o DIR        flonon reproduce --list
     flonon info OUT.h5
-    flonon plot OUT.h5 [-o FIGURE.png] [--formation I]
+    flonon plot OUT.h5 [-o FIGURE.png] [--formation I] [--group NAME]
 
 Every command takes ``--quiet`` (no progress bars, for CI).  Every error is
 one line on stderr, ``flonon: error: <message naming the key>``, with exit
@@ -102,6 +102,8 @@ def _parser() -> argparse.ArgumentParser:
     g.add_argument("-o", "--output", metavar="FIGURE.png", help="default: OUT.png beside OUT.h5")
     g.add_argument("--formation", type=_workers, default=None, metavar="I",
                    help="plot formation I's trajectories (0-based) instead of a status map")
+    g.add_argument("--group", metavar="NAME", default=None,
+                   help="the Result group of an experiment file (flonon reproduce) to plot")
     g.set_defaults(func=_cmd_plot)
     return p
 
@@ -256,8 +258,8 @@ def _cmd_plot(args):
     if not os.path.exists(args.path):
         raise UsageError(f"file {args.path!r} does not exist")
     try:
-        written = plot_file(args.path, out, formation=args.formation)
-    except FormationError as exc:
+        written = plot_file(args.path, out, formation=args.formation, group=args.group)
+    except (FormationError, GroupError) as exc:
         raise UsageError(str(exc)) from None
     except (OSError, KeyError, ValueError) as exc:
         raise UsageError(f"{args.path!r} is not a flonon_ti HDF5 file ({exc})") from None
@@ -270,17 +272,22 @@ class FormationError(ValueError):
     """``plot --formation`` names a formation the file does not have."""
 
 
+class GroupError(ValueError):
+    """``plot`` of an experiment file without a (known) ``--group``, or ``--group`` on a file without groups."""
+
+
 STATUS_COLORS = {"ok": "#4c9a2a", "collision": "#c0392b", "separation": "#2e86c1", "stall": "#8e44ad",
                  "diverged": "#555555", "": "#ffffff"}
 
 
-def plot_file(path, out, formation=None) -> str:
+def plot_file(path, out, formation=None, group=None) -> str:
     """Write a quick figure of file ``path`` to ``out``; return ``out``.
 
     A sweep over one or two numeric grid keys gives its status map (the
     first event per grid point; with repeats, the fraction of formations
     that failed); otherwise formation ``formation`` (default 0) gives
-    X_n and S_n against t.
+    X_n and S_n against t.  In an experiment file the Result group
+    ``group`` is drawn (needed when the file holds several).
     """
     import json
 
@@ -290,9 +297,21 @@ def plot_file(path, out, formation=None) -> str:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    with h5py.File(path, "r") as f:
-        if f.attrs.get("package") != "flonon_ti":
+    from .store import pick_result_group
+    with h5py.File(path, "r") as root:
+        if root.attrs.get("package") != "flonon_ti":
             raise ValueError("not a flonon_ti file")
+        if root.attrs.get("kind") == "experiment":
+            try:
+                name = pick_result_group(root, path, group)
+            except ValueError as exc:
+                raise GroupError(f"plot: {exc}" + ("; pass --group NAME" if group is None else "")) from None
+            f = root[name]
+        elif group is not None:
+            raise GroupError(f"plot: {path} is a {root.attrs.get('kind', 'result')} file, which has no "
+                             f"Result groups; drop --group {group}")
+        else:
+            f = root
         keys = json.loads(f["sweep"].attrs["grid_keys"]) if "sweep" in f else []
         scalar_axes = keys and all(f[f"sweep/axes/{k}"].ndim == 1 for k in keys)
         if formation is None and "sweep" in f and 1 <= len(keys) <= 2 and scalar_axes:

@@ -14,7 +14,7 @@ import h5py
 import numpy as np
 
 from .journal import Journal
-from .store import NOT_A_VARIABLE, check_layout, read_strings, verify_datasets
+from .store import NOT_A_VARIABLE, check_layout, read_strings, result_groups, verify_datasets
 
 __all__ = ["describe"]
 
@@ -77,6 +77,43 @@ def _sweep_lines(s):
             f"  chunks: {int(done.sum())}/{done.size} done, {s.attrs['chunk_size']} formations each"]
 
 
+def _status_text(g) -> str:
+    kinds, counts = np.unique(read_strings(g["status"]), return_counts=True)
+    return ", ".join(f"{k or 'not computed'} {c}" for k, c in zip(kinds, counts)) or "no formations"
+
+
+def _experiment_lines(f, path):
+    """``flonon info`` of an experiment file: what made it, its parameters, each Result group."""
+    a = f.attrs
+    groups = result_groups(f)
+    for name in groups:
+        check_layout(f[name], path)
+    verify_datasets(f, path)
+    runtime = f", {float(a['runtime_s']):.1f} s" if "runtime_s" in a else ""
+    out = [f"{path}: flonon_ti {a.get('version', '?')} experiment file (format {a.get('format_version', 1)}), "
+           f"created {a.get('created', '?')}",
+           f"  code: {str(a.get('code_sha256', 'not recorded'))[:16]}",
+           f"  experiment: {a.get('experiment', '?')} ({a.get('figure', '?')}), "
+           f"{'quick' if a.get('quick') else 'full'} size{runtime}",
+           f"  description: {a.get('description', '')}",
+           f"  units: {a.get('units', '?')}",
+           "  parameters:"]
+    try:
+        params = json.loads(str(a.get("parameters", "{}")))
+    except ValueError:
+        raise ValueError(f"{path}: attribute 'parameters': not JSON") from None
+    out.extend(f"    {key} = {json.dumps(value)}" for key, value in params.items())
+    out.append(f"  results ({len(groups)}; read one with fl.load(path, group=NAME)):")
+    for name in groups:
+        g = f[name]
+        e, nt, n = g["X"].shape
+        out.append(f"    /{name}: formations: {e}, flyers: {n}, saves: {nt}, units: {g.attrs['units']}; "
+                   f"status: {_status_text(g)}")
+    out.append("  datasets:")
+    out.extend(_dataset_lines(f))
+    return out
+
+
 def describe(path) -> str:
     """A readable summary of a flonon_ti file, or of a sweep in progress (``flonon info``).
 
@@ -101,6 +138,8 @@ def describe(path) -> str:
         a = f.attrs
         if a.get("package") != "flonon_ti":
             raise ValueError(f"{path}: not a flonon_ti file (no package='flonon_ti' attribute)")
+        if a.get("kind") == "experiment":
+            return "\n".join(_experiment_lines(f, path))
         check_layout(f, path)
         verify_datasets(f, path)
         units = str(a.get("units", "?"))

@@ -77,6 +77,7 @@ that wrote it.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import datetime as _dt
 import functools
 import hashlib
@@ -92,7 +93,8 @@ from .result import Result
 
 __all__ = ["write_result", "load", "UNIT_NAMES", "EnsembleWriter", "config_text", "FORMAT_VERSION",
            "read_strings", "variable_attrs", "code_fingerprint", "verify_datasets", "atomic_text",
-           "attach_dimension_scales"]
+           "attach_dimension_scales", "ResultGroupWriter", "write_result_group", "root_attrs",
+           "result_groups", "write_array"]
 
 FORMAT_VERSION = 3          # 3: dimension scales, CF units and long_name, UTF-8 strings, Fletcher-32
 UNIT_NAMES = {
@@ -245,7 +247,7 @@ def _dims_of(name, shape, described, n_flyers=None):
 def _cf_attrs(text, unit, dtype) -> dict:
     """CF attributes: ``long_name`` and ``units`` ("1" for a pure number; none on strings)."""
     attrs = {"long_name": text or ""}
-    if np.dtype(dtype).kind in "fiub":
+    if np.dtype(dtype).kind in "fiubc":
         attrs["units"] = unit or "1"
     return attrs
 
@@ -278,6 +280,29 @@ def read_strings(ds, rows=slice(None)) -> np.ndarray:
     return np.asarray(ds.asstr()[rows], dtype=str)
 
 
+def write_array(group, name, data, units="", long_name="", compress=None):
+    """One array with CF ``units`` and ``long_name``; Fletcher-32 unless HDF5 cannot; strings as UTF-8.
+
+    ``compress`` (gzip + shuffle) defaults to numeric arrays of more than 256
+    values.  Scalars cannot be chunked, so HDF5 cannot checksum them either.
+    """
+    data = _as_stored(data)
+    text = data.dtype.kind == "O"
+    kwargs = {}
+    if text:
+        kwargs["dtype"] = h5py.string_dtype("utf-8")
+    if data.ndim:
+        big = data.size > 256 and 0 not in data.shape
+        kwargs.update({"chunks": True} if big else _small_chunks(data.shape))
+        kwargs["fletcher32"] = not text
+        if (big and not text) if compress is None else compress:
+            kwargs.update(compression="gzip", compression_opts=4, shuffle=True)
+    ds = group.create_dataset(name, data=data, **kwargs)
+    for key, value in _cf_attrs(long_name, units, ds.dtype if not text else "O").items():
+        ds.attrs[key] = value
+    return ds
+
+
 def attach_dimension_scales(f, dims: dict) -> None:
     """Name every dataset's axes with HDF5 dimension scales, the same names in every group.
 
@@ -299,6 +324,9 @@ def attach_dimension_scales(f, dims: dict) -> None:
         if d not in scales:
             group = "sweep/axes" if d.endswith("_index") else _DIMENSION_GROUP.get(d)
             path = f"{group}/{d}" if group else d
+            if path in f and f[path].is_scale and f[path].shape == (m,):
+                scales[d] = f[path]          # the group's scale already exists (written earlier)
+                continue
             ds = f.create_dataset(path, shape=(m,), dtype="f4", fletcher32=True, **_small_chunks((m,)))
             ds.make_scale(f"{NOT_A_VARIABLE}{m:10d}")
             scales[d] = ds
@@ -309,58 +337,31 @@ def attach_dimension_scales(f, dims: dict) -> None:
         for axis, d in enumerate(names):
             ds.dims[axis].attach_scale(scales[d])
             ds.dims[axis].label = d
-        if ("time" in names or "window" in names) and name not in ("t", "stats/t"):
-            ds.attrs["coordinates"] = "t"          # /t, or /stats/t in /stats
+        if ("time" in names or "window" in names) and ds.name.rpartition("/")[2] != "t" and "t" in ds.parent:
+            ds.attrs["coordinates"] = "t"          # the group's own t (/t, or /stats/t in /stats)
 
 
 # ----------------------------------------------------------------- writing
 
-class EnsembleWriter:
-    """Write one file of ``n_formations`` formations, slice by slice, atomically.
+class ResultGroupWriter:
+    """Write the datasets of one Result (``n_formations`` rows) into an open h5py group.
 
-    Datasets of the full ensemble size are created (NaN-filled) from the first
-    slice's shapes; :meth:`write` fills rows ``start:start + E_slice``.  The
-    file appears under ``path`` only on :meth:`commit`; use it as a context
-    manager to commit on success and discard the temporary file otherwise.
-
-    Parameters
-    ----------
-    path : final file name.
-    n_formations : E, rows of every per-formation dataset.
-    attrs : extra root attributes (e.g. ``config_toml``, ``kind``).
-    rows : HDF5 chunk rows along the formation axis (default: ~1 MiB chunks);
-        aligning them with a sweep's chunk size avoids partial HDF5 chunks.
-    compress : gzip + shuffle (off for short-lived journal files).
+    The group gets the file root's layout (``t``, ``X``, ..., ``stats/``,
+    ``parameters/``) and attributes (units, geometry, n_flyers, config);
+    :meth:`attach` names the axes with dimension scales kept in the group.
+    :class:`EnsembleWriter` is this writer at the root of a new file.
     """
 
-    def __init__(self, path, n_formations: int, attrs: dict | None = None, rows: int | None = None,
-                 compress: bool = True):
-        self.path = os.fspath(path)
-        self.tmp = f"{self.path}.tmp-{os.getpid()}"
+    def __init__(self, group, n_formations: int, rows: int | None = None, compress: bool = True):
+        self.root = group
         self.n_formations = int(n_formations)
         self.rows = rows
         self.compress = compress
-        try:
-            self.file = h5py.File(self.tmp, "w", rdcc_nbytes=_CACHE_BYTES, rdcc_w0=1.0)
-        except BaseException:
-            with contextlib.suppress(FileNotFoundError):
-                os.remove(self.tmp)
-            raise
         self._units = None
         self._handles = {}
         self._n_flyers = None
         self._dims = {}          # dataset path -> dimension names, attached as scales on commit
-        a = self.file.attrs
-        a["package"] = "flonon_ti"
-        a["version"] = _package_version()
-        a["code_sha256"] = code_fingerprint()
-        a["format_version"] = FORMAT_VERSION
-        a["created"] = _now()
-        a["kind"] = "result"
-        a["n_formations"] = self.n_formations
-        a["layout"] = LAYOUT
-        for key, value in (attrs or {}).items():
-            a[key] = value
+        self.root.attrs["n_formations"] = self.n_formations
 
     # -- datasets
     def _dataset(self, name, shape, dtype, per_formation=True):
@@ -381,7 +382,7 @@ class EnsembleWriter:
             kwargs["fletcher32"] = False
         if fill is not None:
             kwargs["fillvalue"] = fill
-        ds = self.file.create_dataset(name, shape=shape, dtype=dtype, **kwargs)
+        ds = self.root.create_dataset(name, shape=shape, dtype=dtype, **kwargs)
         # Keep the handle: HDF5's chunk cache lives with it, and reopening the
         # dataset for every slice would recompress its partial chunk each time.
         self._handles[name] = ds
@@ -394,7 +395,7 @@ class EnsembleWriter:
     def _create(self, result: Result):
         e = self.n_formations
         self._units = result.units
-        a = self.file.attrs
+        a = self.root.attrs
         a["units"] = result.units
         a["geometry"] = result.geometry
         for kind in ("time", "length", "speed"):
@@ -408,7 +409,7 @@ class EnsembleWriter:
         self._dataset("stats/t", np.shape(result.t_stats), "f8", per_formation=False)[...] = result.t_stats
         for name, value in self._rows(result):
             self._dataset(name, (e,) + value.shape[1:], value.dtype)
-        self.file.require_group("parameters")
+        self.root.require_group("parameters")
 
     @staticmethod
     def _rows(result: Result):
@@ -443,7 +444,7 @@ class EnsembleWriter:
 
     def add_group(self, name: str, attrs: dict, arrays: dict) -> None:
         """A group of plain arrays and attributes (e.g. ``/sweep``)."""
-        group = self.file.require_group(name)
+        group = self.root.require_group(name)
         for key, value in attrs.items():
             group.attrs[key] = value
         for key, value in arrays.items():
@@ -452,10 +453,49 @@ class EnsembleWriter:
             ds = self._dataset(f"{name}/{key}", value.shape, value.dtype, per_formation=per_formation)
             ds[...] = _as_stored(value)
 
+    def attach(self) -> None:
+        """Name every axis with the group's dimension scales (once, after the last write)."""
+        attach_dimension_scales(self.root, self._dims)
+        self._handles.clear()
+
+
+class EnsembleWriter(ResultGroupWriter):
+    """Write one file of ``n_formations`` formations, slice by slice, atomically.
+
+    Datasets of the full ensemble size are created (NaN-filled) from the first
+    slice's shapes; :meth:`write` fills rows ``start:start + E_slice``.  The
+    file appears under ``path`` only on :meth:`commit`; use it as a context
+    manager to commit on success and discard the temporary file otherwise.
+
+    Parameters
+    ----------
+    path : final file name.
+    n_formations : E, rows of every per-formation dataset.
+    attrs : extra root attributes (e.g. ``config_toml``, ``kind``).
+    rows : HDF5 chunk rows along the formation axis (default: ~1 MiB chunks);
+        aligning them with a sweep's chunk size avoids partial HDF5 chunks.
+    compress : gzip + shuffle (off for short-lived journal files).
+    """
+
+    def __init__(self, path, n_formations: int, attrs: dict | None = None, rows: int | None = None,
+                 compress: bool = True):
+        self.path = os.fspath(path)
+        self.tmp = f"{self.path}.tmp-{os.getpid()}"
+        try:
+            self.file = h5py.File(self.tmp, "w", rdcc_nbytes=_CACHE_BYTES, rdcc_w0=1.0)
+        except BaseException:
+            with contextlib.suppress(FileNotFoundError):
+                os.remove(self.tmp)
+            raise
+        super().__init__(self.file, n_formations, rows=rows, compress=compress)
+        root_attrs(self.file, "result")
+        self.file.attrs["layout"] = LAYOUT
+        for key, value in (attrs or {}).items():
+            self.file.attrs[key] = value
+
     def commit(self) -> None:
         """Attach the dimension scales; close, fsync and rename the temporary file to ``path``."""
-        attach_dimension_scales(self.file, self._dims)
-        self._handles.clear()
+        self.attach()
         self.file.close()
         _fsync(self.tmp)
         os.replace(self.tmp, self.path)
@@ -480,6 +520,35 @@ class EnsembleWriter:
         else:
             self.abort()
         return False
+
+
+def root_attrs(f, kind: str) -> None:
+    """The self-description every file the package writes starts with (kind: result, sweep, experiment)."""
+    a = f.attrs
+    a["package"] = "flonon_ti"
+    a["version"] = _package_version()
+    a["code_sha256"] = code_fingerprint()
+    a["format_version"] = FORMAT_VERSION
+    a["created"] = _now()
+    a["kind"] = kind
+
+
+def write_result_group(group, result: Result, *, trajectories: bool = True, attrs: dict | None = None) -> None:
+    """Store ``result`` in an open h5py ``group`` in the layout a result file has at its root.
+
+    ``trajectories=False`` keeps events, statistics and parameters and stores
+    ``t``, ``X``, ``U`` with no saves (shapes (0,) and (E, 0, N)), so the
+    group still reads as a Result.
+    """
+    if not trajectories:
+        result = dataclasses.replace(result, t=np.zeros(0), X=np.zeros((result.n_formations, 0, result.n_flyers)),
+                                     U=np.zeros((result.n_formations, 0, result.n_flyers)))
+    writer = ResultGroupWriter(group, result.n_formations)
+    writer.write(0, result)
+    group.attrs["kind"] = "result"
+    for key, value in (attrs or {}).items():
+        group.attrs[key] = value
+    writer.attach()
 
 
 def write_result(result: Result, path, attrs: dict | None = None, overwrite: bool = True) -> None:
@@ -521,10 +590,15 @@ def _storage_check(ds, path):
         raise _bad(path, ds.name, "a virtual dataset (data in other files), which flonon_ti does not read")
 
 
+def _where(g, name):
+    """The absolute path of ``name`` in group ``g`` (for messages)."""
+    return f"{g.name.rstrip('/')}/{name}"
+
+
 def _read(f, name, path, rows=slice(None)):
     """Dataset ``name`` read in full (every Fletcher-32 checksum verified), or one ValueError naming it."""
     if name not in f or not isinstance(f[name], h5py.Dataset):
-        raise _bad(path, f"/{name}", "missing")
+        raise _bad(path, _where(f, name), "missing")
     ds = f[name]
     _storage_check(ds, path)
     try:
@@ -566,67 +640,97 @@ def verify_datasets(f, path) -> None:
 
 def _expect(path, name, shape, wanted, against):
     if tuple(shape) != tuple(wanted):
-        raise _bad(path, f"/{name}", f"shape {tuple(shape)} does not fit {against} (expected {tuple(wanted)})")
+        raise _bad(path, name, f"shape {tuple(shape)} does not fit {against} (expected {tuple(wanted)})")
 
 
-def check_layout(f, path) -> None:
-    """The root attributes and dataset shapes agree with each other (no data read)."""
-    for key in ("package",) + _REQUIRED_ATTRS:
-        if key not in f.attrs:
-            raise _bad(path, f"attribute {key!r}", "missing")
-    if str(f.attrs["units"]) not in UNIT_NAMES:
-        raise _bad(path, "attribute 'units'", f"{f.attrs['units']!r} is not one of {sorted(UNIT_NAMES)}")
+def check_layout(g, path) -> None:
+    """The Result layout of file or group ``g``: attributes and shapes agree (no data read)."""
+    w = functools.partial(_where, g)
+    if g.name == "/" and "package" not in g.attrs:
+        raise _bad(path, "attribute 'package'", "missing")
+    for key in _REQUIRED_ATTRS:
+        if key not in g.attrs:
+            raise _bad(path, f"attribute {key!r}" + ("" if g.name == "/" else f" of {g.name}"), "missing")
+    if str(g.attrs["units"]) not in UNIT_NAMES:
+        raise _bad(path, f"attribute 'units' of {g.name}", f"{g.attrs['units']!r} is not one of {sorted(UNIT_NAMES)}")
     for name in ("t", "X", "U", "stats/t") + _PER_FORMATION + _PER_FLYER:
-        if name not in f or not isinstance(f[name], h5py.Dataset):
-            raise _bad(path, f"/{name}", "missing")
-    x = f["X"].shape
+        if name not in g or not isinstance(g[name], h5py.Dataset):
+            raise _bad(path, w(name), "missing")
+    x = g["X"].shape
     if len(x) != 3:
-        raise _bad(path, "/X", f"shape {x}: expected (formations, saves, flyers)")
+        raise _bad(path, w("X"), f"shape {x}: expected (formations, saves, flyers)")
     e, nt, n = x
-    _expect(path, "t", f["t"].shape, (nt,), "/X's saves")
-    _expect(path, "U", f["U"].shape, x, "/X")
+    _expect(path, w("t"), g["t"].shape, (nt,), "X's saves")
+    _expect(path, w("U"), g["U"].shape, x, "X")
     for name in _PER_FORMATION:
-        _expect(path, name, f[name].shape, (e,), "/X's formations")
+        _expect(path, w(name), g[name].shape, (e,), "X's formations")
     for name in _PER_FLYER:
-        _expect(path, name, f[name].shape, (e, n), "/X's formations and flyers")
-    nw = f["stats/t"].shape[0] if f["stats/t"].ndim == 1 else -1
-    _expect(path, "stats/t", f["stats/t"].shape, (max(nw, 0),), "a list of window times")
-    for name in f["stats"]:
+        _expect(path, w(name), g[name].shape, (e, n), "X's formations and flyers")
+    nw = g["stats/t"].shape[0] if g["stats/t"].ndim == 1 else -1
+    _expect(path, w("stats/t"), g["stats/t"].shape, (max(nw, 0),), "a list of window times")
+    for name in g["stats"]:
         if name != "t":
-            _expect(path, f"stats/{name}", f["stats"][name].shape, (e, nw, n), "/X and /stats/t")
-    for name in f.get("parameters", {}):
-        shape = f["parameters"][name].shape
+            _expect(path, w(f"stats/{name}"), g["stats"][name].shape, (e, nw, n), "X and stats/t")
+    for name in g.get("parameters", {}):
+        shape = g["parameters"][name].shape
         if not shape or shape[0] != e:
-            raise _bad(path, f"/parameters/{name}", f"shape {shape} does not have /X's {e} formations first")
+            raise _bad(path, w(f"parameters/{name}"), f"shape {shape} does not have X's {e} formations first")
 
 
-def _result_from(f, path, rows=slice(None)) -> Result:
-    check_layout(f, path)
-    stats = {name: _read(f, f"stats/{name}", path, rows) for name in f["stats"] if name != "t"}
+def _result_from(g, path, rows=slice(None)) -> Result:
+    check_layout(g, path)
+    stats = {name: _read(g, f"stats/{name}", path, rows) for name in g["stats"] if name != "t"}
     return Result(
-        t=_read(f, "t", path), X=_read(f, "X", path, rows), U=_read(f, "U", path, rows),
-        status=_read(f, "status", path, rows),
-        event_time=_read(f, "event_time", path, rows), event_flyer=_read(f, "event_flyer", path, rows),
-        n_alive=_read(f, "n_alive", path, rows), units=str(f.attrs["units"]), geometry=str(f.attrs["geometry"]),
-        flyer_status=_read(f, "flyer_status", path, rows),
-        flyer_event_time=_read(f, "flyer_event_time", path, rows),
-        stats=stats, t_stats=_read(f, "stats/t", path),
-        parameters={name: _read(f, f"parameters/{name}", path, rows) for name in f.get("parameters", {})},
-        config=str(f.attrs.get("config", "")),
+        t=_read(g, "t", path), X=_read(g, "X", path, rows), U=_read(g, "U", path, rows),
+        status=_read(g, "status", path, rows),
+        event_time=_read(g, "event_time", path, rows), event_flyer=_read(g, "event_flyer", path, rows),
+        n_alive=_read(g, "n_alive", path, rows), units=str(g.attrs["units"]), geometry=str(g.attrs["geometry"]),
+        flyer_status=_read(g, "flyer_status", path, rows),
+        flyer_event_time=_read(g, "flyer_event_time", path, rows),
+        stats=stats, t_stats=_read(g, "stats/t", path),
+        parameters={name: _read(g, f"parameters/{name}", path, rows) for name in g.get("parameters", {})},
+        config=str(g.attrs.get("config", "")),
     )
 
 
-def load(path) -> Result:
-    """Read a result or sweep file back into a :class:`Result` (all formations).
+def result_groups(f) -> list[str]:
+    """Paths (no leading slash) of the groups that hold a Result (``kind`` = "result"), in file order."""
+    found = []
+    f.visititems(lambda name, obj: found.append(name)
+                 if isinstance(obj, h5py.Group) and obj.attrs.get("kind") == "result" else None)
+    return found
 
-    Every dataset read is checked (Fletcher-32 where stored), shapes are
-    checked against each other and external storage is refused.
+
+def pick_result_group(f, path, group=None) -> str:
+    """The Result group of an experiment file to read: ``group``, or the only one there is."""
+    names = result_groups(f)
+    if group is None:
+        if len(names) == 1:
+            return names[0]
+        if not names:
+            raise ValueError(f"{path}: an experiment file with no Result groups")
+        raise ValueError(f"{path}: holds {len(names)} Results; name one with group=: {', '.join(names)}")
+    group = str(group).strip("/")
+    if group not in names:
+        raise ValueError(f"{path}: no Result group {group!r}; its Result groups: {', '.join(names) or 'none'}")
+    return group
+
+
+def load(path, group: str | None = None) -> Result:
+    """Read a result, sweep or experiment file back into a :class:`Result` (all formations).
+
+    An experiment file (``flonon reproduce``) holds named Results as groups:
+    with one, it is returned; with several, name it with ``group`` (e.g.
+    ``"ensemble"`` or ``"dc/result"``).  Every dataset read is checked
+    (Fletcher-32 where stored), shapes are checked against each other and
+    external storage is refused.
 
     Raises
     ------
     ValueError
         One line naming the file and the dataset or attribute, for any
-        malformed, corrupted or foreign file.
+        malformed, corrupted or foreign file, or naming the Result groups
+        when ``group`` is missing or unknown.
     FileNotFoundError
         If ``path`` does not exist.
     """
@@ -640,6 +744,11 @@ def load(path) -> Result:
     with f:
         if f.attrs.get("package") != "flonon_ti":
             raise ValueError(f"{path}: not a flonon_ti result file (no package='flonon_ti' attribute)")
+        if f.attrs.get("kind") == "experiment":
+            return _result_from(f[pick_result_group(f, path, group)], path)
+        if group not in (None, "", "/"):
+            raise ValueError(f"{path}: a {f.attrs.get('kind', 'result')} file holds one Result at its root; "
+                             f"it has no group {group!r}")
         return _result_from(f, path)
 
 

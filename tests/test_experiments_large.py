@@ -49,10 +49,9 @@ def test_files_written_and_self_describing(name, reproduced):
         assert "dimensionless" in f.attrs["units"]
         json.loads(f.attrs["parameters"])
 
-        def check(_, obj):
-            if isinstance(obj, h5py.Dataset):
-                assert {"unit", "description", "dims"} <= set(obj.attrs), obj.name
-        f.visititems(check)
+        missing = []
+        f.visititems(lambda path, obj: missing.append(path) if not L._common.described(obj) else None)
+        assert not missing and f.attrs["kind"] == "experiment"
 
 
 # ---- helpers --------------------------------------------------------------------

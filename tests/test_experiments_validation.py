@@ -47,11 +47,8 @@ def test_files_are_written_and_self_describing(name, reproduced):
         assert bool(f.attrs["quick"])
         assert isinstance(json.loads(f.attrs["parameters"]), dict)
         missing = []
-
-        def visit(path, obj):
-            if isinstance(obj, h5py.Dataset) and not {"unit", "description"} <= set(obj.attrs):
-                missing.append(path)
-        f.visititems(visit)
+        f.visititems(lambda path, obj: missing.append(path) if not C.described(obj) else None)
+        assert f.attrs["kind"] == "experiment" and f.attrs["format_version"] == fl.store.FORMAT_VERSION
     assert not missing
     # plot() and headline() read only the file: run them again from it.
     module = registry.load_module(name)

@@ -112,3 +112,142 @@ def test_result_to_xarray_matches_the_result(run_file):
     assert ds.m_star.values.tolist() == [0.16, 0.2] and ds.spacing.dims == ("formation", "bond")
     assert ds.X.attrs["units"] == "leader amplitudes A" and ds.S_mean.dims == ("formation", "window", "flyer")
     assert ds.status.values.tolist() == ["ok", "ok"]
+
+
+# ----------------------------------------------------------------- experiment (reproduce) files
+
+def two_results():
+    a = fl.simulate(n_flyers=2, t_end=0.5, save_every=0.1, stats_every=0.25, m_star=[0.16, 0.2, 0.3])
+    b = fl.simulate(n_flyers=3, t_end=0.3, save_every=0.1, spacing=[1.2, 1.3])
+    return a, b
+
+
+@pytest.fixture(scope="module")
+def experiment_file(tmp_path_factory):
+    """A file written as ``flonon reproduce`` writes one: two Result groups and derived arrays."""
+    from flonon_ti.experiments import _common as C
+    path = tmp_path_factory.mktemp("xr") / "exp.h5"
+    a, b = two_results()
+    with C.output_file(path, experiment="fake", figure="Fig. 0", quick=True, parameters={"n": 3, "s": [1.2]},
+                       description="two ensembles") as f:
+        C.put_result(f.create_group("runs"), a, description="three masses")
+        C.put_result(f.create_group("twin").create_group("result"), b, trajectories=False, description="one")
+        g = f.create_group("summary")
+        C.put(g, "m_star", [0.16, 0.2, 0.3], "", "mass number", "m_star")
+        C.put(g, "gap", np.ones((3, 6)), "cm", "gaps", "m_star, save")
+        C.put(g, "label", np.array(["a", "bb", "ccc"]), "", "labels", "m_star")
+        C.put(g, "cells", np.arange(4.0), "A", "cell centres", "cell")
+    return path, a, b
+
+
+def test_experiment_file_has_named_dims_units_and_result_groups(experiment_file):
+    path, a, b = experiment_file
+    tree = xr.open_datatree(path, engine="h5netcdf")
+    assert tree.attrs["kind"] == "experiment" and tree.attrs["package"] == "flonon_ti"
+    assert tree.attrs["format_version"] == fl.store.FORMAT_VERSION and "Result group" in tree.attrs["layout"]
+    runs = tree["runs"].ds
+    assert dict(runs.sizes) == {"formation": 3, "time": 6, "flyer": 2}
+    assert runs.X.dims == ("formation", "time", "flyer") and runs.X.attrs["units"] == "leader amplitudes A"
+    assert "t" in runs.coords and runs.status.values.tolist() == ["ok"] * 3
+    assert tree["runs/stats"].ds.S_mean.dims == ("formation", "window", "flyer")
+    twin = tree["twin/result"].ds
+    assert dict(twin.sizes) == {"formation": 1, "time": 0, "flyer": 3}       # trajectories dropped
+    assert tree["twin/result/parameters"].ds.spacing.dims == ("formation", "bond")
+    summary = tree["summary"].ds
+    assert summary.gap.dims == ("m_star", "time") and summary.gap.attrs["units"] == "cm"
+    assert summary.m_star.values.tolist() == [0.16, 0.2, 0.3] and "m_star" in summary.coords
+    assert summary.label.values.tolist() == ["a", "bb", "ccc"] and summary.cells.dims == ("cell",)
+    assert summary.m_star.attrs == {"long_name": "mass number", "units": "1"}
+    for node in tree.subtree:
+        no_phony(node.ds)
+        for var in node.ds.variables.values():
+            assert "long_name" in var.attrs and ("units" in var.attrs or var.dtype.kind in "OU"), var
+    tree.close()
+    with xr.open_dataset(path, engine="h5netcdf", group="runs") as ds:
+        no_phony(ds)
+        assert np.array_equal(ds.U.values, a.U, equal_nan=True)
+
+
+ROOT_LAYOUT = ["U", "X", "event_flyer", "event_time", "flyer_event_time", "flyer_status", "n_alive", "parameters",
+               "stats", "stats/t", "status", "t"]
+
+
+def layout(group):
+    """Names of a group's variables (dimensions without values left out), recursively, sorted."""
+    from flonon_ti.store import NOT_A_VARIABLE
+    names = []
+    group.visititems(lambda name, obj: None if isinstance(obj, h5py.Dataset) and (
+        NOT_A_VARIABLE in str(obj.attrs.get("NAME", b"")) or name.startswith("parameters/")
+        or (name.startswith("stats/") and name != "stats/t")) else names.append(name))
+    return sorted(names)
+
+
+def test_run_file_layout(run_file):
+    with h5py.File(run_file[0], "r") as f:
+        assert layout(f) == ROOT_LAYOUT
+
+
+def test_experiment_file_reads_like_the_package_files_in_h5py(experiment_file):
+    from flonon_ti.experiments import _common as C
+    path, a, b = experiment_file
+    with h5py.File(path, "r") as f:
+        unchecked = []
+        f.visititems(lambda name, obj: unchecked.append(name)
+                     if isinstance(obj, h5py.Dataset) and obj.ndim and not obj.fletcher32 else None)
+        assert sorted(unchecked) == ["runs/flyer_status", "runs/status", "summary/label",
+                                     "twin/result/flyer_status", "twin/result/status"]
+        for name in ("runs", "twin/result"):           # the same layout a result file has at its root
+            assert layout(f[name]) == ROOT_LAYOUT, name
+            assert f[name].attrs["kind"] == "result" and f[name].attrs["units"] == "dimensionless"
+        assert C.get(f["summary"], "label").tolist() == ["a", "bb", "ccc"]
+        assert sorted(C.read_group(f["summary"])) == ["cells", "gap", "label", "m_star"]
+        assert C.get(f["runs"], "status").tolist() == ["ok"] * 3
+    with pytest.raises(ValueError) as info:
+        fl.load(path)
+    assert str(info.value) == f"{path}: holds 2 Results; name one with group=: runs, twin/result"
+    back = fl.load(path, group="runs")
+    assert np.array_equal(back.X, a.X, equal_nan=True) and back.status.tolist() == ["ok"] * 3
+    assert back.parameters["m_star"].tolist() == [0.16, 0.2, 0.3] and back.t_stats.tolist() == [0.25, 0.5]
+    twin = fl.load(path, group="/twin/result")
+    assert twin.X.shape == (1, 0, 3) and twin.parameters["spacing"].tolist() == [[1.2, 1.3]]
+    with pytest.raises(ValueError, match="no Result group 'summary'; its Result groups: runs, twin/result"):
+        fl.load(path, group="summary")
+
+
+def test_load_keeps_its_checks_in_result_groups(experiment_file, tmp_path):
+    import shutil
+    path = tmp_path / "bad.h5"
+    shutil.copy(experiment_file[0], path)
+    with h5py.File(path, "r+") as f:
+        del f["runs/event_time"]
+        f.create_dataset("runs/event_time", data=np.zeros(4))
+        del f["twin/result/n_alive"]
+        (tmp_path / "ext.bin").write_bytes(np.zeros(1, "i8").tobytes())
+        f.create_dataset("twin/result/n_alive", shape=(1,), dtype="i8", external=[(str(tmp_path / "ext.bin"), 0, 8)])
+    with pytest.raises(ValueError) as info:
+        fl.load(path, group="runs")
+    assert str(info.value) == (f"{path}: /runs/event_time: shape (4,) does not fit X's formations "
+                               "(expected (3,))")
+    with pytest.raises(ValueError, match=r"/twin/result/n_alive: the data is stored in external files"):
+        fl.load(path, group="twin/result")
+
+
+def test_run_file_refuses_a_group(run_file):
+    path, _ = run_file
+    with pytest.raises(ValueError, match="holds one Result at its root; it has no group 'x'"):
+        fl.load(path, group="x")
+
+
+def test_a_reproduce_file_opens_in_xarray_and_loads(tmp_path):
+    from flonon_ti.experiments import registry
+    registry.reproduce("pair", tmp_path, quick=True)
+    path = tmp_path / "pair.h5"
+    tree = xr.open_datatree(path, engine="h5netcdf")
+    assert tree["ensemble"].ds.X.dims == ("formation", "time", "flyer")
+    assert tree["ensemble"].ds.X.attrs["units"] == "cm" and tree["summary"].ds.gap.dims == ("formation",)
+    assert tree["summary"].ds.sizes["formation"] == tree["ensemble"].ds.sizes["formation"] == 27
+    for node in tree.subtree:
+        no_phony(node.ds)
+    tree.close()
+    res = fl.load(path)                                   # its one Result group
+    assert res.n_formations == 27 and res.units == "cgs" and set(res.status) == {"ok"}
