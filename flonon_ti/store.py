@@ -1,6 +1,8 @@
 """HDF5 files of results and sweeps, readable with plain h5py, written crash-safely.
 
-Layout (one file per run or sweep; E formations, N flyers)::
+Layout (one file per run or sweep; E formations, N flyers; an experiment
+file of ``flonon reproduce`` holds Results as groups in this same layout,
+each group with attrs kind "result", units, geometry, n_flyers, config)::
 
     /                     attrs: package ("flonon_ti"), version, format_version,
                           created (UTC, ISO 8601), kind ("result" or "sweep"),

@@ -326,3 +326,65 @@ def test_status_map_axes_have_units_and_log_scale():
     assert cli._log_spaced(np.geomspace(0.01, 10.0, 7), np) and not cli._log_spaced(np.linspace(0.1, 10, 7), np)
     assert cli._axis_label("spacing", "upstream wavelengths U/f") == "spacing [upstream wavelengths U/f]"
     assert cli._axis_label("m_star", "1") == "m_star"
+
+
+RESULTS_EXPERIMENT = '''
+import numpy as np
+import flonon_ti as fl
+from flonon_ti.experiments import _common as C
+def run(path, quick=False):
+    a = fl.simulate(n_flyers=2, t_end=1.0, save_every=0.1, m_star=[0.16, 0.3])
+    b = fl.simulate(n_flyers=3, t_end=0.5, save_every=0.1, spacing=0.2, collision_spacing=0.5)  # collides at once
+    with C.output_file(path, experiment="two", figure="Fig. 0", quick=quick, parameters={"masses": [0.16, 0.3]},
+                       description="two ensembles") as f:
+        C.put_result(f.create_group("pairs"), a, description="two masses")
+        C.put_result(f.create_group("crash").create_group("result"), b, description="too close")
+        C.put(f, "m_star", [0.16, 0.3], "", "mass number", "m_star")
+def plot(h5_path, png_path):
+    with open(png_path, "wb") as f:
+        f.write(b"\\\\x89PNG fake")
+def headline(h5_path):
+    return {"n": float(fl.load(h5_path, group="pairs").n_formations)}
+'''
+
+
+def test_info_load_and_plot_read_a_reproduce_file(tmp_path, capsys, monkeypatch):
+    from flonon_ti.experiments import registry
+    (tmp_path / "two_experiment.py").write_text(RESULTS_EXPERIMENT)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(registry, "EXPERIMENTS", {"two": registry.Experiment("two_experiment", "two", 1, 1)})
+    folder = tmp_path / "figs"
+    status, _, err = flonon(capsys, "reproduce", "two", "--quick", "-o", folder, "--quiet")
+    assert status == 0, err
+    h5 = folder / "two.h5"
+    status, text, err = flonon(capsys, "info", h5)
+    assert status == 0 and err == "", err
+    lines = text.splitlines()
+    assert lines[0].startswith(f"{h5}: flonon_ti ") and " experiment file (format 3), created " in lines[0]
+    assert "  experiment: two (Fig. 0), quick size" in lines
+    assert "  parameters:" in lines and "    masses = [0.16, 0.3]" in lines
+    assert "    /pairs: formations: 2, flyers: 2, saves: 11, units: dimensionless; status: ok 2" in lines
+    assert "    /crash/result: formations: 1, flyers: 3, saves: 6, units: dimensionless; status: collision 1" in lines
+    assert any(line.split()[:2] == ["/pairs/X", "(2,"] and line.endswith("leader amplitudes A") for line in lines)
+    with pytest.raises(ValueError, match=r"holds 2 Results; name one with group=: crash/result, pairs"):
+        fl.load(h5)
+    assert fl.load(h5, group="crash/result").status.tolist() == ["collision"]
+    status, out, err = flonon(capsys, "plot", h5, "-o", tmp_path / "p.png")
+    assert status == 2 and err == (f"flonon: error: plot: {h5}: holds 2 Results; name one with group=: "
+                                   "crash/result, pairs; pass --group NAME\n")
+    status, out, err = flonon(capsys, "plot", h5, "--group", "pairs", "-o", tmp_path / "p.png")
+    assert status == 0 and out.strip() == str(tmp_path / "p.png"), err
+    assert (tmp_path / "p.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and (tmp_path / "p.png").stat().st_size > 5000
+    status, _, err = flonon(capsys, "plot", h5, "--group", "nope")
+    assert status == 2 and err.count("\n") == 1 and "its Result groups: crash/result, pairs" in err
+    status, _, err = flonon(capsys, "plot", h5, "--group", "crash/result")       # ended at its first save
+    assert status == 2 and "no formation" in err and err.count("\n") == 1
+
+
+def test_plot_group_on_a_run_file_is_one_line_exit_2(tmp_path, capsys):
+    cfg = write(tmp_path, PAIR)
+    out = tmp_path / "pair.h5"
+    assert flonon(capsys, "run", cfg, "-o", out, "--quiet")[0] == 0
+    status, _, err = flonon(capsys, "plot", out, "--group", "x")
+    assert status == 2 and err == f"flonon: error: plot: {out} is a result file, which has no Result groups; " \
+                                  "drop --group x\n"
