@@ -134,6 +134,7 @@ PARAMETERS = {
     "length": ("cyclic domain's circumference (0: open)", "length"),
     "collision_spacing": ("collision threshold on S", WAVELENGTHS),
     "separation_spacing": ("separation threshold on S", WAVELENGTHS),
+    "separation_dwell": ("time S must stay beyond the separation threshold", "time"),
     "leader_frequency": ("leader's flapping frequency", "frequency"),
     "leader_amplitude": ("leader's peak-to-peak amplitude", "length"),
 }
