@@ -24,3 +24,43 @@ def reproduced(tmp_path_factory):
         return cache[name]
 
     return get
+
+
+@pytest.fixture(scope="session")
+def check_experiment_outputs():
+    """The shared checks of an experiment's outputs, as a function (see :func:`_check_experiment_outputs`)."""
+    return _check_experiment_outputs
+
+
+def _check_experiment_outputs(name, out, runtime_limit_s):
+    """The checks every registered experiment's outputs share; returns (the JSON numbers, the h5 path).
+
+    DIR/NAME.{h5,png,json} exist and are not empty, the JSON holds plain numbers
+    and a quick runtime below the limit, and the HDF5 file describes itself:
+    package, experiment, quick size, the parameter block, kind "experiment",
+    and ``long_name``/``units``/named axes on every dataset.
+    """
+    import json
+    import os
+
+    import h5py
+
+    from flonon_ti.experiments import _common
+
+    for ext in ("h5", "png", "json"):
+        assert os.path.getsize(os.path.join(out, f"{name}.{ext}")) > 0
+    with open(os.path.join(out, f"{name}.json")) as f:
+        stored = json.load(f)
+    assert all(isinstance(v, (int, float)) for v in stored.values())
+    assert stored["runtime_s"] < runtime_limit_s
+    h5 = os.path.join(out, f"{name}.h5")
+    with h5py.File(h5, "r") as f:
+        assert f.attrs["package"] == "flonon_ti"
+        assert f.attrs["experiment"] == name
+        assert bool(f.attrs["quick"])
+        assert isinstance(json.loads(f.attrs["parameters"]), dict)
+        assert f.attrs["kind"] == "experiment"
+        missing = []
+        f.visititems(lambda path, obj: missing.append(path) if not _common.described(obj) else None)
+    assert not missing
+    return stored, h5

@@ -7,7 +7,6 @@ a stricter contact criterion can only shrink N_max) -- never against earlier
 output of the experiment.  Tolerances are far from the value they guard.
 """
 
-import json
 import math
 import os
 
@@ -34,24 +33,12 @@ def test_registered_and_sorted():
 
 
 @pytest.mark.parametrize("name", OURS)
-def test_files_written_and_self_describing(name, reproduced):
+def test_files_written_and_self_describing(name, reproduced, check_experiment_outputs):
     numbers, out = reproduced(name)
-    for ext in ("h5", "png", "json"):
-        assert os.path.getsize(os.path.join(out, f"{name}.{ext}")) > 0
-    with open(os.path.join(out, f"{name}.json")) as f:
-        stored = json.load(f)
-    assert all(isinstance(v, (int, float)) and math.isfinite(v) for v in stored.values())
-    assert stored["runtime_s"] < 60.0   # quick size: well under a minute
-    with h5py.File(os.path.join(out, f"{name}.h5"), "r") as f:
-        assert f.attrs["package"] == "flonon_ti"
-        assert f.attrs["experiment"] == name
-        assert bool(f.attrs["quick"])
+    stored, h5 = check_experiment_outputs(name, out, runtime_limit_s=60.0)   # quick: well under a minute
+    assert all(math.isfinite(v) for v in stored.values())
+    with h5py.File(h5, "r") as f:
         assert "dimensionless" in f.attrs["units"]
-        json.loads(f.attrs["parameters"])
-
-        missing = []
-        f.visititems(lambda path, obj: missing.append(path) if not L._common.described(obj) else None)
-        assert not missing and f.attrs["kind"] == "experiment"
 
 
 # ---- helpers --------------------------------------------------------------------

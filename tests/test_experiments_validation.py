@@ -7,7 +7,6 @@ Tolerances are far below the size of what they guard (e.g. 0.1 on a lattice
 spacing whose neighbouring states are 1 apart).
 """
 
-import json
 import math
 import os
 
@@ -30,26 +29,13 @@ def test_registered_one_per_line_sorted():
 
 
 @pytest.mark.parametrize("name", OURS)
-def test_files_are_written_and_self_describing(name, reproduced):
+def test_files_are_written_and_self_describing(name, reproduced, check_experiment_outputs):
     numbers, out = reproduced(name)
-    for ext in ("h5", "png", "json"):
-        assert os.path.getsize(os.path.join(out, f"{name}.{ext}")) > 0
-    with open(os.path.join(out, f"{name}.json")) as f:
-        stored = json.load(f)
-    assert all(isinstance(v, (int, float)) for v in stored.values())
     # Quick sizes take a few seconds once compiled; the bound leaves room for a cold kernel
-    # cache (about 25 s per kernel variant) on a loaded machine.
-    assert stored["runtime_s"] < 120.0
-    h5 = os.path.join(out, f"{name}.h5")
+    # cache on a loaded machine.
+    stored, h5 = check_experiment_outputs(name, out, runtime_limit_s=120.0)
     with h5py.File(h5, "r") as f:
-        assert f.attrs["package"] == "flonon_ti"
-        assert f.attrs["experiment"] == name
-        assert bool(f.attrs["quick"])
-        assert isinstance(json.loads(f.attrs["parameters"]), dict)
-        missing = []
-        f.visititems(lambda path, obj: missing.append(path) if not C.described(obj) else None)
-        assert f.attrs["kind"] == "experiment" and f.attrs["format_version"] == fl.store.FORMAT_VERSION
-    assert not missing
+        assert f.attrs["format_version"] == fl.store.FORMAT_VERSION
     # plot() and headline() read only the file: run them again from it.
     module = registry.load_module(name)
     again = module.headline(h5)
