@@ -45,48 +45,21 @@ import math
 import time as _time
 
 import numpy as np
-from scipy.signal import lfilter
 
 from .grid import Grid
 from .result import ContinuumResult
 from .model import Model, check_forcing, leader_force
+from .numpy_scheme import NumpyScheme, interface_flux
+from .scheme import (COLLISION as _COLLISION, DIVERGED as _DIVERGED, NEWTON_ITERATIONS, NEWTON_TOL,
+                     ORDER_LABEL, ORDER_TIME, SEPARATION as _SEPARATION, SSP_RK3, STALL as _STALL,
+                     STATUS, flux_decay, flux_slope_weight)
 
 __all__ = ["Grid", "ContinuumResult", "solve", "BACKENDS", "ORDER_LABEL", "ORDER_TIME",
            "flux_decay", "flux_slope_weight"]
 
 BACKENDS = ("numpy", "taichi", "auto")
-ORDER_LABEL = 2
-ORDER_TIME = 3
-STATUS = ("ok", "collision", "separation", "stall", "diverged")
-# Event codes (index into STATUS) in the order they are checked.
-_COLLISION, _SEPARATION, _STALL, _DIVERGED = 1, 2, 3, 4
-NEWTON_ITERATIONS = 30
-NEWTON_TOL = 1e-13
 # Above this many cells the Taichi kernels beat NumPy (measured, 2 cores).
 AUTO_TAICHI_CELLS = 2000
-# SSP-RK3 (Shu-Osher): y_{k+1} = alpha y_n + beta (y_k + dt f(t_n + c dt, y_k)).
-SSP_RK3 = ((0.0, 1.0, 0.0), (0.75, 0.25, 1.0), (1.0 / 3.0, 2.0 / 3.0, 0.5))
-
-
-def flux_decay(dn):
-    """``e^{-2 dn}``: decay of the flux ODE across one cell."""
-    return math.exp(-2.0 * dn)
-
-
-def flux_slope_weight(dn):
-    """``J(dn) = int_0^dn 2 e^{-2 z} (dn/2 - z) dz``, weight of the MUSCL slope.
-
-    ``J = dn/2 - 1/2 + (dn/2 + 1/2) e^{-2 dn}``; for small ``dn`` that cancels, so
-    the series ``sum_k (-2)^k (-k) dn^{k+2} / (k! (k+1) (k+2)) = dn^3/3 - ...`` is used.
-    """
-    d = float(dn)
-    if d > 0.1:
-        return 0.5 * d - 0.5 + (0.5 * d + 0.5) * math.exp(-2.0 * d)
-    total, fact = 0.0, 1.0
-    for k in range(1, 30):
-        fact *= k
-        total += (-2.0) ** k * (-k) * d ** (k + 2) / (fact * (k + 1) * (k + 2))
-    return total
 
 
 # ------------------------------------------------------------------- shared set-up
@@ -100,175 +73,6 @@ def _cell_values(name, value, default, labels):
     if not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} is not allowed: every cell value must be finite")
     return arr
-
-
-def _mc_slopes(u, left, periodic):
-    """MC-limited differences per cell (units of U per cell).
-
-    ``left`` is the open leader's speed at the left face, half a cell from cell 0.
-    """
-    if periodic:
-        dl = u - np.roll(u, 1)
-        dr = np.roll(u, -1) - u
-    else:
-        dl = np.empty_like(u)
-        dl[0] = 2.0 * (u[0] - left)
-        dl[1:] = u[1:] - u[:-1]
-        dr = np.empty_like(u)
-        dr[:-1] = u[1:] - u[:-1]
-        dr[-1] = dl[-1]
-    c = 0.5 * (dl + dr)
-    lim = np.minimum(np.abs(c), 2.0 * np.minimum(np.abs(dl), np.abs(dr)))
-    return np.where(dl * dr > 0.0, np.sign(c) * lim, 0.0)
-
-
-def _interface_flux(u, left, periodic, dn, muscl):
-    """(M+1,) fluxes ``Phi`` at the cell interfaces, from the label ODE (NumPy)."""
-    e = flux_decay(dn)
-    w = (1.0 - e) * u
-    if muscl:
-        w = w + flux_slope_weight(dn) * _mc_slopes(u, left, periodic) / dn
-    m = u.size
-    phi = np.empty(m + 1)
-    if periodic:
-        y = lfilter([1.0], [1.0, -e], w)
-        start = y[-1] / (1.0 - e ** m)
-        phi[0] = start
-        phi[1:] = y + start * e ** np.arange(1, m + 1)
-    else:
-        phi[0] = left
-        phi[1:] = lfilter([1.0], [1.0, -e], w, zi=[e * left])[0]
-    return phi
-
-
-def _hermite(p0, v0, p1, v1, step, s):
-    """Cubic Hermite value and time derivative at fraction ``s`` of a piece ``step`` long."""
-    s2 = s * s
-    s3 = s2 * s
-    value = ((2.0 * s3 - 3.0 * s2 + 1.0) * p0 + (s3 - 2.0 * s2 + s) * step * v0
-             + (-2.0 * s3 + 3.0 * s2) * p1 + (s3 - s2) * step * v1)
-    slope = ((6.0 * s2 - 6.0 * s) * (p0 - p1) / step + (3.0 * s2 - 4.0 * s + 1.0) * v0
-             + (3.0 * s2 - 2.0 * s) * v1)
-    return value, slope
-
-
-class _NumpyScheme:
-    """The reference implementation of one stage (vectorised over cells)."""
-
-    name = "numpy"
-
-    def __init__(self, model, grid, dt, length, y0, eta0, deta0, h0, muscl, limits):
-        self.model, self.grid, self.dt, self.length = model, grid, dt, length
-        self.muscl = muscl
-        self.limits = limits
-        m = grid.n_cells
-        self.m = m
-        self.cols = np.arange(m)
-        self.y = [y0.copy(), y0.copy(), y0.copy()]   # y_n, stage buffers
-        self.eta = np.empty((length, m))
-        self.deta = np.empty((length, m))
-        # Steady past: knots j = -(L-1) .. 0 (slot j mod L).
-        for j in range(-(length - 1), 1):
-            self.eta[j % length] = eta0 + deta0 * (j * dt)
-            self.deta[j % length] = deta0
-        self.h = h0.copy()
-        self.h_at_step = h0.copy()
-        self.uup_at_step = np.zeros(m)
-
-    def state(self):
-        return self.y[0]
-
-    def stage(self, k, n, t_n, u_left, push):
-        """Stage ``k`` (0, 1, 2) of step ``n``; returns the event code per cell if ``push``."""
-        alpha, beta, c = SSP_RK3[k]
-        dt = self.dt
-        y0 = self.y[0]
-        ys = self.y[0] if k == 0 else self.y[k]
-        out_index = 1 if k == 0 else (2 if k == 1 else 1)
-        xi, g, u = ys
-        m = self.model
-        u_ref = m.leader_speed
-        phi = _interface_flux(u, u_left, self.grid.periodic, self.grid.dn, self.muscl)
-        gdot = -(phi[1:] - phi[:-1]) / self.grid.dn
-        uup = u + gdot
-        eta_s = xi + g
-        deta_s = uup - u_ref
-        events = None
-        if push:
-            slot = n % self.length
-            self.eta[slot] = eta_s
-            self.deta[slot] = deta_s
-            self.uup_at_step = uup.copy()
-            events = self._events(g, u, uup)
-        h = self._wake_age(n, t_n, c * dt, xi, eta_s, deta_s)
-        if push:
-            self.h_at_step = h.copy()
-            too_old = h > self.limits["max_wake_age"]
-            events = np.where((events == 0) & too_old, _SEPARATION, events)
-        self.h = h
-        rate_xi = u - u_ref
-        rate_u = m.acceleration(h, u)
-        new = np.stack([xi + dt * rate_xi, g + dt * gdot, u + dt * rate_u])
-        self.y[out_index] = alpha * y0 + beta * new if alpha else beta * new
-        if k == 2:
-            self.y[0], self.y[1] = self.y[1], self.y[0]
-        return events
-
-    def _events(self, g, u, uup):
-        # Thresholds on S = g / U* (the lattice wavelength), as the discrete solver's
-        # reference speed: a momentary slow-down upstream is not a separation.
-        lim = self.limits
-        s = g / self.model.leader_speed
-        code = np.zeros(self.m, dtype=np.int64)
-        bad = ~(np.isfinite(g) & np.isfinite(u) & np.isfinite(uup))
-        code[bad] = _DIVERGED
-        ok = code == 0
-        code[ok & ((g <= 0.0) | (s < lim["collision_spacing"]))] = _COLLISION
-        ok = code == 0
-        code[ok & (uup <= lim["stall_speed"])] = _STALL
-        ok = code == 0
-        if not self.grid.periodic:
-            code[ok & (s > lim["separation_spacing"])] = _SEPARATION
-        return code
-
-    def _wake_age(self, n, t_n, offset, xi, eta_s, deta_s):
-        """Newton's method for ``Y(t_s - h) = X(t_s)`` on the Hermite past, per cell."""
-        dt, length = self.dt, self.length
-        u_ref = self.model.leader_speed
-        t_s = t_n + offset
-        h = self.h.copy()
-        slot_n = n % length
-        p_n, v_n = self.eta[slot_n], self.deta[slot_n]
-        oldest = (n - length + 1) * dt
-        for _ in range(NEWTON_ITERATIONS):
-            tau = np.clip(t_s - h, oldest, t_s)
-            recent = tau >= t_n
-            if offset <= 0.0:
-                recent[:] = False
-                tau = np.minimum(tau, t_n)
-            k = np.minimum(np.floor(tau / dt + 1e-12).astype(np.int64), n - 1)
-            k = np.maximum(k, n - length + 1)
-            s = (tau - k * dt) / dt
-            a0 = self.eta[k % length, self.cols]
-            b0 = self.deta[k % length, self.cols]
-            a1 = self.eta[(k + 1) % length, self.cols]
-            b1 = self.deta[(k + 1) % length, self.cols]
-            step = np.full(self.m, dt)
-            if offset > 0.0 and np.any(recent):
-                a0 = np.where(recent, p_n, a0)
-                b0 = np.where(recent, v_n, b0)
-                a1 = np.where(recent, eta_s, a1)
-                b1 = np.where(recent, deta_s, b1)
-                step = np.where(recent, offset, step)
-                s = np.where(recent, (tau - t_n) / offset, s)
-            value, slope = _hermite(a0, b0, a1, b1, step, s)
-            resid = value - u_ref * (t_s - tau) - xi
-            speed = slope + u_ref
-            dh = resid / np.where(speed > 0.0, speed, np.inf)
-            h = (t_s - tau) + dh
-            if np.all(np.abs(dh) <= NEWTON_TOL * (1.0 + np.abs(h))):
-                break
-        return h
 
 
 # ------------------------------------------------------------------------ Taichi scheme
@@ -322,7 +126,7 @@ def _tk_stage(y0: _NDV3, ys: _NDV3, yout: _NDV3, phi: _ND1, wsrc: _ND1, hist: _N
               h_step: _ND1, uup_step: _ND1, events: _NDI, prm: _ND1,
               n: ti.i32, t_n: ti.f64, offset: ti.f64, alpha: ti.f64, beta: ti.f64, u_left: ti.f64,
               periodic: ti.i32, muscl: ti.i32, push: ti.i32, oldest_slot: ti.i32):
-    """One SSP-RK3 stage of every cell; the same arithmetic as :class:`_NumpyScheme`.
+    """One SSP-RK3 stage of every cell; the same arithmetic as :class:`.numpy_scheme.NumpyScheme`.
 
     Three passes: the flux sources per cell (parallel), the flux recurrence down
     the chain (serial: the coupling is one-way), the cells (parallel).
@@ -482,7 +286,7 @@ def _tk_fill_past(hist: _NDV2, eta0: _ND1, deta0: _ND1, dt: ti.f64):
 
 
 class _TaichiScheme:
-    """The same stage as :class:`_NumpyScheme`, one Taichi kernel per stage."""
+    """The same stage as :class:`.numpy_scheme.NumpyScheme`, one Taichi kernel per stage."""
 
     name = "taichi"
 
@@ -639,7 +443,7 @@ def solve(model: Model, grid: Grid, t_end: float, dt: float = 0.02, *, save_ever
     # wake condition involves only a cell's own history, and small numbers keep the
     # Newton residual at round-off far down a long chain.
     xi0 = np.zeros_like(x0)
-    phi0 = _interface_flux(u0, ul, grid.periodic, dn, muscl)
+    phi0 = interface_flux(u0, ul, grid.periodic, dn, muscl)
     uup0 = u0 - (phi0[1:] - phi0[:-1]) / dn
     if np.any(uup0 <= 0):
         raise ValueError("the initial speeds give a non-positive upstream speed somewhere")
@@ -656,7 +460,7 @@ def solve(model: Model, grid: Grid, t_end: float, dt: float = 0.02, *, save_ever
     if backend == "auto":
         backend = "taichi" if grid.n_cells > AUTO_TAICHI_CELLS else "numpy"
     y0 = np.stack([xi0, g0, u0])
-    scheme_cls = _TaichiScheme if backend == "taichi" else _NumpyScheme
+    scheme_cls = _TaichiScheme if backend == "taichi" else NumpyScheme
     scheme = scheme_cls(model, grid, dt, length, y0, xi0 + g0, uup0 - u_ref, h0, muscl, limits)
 
     cells = np.arange(grid.n_cells)[save_cells] if save_cells is not None else np.arange(grid.n_cells)
