@@ -1,55 +1,33 @@
-"""Finite-volume solver of the continuum over the member label (see ``DERIVATION.md``).
+"""The continuum's driver: :func:`solve`, the run loop over the finite-volume scheme.
 
-Pieces, as in PyClaw: :class:`Grid` (the label domain and its ends), the state
-(cell averages of the gap ``g``, the speed ``U`` and the position ``X``, plus the
-wake history), the scheme (this module's stage functions) and the run loop
-(:func:`solve`), which returns a :class:`ContinuumResult`.
-
-Scheme
-------
-Label.  Cells of width ``dn`` carry averages ``g_i, U_i, X_i``.  The gap obeys the
-conservation law ``d_t g + d_n Phi = 0`` whose flux ``Phi`` (the mean speed of a
-member and its upstream neighbour) solves the label ODE ``d_n Phi = 2 (U - Phi)``
-from the leader downstream.  The interface flux is that ODE integrated exactly
-across each cell over a MUSCL (MC-limited) linear reconstruction of ``U``:
-
-    Phi_{i+1/2} = e^{-2 dn} Phi_{i-1/2} + (1 - e^{-2 dn}) U_i + J(dn) sigma_i,
-
-an upwind flux (it depends only on cells ahead, as the wake coupling does) and
-second order in ``dn``.  ``dg_i/dt = -(Phi_{i+1/2} - Phi_{i-1/2})/dn`` telescopes:
-the formation's length changes only through its ends (on a ring it is constant).
-The operator ``U -> d_n Phi`` is bounded (norm 2), so the time step is set by
-the flyers' dynamics, not by a CFL condition on ``dn``.
-
-Wake memory.  Each cell keeps knots ``(Y, dY/dt)`` of the upstream neighbour's
-trajectory ``Y = X + g`` at every step (a ring buffer), and the wake age ``h``
-solves ``Y(t - h) = X(t)`` by Newton's method on the cubic Hermite interpolant
-(round-off on the interpolant).  A root inside the current step uses the piece
-from the last knot to the stage's own state, which is known before ``h``.
-
-Time.  Shu-Osher SSP-RK3 (third order, strong-stability preserving).
-
-Orders: 2 in ``dn``, 3 in ``dt`` (Hermite past: 4).  Two kernel languages share
-this scheme: NumPy (the reference) and Taichi (the fast one); tests compare them.
+Pieces, as in PyClaw, one a module: :class:`.grid.Grid` (the label domain and its
+ends), the state (cell averages of the gap ``g``, the speed ``U`` and the
+co-moving displacement ``xi = X - X(0) - U* t``, plus the wake history, held by
+the scheme), the scheme (:mod:`.scheme`: its constants and weights, with one
+stage per kernel language in :mod:`.numpy_scheme` and :mod:`.taichi_scheme`),
+this run loop, and :class:`.result.ContinuumResult`, what it returns.
+:func:`solve` goes through named stages: checking the choices and the time
+steps, the initial state and its steady past, the scheme for the backend, then
+stepping the cells and the open leader together while saving.
 
 Memory: ``M`` cells x ``L`` knots x 16 B of history, ``L = max_wake_age/dt + 4``,
 plus ~112 B per cell of state and stage buffers; 10^5 cells with the default
 ``max_wake_age = 2.5``: about 220 MB at ``dt = 0.02``, 100 MB at ``dt = 0.05``.
 
-Events are checked once a step (stage 1, on the state at ``t_n``); the DDE's
-breaking point (the steady past meets the initial state with a jump in
-``d^2 Y/dt^2``) costs one order of ``dt`` once the wake window reaches ``t = 0``.
+``Grid``, ``ContinuumResult``, the orders and the flux weights are re-exported
+here, where callers have always found them.
 """
 
 import math
 import time as _time
+from dataclasses import dataclass
 
 import numpy as np
 
 from .grid import Grid
-from .result import ContinuumResult
 from .model import Model, check_forcing, leader_force
 from .numpy_scheme import NumpyScheme, interface_flux
+from .result import ContinuumResult
 from .scheme import ORDER_LABEL, ORDER_TIME, STATUS, flux_decay, flux_slope_weight
 
 __all__ = ["Grid", "ContinuumResult", "solve", "BACKENDS", "ORDER_LABEL", "ORDER_TIME",
@@ -58,22 +36,8 @@ __all__ = ["Grid", "ContinuumResult", "solve", "BACKENDS", "ORDER_LABEL", "ORDER
 BACKENDS = ("numpy", "taichi", "auto")
 # Above this many cells the Taichi kernels beat NumPy (measured, 2 cores).
 AUTO_TAICHI_CELLS = 2000
+_SAVED_FIELDS = ("gap", "speed", "position", "wake_age", "upstream_speed")
 
-
-# ------------------------------------------------------------------- shared set-up
-
-def _cell_values(name, value, default, labels):
-    if value is None:
-        value = default
-    if callable(value):
-        value = value(labels)
-    arr = np.broadcast_to(np.asarray(value, float), labels.shape).astype(float).copy()
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} is not allowed: every cell value must be finite")
-    return arr
-
-
-# ---------------------------------------------------------------------------- run loop
 
 def solve(model: Model, grid: Grid, t_end: float, dt: float = 0.02, *, save_every=None,
           initial_gap=None, initial_speed=None, leader_speed=None, forcing=(),
@@ -121,6 +85,34 @@ def solve(model: Model, grid: Grid, t_end: float, dt: float = 0.02, *, save_ever
     -------
     ContinuumResult
     """
+    _check_choices(model, grid, backend, reconstruction)
+    steps = _time_steps(t_end, dt, save_every)
+    forcing = check_forcing(forcing)
+    if grid.periodic and forcing:
+        raise ValueError("forcing is not allowed with geometry='cyclic': the ring has no leader boundary")
+    muscl = reconstruction == "muscl"
+    start = _initial_state(model, grid, steps.dt, initial_gap, initial_speed, leader_speed,
+                           max_wake_age, muscl)
+    limits = dict(max_wake_age=start.max_wake_age, collision_spacing=float(collision_spacing),
+                  separation_spacing=float(separation_spacing), stall_speed=float(stall_speed))
+    scheme = _make_scheme(backend, model, grid, steps.dt, start, muscl, limits)
+    cells = np.arange(grid.n_cells)[save_cells] if save_cells is not None else np.arange(grid.n_cells)
+    saves = _Saves(cells, steps, start.x0, model.leader_speed, grid.periodic)
+    leader = _Leader(model, forcing, start.leader_speed)
+    status, event_time, event_label, wall = _run(scheme, leader, saves, grid, steps, progress)
+    return ContinuumResult(
+        t=saves.t[saves.kept], labels=grid.labels[cells], leader_position=saves.leader_position[saves.kept],
+        leader_speed=saves.leader_speed[saves.kept], status=status, event_time=event_time,
+        event_label=event_label, model=model, grid=grid, dt=steps.dt, backend=scheme.name,
+        wall_time=wall,
+        config=dict(t_end=float(t_end), dt=steps.dt, reconstruction=reconstruction,
+                    max_wake_age=start.max_wake_age, history_knots=start.history_knots),
+        **{k: v[saves.kept] for k, v in saves.fields.items()})
+
+
+# ------------------------------------------------------------------------ the stages
+
+def _check_choices(model, grid, backend, reconstruction):
     if not isinstance(model, Model):
         raise ValueError(f"model={model!r} is not allowed: pass a flonon_ti.continuum.model.Model")
     if not isinstance(grid, Grid):
@@ -129,6 +121,20 @@ def solve(model: Model, grid: Grid, t_end: float, dt: float = 0.02, *, save_ever
         raise ValueError(f"backend={backend!r} is not allowed: use one of {BACKENDS}")
     if reconstruction not in ("muscl", "constant"):
         raise ValueError(f"reconstruction={reconstruction!r} is not allowed: use 'muscl' or 'constant'")
+
+
+@dataclass(frozen=True)
+class _TimeSteps:
+    dt: float
+    n_steps: int
+    stride: int       # steps between saves
+
+    @property
+    def n_saves(self) -> int:
+        return self.n_steps // self.stride + 1 + (1 if self.n_steps % self.stride else 0)
+
+
+def _time_steps(t_end, dt, save_every) -> _TimeSteps:
     dt = float(dt)
     if not (dt > 0 and math.isfinite(dt)):
         raise ValueError(f"dt={dt!r} is not allowed: a positive finite number of periods")
@@ -141,19 +147,44 @@ def solve(model: Model, grid: Grid, t_end: float, dt: float = 0.02, *, save_ever
         stride = int(round(float(save_every) / dt))
         if stride < 1 or abs(stride * dt - float(save_every)) > 1e-9 * max(1.0, float(save_every)):
             raise ValueError(f"save_every={save_every!r} is not allowed: a positive whole multiple of dt")
-    forcing = check_forcing(forcing)
-    if grid.periodic and forcing:
-        raise ValueError("forcing is not allowed with geometry='cyclic': the ring has no leader boundary")
+    return _TimeSteps(dt, n_steps, stride)
 
+
+def _cell_values(name, value, default, labels):
+    if value is None:
+        value = default
+    if callable(value):
+        value = value(labels)
+    arr = np.broadcast_to(np.asarray(value, float), labels.shape).astype(float).copy()
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} is not allowed: every cell value must be finite")
+    return arr
+
+
+@dataclass(frozen=True)
+class _InitialState:
+    """The state at ``t = 0`` per cell (M,) and what the steady past needs."""
+
+    gap: np.ndarray
+    speed: np.ndarray
+    x0: np.ndarray              # positions X(0) [A], the leader at 0
+    xi0: np.ndarray             # the stepped displacement xi = X - X(0) - U* t, zero at t = 0
+    upstream_speed: np.ndarray
+    wake_age: np.ndarray
+    leader_speed: float
+    max_wake_age: float
+    history_knots: int          # L, knots per cell in the ring of the past
+
+
+def _initial_state(model, grid, dt, initial_gap, initial_speed, leader_speed, max_wake_age,
+                   muscl) -> _InitialState:
     labels = grid.labels
-    lattice = model.lattice()
     u_ref = model.leader_speed
-    g0 = _cell_values("initial_gap", initial_gap, lattice.gap, labels)
+    g0 = _cell_values("initial_gap", initial_gap, model.lattice().gap, labels)
     u0 = _cell_values("initial_speed", initial_speed, u_ref, labels)
     ul = u_ref if leader_speed is None else float(leader_speed)
     if np.any(g0 <= 0) or np.any(u0 <= 0) or not ul > 0:
         raise ValueError("initial_gap, initial_speed and leader_speed must be positive")
-    muscl = reconstruction == "muscl"
     # Initial positions X = -int_1^n l dn with l = g + (1/2) d_n g (leader at 0).
     dn = grid.dn
     x0 = -(np.cumsum(g0) - 0.5 * g0) * dn - 0.5 * (g0 - g0[0])
@@ -173,81 +204,96 @@ def solve(model: Model, grid: Grid, t_end: float, dt: float = 0.02, *, save_ever
         raise ValueError(f"max_wake_age={max_wake_age!r} is not allowed: it must exceed the "
                          f"initial wake age {np.max(h0):.6g}")
     length = int(math.ceil(max_wake_age / dt)) + 4
-    limits = dict(max_wake_age=max_wake_age, collision_spacing=float(collision_spacing),
-                  separation_spacing=float(separation_spacing), stall_speed=float(stall_speed))
+    return _InitialState(g0, u0, x0, xi0, uup0, h0, ul, max_wake_age, length)
+
+
+def _make_scheme(backend, model, grid, dt, start, muscl, limits):
+    """The stage of the chosen kernel language, its past filled with steady cruise."""
     if backend == "auto":
         backend = "taichi" if grid.n_cells > AUTO_TAICHI_CELLS else "numpy"
-    y0 = np.stack([xi0, g0, u0])
     if backend == "taichi":
         from .taichi_scheme import TaichiScheme as scheme_cls   # Taichi only when asked for
     else:
         scheme_cls = NumpyScheme
-    scheme = scheme_cls(model, grid, dt, length, y0, xi0 + g0, uup0 - u_ref, h0, muscl, limits)
+    y0 = np.stack([start.xi0, start.gap, start.speed])
+    return scheme_cls(model, grid, dt, start.history_knots, y0, start.xi0 + start.gap,
+                      start.upstream_speed - model.leader_speed, start.wake_age, muscl, limits)
 
-    cells = np.arange(grid.n_cells)[save_cells] if save_cells is not None else np.arange(grid.n_cells)
-    n_saves = n_steps // stride + 1 + (1 if n_steps % stride else 0)
-    out = {k: np.full((n_saves, cells.size), np.nan) for k in
-           ("gap", "speed", "position", "wake_age", "upstream_speed")}
-    t_out = np.full(n_saves, np.nan)
-    lead_x = np.full(n_saves, np.nan)
-    lead_u = np.full(n_saves, np.nan)
 
-    # Leader: X_L (co-moving: xi_L = X_L - u_ref t) and U_L, SSP-RK3 on the same stages.
-    lead = np.array([0.0, ul])
+class _Leader:
+    """The open leader: ``xi_L = X_L - U* t`` and ``U_L``, SSP-RK3 on the cells' stages."""
 
-    def lead_rate(t, y):
-        return np.array([y[1] - u_ref, model.leader_acceleration(y[1], leader_force(forcing, t))])
+    def __init__(self, model, forcing, speed):
+        self.model, self.forcing = model, forcing
+        self.state = np.array([0.0, speed])
 
+    def rate(self, t, y):
+        return np.array([y[1] - self.model.leader_speed,
+                         self.model.leader_acceleration(y[1], leader_force(self.forcing, t))])
+
+
+class _Saves:
+    """Saved cell values (n_saves, cells) and the leader's (n_saves,), filled row by row."""
+
+    def __init__(self, cells, steps, x0, u_ref, periodic):
+        self.cells, self.x0, self.u_ref, self.periodic = cells, x0, u_ref, periodic
+        n_saves = steps.n_saves
+        self.fields = {k: np.full((n_saves, cells.size), np.nan) for k in _SAVED_FIELDS}
+        self.t = np.full(n_saves, np.nan)
+        self.leader_position = np.full(n_saves, np.nan)
+        self.leader_speed = np.full(n_saves, np.nan)
+        self.count = 0
+
+    @property
+    def kept(self):
+        return slice(0, self.count)
+
+    def record(self, scheme, t_n, lead):
+        j, cells, out = self.count, self.cells, self.fields
+        y = scheme.state()
+        out["gap"][j] = y[1][cells]
+        out["speed"][j] = y[2][cells]
+        out["position"][j] = self.x0[cells] + y[0][cells] + self.u_ref * t_n
+        out["wake_age"][j] = np.asarray(scheme.h_at_step)[cells]
+        out["upstream_speed"][j] = np.asarray(scheme.uup_at_step)[cells]
+        self.t[j] = t_n
+        if not self.periodic:
+            self.leader_position[j] = lead[0] + self.u_ref * t_n
+            self.leader_speed[j] = lead[1]
+        self.count += 1
+
+
+def _run(scheme, leader, saves, grid, steps, progress):
+    """Step to the end or the first event; returns ``status, event_time, event_label, wall``."""
+    dt, n_steps, stride = steps.dt, steps.n_steps, steps.stride
     bar = None
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=n_steps, unit="step", leave=False, desc=f"continuum {grid.n_cells} cells")
     status, event_time, event_label = "ok", math.nan, math.nan
-    saved = 0
     started = _time.perf_counter()
     for n in range(n_steps + 1):
         t_n = n * dt
+        lead = leader.state
         # Stage 1 also pushes the knot of t_n and checks events on the state at t_n.
-        lead_stages = [lead.copy()]
         code = scheme.stage(0, n, t_n, lead[1] if not grid.periodic else 0.0, True)
         if n % stride == 0 or n == n_steps or np.any(code):
-            y = scheme.state()
-            _record(out, t_out, lead_x, lead_u, saved, cells, y, scheme, t_n, u_ref, lead, grid, x0)
-            saved += 1
+            saves.record(scheme, t_n, lead)
         if np.any(code):
             first = int(np.argmax(code != 0))
-            status, event_time, event_label = STATUS[int(code[first])], t_n, float(labels[first])
+            status, event_time, event_label = STATUS[int(code[first])], t_n, float(grid.labels[first])
             break
         if n == n_steps:
             break
-        # Leader stages alongside the cells'.
-        l1 = lead + dt * lead_rate(t_n, lead)
+        # Leader stages alongside the cells' (the SSP-RK3 weights written out).
+        l1 = lead + dt * leader.rate(t_n, lead)
         scheme.stage(1, n, t_n, l1[1] if not grid.periodic else 0.0, False)
-        l2 = 0.75 * lead + 0.25 * (l1 + dt * lead_rate(t_n + dt, l1))
+        l2 = 0.75 * lead + 0.25 * (l1 + dt * leader.rate(t_n + dt, l1))
         scheme.stage(2, n, t_n, l2[1] if not grid.periodic else 0.0, False)
-        lead = lead / 3.0 + 2.0 / 3.0 * (l2 + dt * lead_rate(t_n + 0.5 * dt, l2))
+        leader.state = lead / 3.0 + 2.0 / 3.0 * (l2 + dt * leader.rate(t_n + 0.5 * dt, l2))
         if bar is not None:
             bar.update(1)
     wall = _time.perf_counter() - started
     if bar is not None:
         bar.close()
-    keep = slice(0, saved)
-    return ContinuumResult(
-        t=t_out[keep], labels=labels[cells], leader_position=lead_x[keep], leader_speed=lead_u[keep],
-        status=status, event_time=event_time, event_label=event_label, model=model, grid=grid, dt=dt,
-        backend=scheme.name, wall_time=wall,
-        config=dict(t_end=float(t_end), dt=dt, reconstruction=reconstruction,
-                    max_wake_age=max_wake_age, history_knots=length),
-        **{k: v[keep] for k, v in out.items()})
-
-
-def _record(out, t_out, lead_x, lead_u, j, cells, y, scheme, t_n, u_ref, lead, grid, x0):
-    out["gap"][j] = y[1][cells]
-    out["speed"][j] = y[2][cells]
-    out["position"][j] = x0[cells] + y[0][cells] + u_ref * t_n
-    out["wake_age"][j] = np.asarray(scheme.h_at_step)[cells]
-    out["upstream_speed"][j] = np.asarray(scheme.uup_at_step)[cells]
-    t_out[j] = t_n
-    if not grid.periodic:
-        lead_x[j] = lead[0] + u_ref * t_n
-        lead_u[j] = lead[1]
+    return status, event_time, event_label, wall
