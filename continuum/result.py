@@ -4,7 +4,8 @@ Saved cell values over time plus the derived fields a reader wants (spacing,
 displacement from the lattice, local spacing, density) and interpolation to
 member numbers.  ``to_hdf5`` writes the arrays and ``write_attributes`` the
 model, grid and outcome into an open h5py group; opening the file is the
-caller's job (``experiments/continuum_common.py``).
+caller's job (``experiments/continuum_common.py`` writes its own datasets with
+units and takes only ``write_attributes``).
 """
 
 from dataclasses import dataclass, field

@@ -8,6 +8,8 @@ two minutes on two cores).
 """
 
 import math
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -304,3 +306,13 @@ def test_laplace_inversion_of_the_chain_matches_a_direct_delay_integration():
     shift = abs(a * kick.magnitude / g)
     assert np.max(np.abs(lap - x[idx])) < 1e-3 * shift
     assert np.max(np.abs(lap[-1, -1])) > 0.5 * shift      # the front has reached the last member
+
+
+# ------------------------------------------------------------------ module layout
+
+def test_importing_the_continuum_leaves_the_taichi_scheme_unloaded():
+    """Only a Taichi-backed solve imports ``taichi_scheme`` (and so compiles its kernels)."""
+    code = ("import sys, flonon_ti.continuum, flonon_ti.continuum.solver; "
+            "print('flonon_ti.continuum.taichi_scheme' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
