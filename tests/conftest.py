@@ -64,3 +64,17 @@ def _check_experiment_outputs(name, out, runtime_limit_s):
         f.visititems(lambda path, obj: missing.append(path) if not _common.described(obj) else None)
     assert not missing
     return stored, h5
+
+
+@pytest.fixture
+def flonon(capsys):
+    """Run ``flonon ARGV`` in this process: ``flonon(*argv) -> (exit status, stdout, stderr)``."""
+    from flonon_ti import cli
+
+    def run(*argv):
+        status = cli.main([str(a) for a in argv])
+        captured = capsys.readouterr()
+        return status, captured.out, captured.err
+
+    return run
+

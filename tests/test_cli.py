@@ -56,13 +56,6 @@ def write(tmp_path, text, name="c.toml"):
     return str(path)
 
 
-def flonon(capsys, *argv):
-    """Run ``flonon ARGV`` in this process: (exit status, stdout, stderr)."""
-    status = cli.main([str(a) for a in argv])
-    captured = capsys.readouterr()
-    return status, captured.out, captured.err
-
-
 def data(path):
     """A file's datasets, per-chunk diagnostics excluded."""
     out = {}
@@ -96,11 +89,11 @@ def test_run_entry_point_writes_a_self_describing_file(tmp_path):
         assert f["parameters/tau"][()].tolist() == [np.inf]
 
 
-def test_sweep_on_local_workers_equals_one_run(tmp_path, capsys):
+def test_sweep_on_local_workers_equals_one_run(tmp_path, capsys, flonon):
     cfg = write(tmp_path, GRID)
     a, b = tmp_path / "sweep.h5", tmp_path / "run.h5"
-    assert flonon(capsys, "sweep", cfg, "-o", a, "--workers", 2, "--quiet")[0] == 0
-    assert flonon(capsys, "run", cfg, "-o", b, "--quiet")[0] == 0
+    assert flonon("sweep", cfg, "-o", a, "--workers", 2, "--quiet")[0] == 0
+    assert flonon("run", cfg, "-o", b, "--quiet")[0] == 0
     da, db = data(a), data(b)
     assert sorted(da) == sorted(db)
     for name in da:
@@ -136,11 +129,11 @@ BAD = [
 
 
 @pytest.mark.parametrize("label,text,key", BAD, ids=[b[0] for b in BAD])
-def test_bad_config_is_one_line_naming_the_key_and_exit_status_2(tmp_path, capsys, label, text, key):
+def test_bad_config_is_one_line_naming_the_key_and_exit_status_2(tmp_path, capsys, label, text, key, flonon):
     cfg = write(tmp_path, text)
     for command in ("run", "sweep"):
         where = ["--workers", 0] if command == "sweep" else []
-        status, out, err = flonon(capsys, command, cfg, "-o", tmp_path / f"{command}.h5", *where, "--quiet")
+        status, out, err = flonon(command, cfg, "-o", tmp_path / f"{command}.h5", *where, "--quiet")
         assert status == 2, (command, err)
         assert err.count("\n") == 1 and err.startswith("flonon: error: "), err
         assert key in err and "Traceback" not in err
@@ -150,7 +143,7 @@ def test_bad_config_is_one_line_naming_the_key_and_exit_status_2(tmp_path, capsy
 
 @pytest.mark.parametrize("case", ["missing config", "existing run output", "existing sweep output",
                                   "negative workers", "resume and force", "no command"])
-def test_bad_command_line_is_one_line_and_exit_status_2(tmp_path, capsys, case):
+def test_bad_command_line_is_one_line_and_exit_status_2(tmp_path, capsys, case, flonon):
     cfg = write(tmp_path, PAIR)
     out = tmp_path / "out.h5"
     out.write_bytes(b"something")
@@ -162,7 +155,7 @@ def test_bad_command_line_is_one_line_and_exit_status_2(tmp_path, capsys, case):
         "resume and force": (["sweep", cfg, "-o", out, "--resume", "--force"], "--force"),
         "no command": ([], "command"),
     }[case]
-    status, _, err = flonon(capsys, *argv)
+    status, _, err = flonon(*argv)
     assert status == 2 and err.count("\n") == 1 and err.startswith("flonon: error: ") and key in err, err
     assert out.read_bytes() == b"something"                   # nothing was overwritten
 
@@ -190,20 +183,20 @@ def test_examples_are_valid(path):
 
 # ----------------------------------------------------------------- info, plot, progress
 
-def test_info_prints_what_is_inside(tmp_path, capsys):
+def test_info_prints_what_is_inside(tmp_path, capsys, flonon):
     cfg = write(tmp_path, GRID)
     out = tmp_path / "grid.h5"
-    assert flonon(capsys, "sweep", cfg, "-o", out, "--workers", 0, "--quiet")[0] == 0
-    status, text, err = flonon(capsys, "info", out)
+    assert flonon("sweep", cfg, "-o", out, "--workers", 0, "--quiet")[0] == 0
+    status, text, err = flonon("info", out)
     assert status == 0 and err == ""
     for piece in ("sweep file", "formations: 6, flyers: 2, saves: 21", "grid spacing[3] x m_star[2]",
                   "chunks: 3/3 done", "/X", "(6, 21, 2)", "leader amplitudes A", "spacing = [0.5, 1.25, 2.0]"):
         assert piece in text, piece
-    assert flonon(capsys, "info", tmp_path / "none.h5")[0] == 2
-    assert flonon(capsys, "info", cfg)[0] == 2                       # not an HDF5 file
+    assert flonon("info", tmp_path / "none.h5")[0] == 2
+    assert flonon("info", cfg)[0] == 2                       # not an HDF5 file
 
 
-def test_info_reports_an_interrupted_sweep(tmp_path, capsys, monkeypatch):
+def test_info_reports_an_interrupted_sweep(tmp_path, capsys, monkeypatch, flonon):
     cfg = write(tmp_path, GRID)
     out = tmp_path / "cut.h5"
 
@@ -211,33 +204,33 @@ def test_info_reports_an_interrupted_sweep(tmp_path, capsys, monkeypatch):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(sweep_module, "_merge", interrupted)
-    status, _, err = flonon(capsys, "sweep", cfg, "-o", out, "--workers", 0, "--quiet")
+    status, _, err = flonon("sweep", cfg, "-o", out, "--workers", 0, "--quiet")
     assert status == 130 and err == "flonon: error: interrupted\n"
-    status, text, _ = flonon(capsys, "info", out)
+    status, text, _ = flonon("info", out)
     assert status == 0 and "3/3 chunks done" in text and "--resume" in text
 
 
-def test_plot_draws_trajectories_and_status_maps(tmp_path, capsys):
+def test_plot_draws_trajectories_and_status_maps(tmp_path, capsys, flonon):
     run_cfg, grid_cfg = write(tmp_path, PAIR, "pair.toml"), write(tmp_path, GRID, "grid.toml")
     pair, grid = tmp_path / "pair.h5", tmp_path / "grid.h5"
-    assert flonon(capsys, "run", run_cfg, "-o", pair, "--quiet")[0] == 0
-    assert flonon(capsys, "run", grid_cfg, "-o", grid, "--quiet")[0] == 0
+    assert flonon("run", run_cfg, "-o", pair, "--quiet")[0] == 0
+    assert flonon("run", grid_cfg, "-o", grid, "--quiet")[0] == 0
     for argv, png in [((pair,), tmp_path / "pair.png"), ((grid,), tmp_path / "grid.png"),
                       ((grid, "--formation", 4, "-o", tmp_path / "f4.png"), tmp_path / "f4.png")]:
-        status, out, err = flonon(capsys, "plot", *argv)
+        status, out, err = flonon("plot", *argv)
         assert status == 0, err
         assert out.strip() == str(png)
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 5000
-    assert flonon(capsys, "plot", grid, "--formation", 99)[0] == 2
+    assert flonon("plot", grid, "--formation", 99)[0] == 2
 
 
-def test_progress_bars_show_formations_rate_and_eta_and_quiet_silences_them(tmp_path, capsys):
+def test_progress_bars_show_formations_rate_and_eta_and_quiet_silences_them(tmp_path, capsys, flonon):
     cfg = write(tmp_path, GRID)
-    status, _, err = flonon(capsys, "sweep", cfg, "-o", tmp_path / "a.h5", "--workers", 0)
+    status, _, err = flonon("sweep", cfg, "-o", tmp_path / "a.h5", "--workers", 0)
     assert status == 0
     assert "6/6" in err and "formation/s" in err and "<" in err       # done/total, rate, ETA
     assert "wrote" in err and "3 chunks" in err
-    status, out, err = flonon(capsys, "sweep", cfg, "-o", tmp_path / "b.h5", "--workers", 0, "--quiet")
+    status, out, err = flonon("sweep", cfg, "-o", tmp_path / "b.h5", "--workers", 0, "--quiet")
     assert status == 0 and err == "" and out == ""
 
 
@@ -257,25 +250,25 @@ def headline(h5_path):
 '''
 
 
-def test_reproduce_lists_and_runs_registered_experiments(tmp_path, capsys, monkeypatch):
+def test_reproduce_lists_and_runs_registered_experiments(tmp_path, capsys, monkeypatch, flonon):
     from flonon_ti.experiments import registry
     (tmp_path / "fake_experiment.py").write_text(FAKE_EXPERIMENT)
     monkeypatch.syspath_prepend(str(tmp_path))
     fake = registry.Experiment("fake_experiment", "a fake figure", 1.5, 20)
     monkeypatch.setattr(registry, "EXPERIMENTS", {"zeta": fake, "fake": fake})
-    status, out, _ = flonon(capsys, "reproduce", "--list")
+    status, out, _ = flonon("reproduce", "--list")
     assert status == 0
     assert out == ("fake\ta fake figure (quick ~1.5 s, full ~20 s)\n"
                    "zeta\ta fake figure (quick ~1.5 s, full ~20 s)\n")
     folder = tmp_path / "figs"
-    status, _, err = flonon(capsys, "reproduce", "fake", "--quick", "-o", folder, "--quiet")
+    status, _, err = flonon("reproduce", "fake", "--quick", "-o", folder, "--quiet")
     assert status == 0, err
     assert sorted(os.listdir(folder)) == ["fake.h5", "fake.json", "fake.png"]
     numbers = json.loads((folder / "fake.json").read_text())
     assert numbers["n_points"] == 2 and numbers["runtime_s"] >= 0
-    status, _, err = flonon(capsys, "reproduce", "nope", "-o", folder)
+    status, _, err = flonon("reproduce", "nope", "-o", folder)
     assert status == 2 and "nope" in err and err.count("\n") == 1
-    assert flonon(capsys, "reproduce", "fake")[0] == 2                 # no -o DIR
+    assert flonon("reproduce", "fake")[0] == 2                 # no -o DIR
 
 
 def test_parse_config_reads_forcing_and_special_values():
@@ -290,31 +283,31 @@ def test_parse_config_reads_forcing_and_special_values():
 
 # ----------------------------------------------------------------- the CLI explains itself
 
-def test_gpu_arch_without_a_device_is_one_line_exit_2(tmp_path, capsys):
+def test_gpu_arch_without_a_device_is_one_line_exit_2(tmp_path, capsys, flonon):
     import taichi as ti
     probe = subprocess.run([sys.executable, "-c", cli._PROBE, "cuda"], capture_output=True, timeout=300)
     if probe.returncode == 0:
         pytest.skip("this machine has CUDA")
     cfg = write(tmp_path, PAIR)
     for arch in ("cuda", "gpu"):
-        status, out, err = flonon(capsys, "run", cfg, "-o", tmp_path / f"{arch}.h5", "--arch", arch, "--quiet")
+        status, out, err = flonon("run", cfg, "-o", tmp_path / f"{arch}.h5", "--arch", arch, "--quiet")
         assert status == 2 and out == ""
         assert err.count("\n") == 1 and err.startswith(f"flonon: error: --arch {arch}: ")
         assert not os.path.exists(tmp_path / f"{arch}.h5")
     assert ti.lang.impl.current_cfg().arch == ti.x64          # this process was never asked for CUDA
 
 
-def test_plot_names_an_out_of_range_formation_and_skips_empty_ones(tmp_path, capsys):
+def test_plot_names_an_out_of_range_formation_and_skips_empty_ones(tmp_path, capsys, flonon):
     path = tmp_path / "r.h5"
     # Formation 0 collides at once (S0 below the collision spacing); formation 1 flies.
     res = fl.simulate(n_flyers=2, t_end=1.0, save_every=0.1, spacing=[[0.005], [1.25]])
     assert res.status.tolist() == ["collision", "ok"] and np.isnan(res.X[0, 1:, 0]).all()
     res.to_hdf5(path)
-    status, out, err = flonon(capsys, "plot", path, "--formation", 99)
+    status, out, err = flonon("plot", path, "--formation", 99)
     assert status == 2 and err.strip() == f"flonon: error: plot: --formation 99 is out of range: {path} has formations 0..1"
     with h5py.File(path, "r") as f:
         assert cli._pick_formation(f, None, path, np) == 1       # the first formation with data
-    status, out, err = flonon(capsys, "plot", path, "-o", tmp_path / "r.png")
+    status, out, err = flonon("plot", path, "-o", tmp_path / "r.png")
     assert status == 0 and os.path.getsize(tmp_path / "r.png") > 0
     import matplotlib.image
     assert matplotlib.image.imread(tmp_path / "r.png").shape[0] > 100
@@ -348,16 +341,16 @@ def headline(h5_path):
 '''
 
 
-def test_info_load_and_plot_read_a_reproduce_file(tmp_path, capsys, monkeypatch):
+def test_info_load_and_plot_read_a_reproduce_file(tmp_path, capsys, monkeypatch, flonon):
     from flonon_ti.experiments import registry
     (tmp_path / "two_experiment.py").write_text(RESULTS_EXPERIMENT)
     monkeypatch.syspath_prepend(str(tmp_path))
     monkeypatch.setattr(registry, "EXPERIMENTS", {"two": registry.Experiment("two_experiment", "two", 1, 1)})
     folder = tmp_path / "figs"
-    status, _, err = flonon(capsys, "reproduce", "two", "--quick", "-o", folder, "--quiet")
+    status, _, err = flonon("reproduce", "two", "--quick", "-o", folder, "--quiet")
     assert status == 0, err
     h5 = folder / "two.h5"
-    status, text, err = flonon(capsys, "info", h5)
+    status, text, err = flonon("info", h5)
     assert status == 0 and err == "", err
     lines = text.splitlines()
     assert lines[0].startswith(f"{h5}: flonon_ti ") and " experiment file (format 3), created " in lines[0]
@@ -369,22 +362,22 @@ def test_info_load_and_plot_read_a_reproduce_file(tmp_path, capsys, monkeypatch)
     with pytest.raises(ValueError, match=r"holds 2 Results; name one with group=: crash/result, pairs"):
         fl.load(h5)
     assert fl.load(h5, group="crash/result").status.tolist() == ["collision"]
-    status, out, err = flonon(capsys, "plot", h5, "-o", tmp_path / "p.png")
+    status, out, err = flonon("plot", h5, "-o", tmp_path / "p.png")
     assert status == 2 and err == (f"flonon: error: plot: {h5}: holds 2 Results; name one with group=: "
                                    "crash/result, pairs; pass --group NAME\n")
-    status, out, err = flonon(capsys, "plot", h5, "--group", "pairs", "-o", tmp_path / "p.png")
+    status, out, err = flonon("plot", h5, "--group", "pairs", "-o", tmp_path / "p.png")
     assert status == 0 and out.strip() == str(tmp_path / "p.png"), err
     assert (tmp_path / "p.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and (tmp_path / "p.png").stat().st_size > 5000
-    status, _, err = flonon(capsys, "plot", h5, "--group", "nope")
+    status, _, err = flonon("plot", h5, "--group", "nope")
     assert status == 2 and err.count("\n") == 1 and "its Result groups: crash/result, pairs" in err
-    status, _, err = flonon(capsys, "plot", h5, "--group", "crash/result")       # ended at its first save
+    status, _, err = flonon("plot", h5, "--group", "crash/result")       # ended at its first save
     assert status == 2 and "no formation" in err and err.count("\n") == 1
 
 
-def test_plot_group_on_a_run_file_is_one_line_exit_2(tmp_path, capsys):
+def test_plot_group_on_a_run_file_is_one_line_exit_2(tmp_path, capsys, flonon):
     cfg = write(tmp_path, PAIR)
     out = tmp_path / "pair.h5"
-    assert flonon(capsys, "run", cfg, "-o", out, "--quiet")[0] == 0
-    status, _, err = flonon(capsys, "plot", out, "--group", "x")
+    assert flonon("run", cfg, "-o", out, "--quiet")[0] == 0
+    status, _, err = flonon("plot", out, "--group", "x")
     assert status == 2 and err == f"flonon: error: plot: {out} is a result file, which has no Result groups; " \
                                   "drop --group x\n"

@@ -109,12 +109,6 @@ def own_import(path):
     return module
 
 
-def flonon(capsys, *argv):
-    status = cli.main([str(a) for a in argv])
-    captured = capsys.readouterr()
-    return status, captured.out, captured.err
-
-
 def datasets(path):
     out = {}
     with h5py.File(path, "r") as f:
@@ -132,7 +126,7 @@ def assert_file_equals(path, ref):
         assert np.array_equal(back.stats[name], value, equal_nan=True), name
 
 
-def test_run_and_sweep_naming_a_physics_file_equal_simulate_in_process(project, capsys, monkeypatch):
+def test_run_and_sweep_naming_a_physics_file_equal_simulate_in_process(project, capsys, monkeypatch, flonon):
     elsewhere = project / "elsewhere"
     elsewhere.mkdir()
     monkeypatch.chdir(elsewhere)                       # the path is relative to the config, not the cwd
@@ -148,7 +142,7 @@ def test_run_and_sweep_naming_a_physics_file_equal_simulate_in_process(project, 
     done = subprocess.run([FLONON, "run", str(cfg), "-o", str(run), "--quiet"], capture_output=True,
                           text=True, timeout=300)
     assert done.returncode == 0 and done.stderr == "", done.stderr
-    status, _, err = flonon(capsys, "sweep", cfg, "-o", sweep, "--workers", 2, "--quiet")
+    status, _, err = flonon("sweep", cfg, "-o", sweep, "--workers", 2, "--quiet")
     assert status == 0, err
 
     mine = own_import(project / "laws" / "my_laws.py").QuadraticDrag(0.25)
@@ -231,7 +225,7 @@ BAD = [
 
 
 @pytest.mark.parametrize("label,line,detail", BAD, ids=[b[0] for b in BAD])
-def test_bad_physics_spec_is_one_line_naming_the_key_and_exit_status_2(project, capsys, label, line, detail):
+def test_bad_physics_spec_is_one_line_naming_the_key_and_exit_status_2(project, capsys, label, line, detail, flonon):
     (project / "laws" / "broken.py").write_text("def oops(:\n")
     cfg = project / "bad.toml"
     cfg.write_text(f"n_flyers = 2\nt_end = 2.0\n{line}\n")
@@ -240,17 +234,17 @@ def test_bad_physics_spec_is_one_line_naming_the_key_and_exit_status_2(project, 
     for command in ("run", "sweep"):
         where = ["--workers", 0] if command == "sweep" else []
         out = project / f"{command}.h5"
-        status, text, err = flonon(capsys, command, cfg, "-o", out, *where, "--quiet")
+        status, text, err = flonon(command, cfg, "-o", out, *where, "--quiet")
         assert status == 2, (command, err)
         assert err.startswith("flonon: error: ") and err.count("\n") == 1, err
         assert "physics" in err and detail in err and "Traceback" not in err, err
         assert text == "" and not out.exists()
 
 
-def test_laws_that_do_not_compile_are_one_line_and_exit_status_2(project, capsys):
+def test_laws_that_do_not_compile_are_one_line_and_exit_status_2(project, capsys, flonon):
     cfg = project / "bad.toml"
     cfg.write_text('n_flyers = 2\nt_end = 0.1\nphysics = "laws/my_laws.py:DoesNotCompile"\n')
-    status, _, err = flonon(capsys, "run", cfg, "-o", project / "o.h5", "--quiet")
+    status, _, err = flonon("run", cfg, "-o", project / "o.h5", "--quiet")
     assert status == 2 and err.count("\n") == 1 and "physics" in err and "no_such_name" in err, err
     assert not (project / "o.h5").exists()
 
