@@ -14,7 +14,7 @@ import h5py
 import numpy as np
 
 from .journal import Journal
-from .store import NOT_A_VARIABLE, check_layout, read_strings, result_groups, verify_datasets
+from .store import NOT_A_VARIABLE, check_layout, open_flonon_file, read_strings, result_groups, verify_datasets
 
 __all__ = ["describe"]
 
@@ -130,14 +130,8 @@ def describe(path) -> str:
         if journal.exists():
             return _in_progress(path, journal)
         raise FileNotFoundError(path)
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise ValueError(f"{path}: not an HDF5 file ({' '.join(str(exc).split())})") from None
-    with f:
+    with open_flonon_file(path) as f:
         a = f.attrs
-        if a.get("package") != "flonon_ti":
-            raise ValueError(f"{path}: not a flonon_ti file (no package='flonon_ti' attribute)")
         if a.get("kind") == "experiment":
             return "\n".join(_experiment_lines(f, path))
         check_layout(f, path)

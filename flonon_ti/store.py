@@ -93,7 +93,7 @@ import numpy as np
 
 from .result import Result
 
-__all__ = ["write_result", "load", "UNIT_NAMES", "EnsembleWriter", "config_text", "FORMAT_VERSION",
+__all__ = ["write_result", "load", "UNIT_NAMES", "EnsembleWriter", "open_flonon_file", "FORMAT_VERSION",
            "read_strings", "variable_attrs", "code_fingerprint", "verify_datasets", "atomic_text",
            "attach_dimension_scales", "ResultGroupWriter", "write_result_group", "root_attrs",
            "result_groups", "write_array"]
@@ -719,6 +719,25 @@ def pick_result_group(f, path, group=None) -> str:
     return group
 
 
+def open_flonon_file(path) -> h5py.File:
+    """Open ``path`` read-only as a file this package wrote, or raise one line saying why not.
+
+    Raises FileNotFoundError for a missing path and ValueError for a file that
+    is not HDF5 or has no ``package="flonon_ti"`` attribute.
+    """
+    path = os.fspath(path)
+    if not os.path.exists(path):
+        raise FileNotFoundError(path)
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise ValueError(f"{path}: not an HDF5 file ({' '.join(str(exc).split())})") from None
+    if f.attrs.get("package") != "flonon_ti":
+        f.close()
+        raise ValueError(f"{path}: not a flonon_ti file (no package='flonon_ti' attribute)")
+    return f
+
+
 def load(path, group: str | None = None) -> Result:
     """Read a result, sweep or experiment file back into a :class:`Result` (all formations).
 
@@ -738,27 +757,13 @@ def load(path, group: str | None = None) -> Result:
         If ``path`` does not exist.
     """
     path = os.fspath(path)
-    if not os.path.exists(path):
-        raise FileNotFoundError(path)
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise ValueError(f"{path}: not an HDF5 file ({' '.join(str(exc).split())})") from None
-    with f:
-        if f.attrs.get("package") != "flonon_ti":
-            raise ValueError(f"{path}: not a flonon_ti result file (no package='flonon_ti' attribute)")
+    with open_flonon_file(path) as f:
         if f.attrs.get("kind") == "experiment":
             return _result_from(f[pick_result_group(f, path, group)], path)
         if group not in (None, "", "/"):
             raise ValueError(f"{path}: a {f.attrs.get('kind', 'result')} file holds one Result at its root; "
                              f"it has no group {group!r}")
         return _result_from(f, path)
-
-
-def config_text(config: dict) -> str:
-    """The call's keywords as JSON (kept here for old imports; see :func:`flonon_ti.params.config_text`)."""
-    from .params import config_text as text
-    return text(config)
 
 
 code_fingerprint()      # at import: the fingerprint of the code this process actually loaded
