@@ -46,18 +46,24 @@ FIT_MEMBERS = (2, 16)
 DT_DISCRETE = 0.01
 SAVE_DISCRETE = 0.1
 DT_CONTINUUM = 0.05
-# Resolution (the study: /analysis/resolution, JSON _2x_cells/_2x_steps).  Near the
-# chain's resonance the PDE's response decays by e^3 - e^4 per member, a label scale of
-# a quarter member: kappa at f_AC = 0.16 is -2.63 / -3.47 / -3.40 / -3.40 at 4 / 8 / 16 /
-# 32 cells per member (quick size), so 16 (16 -> 32: < 0.3 % at every frequency).
+# Resolution (the study: /analysis/resolution, JSON _2x_cells/_2x_steps).  The response
+# decays by up to e^1.8 per member in the headline band, so 16 cells per member: at full
+# size 16 -> 32 cells and dt 0.05 -> 0.025 move every headline rate by at most 0.26 %.
 CELLS_PER_MEMBER = 16
-RESOLUTION_REASON = ("16 cells per member: the response near resonance decays on a quarter of a "
-                     "member; 16 -> 32 cells and dt 0.05 -> 0.025 move every stable-regime kappa < 2 %")
+RESOLUTION_REASON = ("16 cells per member: the headline responses decay by up to e^1.8 per member; "
+                     "16 -> 32 cells and dt 0.05 -> 0.025 move every headline kappa by at most 0.26 %")
 # The baseline continuum is absolutely unstable at the label scale (DERIVATION.md Sec. 8.2):
 # its response depends on the grid at any resolution (1 -> 2 cells: kappa 0.74 -> 0.85 at
 # f_AC = 0.4).  One cell per member cuts its label wave numbers at pi; the study records
 # how far these numbers are from converged (resolution_max_change_rel_baseline).
 CELLS_BASE, DT_BASE = 1, 0.02
+# Which PDE rates are headlines: those of the stable regime where the continuum's theory
+# decays by less than e^2 per member.  A faster response (near and past the chain's
+# resonance: theory 2.6-6.6 e-folds per member at f_AC >= 0.17) falls to the PDE's
+# round-off floor, about e^-18 below the leader, within two or three members, so the fit
+# window holds hardly any signal and its rate moves 2-165 % on refinement (full size).
+# Those rates, and the baseline's, stay in the file and the figure, not in the headline.
+KAPPA_RESOLVED = 2.0
 N_BASE = 6
 FREQ_BASE = (np.array([0.3, 0.4, 0.45, 0.5, 0.6]), np.array([0.4, 0.47]))
 AMP_BASE = 1e-5
@@ -162,10 +168,10 @@ def _continuum_amplitudes(f, regime_name, model, nn, fr, amp0, te, win, cpm, dtc
     return cont
 
 
-def _max_change(out, prefix):
+def _max_change(out, prefix, exclude=()):
     """Largest relative change on refinement among the study keys starting with ``prefix``."""
     worst = 0.0
-    for key in (k for k in out if k.startswith(prefix) and k.endswith("_kappa_continuum_sim")):
+    for key in (k for k in out if k.startswith(prefix) and k.endswith("_kappa_continuum_sim") and k not in exclude):
         for suffix in ("_2x_cells", "_2x_steps"):
             a, b = out[key], out[key + suffix]
             if np.isfinite(a) or np.isfinite(b):
@@ -173,17 +179,28 @@ def _max_change(out, prefix):
     return float(worst)
 
 
+def _resolved_keys(analysis):
+    """The study keys that are headlines: stable frequencies whose theory decays slower than KAPPA_RESOLVED."""
+    a = analysis["stable"]
+    return {f"stable_f{fa:.3f}_kappa_continuum_sim"
+            for fa, k in zip(C.get(a, "frequency"), C.get(a, "kappa_continuum_theory")) if abs(k) < KAPPA_RESOLVED}
+
+
 def headline(h5_path):
     import h5py
     out = {}
     with h5py.File(h5_path, "r") as f:
-        out.update(CC.study_headline(f["analysis"]))
-        out["resolution_max_change_rel_stable"] = _max_change(out, "stable_")
-        out["resolution_max_change_rel_baseline"] = _max_change(out, "baseline_")
+        resolved = _resolved_keys(f["analysis"])
+        out.update(CC.study_headline(f["analysis"], include=lambda key: key in resolved))
+        every = CC.study_headline(f["analysis"])
+        # Not headlines, named as such: how far the other PDE rates move on refinement.
+        out["stable_unresolved_max_change_rel"] = _max_change(every, "stable_", exclude=resolved)
+        out["baseline_continuum_not_converged_max_change_rel"] = _max_change(every, "baseline_")
+        out["stable_f_max_resolved"] = max((float(k.split("_f")[1].split("_")[0]) for k in resolved), default=np.nan)
         for regime in ("stable", "baseline"):
             a = f["analysis"][regime]
             fr = C.get(a, "frequency")
-            kd, kc = C.get(a, "kappa_discrete"), C.get(a, "kappa_continuum")
+            kd = C.get(a, "kappa_discrete")
             td, tc = C.get(a, "kappa_chain_theory"), C.get(a, "kappa_continuum_theory")
             for j, fa in enumerate(fr):
                 tag = f"{regime}_f{fa:.3f}"
@@ -199,7 +216,6 @@ def headline(h5_path):
                 out["baseline_peak_gain_chain_theory"] = float(np.exp(np.nanmax(C.get(a, "kappa_chain_fine"))))
                 out["baseline_peak_gain_continuum_theory"] = float(np.exp(np.nanmax(C.get(a, "kappa_continuum_fine"))))
                 out["baseline_peak_gain_chain_sim"] = float(np.exp(np.nanmax(kd)))
-                out["baseline_peak_gain_continuum_sim"] = float(np.exp(np.nanmax(kc)))
     return out
 
 

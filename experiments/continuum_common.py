@@ -158,7 +158,7 @@ def put_study(analysis, suffix, numbers, cells_per_member, dt):
         group.attrs[k] = float(v)
 
 
-def study_headline(analysis, floors=None):
+def study_headline(analysis, floors=None, include=None):
     """Flat headline of the study: ``key``, ``key_2x_cells``, ``key_2x_steps`` and the changes.
 
     ``resolution_max_change_rel`` is the largest relative change of any headline on
@@ -166,13 +166,14 @@ def study_headline(analysis, floors=None):
     count when only one side is NaN).  ``floors`` maps a key to the scale below
     which its value counts as zero (a saturated wave's growth rate, say): its
     change is taken relative to ``max(|value|, floor)``.  ``resolution_converged`` is 1
-    when that change stays below :data:`STUDY_TOLERANCE`.
+    when that change stays below :data:`STUDY_TOLERANCE`.  ``include(key)``, if
+    given, picks the keys that are headlines (the file keeps them all).
     """
     floors = floors or {}
     study = analysis["resolution"]
     out, worst = {}, 0.0
     chosen = study["chosen"].attrs
-    keys = [k for k in chosen if k not in ("cells_per_member", "dt")]
+    keys = [k for k in chosen if k not in ("cells_per_member", "dt") and (include is None or include(k))]
     for suffix, _, _ in RESOLUTIONS:
         attrs = study[suffix.lstrip("_") or "chosen"].attrs
         for k in keys:
