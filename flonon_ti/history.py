@@ -91,7 +91,7 @@ def monotone_root(x0, u0, x1, u1, h, x):
     c0 = a0 - x
     d = x1 - x0
     inv_d = 1.0 / d
-    tol = 4.0 * EPS * (1.0 + (ti.abs(x) + ti.abs(x0)) / d)
+    tol = 4.0 * EPS * (1.0 + (ti.abs(x) + ti.abs(x0)) * inv_d)
     # The secant root t leaves the residual r = t (t - 1) (a2 + a3 (t + 1)).
     # The root is on the kernel's critical path: a gently curved piece (the
     # common case) needs just one Halley step from t.
@@ -106,7 +106,7 @@ def monotone_root(x0, u0, x1, u1, h, x):
     size = ti.abs(step)
     iterations = NEWTON_ITERATIONS
     if den > 0.0 and dr > 0.0 and s >= 0.0 and s <= 1.0:
-        if (0.25 * ddr * ddr / dr + ti.abs(a3)) * size * size * size <= tol * dr:
+        if (0.25 * ddr * ddr + ti.abs(a3) * dr) * size * size * size <= tol * dr * dr:   # (dr > 0: no division)
             iterations = 0
     if iterations > 0:
         s = ti.min(ti.max(t - r * inv_d, 0.0), 1.0)   # one chord step on the secant root
@@ -276,9 +276,11 @@ def find_passage(hist: ti.template(), e, up, x, newest, guess, last_uncertified,
 def cos_sin_near(c0, s0, theta0, theta):
     """(cos theta, sin theta) from (cos theta0, sin theta0) by rotating through theta - theta0."""
     d = theta - theta0
-    c = 0.0
-    s = 0.0
-    if ti.abs(d) <= ROTATION_LIMIT:
+    c = c0
+    s = s0
+    if d == 0.0:
+        pass    # the knot's own phase (AB4's one evaluation, the first RK4 stage): nothing to rotate
+    elif ti.abs(d) <= ROTATION_LIMIT:
         d2 = d * d
         sin_d = SIN_SERIES[6]
         for m in ti.static(range(5, -1, -1)):

@@ -37,7 +37,8 @@ FORMATION_COLUMNS = {name: i for i, name in enumerate((
 ))}
 # Columns of the per-flyer parameter table (E, N, 4): 1/mass ratio, kappa_A,
 # flapping angular frequency 2 pi kappa_f, phase.
-FLYER_COLUMNS = {name: i for i, name in enumerate(("inv_mass", "amplitude", "omega", "phase"))}
+# period_steps: the flyer's prescribed period in whole steps (the separation check's window).
+FLYER_COLUMNS = {name: i for i, name in enumerate(("inv_mass", "amplitude", "omega", "period_steps"))}
 
 # Paper's "gap slightly above zero" (Sec. V.A), as a spacing S = g f / U.
 DEFAULT_COLLISION_SPACING = 0.01
@@ -600,7 +601,7 @@ def _event_table(inputs, groups, lattice, timing, choices, e, n) -> tuple:
     flyer[..., FLYER_COLUMNS["inv_mass"]] = 1.0 / g.mass_ratio
     flyer[..., FLYER_COLUMNS["amplitude"]] = g.kA
     flyer[..., FLYER_COLUMNS["omega"]] = 2.0 * math.pi * g.kf
-    flyer[..., FLYER_COLUMNS["phase"]] = lattice.phi
+    flyer[..., FLYER_COLUMNS["period_steps"]] = np.maximum(1.0, np.floor(1.0 / (g.kf * dt_e[:, None]) + 0.5))
     return form, flyer, sep_e, coll_e, dwell_e
 
 

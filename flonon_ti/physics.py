@@ -46,6 +46,7 @@ import math
 from .backend import ti
 
 TWO_PI = 2.0 * math.pi
+INV_TWO_PI = 1.0 / TWO_PI   # a product, not a division, on the critical path
 
 __all__ = ["Physics", "check_physics"]
 
@@ -75,7 +76,7 @@ class Physics:
     @ti.func
     def heave_speed(self, amplitude, phase_rate, cos_phase):
         """Heave speed V = A (dtheta/dt / 2 pi) cos(theta), in pi A f (own and upstream alike)."""
-        return amplitude * phase_rate / TWO_PI * cos_phase
+        return amplitude * phase_rate * INV_TWO_PI * cos_phase
 
     @ti.func
     def acceleration(self, thrust_coeff, drag_coeff, relative_heave_speed, speed, force, inv_mass):

@@ -19,6 +19,7 @@ import numpy as np
 from .forcing import KIND_AC, KIND_DC, KIND_IMPULSE
 from .history import COS_SERIES, RESYNC_STEPS, ROTATION_LIMIT, SIN_SERIES
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem
+from .physics import INV_TWO_PI as _INV_TWO_PI
 
 from .schemes import AB4, ABM6, RK4_TABLEAU, SCHEMES
 
@@ -51,6 +52,8 @@ def _hermite(p0, v0, p1, v1, h, s):
 def _cos_sin_near(c0, s0, theta0, theta):
     """(cos theta, sin theta) by rotating (cos theta0, sin theta0): the kernel's series, term by term."""
     d = theta - theta0
+    if d == 0.0:
+        return c0, s0
     if abs(d) > ROTATION_LIMIT:
         return math.cos(theta), math.sin(theta)
     d2 = d * d
@@ -129,7 +132,7 @@ def _newton(x0, u0, x1, u1, h, x):
     c0 = x0 - x
     d = x1 - x0
     inv_d = 1.0 / d
-    tol = 4.0 * 2.220446049250313e-16 * (1.0 + (abs(x) + abs(x0)) / d)
+    tol = 4.0 * 2.220446049250313e-16 * (1.0 + (abs(x) + abs(x0)) * inv_d)
     # One Halley step from the secant root t (its residual in closed form) ...
     t = -c0 * inv_d
     r = t * (t - 1.0) * (c2 + c3 * (t + 1.0))
@@ -139,7 +142,7 @@ def _newton(x0, u0, x1, u1, h, x):
     step = 2.0 * r * dr / den if den != 0 else math.inf
     s = t - step
     size = abs(step)
-    if den > 0 and dr > 0 and 0 <= s <= 1 and (0.25 * ddr * ddr / dr + abs(c3)) * size * size * size <= tol * dr:
+    if den > 0 and dr > 0 and 0 <= s <= 1 and (0.25 * ddr * ddr + abs(c3) * dr) * size * size * size <= tol * dr * dr:
         return s
     # ... where its error (p''^2/4p'^2 - p'''/6p') step^3 is below round-off, else Newton.
     s = min(max(t - r * inv_d, 0.0), 1.0)
@@ -221,6 +224,7 @@ class Twin:
         self.omega = [fl[i, FLYER_COLUMNS["omega"]] for i in range(n)]
         self.amp = [fl[i, FLYER_COLUMNS["amplitude"]] for i in range(n)]
         self.inv_mass = [fl[i, FLYER_COLUMNS["inv_mass"]] for i in range(n)]
+        self.period_steps = [int(fl[i, FLYER_COLUMNS["period_steps"]]) for i in range(n)]
         self.past = [_Past(self.x[i], self.u[i], self.theta[i], self.omega[i], self.h, self.capacity)
                      for i in range(n)]
         self.accel_history = [[0.0] * 6 for _ in range(n)]   # newest first
@@ -252,13 +256,13 @@ class Twin:
         k0, k1 = self.past[up].get(j), self.past[up].get(j + 1)
         theta_up, _ = _hermite(k0[2], k0[3], k1[2], k1[3], h, sigma)
         rate_up = k0[3] + sigma * (k1[3] - k0[3])
-        heave_up = self.amp[up] * rate_up / (2 * math.pi) * _cos_sin_near(k0[4], k0[5], k0[2], theta_up)[0]
+        heave_up = self.amp[up] * rate_up * _INV_TWO_PI * _cos_sin_near(k0[4], k0[5], k0[2], theta_up)[0]
         delay = t - ((j - self.j0) + sigma) * h
         return heave_up * math.exp(-delay * self.inv_tau) if self.inv_tau > 0 else heave_up
 
     def flyer_rates(self, i, t, xi, ui, thi, newest_up, own):
         """(code, dX/dt, dU/dt, dtheta/dt) of flyer i; ``own`` its knot at the step's start."""
-        own_heave = self.amp[i] * self.omega[i] / (2 * math.pi) * _cos_sin_near(own[4], own[5], own[2], thi)[0]
+        own_heave = self.amp[i] * self.omega[i] * _INV_TWO_PI * _cos_sin_near(own[4], own[5], own[2], thi)[0]
         wake, code = 0.0, PASSAGE_FOUND
         up = self.upstream_of(i)
         if up >= 0 and not abs(xi) <= 1e300:
@@ -330,13 +334,16 @@ class Twin:
         gap = ku[0] - kn[0] + (self.length if i == 0 else 0.0)
         return gap, gap * (ku[3] / (2 * math.pi)) / self.column("reference_speed")
 
+    def period_flown(self, up, j):
+        """Distance flyer ``up`` flew in its last prescribed period of whole steps, and those steps."""
+        m = self.period_steps[up]
+        return self.past[up].get(j)[0] - self.past[up].get(j - m)[0], m
+
     def physical_spacing(self, i, up, j):
         """The paper's S with the upstream flyer's mean speed over its last period."""
-        kn, ku = self.past[i].get(j), self.past[up].get(j)
-        gap = ku[0] - kn[0] + (self.length if i == 0 else 0.0)
-        m = max(1, math.floor(2 * math.pi / (self.omega[up] * self.h) + 0.5))
-        flown = ku[0] - self.past[up].get(j - m)[0]
-        return gap * (ku[3] / (2 * math.pi)) * (m * self.h) / flown if flown > 0 else 1e300
+        gap, _ = self.bond(i, up, j)
+        flown, m = self.period_flown(up, j)
+        return gap * (self.past[up].get(j)[3] / (2 * math.pi)) * (m * self.h) / flown if flown > 0 else 1e300
 
     def crossing_time(self, t, before, after, thr):
         frac = 1.0 if before == after else min(max((before - thr) / (before - after), 0.0), 1.0)
@@ -377,22 +384,29 @@ class Twin:
             self.frozen = True
 
     def bond_event(self, i, up, t, j_new):
-        """Collision or separation of flyer i's bond after the step: (kind or None, time)."""
+        """Collision or separation of flyer i's bond after the step: (kind or None, time).
+
+        The thresholds are tested as the kernel tests them, as products.
+        """
         gap, s = self.bond(i, up, j_new)
-        gap0, s0 = self.bond(i, up, j_new - 1)
+        rate_up = self.past[up].get(j_new)[3]
         threshold = self.column("separation_spacing")
-        if s < self.column("collision_spacing"):
-            return "collision", self.crossing_time(t, s0, s, self.column("collision_spacing"))
+        if gap * rate_up < self.column("collision_spacing") * (2 * math.pi * self.column("reference_speed")):
+            return "collision", self.crossing_time(t, self.bond(i, up, j_new - 1)[1], s, self.column("collision_spacing"))
         if gap < self.column("collision_gap"):
-            return "collision", self.crossing_time(t, gap0, gap, self.column("collision_gap"))
-        if not self.cyclic and self.physical_spacing(i, up, j_new) > threshold:
+            return "collision", self.crossing_time(t, self.bond(i, up, j_new - 1)[0], gap, self.column("collision_gap"))
+        if self.cyclic:
+            return None, t + self.h
+        flown, m = self.period_flown(up, j_new)
+        beyond = gap * rate_up * (m * self.h) > threshold * (2 * math.pi) * flown if flown > 0 else 1e300 > threshold
+        if beyond:
             # Beyond the threshold: a separation once it has stayed there a whole dwell.
             if self.sep_since[i] is None:
                 self.sep_since[i] = self.crossing_time(t, self.physical_spacing(i, up, j_new - 1),
                                                        self.physical_spacing(i, up, j_new), threshold)
             if t + self.h - self.sep_since[i] >= self.column("separation_dwell"):
                 return "separation", self.sep_since[i]
-        elif not self.cyclic:
+        else:
             self.sep_since[i] = None
         return None, t + self.h
 

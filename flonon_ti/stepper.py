@@ -81,6 +81,7 @@ F_COLLISION_SPACING, F_COLLISION_GAP, F_SEPARATION_SPACING, F_SEPARATION_DWELL, 
 F_REACTION_STEPS, F_WINDOW_STEPS = FORMATION_COLUMNS["reaction_steps"], FORMATION_COLUMNS["window_steps"]
 N_FORMATION_COLUMNS = len(FORMATION_COLUMNS)
 P_INV_MASS, P_AMP, P_OMEGA = FLYER_COLUMNS["inv_mass"], FLYER_COLUMNS["amplitude"], FLYER_COLUMNS["omega"]
+P_PERIOD_STEPS = FLYER_COLUMNS["period_steps"]
 
 ND_VEC3 = ti.types.ndarray(dtype=vec3, ndim=2)
 ND_KNOTS = ti.types.ndarray(dtype=vec6, ndim=3)   # (X, U, theta, rate, cos theta, sin theta)
@@ -208,7 +209,7 @@ def rk4_flyer(arrays: ti.template(), consts, flyer_params, amp_up, physics: ti.t
               sensed, base, own):
     """One classical RK4 step of flyer n from t; returns (worst passage code, new state)."""
     h = consts[F_DT]
-    y = arrays.state[e, n]
+    y = vec3(own[0], own[1], own[2])   # the newest knot is the state (one array read fewer)
     c1, x1, u1, r1 = flyer_rates(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t, y[0], y[1],
                                  y[2], sensed, base, own)
     c2, x2, u2, r2 = flyer_rates(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t + 0.5 * h,
@@ -238,7 +239,7 @@ def ab4_flyer(arrays: ti.template(), f, consts, flyer_params, amp_up, physics: t
     """
     h = consts[F_DT]
     length = arrays.hist.shape[2]
-    y = arrays.state[e, n]
+    y = vec3(own[0], own[1], own[2])   # the newest knot is the state (one array read fewer)
     code, xd, ud, rd = flyer_rates(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t, y[0], y[1],
                                    y[2], sensed, base, own)
     k1 = knot(arrays.hist, e, n, j_now - 1, length, base)
@@ -281,7 +282,7 @@ def abm6_flyer(arrays: ti.template(), f, consts, flyer_params, amp_up, physics: 
     """
     h = consts[F_DT]
     length = arrays.hist.shape[2]
-    y = arrays.state[e, n]
+    y = vec3(own[0], own[1], own[2])   # the newest knot is the state (one array read fewer)
     past = f
     if first:
         past = vec6(0.0, f[0], f[1], f[2], f[3], f[4])
@@ -357,6 +358,14 @@ def bond(hist: ti.template(), consts, e, n, up, j, length, base, speed):
 
 
 @ti.func
+def period_flown(hist: ti.template(), flyer: ti.template(), e, up, j, length, base):
+    """(distance the upstream flyer flew in its last prescribed period of whole steps, those steps)."""
+    period_steps = ti.cast(flyer[e, up][P_PERIOD_STEPS], ti.i32)
+    flown = knot(hist, e, up, j, length, base)[0] - knot(hist, e, up, j - period_steps, length, base)[0]
+    return flown, ti.cast(period_steps, ti.f64)
+
+
+@ti.func
 def physical_spacing(hist: ti.template(), consts, flyer: ti.template(), e, n, up, j, length, base):
     """The paper's S = g f_up / U_up at knot j, U_up the upstream flyer's mean over its last period.
 
@@ -364,17 +373,12 @@ def physical_spacing(hist: ti.template(), consts, flyer: ti.template(), e, n, up
     nearest one prescribed period) removes the flapping ripple of U_up, so a
     momentary slow-down within a flap does not read as a stretched bond.
     """
-    h = consts[F_DT]
-    kn = knot(hist, e, n, j, length, base)
-    ku = knot(hist, e, up, j, length, base)
-    gap = ku[0] - kn[0]
-    if n == 0:
-        gap += consts[F_LENGTH]
-    period_steps = ti.max(1, ti.cast(ti.round(TWO_PI / (flyer[e, up][P_OMEGA] * h)), ti.i32))
-    flown = ku[0] - knot(hist, e, up, j - period_steps, length, base)[0]
+    gap, _ = bond(hist, consts, e, n, up, j, length, base, 1.0)
+    rate_up = knot(hist, e, up, j, length, base)[3]
+    flown, period_steps = period_flown(hist, flyer, e, up, j, length, base)
     s = BIG
     if flown > 0.0:
-        s = gap * (ku[3] / TWO_PI) * (ti.cast(period_steps, ti.f64) * h) / flown
+        s = gap * (rate_up / TWO_PI) * (period_steps * consts[F_DT]) / flown
     return s
 
 
@@ -413,7 +417,9 @@ def check_events(arrays: ti.template(), consts, e, k, truncate, base):
     threshold.  Separation: the physical spacing above ``separation_spacing``
     for a whole ``separation_dwell`` without coming back; its time is when it
     crossed the threshold for the last time.  Non-finite states were caught in
-    the step.
+    the step.  Every step runs this for every bond, so the tests compare
+    products and divide nothing; the spacings themselves are computed only
+    when a threshold is crossed, for the crossing time.
     """
     length = arrays.hist.shape[2]
     h = consts[F_DT]
@@ -422,47 +428,57 @@ def check_events(arrays: ti.template(), consts, e, k, truncate, base):
     j_old = j_new - 1
     n_flyers = arrays.hist.shape[1]
     cyclic = consts[F_CYCLIC] > 0.5
+    # s = gap (rate / 2 pi) / U0 is below collision_spacing when gap * rate is below this.
+    collision_product = consts[F_COLLISION_SPACING] * (TWO_PI * consts[F_REFERENCE_SPEED])
+    # S = gap (rate / 2 pi) (P h) / flown is above separation_spacing when gap * rate * P h is above this * flown.
+    separation_factor = consts[F_SEPARATION_SPACING] * TWO_PI
+    # The status table is read again only after an event writes it (every
+    # read after a store to any array is a fresh load).
+    alive = arrays.status[e, COL_ALIVE]
     n = 0
-    while n < arrays.status[e, COL_ALIVE] and arrays.status[e, COL_FROZEN] == 0:
+    while n < alive:
         kind = STATUS_OK
         time = t + h
         now = knot(arrays.hist, e, n, j_new, length, base)
         up = upstream_of(n, n_flyers, cyclic)
         if up >= 0 and up != n:
-            gap, s = bond(arrays.hist, consts, e, n, up, j_new, length, base, consts[F_REFERENCE_SPEED])
-            threshold = 0.0
-            use_gap = 0
-            if s < consts[F_COLLISION_SPACING]:
+            ku = knot(arrays.hist, e, up, j_new, length, base)
+            gap = ku[0] - now[0]
+            if n == 0:
+                gap += consts[F_LENGTH]
+            if gap * ku[3] < collision_product:
                 kind = STATUS_COLLISION
-                threshold = consts[F_COLLISION_SPACING]
+                _, s0 = bond(arrays.hist, consts, e, n, up, j_old, length, base, consts[F_REFERENCE_SPEED])
+                _, s = bond(arrays.hist, consts, e, n, up, j_new, length, base, consts[F_REFERENCE_SPEED])
+                time = crossing_time(t, h, s0, s, consts[F_COLLISION_SPACING])
             elif gap < consts[F_COLLISION_GAP]:
                 kind = STATUS_COLLISION
-                threshold = consts[F_COLLISION_GAP]
-                use_gap = 1
+                gap0, _ = bond(arrays.hist, consts, e, n, up, j_old, length, base, 1.0)
+                time = crossing_time(t, h, gap0, gap, consts[F_COLLISION_GAP])
             elif not cyclic:
-                s_phys = physical_spacing(arrays.hist, consts, arrays.flyer, e, n, up, j_new, length, base)
-                if s_phys > consts[F_SEPARATION_SPACING]:
+                flown, period_steps = period_flown(arrays.hist, arrays.flyer, e, up, j_new, length, base)
+                beyond = BIG > consts[F_SEPARATION_SPACING]
+                if flown > 0.0:
+                    beyond = gap * ku[3] * (period_steps * h) > separation_factor * flown
+                if beyond:
                     if arrays.sep_since[e, n] == NOT_PENDING:
                         s_before = physical_spacing(arrays.hist, consts, arrays.flyer, e, n, up, j_old, length, base)
+                        s_phys = physical_spacing(arrays.hist, consts, arrays.flyer, e, n, up, j_new, length, base)
                         arrays.sep_since[e, n] = crossing_time(t, h, s_before, s_phys, consts[F_SEPARATION_SPACING])
                     if t + h - arrays.sep_since[e, n] >= consts[F_SEPARATION_DWELL]:
                         kind = STATUS_SEPARATION
                         time = arrays.sep_since[e, n]
                 else:
                     arrays.sep_since[e, n] = NOT_PENDING
-            if kind == STATUS_COLLISION:
-                # Only now look back one knot, for the crossing time.
-                gap0, s0 = bond(arrays.hist, consts, e, n, up, j_old, length, base, consts[F_REFERENCE_SPEED])
-                if use_gap == 1:
-                    time = crossing_time(t, h, gap0, gap, threshold)
-                else:
-                    time = crossing_time(t, h, s0, s, threshold)
         if kind == STATUS_OK and now[1] <= consts[F_STALL_SPEED]:
             kind = STATUS_STALL
             before = knot(arrays.hist, e, n, j_old, length, base)
             time = crossing_time(t, h, before[1], now[1], consts[F_STALL_SPEED])
         if kind != STATUS_OK:
             record_event(arrays, e, kind, n, time, truncate)
+            alive = arrays.status[e, COL_ALIVE]
+            if arrays.status[e, COL_FROZEN] != 0:
+                alive = 0
         n += 1
 
 
@@ -539,8 +555,10 @@ def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), 
     j_now = k + length - 1    # knot index of t_k
     base = ring_base(j_now, length)
     cyclic = consts[F_CYCLIC] > 0.5
+    # Only an event changes the flyers alive, and it ends this loop: read them once.
+    alive = arrays.status[e, COL_ALIVE]
     n = 0
-    while n < arrays.status[e, COL_ALIVE] and arrays.status[e, COL_FROZEN] == 0:
+    while n < alive:
         up = upstream_of(n, n_flyers, cyclic)
         newest_up = j_now + 1         # the upstream flyer has finished this step ...
         if n == 0:

@@ -86,7 +86,7 @@ def test_valid_shapes_broadcast():
                 phase=np.array([0.0, 0.1, 0.2]), spacing=np.array([[1.2, 1.3], [1.1, 1.4]]))
     assert p.n_formations == 2 and p.n_flyers == 3
     assert math.isclose(p.flyer[1, 2, 1], 1.1)
-    assert np.allclose(p.flyer[0, :, 3], [0.0, 0.1, 0.2])
+    assert np.allclose(-p.theta0[0], [0.0, 0.1, 0.2])
 
 
 def test_one_dimensional_spacing_is_per_bond():
