@@ -316,3 +316,31 @@ def test_importing_the_continuum_leaves_the_taichi_scheme_unloaded():
             "print('flonon_ti.continuum.taichi_scheme' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_ac_headlines_only_the_resolved_rates(tmp_path):
+    # The AC study keeps every PDE rate, but a rate whose continuum theory decays faster
+    # than KAPPA_RESOLVED per member (or any baseline one) is no headline and does not
+    # count toward resolution_converged.
+    import h5py
+
+    from flonon_ti.experiments import continuum_ac as ac
+    from flonon_ti.experiments import continuum_common as cc
+    rates = {"stable_f0.050_kappa_continuum_sim": (-0.0388, -0.0389),       # resolved, 0.3 % apart
+             "stable_f0.200_kappa_continuum_sim": (-3.33, -1.0),            # theory -6.6: not measured
+             "baseline_f0.400_kappa_continuum_sim": (0.74, 0.85)}           # baseline: never a headline
+    with h5py.File(tmp_path / "ac.h5", "w") as f:
+        a = f.create_group("analysis")
+        s = a.create_group("stable")
+        s["frequency"] = [0.05, 0.2]
+        s["kappa_continuum_theory"] = [-0.0388, -6.63]
+        for suffix, index in (("", 0), ("_2x_cells", 1), ("_2x_steps", 1)):
+            cc.put_study(a, suffix, {k: v[index] for k, v in rates.items()}, 16, 0.05)
+        resolved = ac._resolved_keys(a)
+        out = cc.study_headline(a, include=lambda key: key in resolved)
+        every = cc.study_headline(a)
+    assert resolved == {"stable_f0.050_kappa_continuum_sim"}
+    assert "stable_f0.200_kappa_continuum_sim" not in out and "baseline_f0.400_kappa_continuum_sim" not in out
+    assert out["resolution_converged"] == 1.0 and math.isclose(out["resolution_max_change_rel"], 0.0001 / 0.0388)
+    assert every["resolution_converged"] == 0.0
+    assert math.isclose(ac._max_change(every, "baseline_"), 0.11 / 0.74)
