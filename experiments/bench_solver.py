@@ -20,19 +20,19 @@ All ratios come from one run.  Usage:
 
     python experiments/bench_solver.py [--formations 1000] [--jitcdde-formations 8]
 
-Measured on the 2-core development machine, 2026-12-17, two runs (this machine
-is slower and noisier than the one of 2026-12-13, where AB4 gave 3.04-3.08e7
-flyer-steps/s with the same kernel):
-    ab4  dt 0.01:  2.47 / 3.76 s, 2.03e7 / 1.33e7 flyer-steps/s, error 1.05e-7;
-                   jitcdde (tol 5e-7, error 9.5e-8) 17.0 / 27.5 ms per formation: 6.9x / 7.3x
-    abm6 dt 0.01:  3.18 / 4.10 s, 1.57e7 / 1.22e7 flyer-steps/s, error 1.50e-10;
-                   jitcdde (tol 7.9e-10, error 1.46e-10) 133 / 189 ms: 41.7x / 46.1x
-    abm6 dt 0.025: 1.32 / 1.83 s, error 7.53e-8;
-                   jitcdde (tol 3.2e-7, error 6.0e-8) 23.3 / 23.5 ms: 17.7x / 12.8x
-    rk4  dt 0.01:  5.98 / 8.60 s, error 1.99e-9;
-                   jitcdde (tol 1e-8, error 1.85e-9) 62 / 110 ms: 10.4x / 12.8x
-Targets were 3e7 flyer-steps/s and 30x at equal error: the first met by AB4
-(earlier machine), the second by ABM6 at the problem's dt (see the README).
+Measured on the 2-core development machine, 2026-12-18, one run, nothing else
+running (README, Performance, has the history):
+    ab4  dt 0.01:  1.94 s, 2.57e7 flyer-steps/s, error 1.05e-7;
+                   jitcdde (tol 5e-7, error 9.5e-8) 10.3 ms per formation: 5.3x
+    abm6 dt 0.01:  2.43 s, 2.06e7 flyer-steps/s, error 1.50e-10;
+                   jitcdde (tol 7.9e-10, error 1.46e-10) 84.0 ms: 34.5x
+    abm6 dt 0.025: 1.02 s, 1.95e7 flyer-steps/s, error 7.53e-8;
+                   jitcdde (tol 3.2e-7, error 6.0e-8) 11.4 ms: 11.1x
+    rk4  dt 0.01:  4.23 s, 1.18e7 flyer-steps/s, error 1.99e-9;
+                   jitcdde (tol 1e-8, error 1.85e-9) 35.0 ms: 8.3x
+The targets (4.5e7 flyer-steps/s; 30x at error 1e-7) are missed:
+2.57e7 and 11.1x.  For a change to the kernel, compare trees with
+experiments/bench_ab.py, which alternates them in fresh processes.
 """
 
 import argparse
