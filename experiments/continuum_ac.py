@@ -64,6 +64,9 @@ CELLS_BASE, DT_BASE = 1, 0.02
 # window holds hardly any signal and its rate moves 2-165 % on refinement (full size).
 # Those rates, and the baseline's, stay in the file and the figure, not in the headline.
 KAPPA_RESOLVED = 2.0
+# The PDE runs are analysed at every 0.1-period save but stored at one in ten (once a
+# period): at 16 and 32 cells per member the full record filled 2.9 GB at full size.
+STORED_EVERY = 10
 N_BASE = 6
 FREQ_BASE = (np.array([0.3, 0.4, 0.45, 0.5, 0.6]), np.array([0.4, 0.47]))
 AMP_BASE = 1e-5
@@ -159,7 +162,7 @@ def _continuum_amplitudes(f, regime_name, model, nn, fr, amp0, te, win, cpm, dtc
     for j, fa in enumerate(fr):
         cres = solve(model, Grid(nn, "open", cpm), te, dtc, save_every=0.1, forcing=fl.AC(1, amp0, fa, PHASE))
         CC.put_continuum(f["continuum"].create_group(f"{regime_name}_{j}{suffix}"), cres,
-                         description=f"PDE, f_AC = {fa}, {cpm} cells per member, dt {dtc}")
+                         description=f"PDE, f_AC = {fa}, {cpm} cells per member, dt {dtc}", every=STORED_EVERY)
         csel = cres.t >= te - win
         cdx = np.concatenate([(cres.leader_position - lat.speed * cres.t)[:, None],
                               cres.at_members(cres.displacement, members[1:])], axis=1)

@@ -73,20 +73,26 @@ def continuum_model(regime):
                  f_tau=regime["f_tau"])
 
 
-def put_continuum(group, res, description=""):
-    """Store a :class:`continuum.solver.ContinuumResult` with units on every dataset."""
+def put_continuum(group, res, description="", every=1):
+    """Store a :class:`continuum.solver.ContinuumResult` with units on every dataset.
+
+    ``every`` > 1 keeps every that many saves only (the analysis used them all):
+    a long fine-grid run can otherwise fill gigabytes.
+    """
     group.attrs["kind"] = "continuum"
     group.attrs["description"] = description
+    group.attrs["saves_kept_every"] = int(every)
     res.write_attributes(group)
-    C.put(group, "t", res.t, "periods", "save times", "save")
+    s = slice(None, None, every)
+    C.put(group, "t", res.t[s], "periods", "save times", "save")
     C.put(group, "labels", res.labels, "members", "cell centres (member k at label k)", "cell")
-    C.put(group, "gap", res.gap, "A", "gap g to the upstream neighbour", "save, cell")
-    C.put(group, "speed", res.speed, "A f", "speed U", "save, cell")
-    C.put(group, "position", res.position, "A", "position X", "save, cell")
-    C.put(group, "wake_age", res.wake_age, "periods", "age h of the wake met", "save, cell")
-    C.put(group, "upstream_speed", res.upstream_speed, "A f", "U_up = U + dg/dt", "save, cell")
-    C.put(group, "leader_position", res.leader_position, "A", "open leader (NaN on a ring)", "save")
-    C.put(group, "leader_speed", res.leader_speed, "A f", "open leader (NaN on a ring)", "save")
+    C.put(group, "gap", res.gap[s], "A", "gap g to the upstream neighbour", "save, cell")
+    C.put(group, "speed", res.speed[s], "A f", "speed U", "save, cell")
+    C.put(group, "position", res.position[s], "A", "position X", "save, cell")
+    C.put(group, "wake_age", res.wake_age[s], "periods", "age h of the wake met", "save, cell")
+    C.put(group, "upstream_speed", res.upstream_speed[s], "A f", "U_up = U + dg/dt", "save, cell")
+    C.put(group, "leader_position", res.leader_position[s], "A", "open leader (NaN on a ring)", "save")
+    C.put(group, "leader_speed", res.leader_speed[s], "A f", "open leader (NaN on a ring)", "save")
 
 
 def read_continuum(group):
