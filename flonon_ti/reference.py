@@ -56,14 +56,12 @@ def _cos_sin_near(c0, s0, theta0, theta):
         return c0, s0
     if abs(d) > ROTATION_LIMIT:
         return math.cos(theta), math.sin(theta)
-    d2 = d * d
-    sin_d = SIN_SERIES[6]
-    for m in range(5, -1, -1):
-        sin_d = SIN_SERIES[m] + d2 * sin_d
-    sin_d *= d
-    cos_d = COS_SERIES[7]
-    for m in range(6, -1, -1):
-        cos_d = COS_SERIES[m] + d2 * cos_d
+    x = d * d
+    x2 = x * x
+    x4 = x2 * x2
+    S, C = SIN_SERIES, COS_SERIES
+    sin_d = ((S[0] + S[1] * x) + x2 * (S[2] + S[3] * x) + x4 * ((S[4] + S[5] * x) + x2 * S[6])) * d
+    cos_d = (C[0] + C[1] * x) + x2 * (C[2] + C[3] * x) + x4 * ((C[4] + C[5] * x) + x2 * (C[6] + C[7] * x))
     return c0 * cos_d - s0 * sin_d, s0 * cos_d + c0 * sin_d
 
 
