@@ -297,9 +297,10 @@ class Twin:
         p1, p2, p3 = (self.past[i].get(j_now - d) for d in (1, 2, 3))
         f1, f2, f3 = self.accel_history[i][:3]
         c, w = AB4.predictor, self.h / AB4.denominator
-        new = [y[0] + w * (c[0] * k1[0] + c[1] * p1[1] + c[2] * p2[1] + c[3] * p3[1]),
-               y[1] + w * (c[0] * k1[1] + c[1] * f1 + c[2] * f2 + c[3] * f3),
-               y[2] + w * (c[0] * k1[2] + c[1] * p1[3] + c[2] * p2[3] + c[3] * p3[3])]
+        known = [y[0] + w * (c[1] * p1[1] + c[2] * p2[1] + c[3] * p3[1]),
+                 y[1] + w * (c[1] * f1 + c[2] * f2 + c[3] * f3),
+                 y[2] + w * (c[1] * p1[3] + c[2] * p2[3] + c[3] * p3[3])]
+        new = [known[m] + (w * c[0]) * k1[m] for m in range(3)]
         return {c1}, new, k1[1], self.accel_history[i]
 
     def abm6_flyer(self, i, t, y, newest_up, own, j_now, first):

@@ -247,11 +247,14 @@ def ab4_flyer(arrays: ti.template(), f, consts, flyer_params, amp_up, physics: t
     k3 = knot(arrays.hist, e, n, j_now - 3, length, base)
     w = h / AB4.denominator
     c = AB4_W
-    new = vec3(
-        y[0] + w * (c[0] * xd + c[1] * k1[1] + c[2] * k2[1] + c[3] * k3[1]),
-        y[1] + w * (c[0] * ud + c[1] * f[0] + c[2] * f[1] + c[3] * f[2]),
-        y[2] + w * (c[0] * rd + c[1] * k1[3] + c[2] * k2[3] + c[3] * k3[3]),
+    # The terms known before the evaluation first; only the last product waits on
+    # it (the acceleration is on the step's critical path).
+    known = vec3(
+        y[0] + w * (c[1] * k1[1] + c[2] * k2[1] + c[3] * k3[1]),
+        y[1] + w * (c[1] * f[0] + c[2] * f[1] + c[3] * f[2]),
+        y[2] + w * (c[1] * k1[3] + c[2] * k2[3] + c[3] * k3[3]),
     )
+    new = known + (w * c[0]) * vec3(xd, ud, rd)
     return code, new, ud
 
 
