@@ -31,8 +31,8 @@ short for this delay).  The kernel turns the last two into events.
 from .backend import ti
 
 __all__ = ["PASSAGE_FOUND", "PASSAGE_AHEAD", "PASSAGE_TOO_OLD", "NEWTON_ITERATIONS", "BISECTIONS",
-           "ring_base", "knot", "find_passage", "phase_at", "certified_monotone",
-           "ROTATION_LIMIT", "RESYNC_STEPS", "cos_sin_near"]
+           "ring_base", "knot", "find_passage", "phase_offset_at", "certified_monotone",
+           "ROTATION_LIMIT", "RESYNC_STEPS", "cos_sin_near", "rotate_by"]
 
 PASSAGE_FOUND, PASSAGE_AHEAD, PASSAGE_TOO_OLD = 0, 1, 2
 NEWTON_ITERATIONS = 12   # safeguarded Newton, where one Halley step does not suffice
@@ -275,7 +275,12 @@ def find_passage(hist: ti.template(), e, up, x, newest, guess, last_uncertified,
 @ti.func
 def cos_sin_near(c0, s0, theta0, theta):
     """(cos theta, sin theta) from (cos theta0, sin theta0) by rotating through theta - theta0."""
-    d = theta - theta0
+    return rotate_by(c0, s0, theta0, theta - theta0)
+
+
+@ti.func
+def rotate_by(c0, s0, theta0, d):
+    """(cos, sin) of theta0 + d from (cos theta0, sin theta0): a rotation through the small angle d."""
     c = c0
     s = s0
     if d == 0.0:
@@ -292,19 +297,23 @@ def cos_sin_near(c0, s0, theta0, theta):
         c = c0 * cos_d - s0 * sin_d
         s = s0 * cos_d + c0 * sin_d
     else:
-        c = ti.cos(theta)
-        s = ti.sin(theta)
+        c = ti.cos(theta0 + d)
+        s = ti.sin(theta0 + d)
     return c, s
 
 
 @ti.func
-def phase_at(k0, k1, sigma, h):
-    """Flapping phase and phase rate at t_j + sigma h between knots k0, k1.
+def phase_offset_at(k0, k1, sigma, h):
+    """Flapping phase past knot k0's, and phase rate, at t_j + sigma h between knots k0, k1.
 
     The phase is Hermite-interpolated with its rate as slope (exact for any
     constant frequency); the rate is linear between knots (exact for linear
-    frequency sweeps), since it only sets the wake's amplitude.
+    frequency sweeps), since it only sets the wake's amplitude.  The offset
+    from k0's phase is the interpolant without its constant term: it is what
+    the rotation needs, one addition sooner and without the cancellation of
+    two large phases.
     """
-    theta = hermite_value(k0[2], k0[3], k1[2], k1[3], h, sigma)
+    _, a1, a2, a3 = hermite_coefficients(k0[2], k0[3], k1[2], k1[3], h)
+    offset = sigma * (a1 + sigma * (a2 + sigma * a3))
     rate = k0[3] + sigma * (k1[3] - k0[3])
-    return theta, rate
+    return offset, rate

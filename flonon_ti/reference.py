@@ -51,11 +51,14 @@ def _hermite(p0, v0, p1, v1, h, s):
 
 def _cos_sin_near(c0, s0, theta0, theta):
     """(cos theta, sin theta) by rotating (cos theta0, sin theta0): the kernel's series, term by term."""
-    d = theta - theta0
+    return _rotate_by(c0, s0, theta0, theta - theta0)
+
+
+def _rotate_by(c0, s0, theta0, d):
     if d == 0.0:
         return c0, s0
     if abs(d) > ROTATION_LIMIT:
-        return math.cos(theta), math.sin(theta)
+        return math.cos(theta0 + d), math.sin(theta0 + d)
     x = d * d
     x2 = x * x
     x4 = x2 * x2
@@ -252,9 +255,10 @@ class Twin:
         """The wake met at time t from flyer up's passage at t_j + sigma h."""
         h = self.h
         k0, k1 = self.past[up].get(j), self.past[up].get(j + 1)
-        theta_up, _ = _hermite(k0[2], k0[3], k1[2], k1[3], h, sigma)
+        _, (a1, a2, a3) = _hermite(k0[2], k0[3], k1[2], k1[3], h, sigma)
+        offset_up = sigma * (a1 + sigma * (a2 + sigma * a3))   # the phase past k0's, as the kernel has it
         rate_up = k0[3] + sigma * (k1[3] - k0[3])
-        heave_up = self.amp[up] * rate_up * _INV_TWO_PI * _cos_sin_near(k0[4], k0[5], k0[2], theta_up)[0]
+        heave_up = self.amp[up] * rate_up * _INV_TWO_PI * _rotate_by(k0[4], k0[5], k0[2], offset_up)[0]
         delay = t - ((j - self.j0) + sigma) * h
         return heave_up * math.exp(-delay * self.inv_tau) if self.inv_tau > 0 else heave_up
 

@@ -25,7 +25,7 @@ from .backend import ti
 from .forcing import KIND_AC, KIND_DC, KIND_IMPULSE
 from .history import (
     PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, RESYNC_STEPS, certified_monotone, cos_sin_near, find_passage,
-    knot, phase_at, ring_base,
+    knot, phase_offset_at, ring_base, rotate_by,
 )
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS
 from .schemes import AB4, ABM6, CODES, RK4, RK4_TABLEAU, SCHEMES
@@ -156,12 +156,12 @@ def wake_from_passage(arrays: ti.template(), consts, physics: ti.template(), e, 
     recorded phase, rate and (if it varies) amplitude.
     """
     h = consts[F_DT]
-    theta_up, rate_up = phase_at(k0, k1, sigma, h)
+    offset_up, rate_up = phase_offset_at(k0, k1, sigma, h)
     amp = amp_up
     if ti.static(physics.varies_amplitude):
         a0 = knot(arrays.amp_hist, e, up, j, length, base)
         amp = a0 + sigma * (knot(arrays.amp_hist, e, up, j + 1, length, base) - a0)
-    cos_up, sin_up = cos_sin_near(k0[4], k0[5], k0[2], theta_up)
+    cos_up, _ = rotate_by(k0[4], k0[5], k0[2], offset_up)
     heave_up = physics.heave_speed(amp, rate_up, cos_up)
     passed = (ti.cast(j - (length - 1), ti.f64) + sigma) * h
     return physics.wake(heave_up, t - passed, consts[F_INV_TAU])
