@@ -17,7 +17,7 @@ import taichi as ti  # noqa: E402
 __all__ = ["ti", "init", "ensure_initialized", "current_arch", "thread_limit"]
 
 _ARCHS = {"cpu": "cpu", "cuda": "cuda", "gpu": "gpu", "vulkan": "vulkan", "metal": "metal"}
-_state: dict = {"arch": None, "threads": None}
+_state: dict = {"arch": None, "threads": None, "generation": 0}
 
 
 def _free_vector_ndarrays() -> None:
@@ -86,6 +86,12 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
     ti.init(**kwargs)
     _free_vector_ndarrays()
     _state["arch"] = key
+    _state["generation"] += 1
+
+
+def generation() -> int:
+    """How many times Taichi was initialised: arrays made under another generation are gone."""
+    return _state["generation"]
 
 
 def core_count() -> int:

@@ -54,24 +54,62 @@ def fill_steady_past(hist: ti.types.ndarray(dtype=vec6, ndim=3), state: ti.types
             hist[e, n, j] = vec6(y[0] + y[1] * t, y[1], theta, omega, ti.cos(theta), ti.sin(theta))
 
 
-def _ndarray(dtype, values, vector_length=0):
-    """A device array holding ``values`` (the last axis is the vector for vector dtypes)."""
-    shape = values.shape[:-1] if vector_length else values.shape
-    arr = ti.ndarray(dtype, shape=shape)
-    arr.from_numpy(np.ascontiguousarray(values))
-    return arr
+# Small runs in a Python loop spent most of their time making device arrays
+# (Taichi records a Python traceback for each): the arrays of the last run of at
+# most POOL_BYTES are kept and handed to the next run of the same shapes, which
+# overwrites every element.  A run takes its arrays out of the pool, so runs in
+# two threads never share one; a re-initialised Taichi starts from an empty pool.
+POOL_BYTES = 64 * 2**20
+_pool: dict = {"generation": None, "free": {}}
+_pool_lock = threading.Lock()
 
 
-def _device_arrays(problem: Problem, physics: Physics) -> KernelArrays:
+class _Allocation:
+    """The device arrays of one run: from the pool where the shape matches, else made."""
+
+    def __init__(self):
+        self.taken = []      # (key, array, bytes)
+
+    def empty(self, dtype, shape):
+        key = (id(dtype), tuple(shape))
+        with _pool_lock:
+            same = _pool["generation"] == backend.generation()
+            free = _pool["free"].get(key) if same else None
+            arr = free.pop() if free else None
+        if arr is None:
+            arr = ti.ndarray(dtype, shape=shape)
+        size = 4 if dtype == ti.i32 else 8 * getattr(dtype, "n", 1)
+        self.taken.append((key, arr, size * int(np.prod(shape))))
+        return arr
+
+    def filled(self, dtype, values, vector_length=0):
+        """A device array holding ``values`` (the last axis is the vector for vector dtypes)."""
+        arr = self.empty(dtype, values.shape[:-1] if vector_length else values.shape)
+        arr.from_numpy(np.ascontiguousarray(values))
+        return arr
+
+    def give_back(self):
+        """Make these arrays the pool, if they are small enough to keep."""
+        if sum(size for _, _, size in self.taken) > POOL_BYTES:
+            return
+        free: dict = {}
+        for key, arr, _ in self.taken:
+            free.setdefault(key, []).append(arr)
+        with _pool_lock:
+            _pool["generation"] = backend.generation()
+            _pool["free"] = free
+
+
+def _device_arrays(problem: Problem, physics: Physics, alloc: _Allocation) -> KernelArrays:
     """The kernel's arrays for ``problem``: initial state, steady past, empty event and output tables."""
     e, n, length = problem.n_formations, problem.n_flyers, problem.history_length
     state_np = np.stack([problem.x0, problem.u0, problem.theta0], axis=-1)
-    state = _ndarray(vec3, state_np, 3)
-    flyer = _ndarray(vec4, problem.flyer, 4)
-    form = _ndarray(ti.f64, problem.form)
-    forcing = _ndarray(ti.f64, problem.forcing)
-    control = _ndarray(ti.f64, problem.control)
-    hist = ti.ndarray(vec6, shape=(e, n, length))
+    state = alloc.filled(vec3, state_np, 3)
+    flyer = alloc.filled(vec4, problem.flyer, 4)
+    form = alloc.filled(ti.f64, problem.form)
+    forcing = alloc.filled(ti.f64, problem.forcing)
+    control = alloc.filled(ti.f64, problem.control)
+    hist = alloc.empty(vec6, (e, n, length))
     fill_steady_past(hist, state, flyer, form)
     # A recorded amplitude (the past: the prescribed one) only when a law varies
     # it; otherwise a placeholder the kernel never reads.
@@ -79,7 +117,7 @@ def _device_arrays(problem: Problem, physics: Physics) -> KernelArrays:
         amp_past = np.broadcast_to(problem.flyer[:, :, FLYER_COLUMNS["amplitude"], None], (e, n, length))
     else:
         amp_past = np.zeros((1, 1, 1))
-    amp_hist = _ndarray(ti.f64, amp_past)
+    amp_hist = alloc.filled(ti.f64, amp_past)
 
     # Start each follower's root walk near its initial delay.
     delay_steps = np.zeros((e, n))
@@ -87,33 +125,33 @@ def _device_arrays(problem: Problem, physics: Physics) -> KernelArrays:
         gaps = problem.x0[:, :-1] - problem.x0[:, 1:]
         delay_steps[:, 1:] = gaps / problem.u0[:, 1:] / problem.form[:, [FORMATION_COLUMNS["dt"]]]
     guess = np.clip(length - 2 - np.ceil(delay_steps), 0, length - 2).astype(np.int32)
-    root_interval = _ndarray(ti.i32, guess)
-    last_uncertified = _ndarray(ti.i32, np.full((e, n), -1, dtype=np.int32))
+    root_interval = alloc.filled(ti.i32, guess)
+    last_uncertified = alloc.filled(ti.i32, np.full((e, n), -1, dtype=np.int32))
     slopes_type = vec6 if problem.method == "abm6" else vec3      # past accelerations kept
-    slopes = _ndarray(slopes_type, np.zeros((e, n, slopes_type.n)), slopes_type.n)
+    slopes = alloc.filled(slopes_type, np.zeros((e, n, slopes_type.n)), slopes_type.n)
     status_np = np.zeros((e, 4), dtype=np.int32)
     status_np[:, STATUS_COLUMNS.index("n_alive")] = n
-    status = _ndarray(ti.i32, status_np)
-    event_time = _ndarray(ti.f64, np.full(e, np.nan))
-    flyer_kind = _ndarray(ti.i32, np.full((e, n), STATUS_OK, dtype=np.int32))
-    flyer_time = _ndarray(ti.f64, np.full((e, n), np.nan))
-    sep_since = _ndarray(ti.f64, np.full((e, n), NOT_PENDING))
+    status = alloc.filled(ti.i32, status_np)
+    event_time = alloc.filled(ti.f64, np.full(e, np.nan))
+    flyer_kind = alloc.filled(ti.i32, np.full((e, n), STATUS_OK, dtype=np.int32))
+    flyer_time = alloc.filled(ti.f64, np.full((e, n), np.nan))
+    sep_since = alloc.filled(ti.f64, np.full((e, n), NOT_PENDING))
 
     n_saves = problem.n_steps // problem.save_stride + 1 if problem.save_stride else 1
     saves_np = np.full((e, n_saves, n, 2), np.nan)
     if problem.save_stride:
         saves_np[:, 0, :, 0] = problem.x0
         saves_np[:, 0, :, 1] = problem.u0
-    saves = _ndarray(ti.f64, saves_np)
+    saves = alloc.filled(ti.f64, saves_np)
     n_windows = problem.n_steps // problem.stats_stride if problem.stats_stride else 0
-    stats_acc = _ndarray(ti.f64, np.zeros((e, n, N_ACC)))
-    stats_out = _ndarray(ti.f64, np.full((e, max(n_windows, 1), n, len(STATS_NAMES)), np.nan))
+    stats_acc = alloc.filled(ti.f64, np.zeros((e, n, N_ACC)))
+    stats_out = alloc.filled(ti.f64, np.full((e, max(n_windows, 1), n, len(STATS_NAMES)), np.nan))
 
     return KernelArrays(
         state=state, hist=hist, amp_hist=amp_hist, root_interval=root_interval, last_uncertified=last_uncertified,
         slopes=slopes, form=form, flyer=flyer, forcing=forcing, status=status, event_time=event_time,
         flyer_kind=flyer_kind, flyer_time=flyer_time, sep_since=sep_since, control=control, saves=saves,
-        stats_acc=stats_acc, stats_out=stats_out, next_formation=ti.ndarray(ti.i32, shape=(1,)))
+        stats_acc=stats_acc, stats_out=stats_out, next_formation=alloc.empty(ti.i32, (1,)))
 
 
 def run(problem: Problem, physics: "Physics | None" = None, progress: bool = False) -> Result:
@@ -121,7 +159,8 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     backend.ensure_initialized()
     physics = DEFAULT_PHYSICS if physics is None else physics
     e = problem.n_formations
-    arrays = _device_arrays(problem, physics)
+    alloc = _Allocation()
+    arrays = _device_arrays(problem, physics, alloc)
     # One lane per formation uses the whole pool.  Fewer lanes cap the threads
     # (Taichi's CPU loop does not split a range of a few iterations, so a
     # handful of lanes runs on at most that many threads): only for a limit
@@ -151,7 +190,9 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     if bar is not None:
         bar.close()
     n_windows = problem.n_steps // problem.stats_stride if problem.stats_stride else 0
-    return _gather(problem, *(getattr(arrays, name).to_numpy() for name in GATHERED), n_windows)
+    result = _gather(problem, *(getattr(arrays, name).to_numpy() for name in GATHERED), n_windows)
+    alloc.give_back()
+    return result
 
 
 COMPILE_NOTICE = "compiling the kernel (first run of this configuration; cached for later runs)"

@@ -130,10 +130,16 @@ class Physics:
 LAWS = ("heave_speed", "acceleration", "thrust", "drag", "wake", "phase_rate", "amplitude", "external")
 
 
+_CHECKED: set = set()   # (class, its laws) that passed: reading signatures costs ~1 ms a call
+
+
 def check_physics(physics) -> None:
     """Raise ValueError unless ``physics`` is a Physics whose laws keep their signatures."""
     if not isinstance(physics, Physics):
         raise ValueError(f"physics={physics!r} is not allowed: pass an instance of fl.Physics or a subclass")
+    key = (type(physics),) + tuple(getattr(type(physics), name) for name in LAWS)
+    if key in _CHECKED:
+        return
     for name in LAWS:
         mine = getattr(type(physics), name)
         if not getattr(mine, "_is_taichi_function", False):
@@ -143,3 +149,4 @@ def check_physics(physics) -> None:
         if got != expected:
             raise ValueError(f"physics.{name} has parameters ({', '.join(got)}); "
                              f"it must take ({', '.join(expected)})")
+    _CHECKED.add(key)

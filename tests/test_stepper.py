@@ -190,3 +190,26 @@ def test_the_kernel_arrays_record_names_the_kernels_array_parameters():
     names = list(inspect.signature(advance).parameters)
     assert names[:len(KernelArrays._fields)] == list(KernelArrays._fields)
     assert "first_step" in names[len(KernelArrays._fields):]
+
+
+def test_reused_device_arrays_leave_no_trace_of_the_run_before():
+    # A small run hands its device arrays to the next run of the same shapes. A run
+    # after one whose flyers collided and stalled, and were dropped (truncate mode),
+    # must give, bit for bit, what it gives on fresh arrays.
+    from flonon_ti import ensemble
+    shapes = dict(n_flyers=4, t_end=30.0, dt=0.01, save_every=0.5, stats_every=5.0, m_star=[0.16, 0.3])
+    messy = dict(on_collision="truncate", forcing=(fl.DC(3, 1.5, 2.0), fl.DC(2, -1.6, 4.0)))
+    before = fl.simulate(**shapes, **messy)
+    assert set(before.flyer_status.ravel()) == {"ok", "stall", "collision"}
+    pooled = lambda: [a for arrays in ensemble._pool["free"].values() for a in arrays]   # noqa: E731
+    kept = pooled()            # held here, so no new array can take an old one's id
+    assert kept, "a small run's arrays are kept"
+    reused = fl.simulate(**shapes)
+    assert {id(a) for a in kept} & {id(a) for a in pooled()}, "and reused"
+    ensemble._pool["free"] = {}
+    fresh = fl.simulate(**shapes)
+    assert not {id(a) for a in kept} & {id(a) for a in pooled()}
+    for name in ("X", "U", "status", "event_time", "flyer_status", "flyer_event_time", "n_alive"):
+        np.testing.assert_array_equal(getattr(reused, name), getattr(fresh, name), err_msg=name)
+    for name, value in fresh.stats.items():
+        np.testing.assert_array_equal(reused.stats[name], value, err_msg=name)
