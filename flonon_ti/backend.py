@@ -8,6 +8,8 @@ a test fixture, and :func:`ensure_initialized` calls it lazily with defaults.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 
 os.environ.setdefault("ENABLE_TAICHI_HEADER_PRINT", "0")   # no banner in every command's output
@@ -83,7 +85,10 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
         # the kernels a full-machine run compiled.  The pool is always the
         # machine's; thread_limit() caps the threads a launch uses.
         kwargs["cpu_max_num_threads"] = core_count()
-    ti.init(**kwargs)
+    # Taichi prints "[Taichi] Starting on arch=..." to stdout, which a library
+    # (and a CLI whose stdout is data) must not.
+    with contextlib.redirect_stdout(io.StringIO()):
+        ti.init(**kwargs)
     _free_vector_ndarrays()
     _state["arch"] = key
     _state["generation"] += 1

@@ -228,12 +228,8 @@ def _cmd_reproduce(args):
         check_output(path)
         if os.path.exists(path) and not args.force:
             raise UsageError(f"reproduce: {path!r} exists; pass --force to replace it")
-    import contextlib
-    import io
-
     from . import backend
-    with contextlib.redirect_stdout(io.StringIO()):     # Taichi prints "Starting on arch=..."
-        backend.ensure_initialized()
+    backend.ensure_initialized()
     for name, path in outputs.items():
         with OutputLock(path):          # held while the experiment writes NAME.h5, .png and .json
             numbers = registry.reproduce(name, args.output, quick=args.quick)

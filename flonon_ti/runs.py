@@ -9,8 +9,6 @@ free space are checked before anything is computed.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import os
 import time
@@ -80,8 +78,7 @@ def _simulate(config, kwargs, arch, threads, quiet):
     from .api import simulate
     from .sweep import _innermost
     if backend.current_arch() is None:
-        with contextlib.redirect_stdout(io.StringIO()):     # Taichi prints "Starting on arch=..."
-            backend.init(arch, threads)
+        backend.init(arch, threads)
     started = time.perf_counter()
     try:
         result = simulate(**kwargs, progress=not quiet)

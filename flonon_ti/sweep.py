@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import contextlib
 import hashlib
-import io
 import json
 import math
 import os
@@ -377,8 +376,7 @@ def run_chunk(kwargs: dict, arch: str = "cpu", version: str | None = None, threa
                            f"client's ({code[:12]}): install the same code on every worker")
     with _CHUNK_LOCK:
         if backend.current_arch() is None:      # keep an existing initialisation (a test's, the CLI's)
-            with contextlib.redirect_stdout(io.StringIO()):     # Taichi prints "Starting on arch=..."
-                backend.init(arch, threads)
+            backend.init(arch, threads)
         if isinstance(kwargs.get("physics"), PhysicsSpec):
             kwargs = {**kwargs, "physics": kwargs["physics"].create()}
         started = time.perf_counter()

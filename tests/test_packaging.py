@@ -42,3 +42,14 @@ def test_no_bare_top_level_imports():
                         s = line.strip()
                         assert not s.startswith(("from experiments", "import experiments",
                                                  "from continuum", "import continuum")), (name, s)
+
+
+def test_a_run_prints_nothing_to_stdout():
+    # A library call (and a CLI whose stdout is data) must not carry Taichi's
+    # "[Taichi] Starting on arch=..." line.
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, "-c", "import flonon_ti as fl; fl.simulate(n_flyers=2, t_end=0.1)"],
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout == ""
