@@ -44,7 +44,7 @@ EXPERIMENTS: dict[str, Experiment] = {
     "continuum_ac": _E("flonon_ti.experiments.continuum_ac",
                        "continuum vs chain: response of a long school to an AC force on the leader", 80, 760),
     "continuum_dispersion": _E("flonon_ti.experiments.continuum_dispersion",
-                               "continuum vs chain: dispersion of longitudinal waves on a ring", 66, 55),
+                               "continuum vs chain: dispersion of longitudinal waves on a ring", 19, 55),
     "continuum_kick": _E("flonon_ti.experiments.continuum_kick",
                          "continuum vs chain: the front a kick on the leader sends down a long chain", 56, 300),
     "continuum_lattice": _E("flonon_ti.experiments.continuum_lattice",
