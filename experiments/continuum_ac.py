@@ -61,7 +61,8 @@ CELLS_BASE, DT_BASE = 1, 0.02
 # decays by less than e^2 per member.  A faster response (near and past the chain's
 # resonance: theory 2.6-6.6 e-folds per member at f_AC >= 0.17) falls to the PDE's
 # round-off floor, about e^-18 below the leader, within two or three members, so the fit
-# window holds hardly any signal and its rate moves 2-165 % on refinement (full size).
+# window holds hardly any signal: its rate moves up to 165 % on refinement (full size),
+# or stays put at half the theory's (f_AC = 0.20: -3.33 against -6.63).
 # Those rates, and the baseline's, stay in the file and the figure, not in the headline.
 KAPPA_RESOLVED = 2.0
 # The PDE runs are analysed at every 0.1-period save but stored at one in ten (once a
