@@ -17,7 +17,7 @@ class CopiedDefaults(fl.Physics):
 
     @ti.func
     def heave_speed(self, amplitude, phase_rate, cos_phase):
-        return amplitude * phase_rate / (2.0 * math.pi) * cos_phase
+        return amplitude * phase_rate * (1.0 / (2.0 * math.pi)) * cos_phase
 
     @ti.func
     def acceleration(self, thrust_coeff, drag_coeff, relative_heave_speed, speed, force, inv_mass):
