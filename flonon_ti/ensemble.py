@@ -40,18 +40,18 @@ GATHERED = ("state", "status", "event_time", "flyer_kind", "flyer_time", "saves"
 
 
 @ti.kernel
-def fill_steady_past(hist: ti.types.ndarray(dtype=vec6, ndim=3), state: ti.types.ndarray(dtype=vec3, ndim=2),
+def fill_steady_past(hist: ti.types.ndarray(dtype=vec6, ndim=1), state: ti.types.ndarray(dtype=vec3, ndim=2),
                      flyer: ti.types.ndarray(dtype=vec4, ndim=2), form: ti.types.ndarray(dtype=ti.f64, ndim=2)):
     """Default past: steady cruise at the initial speed, flapping continued backwards."""
-    for e, n in ti.ndrange(hist.shape[0], hist.shape[1]):
-        length = hist.shape[2]
+    for e, n in ti.ndrange(state.shape[0], state.shape[1]):
+        length = hist.shape[0] // (state.shape[0] * state.shape[1])
         h = form[e, FORMATION_COLUMNS["dt"]]
         omega = flyer[e, n][FLYER_COLUMNS["omega"]]
         y = state[e, n]
         for j in range(length):
             t = ti.cast(j - (length - 1), ti.f64) * h
             theta = y[2] + omega * t
-            hist[e, n, j] = vec6(y[0] + y[1] * t, y[1], theta, omega, ti.cos(theta), ti.sin(theta))
+            hist[(e * state.shape[1] + n) * length + j] = vec6(y[0] + y[1] * t, y[1], theta, omega, ti.cos(theta), ti.sin(theta))
 
 
 # Small runs in a Python loop spent most of their time making device arrays
@@ -109,7 +109,7 @@ def _device_arrays(problem: Problem, physics: Physics, alloc: _Allocation) -> Ke
     form = alloc.filled(ti.f64, problem.form)
     forcing = alloc.filled(ti.f64, problem.forcing)
     control = alloc.filled(ti.f64, problem.control)
-    hist = alloc.empty(vec6, (e, n, length))
+    hist = alloc.empty(vec6, (e * n * length,))   # flat: see history.Past
     fill_steady_past(hist, state, flyer, form)
     # A recorded amplitude (the past: the prescribed one) only when a law varies
     # it; otherwise a placeholder the kernel never reads.
@@ -125,10 +125,11 @@ def _device_arrays(problem: Problem, physics: Physics, alloc: _Allocation) -> Ke
         gaps = problem.x0[:, :-1] - problem.x0[:, 1:]
         delay_steps[:, 1:] = gaps / problem.u0[:, 1:] / problem.form[:, [FORMATION_COLUMNS["dt"]]]
     guess = np.clip(length - 2 - np.ceil(delay_steps), 0, length - 2).astype(np.int32)
-    root_interval = alloc.filled(ti.i32, guess)
-    last_uncertified = alloc.filled(ti.i32, np.full((e, n), -1, dtype=np.int32))
+    # Flat, (E N,): rows as in stepper.flyer_row.
+    root_interval = alloc.filled(ti.i32, guess.reshape(-1))
+    last_uncertified = alloc.filled(ti.i32, np.full(e * n, -1, dtype=np.int32))
     slopes_type = vec6 if problem.method == "abm6" else vec3      # past accelerations kept
-    slopes = alloc.filled(slopes_type, np.zeros((e, n, slopes_type.n)), slopes_type.n)
+    slopes = alloc.filled(slopes_type, np.zeros((e * n, slopes_type.n)), slopes_type.n)
     status_np = np.zeros((e, 4), dtype=np.int32)
     status_np[:, STATUS_COLUMNS.index("n_alive")] = n
     status = alloc.filled(ti.i32, status_np)
@@ -174,6 +175,7 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
         arrays.next_formation.fill(n_lanes)
         advance(**arrays._asdict(), first_step=first, n_steps=steps, save_stride=problem.save_stride,
                 stats_stride=problem.stats_stride, truncate=int(problem.truncate), n_lanes=n_lanes,
+                history_length=problem.history_length,
                 method=METHODS[problem.method], physics=physics)
 
     # The first launch is one step: it is the one that may compile, so the

@@ -27,11 +27,12 @@ PASSAGE_TOO_OLD when x lies before the oldest knot kept (the buffer is too
 short for this delay).  The kernel turns the last two into events.
 """
 
+from typing import NamedTuple
 
 from .backend import ti
 
 __all__ = ["PASSAGE_FOUND", "PASSAGE_AHEAD", "PASSAGE_TOO_OLD", "NEWTON_ITERATIONS", "BISECTIONS",
-           "ring_base", "knot", "find_passage", "phase_offset_at", "certified_monotone",
+           "Past", "ring_base", "knot", "ring_entry", "put_knot", "find_passage", "phase_offset_at", "certified_monotone",
            "ROTATION_LIMIT", "RESYNC_STEPS", "cos_sin_near", "rotate_by"]
 
 PASSAGE_FOUND, PASSAGE_AHEAD, PASSAGE_TOO_OLD = 0, 1, 2
@@ -202,9 +203,30 @@ def ring_base(j_now, length):
     return j_now - j_now % length
 
 
+class Past(NamedTuple):
+    """Every flyer's ring of knots, as the kernel sees it (a compile-time record).
+
+    ``knots`` is one flat array of vec6, flyer (e, n)'s ring at rows
+    (e flyers + n) length ...: a one-dimensional array's address needs no
+    shape, so a knot's six stores share one address instead of reloading the
+    shapes after each store (the compiler cannot rule out that a store
+    changed them).
+    """
+
+    knots: object      # (E N L,) vec6: X, U, theta, dtheta/dt, cos theta, sin theta
+    flyers: object     # N
+    length: object     # L
+
+
+@ti.func
+def ring_row(hist: ti.template(), e, who, slot, length):
+    """Row of flyer (e, who)'s ring slot in the flat knot array."""
+    return (e * hist.flyers + who) * length + slot
+
+
 @ti.func
 def knot(hist: ti.template(), e, who, j, length, base):
-    """Knot j (absolute index) of flyer ``who``: (X, U, theta, theta_rate).
+    """Knot j (absolute index) of flyer ``who``: (X, U, theta, theta_rate, cos theta, sin theta).
 
     Its slot is j - base, wrapped once: valid for every j within a buffer
     length of the step's base, and free of integer division.
@@ -214,7 +236,24 @@ def knot(hist: ti.template(), e, who, j, length, base):
         slot += length
     elif slot >= length:
         slot -= length
-    return hist[e, who, slot]
+    return hist.knots[ring_row(hist, e, who, slot, length)]
+
+
+@ti.func
+def ring_entry(array: ti.template(), e, who, j, length, base):
+    """Entry j (absolute index) of an (E, N, L) ring array such as the amplitudes."""
+    slot = j - base
+    if slot < 0:
+        slot += length
+    elif slot >= length:
+        slot -= length
+    return array[e, who, slot]
+
+
+@ti.func
+def put_knot(hist: ti.template(), e, who, slot, length, value):
+    """Store ``value`` in flyer (e, who)'s ring slot."""
+    hist.knots[ring_row(hist, e, who, slot, length)] = value
 
 
 @ti.func

@@ -25,7 +25,7 @@ from .backend import ti
 from .forcing import KIND_AC, KIND_DC, KIND_IMPULSE
 from .history import (
     PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, RESYNC_STEPS, certified_monotone, cos_sin_near, find_passage,
-    knot, phase_offset_at, ring_base, rotate_by,
+    Past, knot, phase_offset_at, put_knot, ring_base, ring_entry, rotate_by,
 )
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS
 from .schemes import AB4, ABM6, CODES, RK4, RK4_TABLEAU, SCHEMES
@@ -84,7 +84,7 @@ P_INV_MASS, P_AMP, P_OMEGA = FLYER_COLUMNS["inv_mass"], FLYER_COLUMNS["amplitude
 P_PERIOD_STEPS = FLYER_COLUMNS["period_steps"]
 
 ND_VEC3 = ti.types.ndarray(dtype=vec3, ndim=2)
-ND_KNOTS = ti.types.ndarray(dtype=vec6, ndim=3)   # (X, U, theta, rate, cos theta, sin theta)
+ND_KNOTS = ti.types.ndarray(dtype=vec6, ndim=1)   # (X, U, theta, rate, cos theta, sin theta), flat
 ND_VEC4_2 = ti.types.ndarray(dtype=vec4, ndim=2)
 ND_F64_1 = ti.types.ndarray(dtype=ti.f64, ndim=1)
 ND_I32_1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
@@ -92,6 +92,16 @@ ND_F64_2 = ti.types.ndarray(dtype=ti.f64, ndim=2)
 ND_F64_3 = ti.types.ndarray(dtype=ti.f64, ndim=3)
 ND_F64_4 = ti.types.ndarray(dtype=ti.f64, ndim=4)
 ND_I32_2 = ti.types.ndarray(dtype=ti.i32, ndim=2)
+
+
+@ti.func
+def flyer_row(arrays: ti.template(), e, n):
+    """Flyer (e, n)'s row in the flat per-flyer arrays that every step writes.
+
+    One-dimensional arrays need no shape for an address, so the compiler
+    does not reload shapes after each store (see history.Past).
+    """
+    return e * arrays.hist.flyers + n
 
 
 @ti.func
@@ -159,8 +169,8 @@ def wake_from_passage(arrays: ti.template(), consts, physics: ti.template(), e, 
     offset_up, rate_up = phase_offset_at(k0, k1, sigma, h)
     amp = amp_up
     if ti.static(physics.varies_amplitude):
-        a0 = knot(arrays.amp_hist, e, up, j, length, base)
-        amp = a0 + sigma * (knot(arrays.amp_hist, e, up, j + 1, length, base) - a0)
+        a0 = ring_entry(arrays.amp_hist, e, up, j, length, base)
+        amp = a0 + sigma * (ring_entry(arrays.amp_hist, e, up, j + 1, length, base) - a0)
     cos_up, _ = rotate_by(k0[4], k0[5], k0[2], offset_up)
     heave_up = physics.heave_speed(amp, rate_up, cos_up)
     passed = (ti.cast(j - (length - 1), ti.f64) + sigma) * h
@@ -174,7 +184,7 @@ def flyer_rates(arrays: ti.template(), consts, flyer_params, amp_up, physics: ti
 
     ``own`` is the flyer's knot at the step's start, whose phase is near theta.
     """
-    length = arrays.hist.shape[2]
+    length = arrays.hist.length
     rate, amp = flapping(physics, t, n, flyer_params, sensed)
     wake = 0.0
     code = PASSAGE_FOUND
@@ -184,8 +194,8 @@ def flyer_rates(arrays: ti.template(), consts, flyer_params, amp_up, physics: ti
         target = x
         if n == 0:
             target = x - consts[F_LENGTH]  # the ring's leader follows flyer N one lap on
-        code, j, sigma, k0, k1 = find_passage(arrays.hist, e, up, target, newest_up, arrays.root_interval[e, n],
-                                              arrays.last_uncertified[e, up], length, base, consts[F_DT])
+        code, j, sigma, k0, k1 = find_passage(arrays.hist, e, up, target, newest_up, arrays.root_interval[flyer_row(arrays, e, n)],
+                                              arrays.last_uncertified[flyer_row(arrays, e, up)], length, base, consts[F_DT])
         if code == PASSAGE_TOO_OLD:
             # A stage a whole buffer's span behind the oldest knot fell back that
             # far within one step: it has blown up, the buffer is not the issue.
@@ -193,7 +203,8 @@ def flyer_rates(arrays: ti.template(), consts, flyer_params, amp_up, physics: ti
             if oldest - target > knot(arrays.hist, e, up, newest_up, length, base)[0] - oldest:
                 code = CODE_NONFINITE
         if code == PASSAGE_FOUND:
-            arrays.root_interval[e, n] = j
+            # The passage moves about one knot a step: the next walk starts there.
+            arrays.root_interval[flyer_row(arrays, e, n)] = j + 1
             wake = wake_from_passage(arrays, consts, physics, e, up, t, j, sigma, k0, k1, amp_up, length, base)
     # After the wake, which waits on the delay root (the critical path):
     # started first, the root overlaps with this independent rotation.
@@ -238,7 +249,7 @@ def ab4_flyer(arrays: ti.template(), f, consts, flyer_params, amp_up, physics: t
     are ``f`` = (f_{k-1}, f_{k-2}, ...).
     """
     h = consts[F_DT]
-    length = arrays.hist.shape[2]
+    length = arrays.hist.length
     y = vec3(own[0], own[1], own[2])   # the newest knot is the state (one array read fewer)
     code, xd, ud, rd = flyer_rates(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t, y[0], y[1],
                                    y[2], sensed, base, own)
@@ -284,7 +295,7 @@ def abm6_flyer(arrays: ti.template(), f, consts, flyer_params, amp_up, physics: 
     (f_{k+1}, f_k, ..., f_{k-4})).
     """
     h = consts[F_DT]
-    length = arrays.hist.shape[2]
+    length = arrays.hist.length
     y = vec3(own[0], own[1], own[2])   # the newest knot is the state (one array read fewer)
     past = f
     if first:
@@ -363,8 +374,14 @@ def bond(hist: ti.template(), consts, e, n, up, j, length, base, speed):
 @ti.func
 def period_flown(hist: ti.template(), flyer: ti.template(), e, up, j, length, base):
     """(distance the upstream flyer flew in its last prescribed period of whole steps, those steps)."""
+    return period_flown_to(knot(hist, e, up, j, length, base)[0], hist, flyer, e, up, j, length, base)
+
+
+@ti.func
+def period_flown_to(x_up, hist: ti.template(), flyer: ti.template(), e, up, j, length, base):
+    """:func:`period_flown` with the upstream position at knot j, ``x_up``, already read."""
     period_steps = ti.cast(flyer[e, up][P_PERIOD_STEPS], ti.i32)
-    flown = knot(hist, e, up, j, length, base)[0] - knot(hist, e, up, j - period_steps, length, base)[0]
+    flown = x_up - knot(hist, e, up, j - period_steps, length, base)[0]
     return flown, ti.cast(period_steps, ti.f64)
 
 
@@ -424,12 +441,12 @@ def check_events(arrays: ti.template(), consts, e, k, truncate, base):
     products and divide nothing; the spacings themselves are computed only
     when a threshold is crossed, for the crossing time.
     """
-    length = arrays.hist.shape[2]
+    length = arrays.hist.length
     h = consts[F_DT]
     t = k * h
     j_new = k + length       # knot of t_{k+1}
     j_old = j_new - 1
-    n_flyers = arrays.hist.shape[1]
+    n_flyers = arrays.hist.flyers
     cyclic = consts[F_CYCLIC] > 0.5
     # s = gap (rate / 2 pi) / U0 is below collision_spacing when gap * rate is below this.
     collision_product = consts[F_COLLISION_SPACING] * (TWO_PI * consts[F_REFERENCE_SPEED])
@@ -439,13 +456,16 @@ def check_events(arrays: ti.template(), consts, e, k, truncate, base):
     # read after a store to any array is a fresh load).
     alive = arrays.status[e, COL_ALIVE]
     n = 0
+    ahead = vec6(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)   # the knot of flyer n - 1, read by the last pass
     while n < alive:
         kind = STATUS_OK
         time = t + h
         now = knot(arrays.hist, e, n, j_new, length, base)
         up = upstream_of(n, n_flyers, cyclic)
         if up >= 0 and up != n:
-            ku = knot(arrays.hist, e, up, j_new, length, base)
+            ku = ahead
+            if n == 0:
+                ku = knot(arrays.hist, e, up, j_new, length, base)   # the ring's leader: flyer N
             gap = ku[0] - now[0]
             if n == 0:
                 gap += consts[F_LENGTH]
@@ -459,7 +479,7 @@ def check_events(arrays: ti.template(), consts, e, k, truncate, base):
                 gap0, _ = bond(arrays.hist, consts, e, n, up, j_old, length, base, 1.0)
                 time = crossing_time(t, h, gap0, gap, consts[F_COLLISION_GAP])
             elif not cyclic:
-                flown, period_steps = period_flown(arrays.hist, arrays.flyer, e, up, j_new, length, base)
+                flown, period_steps = period_flown_to(ku[0], arrays.hist, arrays.flyer, e, up, j_new, length, base)
                 beyond = BIG > consts[F_SEPARATION_SPACING]
                 if flown > 0.0:
                     beyond = gap * ku[3] * (period_steps * h) > separation_factor * flown
@@ -471,8 +491,8 @@ def check_events(arrays: ti.template(), consts, e, k, truncate, base):
                     if t + h - arrays.sep_since[e, n] >= consts[F_SEPARATION_DWELL]:
                         kind = STATUS_SEPARATION
                         time = arrays.sep_since[e, n]
-                else:
-                    arrays.sep_since[e, n] = NOT_PENDING
+                elif arrays.sep_since[e, n] != NOT_PENDING:
+                    arrays.sep_since[e, n] = NOT_PENDING   # (a store only when it changes)
         if kind == STATUS_OK and now[1] <= consts[F_STALL_SPEED]:
             kind = STATUS_STALL
             before = knot(arrays.hist, e, n, j_old, length, base)
@@ -481,7 +501,9 @@ def check_events(arrays: ti.template(), consts, e, k, truncate, base):
             record_event(arrays, e, kind, n, time, truncate)
             alive = arrays.status[e, COL_ALIVE]
             if arrays.status[e, COL_FROZEN] != 0:
+                write_state(arrays, e, n_flyers, j_old, length, base)
                 alive = 0
+        ahead = now
         n += 1
 
 
@@ -516,8 +538,8 @@ def sense(arrays: ti.template(), consts, ctrl, physics: ti.template(), amp_up, e
             before = knot(arrays.hist, e, up, j - w, length, base)[0] - knot(arrays.hist, e, n, j - w, length, base)[0]
             relative = (ku[0] - kn[0] - before) / (ti.cast(w, ti.f64) * consts[F_DT])
         if ti.static(physics.senses_wake):
-            code, jw, sigma, k0, k1 = find_passage(arrays.hist, e, up, target, newest, arrays.root_interval[e, n] - delay_steps,
-                                                   arrays.last_uncertified[e, up], length, base, consts[F_DT])
+            code, jw, sigma, k0, k1 = find_passage(arrays.hist, e, up, target, newest, arrays.root_interval[flyer_row(arrays, e, n)] - 1 - delay_steps,
+                                                   arrays.last_uncertified[flyer_row(arrays, e, up)], length, base, consts[F_DT])
             if code == PASSAGE_FOUND:
                 t_j = ti.cast(j - (length - 1), ti.f64) * consts[F_DT]
                 felt = wake_from_passage(arrays, consts, physics, e, up, t_j, jw, sigma, k0, k1, amp_up, length, base)
@@ -548,11 +570,27 @@ def passage_event(arrays: ti.template(), consts, e, n, up, code, j_now, length, 
 
 
 @ti.func
+def write_state(arrays: ti.template(), e, n_stepped, j_old, length, base):
+    """Copy each live flyer's newest knot into ``state``: knot j_old + 1 for the first ``n_stepped``, j_old after.
+
+    The stepping keeps the state in the newest knots; ``state`` is written
+    only where a launch ends or the formation freezes (three stores a
+    flyer-step fewer).
+    """
+    for m in range(arrays.status[e, COL_ALIVE]):
+        j = j_old
+        if m < n_stepped:
+            j = j_old + 1
+        newest = knot(arrays.hist, e, m, j, length, base)
+        arrays.state[e, m] = vec3(newest[0], newest[1], newest[2])
+
+
+@ti.func
 def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), e, k, truncate,
                    method: ti.template()):
     """Advance every live flyer of formation e from t_k to t_{k+1}, leader first."""
-    length = arrays.hist.shape[2]
-    n_flyers = arrays.hist.shape[1]
+    length = arrays.hist.length
+    n_flyers = arrays.hist.flyers
     h = consts[F_DT]
     t = k * h
     j_now = k + length - 1    # knot index of t_k
@@ -582,7 +620,8 @@ def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), 
         own = knot(arrays.hist, e, n, j_now, length, base)
         # The scheme is fixed at compile time: each kernel holds only its own.
         start = ti.static(rk4_steps_first(method))
-        f = arrays.slopes[e, n]              # past accelerations, newest first
+        row = flyer_row(arrays, e, n)
+        f = arrays.slopes[row]               # past accelerations, newest first
         if k < start:
             code, new, accel = rk4_flyer(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t,
                                          sensed, base, own)
@@ -591,23 +630,24 @@ def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), 
                                          j_now, sensed, base, own)
         if ti.static(method == METHOD_ABM6):
             if k < start:
-                arrays.slopes[e, n] = vec6(accel, f[0], f[1], f[2], f[3], f[4])
+                arrays.slopes[row] = vec6(accel, f[0], f[1], f[2], f[3], f[4])
             else:
-                code, new, arrays.slopes[e, n] = abm6_flyer(arrays, f, consts, flyer_params, amp_up, physics, e, n,
+                code, new, arrays.slopes[row] = abm6_flyer(arrays, f, consts, flyer_params, amp_up, physics, e, n,
                                                             up, newest_up, t, j_now, k == start, sensed, base, own)
         else:
-            arrays.slopes[e, n] = vec3(accel, f[0], f[1])
+            arrays.slopes[row] = vec3(accel, f[0], f[1])
         if code == PASSAGE_FOUND and (is_bad(new[0]) or is_bad(new[1]) or is_bad(new[2])
                                       or ti.abs(new[1]) > RUNAWAY_SPEED):
             code = CODE_NONFINITE     # caught before a follower reads it: diverged wins
         if code != PASSAGE_FOUND:
             kind, time = passage_event(arrays, consts, e, n, up, code, j_now, length, base, cyclic)
             record_event(arrays, e, kind, n, time, truncate)
+            if arrays.status[e, COL_FROZEN] != 0:
+                write_state(arrays, e, n, j_now, length, base)
             n = n_flyers
         else:
             rate, amp = flapping(physics, t + h, n, flyer_params, sensed)
             old = own
-            arrays.state[e, n] = new
             slot = j_now + 1 - base
             if slot >= length:
                 slot -= length
@@ -615,11 +655,11 @@ def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), 
             if (k + 1) % RESYNC_STEPS == 0:
                 c = ti.cos(new[2])
                 s = ti.sin(new[2])
-            arrays.hist[e, n, slot] = vec6(new[0], new[1], new[2], rate, c, s)
+            put_knot(arrays.hist, e, n, slot, length, vec6(new[0], new[1], new[2], rate, c, s))
             if ti.static(physics.varies_amplitude):
                 arrays.amp_hist[e, n, slot] = amp
             if certified_monotone(old[0], old[1], new[0], new[1], h) == 0:
-                arrays.last_uncertified[e, n] = j_now
+                arrays.last_uncertified[row] = j_now
             n += 1
     if arrays.status[e, COL_FROZEN] == 0:
         check_events(arrays, consts, e, k, truncate, base)
@@ -634,8 +674,8 @@ def accumulate_stats(arrays: ti.template(), consts, e, k):
     mean upstream speed, since reported averages of S use the time-averaged
     speed, not the speed's ripple within each flap.
     """
-    length = arrays.hist.shape[2]
-    n_flyers = arrays.hist.shape[1]
+    length = arrays.hist.length
+    n_flyers = arrays.hist.flyers
     j_new = k + length
     base = ring_base(j_new - 1, length)
     cyclic = consts[F_CYCLIC] > 0.5
@@ -703,6 +743,8 @@ def advance_formation(arrays: ti.template(), e, first_step, n_steps, save_stride
     # may alias as far as the compiler knows, so reads after stores repeat.
     consts = ti.Vector([arrays.form[e, c] for c in ti.static(range(N_FORMATION_COLUMNS))])
     ctrl = ti.Vector([arrays.control[e, c] for c in ti.static(range(4))])
+    length = arrays.hist.length
+    running = arrays.status[e, COL_FROZEN] == 0
     for i in range(n_steps):
         if arrays.status[e, COL_FROZEN] != 0:
             break
@@ -711,13 +753,19 @@ def advance_formation(arrays: ti.template(), e, first_step, n_steps, save_stride
         if arrays.status[e, COL_FROZEN] == 0:
             if save_stride > 0 and (k + 1) % save_stride == 0:
                 slot = (k + 1) // save_stride
+                base = ring_base(k + length - 1, length)
                 for n in range(arrays.status[e, COL_ALIVE]):
-                    arrays.saves[e, slot, n, 0] = arrays.state[e, n][0]
-                    arrays.saves[e, slot, n, 1] = arrays.state[e, n][1]
+                    newest = knot(arrays.hist, e, n, k + length, length, base)
+                    arrays.saves[e, slot, n, 0] = newest[0]
+                    arrays.saves[e, slot, n, 1] = newest[1]
             if stats_stride > 0:
                 accumulate_stats(arrays, consts, e, k)
                 if (k + 1) % stats_stride == 0:
                     close_window(arrays, consts, e, (k + 1) // stats_stride - 1)
+    if running and arrays.status[e, COL_FROZEN] == 0:
+        # Not frozen: every live flyer's newest knot is the launch's last (a frozen one wrote its own).
+        j_last = first_step + n_steps + length - 1
+        write_state(arrays, e, 0, j_last, length, ring_base(j_last, length))
 
 
 class KernelArrays(NamedTuple):
@@ -728,11 +776,11 @@ class KernelArrays(NamedTuple):
     """
 
     state: object             # (E, N) vec3: X, U, theta now
-    hist: object              # (E, N, L) vec6 knots: X, U, theta, dtheta/dt, cos theta, sin theta
+    hist: object              # Past: (E N L,) vec6 knots (X, U, theta, dtheta/dt, cos theta, sin theta), N, L
     amp_hist: object          # (E, N, L) amplitude at each knot, or (1, 1, 1) when no law varies it
-    root_interval: object     # (E, N) i32: the knot where the last delay root was found
-    last_uncertified: object  # (E, N) i32: newest knot whose piece is not certified monotone
-    slopes: object            # (E, N) vec3 or vec6: past accelerations, newest first
+    root_interval: object     # (E N,) i32: the knot where the next delay root is looked for first
+    last_uncertified: object  # (E N,) i32: newest knot whose piece is not certified monotone
+    slopes: object            # (E N,) vec3 or vec6: past accelerations, newest first (flat, as below)
     form: object              # (E, FORMATION_COLUMNS)
     flyer: object             # (E, N) vec4: FLYER_COLUMNS
     forcing: object           # (E, K, 6): forcing terms
@@ -749,13 +797,14 @@ class KernelArrays(NamedTuple):
 
 
 @ti.kernel
-def advance(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_interval: ND_I32_2, last_uncertified: ND_I32_2,
-            slopes: ti.types.ndarray(ndim=2), form: ND_F64_2, flyer: ND_VEC4_2,
+def advance(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_interval: ND_I32_1, last_uncertified: ND_I32_1,
+            slopes: ti.types.ndarray(ndim=1), form: ND_F64_2, flyer: ND_VEC4_2,
             forcing: ND_F64_3, status: ND_I32_2, event_time: ND_F64_1,
             flyer_kind: ND_I32_2, flyer_time: ND_F64_2, sep_since: ND_F64_2, control: ND_F64_2, saves: ND_F64_4,
             stats_acc: ND_F64_3, stats_out: ND_F64_4, next_formation: ND_I32_1,
             first_step: ti.i32, n_steps: ti.i32, save_stride: ti.i32, stats_stride: ti.i32,
-            truncate: ti.i32, n_lanes: ti.i32, method: ti.template(), physics: ti.template()):
+            truncate: ti.i32, n_lanes: ti.i32, history_length: ti.i32, method: ti.template(),
+            physics: ti.template()):
     """Advance all formations from step ``first_step`` by ``n_steps`` steps.
 
     Call it with the arrays by keyword: ``advance(**arrays._asdict(), first_step=...)``.
@@ -766,7 +815,7 @@ def advance(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_interval: N
     """
     # The one place the arrays are named: by keyword, so no order can slip.
     arrays = ti.static(KernelArrays(
-        state=state, hist=hist, amp_hist=amp_hist, root_interval=root_interval, last_uncertified=last_uncertified,
+        state=state, hist=Past(knots=hist, flyers=state.shape[1], length=history_length), amp_hist=amp_hist, root_interval=root_interval, last_uncertified=last_uncertified,
         slopes=slopes, form=form, flyer=flyer, forcing=forcing, status=status, event_time=event_time,
         flyer_kind=flyer_kind, flyer_time=flyer_time, sep_since=sep_since, control=control, saves=saves,
         stats_acc=stats_acc, stats_out=stats_out, next_formation=next_formation))

@@ -6,7 +6,7 @@ import pytest
 import flonon_ti as fl
 from flonon_ti.backend import ti
 from flonon_ti.history import (
-    PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, certified_monotone, cos_sin_near, find_passage,
+    PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, Past, certified_monotone, cos_sin_near, find_passage,
     latest_root_in_piece, monotone_root, ring_base,
 )
 
@@ -28,10 +28,11 @@ def piece(x0: ti.f64, u0: ti.f64, x1: ti.f64, u1: ti.f64, h: ti.f64, x: ti.f64,
 
 
 @ti.kernel
-def passage(hist: ti.types.ndarray(dtype=vec6, ndim=3), x: ti.f64, newest: ti.i32, guess: ti.i32,
+def passage(knots: ti.types.ndarray(dtype=vec6, ndim=1), x: ti.f64, newest: ti.i32, guess: ti.i32,
             last_uncertified: ti.i32, h: ti.f64, out: ti.types.ndarray(dtype=ti.f64, ndim=1)):
+    hist = ti.static(Past(knots=knots, flyers=1, length=knots.shape[0]))
     for _ in range(1):
-        length = hist.shape[2]
+        length = knots.shape[0]
         code, j, sigma, k0, k1 = find_passage(hist, 0, 0, x, newest, guess, last_uncertified, length,
                                               ring_base(newest, length), h)
         out[0] = code
@@ -95,10 +96,10 @@ def test_monotonicity_certificate_is_fritsch_carlson():
 
 def ring(positions, speeds, length):
     """Knots j = 0 .. len-1 in ring slots j mod length (newest last)."""
-    knots = np.zeros((1, 1, length, 6))
+    knots = np.zeros((length, 6))      # one flyer's ring (history.Past's flat layout)
     for j, (x, u) in enumerate(zip(positions, speeds)):
-        knots[0, 0, j % length, :2] = x, u
-    arr = ti.Vector.ndarray(6, ti.f64, shape=(1, 1, length))
+        knots[j % length, :2] = x, u
+    arr = ti.Vector.ndarray(6, ti.f64, shape=(length,))
     arr.from_numpy(knots)
     return arr
 
