@@ -41,12 +41,12 @@ GATHERED = ("state", "status", "event_time", "flyer_kind", "flyer_time", "saves"
 
 @ti.kernel
 def fill_steady_past(hist: ti.types.ndarray(dtype=vec6, ndim=1), state: ti.types.ndarray(dtype=vec3, ndim=2),
-                     flyer: ti.types.ndarray(dtype=vec4, ndim=2), form: ti.types.ndarray(dtype=ti.f64, ndim=2)):
+                     flyer: ti.types.ndarray(dtype=vec4, ndim=1), form: ti.types.ndarray(dtype=ti.f64, ndim=2)):
     """Default past: steady cruise at the initial speed, flapping continued backwards."""
     for e, n in ti.ndrange(state.shape[0], state.shape[1]):
         length = hist.shape[0] // (state.shape[0] * state.shape[1])
         h = form[e, FORMATION_COLUMNS["dt"]]
-        omega = flyer[e, n][FLYER_COLUMNS["omega"]]
+        omega = flyer[e * state.shape[1] + n][FLYER_COLUMNS["omega"]]
         y = state[e, n]
         for j in range(length):
             t = ti.cast(j - (length - 1), ti.f64) * h
@@ -105,7 +105,7 @@ def _device_arrays(problem: Problem, physics: Physics, alloc: _Allocation) -> Ke
     e, n, length = problem.n_formations, problem.n_flyers, problem.history_length
     state_np = np.stack([problem.x0, problem.u0, problem.theta0], axis=-1)
     state = alloc.filled(vec3, state_np, 3)
-    flyer = alloc.filled(vec4, problem.flyer, 4)
+    flyer = alloc.filled(vec4, problem.flyer.reshape(e * n, 4), 4)   # flat, rows as stepper.flyer_row
     form = alloc.filled(ti.f64, problem.form)
     forcing = alloc.filled(ti.f64, problem.forcing)
     control = alloc.filled(ti.f64, problem.control)

@@ -34,6 +34,7 @@ FORMATION_COLUMNS = {name: i for i, name in enumerate((
     "collision_spacing", "collision_gap", "separation_spacing", "separation_dwell", "stall_speed",
     "reference_speed",
     "reaction_steps", "window_steps",
+    "forcing_terms",
 ))}
 # Columns of the per-flyer parameter table (E, N, 4): 1/mass ratio, kappa_A,
 # flapping angular frequency 2 pi kappa_f, phase.
@@ -597,6 +598,8 @@ def _event_table(inputs, groups, lattice, timing, choices, e, n) -> tuple:
     # A controller's averaging window (a Physics attribute, in leader periods): whole steps, at least one.
     window = inputs.sensing_window
     form[:, FORMATION_COLUMNS["window_steps"]] = np.maximum(1.0, np.round(window / dt_e)) if window > 0 else 0.0
+    # The forcing table has at least one (empty) row; the kernel loops over the real ones only.
+    form[:, FORMATION_COLUMNS["forcing_terms"]] = len(inputs.forcing)
     flyer = np.zeros((e, n, 4))
     flyer[..., FLYER_COLUMNS["inv_mass"]] = 1.0 / g.mass_ratio
     flyer[..., FLYER_COLUMNS["amplitude"]] = g.kA

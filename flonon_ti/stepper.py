@@ -79,13 +79,14 @@ F_COLLISION_SPACING, F_COLLISION_GAP, F_SEPARATION_SPACING, F_SEPARATION_DWELL, 
     FORMATION_COLUMNS["collision_spacing"], FORMATION_COLUMNS["collision_gap"], FORMATION_COLUMNS["separation_spacing"], FORMATION_COLUMNS["separation_dwell"],
     FORMATION_COLUMNS["stall_speed"], FORMATION_COLUMNS["reference_speed"])
 F_REACTION_STEPS, F_WINDOW_STEPS = FORMATION_COLUMNS["reaction_steps"], FORMATION_COLUMNS["window_steps"]
+F_FORCING_TERMS = FORMATION_COLUMNS["forcing_terms"]
 N_FORMATION_COLUMNS = len(FORMATION_COLUMNS)
 P_INV_MASS, P_AMP, P_OMEGA = FLYER_COLUMNS["inv_mass"], FLYER_COLUMNS["amplitude"], FLYER_COLUMNS["omega"]
 P_PERIOD_STEPS = FLYER_COLUMNS["period_steps"]
 
 ND_VEC3 = ti.types.ndarray(dtype=vec3, ndim=2)
 ND_KNOTS = ti.types.ndarray(dtype=vec6, ndim=1)   # (X, U, theta, rate, cos theta, sin theta), flat
-ND_VEC4_2 = ti.types.ndarray(dtype=vec4, ndim=2)
+ND_VEC4_1 = ti.types.ndarray(dtype=vec4, ndim=1)
 ND_F64_1 = ti.types.ndarray(dtype=ti.f64, ndim=1)
 ND_I32_1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
 ND_F64_2 = ti.types.ndarray(dtype=ti.f64, ndim=2)
@@ -111,10 +112,10 @@ def is_bad(x):
 
 
 @ti.func
-def applied_force(forcing: ti.template(), e, n, t):
-    """Sum of the DC, AC and impulse terms acting on flyer n at time t (units of F0)."""
+def applied_force(forcing: ti.template(), terms, e, n, t):
+    """Sum of the DC, AC and impulse terms acting on flyer n at time t (units of F0); ``terms`` rows of the table."""
     total = 0.0
-    for k in range(forcing.shape[1]):
+    for k in range(terms):
         kind = ti.cast(forcing[e, k, 0], ti.i32)
         if kind != 0 and ti.cast(forcing[e, k, 1], ti.i32) == n:
             p0 = forcing[e, k, 2]
@@ -210,7 +211,7 @@ def flyer_rates(arrays: ti.template(), consts, flyer_params, amp_up, physics: ti
     # started first, the root overlaps with this independent rotation.
     cos_own, sin_own = cos_sin_near(own[4], own[5], own[2], theta)
     own_heave = physics.heave_speed(amp, rate, cos_own)
-    force = applied_force(arrays.forcing, e, n, t) + physics.external(t, n, x, u)
+    force = applied_force(arrays.forcing, ti.cast(consts[F_FORCING_TERMS], ti.i32), e, n, t) + physics.external(t, n, x, u)
     accel = physics.acceleration(consts[F_THRUST], consts[F_DRAG], own_heave - wake, u, force, flyer_params[P_INV_MASS])
     return code, u, accel, rate
 
@@ -380,7 +381,7 @@ def period_flown(hist: ti.template(), flyer: ti.template(), e, up, j, length, ba
 @ti.func
 def period_flown_to(x_up, hist: ti.template(), flyer: ti.template(), e, up, j, length, base):
     """:func:`period_flown` with the upstream position at knot j, ``x_up``, already read."""
-    period_steps = ti.cast(flyer[e, up][P_PERIOD_STEPS], ti.i32)
+    period_steps = ti.cast(flyer[e * hist.flyers + up][P_PERIOD_STEPS], ti.i32)
     flown = x_up - knot(hist, e, up, j - period_steps, length, base)[0]
     return flown, ti.cast(period_steps, ti.f64)
 
@@ -604,10 +605,11 @@ def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), 
         newest_up = j_now + 1         # the upstream flyer has finished this step ...
         if n == 0:
             newest_up = j_now         # ... except the ring leader's (flyer N, or itself)
-        flyer_params = arrays.flyer[e, n]
+        row = flyer_row(arrays, e, n)
+        flyer_params = arrays.flyer[row]
         amp_up = 0.0
         if up >= 0:
-            amp_up = arrays.flyer[e, up][P_AMP]
+            amp_up = arrays.flyer[flyer_row(arrays, e, up)][P_AMP]
         sensed = ti.Vector([0.0, 0.0, 0.0, ctrl[0], ctrl[1], ctrl[2], ctrl[3]])
         if ti.static(physics.samples):
             # Sampled-data sensing: the knot reaction_delay before t_k.
@@ -620,7 +622,6 @@ def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), 
         own = knot(arrays.hist, e, n, j_now, length, base)
         # The scheme is fixed at compile time: each kernel holds only its own.
         start = ti.static(rk4_steps_first(method))
-        row = flyer_row(arrays, e, n)
         f = arrays.slopes[row]               # past accelerations, newest first
         if k < start:
             code, new, accel = rk4_flyer(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t,
@@ -782,7 +783,7 @@ class KernelArrays(NamedTuple):
     last_uncertified: object  # (E N,) i32: newest knot whose piece is not certified monotone
     slopes: object            # (E N,) vec3 or vec6: past accelerations, newest first (flat, as below)
     form: object              # (E, FORMATION_COLUMNS)
-    flyer: object             # (E, N) vec4: FLYER_COLUMNS
+    flyer: object             # (E N,) vec4: FLYER_COLUMNS (flat, rows as flyer_row)
     forcing: object           # (E, K, 6): forcing terms
     status: object            # (E, STATUS_COLUMNS) i32
     event_time: object        # (E,)
@@ -798,7 +799,7 @@ class KernelArrays(NamedTuple):
 
 @ti.kernel
 def advance(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_interval: ND_I32_1, last_uncertified: ND_I32_1,
-            slopes: ti.types.ndarray(ndim=1), form: ND_F64_2, flyer: ND_VEC4_2,
+            slopes: ti.types.ndarray(ndim=1), form: ND_F64_2, flyer: ND_VEC4_1,
             forcing: ND_F64_3, status: ND_I32_2, event_time: ND_F64_1,
             flyer_kind: ND_I32_2, flyer_time: ND_F64_2, sep_since: ND_F64_2, control: ND_F64_2, saves: ND_F64_4,
             stats_acc: ND_F64_3, stats_out: ND_F64_4, next_formation: ND_I32_1,
