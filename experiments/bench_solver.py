@@ -22,17 +22,19 @@ All ratios come from one run.  Usage:
 
 Measured on the 2-core development machine, 2026-12-18, one run, nothing else
 running (README, Performance, has the history):
-    ab4  dt 0.01:  1.72 s, 2.90e7 flyer-steps/s, error 1.05e-7;
-                   jitcdde (tol 5e-7, error 9.5e-8) 10.2 ms per formation: 5.9x
-    abm6 dt 0.01:  2.30 s, 2.17e7 flyer-steps/s, error 1.50e-10;
-                   jitcdde (tol 7.9e-10, error 1.46e-10) 79.0 ms: 34.3x
-    abm6 dt 0.025: 0.95 s, 2.11e7 flyer-steps/s, error 7.53e-8;
-                   jitcdde (tol 3.2e-7, error 6.0e-8) 12.0 ms: 12.6x
-    rk4  dt 0.01:  3.78 s, 1.32e7 flyer-steps/s, error 1.99e-9;
-                   jitcdde (tol 1e-8, error 1.85e-9) 36.1 ms: 9.6x
+    ab4  dt 0.01:  1.61 s, 3.10e7 flyer-steps/s, error 1.05e-7;
+                   jitcdde (tol 5e-7, error 9.5e-8) 10.7 ms per formation: 6.6x
+    abm6 dt 0.01:  2.16 s, 2.32e7 flyer-steps/s, error 1.50e-10;
+                   jitcdde (tol 7.9e-10, error 1.46e-10) 78.2 ms: 36.3x
+    abm6 dt 0.025: 0.88 s, 2.28e7 flyer-steps/s, error 7.53e-8;
+                   jitcdde (tol 3.2e-7, error 6.0e-8) 11.9 ms: 13.5x
+    rk4  dt 0.01:  3.74 s, 1.34e7 flyer-steps/s, error 1.99e-9;
+                   jitcdde (tol 1e-8, error 1.85e-9) 37.2 ms: 9.9x
 The targets (4.5e7 flyer-steps/s; 30x at error 1e-7) are missed:
-2.90e7 and 12.6x.  For a change to the kernel, compare trees with
-experiments/bench_ab.py, which alternates them in fresh processes.
+3.10e7 and 13.5x.  For a change to the kernel, compare trees with
+experiments/bench_ab.py, which alternates them in fresh processes, and count
+its instructions with experiments/profile_kernel.py (exact, unlike timings
+on this machine).
 """
 
 import argparse

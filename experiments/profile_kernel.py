@@ -12,7 +12,7 @@ a whole number of times per formation-step, so their counts sort them into
 parts: executed for every flyer (5 a step), for the four followers only (the
 wake: root, phase, rotation), once a formation-step (loop and launch
 overhead), and rarely (start-up, saves).  A native run of the same problem
-gives the time, hence instructions per nanosecond.
+with more formations gives the time, hence instructions per nanosecond.
 
     python experiments/profile_kernel.py [--tree .] [--method ab4] [--dt 0.01]
 
@@ -30,6 +30,7 @@ import sys
 import tempfile
 
 FORMATIONS, FLYERS, PERIODS = 20, 5, 30.0
+NATIVE_FORMATIONS = 200   # timed natively: enough that the call's set-up is a few per cent
 
 RUN = r'''
 import sys, time
@@ -94,16 +95,16 @@ def main():
     if shutil.which("valgrind") is None:
         sys.exit("profile_kernel: valgrind is not on the PATH")
     steps = round(PERIODS / args.dt)
-    common = [os.path.abspath(args.tree), args.method, str(args.dt), str(PERIODS), str(FLYERS), str(FORMATIONS)]
+    common = [os.path.abspath(args.tree), args.method, str(args.dt), str(PERIODS), str(FLYERS)]
     with tempfile.TemporaryDirectory() as tmp:
         script = os.path.join(tmp, "run.py")
         with open(script, "w") as f:
             f.write(RUN)
-        seconds = float(subprocess.run([sys.executable, script, *common, "5"], capture_output=True, text=True,
-                                       check=True).stdout.split()[-1])
+        seconds = float(subprocess.run([sys.executable, script, *common, str(NATIVE_FORMATIONS), "5"],
+                                       capture_output=True, text=True, check=True).stdout.split()[-1])
         out = os.path.join(tmp, "callgrind.out")
         subprocess.run(["valgrind", "--tool=callgrind", "--dump-instr=yes", "--smc-check=all",
-                        f"--callgrind-out-file={out}", sys.executable, script, *common, "1"],
+                        f"--callgrind-out-file={out}", sys.executable, script, *common, str(FORMATIONS), "1"],
                        capture_output=True, text=True, check=True)
         costs = per_instruction_costs(out)
     kernel = max(costs.values(), key=lambda c: sum(c.values()))
@@ -126,8 +127,8 @@ def main():
     print(f"kernel: {total / flyer_steps:.1f} instructions per flyer-step")
     for name, count in parts.most_common():
         print(f"  {name:40s} {count / flyer_steps:7.1f}")
-    ns = seconds / (FORMATIONS * steps * FLYERS) * 1e9
-    print(f"native: {ns:.1f} ns per flyer-step (whole simulate call, best of 5): "
+    ns = seconds / (NATIVE_FORMATIONS * steps * FLYERS) * 1e9
+    print(f"native, {NATIVE_FORMATIONS} formations: {ns:.1f} ns per flyer-step (whole simulate call, best of 5): "
           f"{total / flyer_steps / ns:.2f} instructions per ns")
 
 
