@@ -32,7 +32,7 @@ from typing import NamedTuple
 from .backend import ti
 
 __all__ = ["PASSAGE_FOUND", "PASSAGE_AHEAD", "PASSAGE_TOO_OLD", "NEWTON_ITERATIONS", "BISECTIONS",
-           "Past", "ring_base", "knot", "ring_entry", "put_knot", "find_passage", "phase_offset_at", "certified_monotone",
+           "Past", "ring_base", "ring_slot", "knot", "ring_entry", "put_knot", "find_passage", "phase_offset_at", "certified_monotone",
            "ROTATION_LIMIT", "RESYNC_STEPS", "cos_sin_near", "rotate_by"]
 
 PASSAGE_FOUND, PASSAGE_AHEAD, PASSAGE_TOO_OLD = 0, 1, 2
@@ -225,29 +225,30 @@ def ring_row(hist: ti.template(), e, who, slot, length):
 
 
 @ti.func
-def knot(hist: ti.template(), e, who, j, length, base):
-    """Knot j (absolute index) of flyer ``who``: (X, U, theta, theta_rate, cos theta, sin theta).
+def ring_slot(j, length, base):
+    """The ring slot of knot j (absolute index): j - base, wrapped once.
 
-    Its slot is j - base, wrapped once: valid for every j within a buffer
-    length of the step's base, and free of integer division.
+    Valid for every j within a buffer length of the step's base, and free of
+    integer division.
     """
     slot = j - base
     if slot < 0:
         slot += length
     elif slot >= length:
         slot -= length
-    return hist.knots[ring_row(hist, e, who, slot, length)]
+    return slot
+
+
+@ti.func
+def knot(hist: ti.template(), e, who, j, length, base):
+    """Knot j (absolute index) of flyer ``who``: (X, U, theta, theta_rate, cos theta, sin theta)."""
+    return hist.knots[ring_row(hist, e, who, ring_slot(j, length, base), length)]
 
 
 @ti.func
 def ring_entry(array: ti.template(), e, who, j, length, base):
     """Entry j (absolute index) of an (E, N, L) ring array such as the amplitudes."""
-    slot = j - base
-    if slot < 0:
-        slot += length
-    elif slot >= length:
-        slot -= length
-    return array[e, who, slot]
+    return array[e, who, ring_slot(j, length, base)]
 
 
 @ti.func
