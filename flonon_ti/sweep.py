@@ -45,6 +45,7 @@ import hashlib
 import json
 import math
 import os
+import signal
 import threading
 import time
 import zipfile
@@ -438,7 +439,8 @@ def _client(workers, scheduler, quiet):
                                dashboard_address=None, silence_logs=logging.ERROR)
     client = Client(cluster)
     try:
-        yield client
+        with _quiet_interrupt():
+            yield client
     except BaseException:
         _silence_dask()               # closing on Ctrl-C or an error: no CommClosedError tracebacks
         raise
@@ -448,9 +450,39 @@ def _client(workers, scheduler, quiet):
 
 
 def _silence_dask() -> None:
+    """Quieten Dask's loggers and their children (Dask's config sets some children, e.g. tornado.application)."""
     import logging
-    for name in ("distributed", "tornado", "asyncio"):
+    prefixes = ("distributed", "tornado", "asyncio")
+    names = [n for n in logging.root.manager.loggerDict if n.split(".")[0] in prefixes]
+    for name in (*prefixes, *names):
         logging.getLogger(name).setLevel(logging.CRITICAL)
+
+
+@contextlib.contextmanager
+def _quiet_interrupt():
+    """On Ctrl-C, silence Dask before the KeyboardInterrupt is raised.
+
+    Dask's event loop thread reacts to the interrupt at once (cancelling the
+    wait it was in) and can log a traceback of its own before the main thread
+    reaches any ``except``; silencing first leaves only the resume hint.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.getsignal(signal.SIGINT)
+
+    def interrupted(signum, frame):
+        _silence_dask()
+        if callable(previous):
+            previous(signum, frame)     # Python's own handler raises KeyboardInterrupt
+        elif previous != signal.SIG_IGN:
+            raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, interrupted)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _compute(plan, pending, journal, *, workers, scheduler, arch, bar, quiet):
