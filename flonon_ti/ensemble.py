@@ -105,7 +105,7 @@ def _device_arrays(problem: Problem, physics: Physics, alloc: _Allocation) -> Ke
     e, n, length = problem.n_formations, problem.n_flyers, problem.history_length
     state_np = np.stack([problem.x0, problem.u0, problem.theta0], axis=-1)
     state = alloc.filled(vec3, state_np, 3)
-    flyer = alloc.filled(vec4, problem.flyer.reshape(e * n, 4), 4)   # flat, rows as stepper.flyer_row
+    flyer = alloc.filled(vec4, problem.flyer.reshape(e * n, 4), 4)   # flat, rows as history.flyer_row
     form = alloc.filled(ti.f64, problem.form)
     forcing = alloc.filled(ti.f64, problem.forcing)
     control = alloc.filled(ti.f64, problem.control)
@@ -125,7 +125,7 @@ def _device_arrays(problem: Problem, physics: Physics, alloc: _Allocation) -> Ke
         gaps = problem.x0[:, :-1] - problem.x0[:, 1:]
         delay_steps[:, 1:] = gaps / problem.u0[:, 1:] / problem.form[:, [FORMATION_COLUMNS["dt"]]]
     guess = np.clip(length - 2 - np.ceil(delay_steps), 0, length - 2).astype(np.int32)
-    # Flat, (E N,): rows as in stepper.flyer_row.
+    # Flat, (E N,): rows as in history.flyer_row.
     root_interval = alloc.filled(ti.i32, guess.reshape(-1))
     last_uncertified = alloc.filled(ti.i32, np.full(e * n, -1, dtype=np.int32))
     slopes_type = vec6 if problem.method == "abm6" else vec3      # past accelerations kept

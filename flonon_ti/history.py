@@ -32,7 +32,7 @@ from typing import NamedTuple
 from .backend import ti
 
 __all__ = ["PASSAGE_FOUND", "PASSAGE_AHEAD", "PASSAGE_TOO_OLD", "NEWTON_ITERATIONS", "BISECTIONS",
-           "Past", "ring_base", "ring_slot", "knot", "ring_entry", "put_knot", "find_passage", "phase_offset_at", "certified_monotone",
+           "Past", "flyer_row", "ring_base", "ring_slot", "knot", "ring_entry", "put_knot", "find_passage", "phase_offset_at", "certified_monotone",
            "ROTATION_LIMIT", "RESYNC_STEPS", "cos_sin_near", "rotate_by"]
 
 PASSAGE_FOUND, PASSAGE_AHEAD, PASSAGE_TOO_OLD = 0, 1, 2
@@ -219,9 +219,15 @@ class Past(NamedTuple):
 
 
 @ti.func
+def flyer_row(hist: ti.template(), e, who):
+    """Flyer (e, who)'s row in the flat per-flyer arrays (flyers of formation e at rows e N ...)."""
+    return e * hist.flyers + who
+
+
+@ti.func
 def ring_row(hist: ti.template(), e, who, slot, length):
     """Row of flyer (e, who)'s ring slot in the flat knot array."""
-    return (e * hist.flyers + who) * length + slot
+    return flyer_row(hist, e, who) * length + slot
 
 
 @ti.func

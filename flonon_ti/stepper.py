@@ -25,7 +25,7 @@ from .backend import ti
 from .forcing import KIND_AC, KIND_DC, KIND_IMPULSE
 from .history import (
     PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, RESYNC_STEPS, certified_monotone, cos_sin_near, find_passage,
-    Past, knot, phase_offset_at, put_knot, ring_base, ring_entry, rotate_by,
+    Past, flyer_row, knot, phase_offset_at, put_knot, ring_base, ring_entry, rotate_by,
 )
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS
 from .schemes import AB4, ABM6, CODES, RK4, RK4_TABLEAU, SCHEMES
@@ -93,16 +93,6 @@ ND_F64_2 = ti.types.ndarray(dtype=ti.f64, ndim=2)
 ND_F64_3 = ti.types.ndarray(dtype=ti.f64, ndim=3)
 ND_F64_4 = ti.types.ndarray(dtype=ti.f64, ndim=4)
 ND_I32_2 = ti.types.ndarray(dtype=ti.i32, ndim=2)
-
-
-@ti.func
-def flyer_row(arrays: ti.template(), e, n):
-    """Flyer (e, n)'s row in the flat per-flyer arrays that every step writes.
-
-    One-dimensional arrays need no shape for an address, so the compiler
-    does not reload shapes after each store (see history.Past).
-    """
-    return e * arrays.hist.flyers + n
 
 
 @ti.func
@@ -195,8 +185,8 @@ def flyer_rates(arrays: ti.template(), consts, flyer_params, amp_up, physics: ti
         target = x
         if n == 0:
             target = x - consts[F_LENGTH]  # the ring's leader follows flyer N one lap on
-        code, j, sigma, k0, k1 = find_passage(arrays.hist, e, up, target, newest_up, arrays.root_interval[flyer_row(arrays, e, n)],
-                                              arrays.last_uncertified[flyer_row(arrays, e, up)], length, base, consts[F_DT])
+        code, j, sigma, k0, k1 = find_passage(arrays.hist, e, up, target, newest_up, arrays.root_interval[flyer_row(arrays.hist, e, n)],
+                                              arrays.last_uncertified[flyer_row(arrays.hist, e, up)], length, base, consts[F_DT])
         if code == PASSAGE_TOO_OLD:
             # A stage a whole buffer's span behind the oldest knot fell back that
             # far within one step: it has blown up, the buffer is not the issue.
@@ -205,7 +195,7 @@ def flyer_rates(arrays: ti.template(), consts, flyer_params, amp_up, physics: ti
                 code = CODE_NONFINITE
         if code == PASSAGE_FOUND:
             # The passage moves about one knot a step: the next walk starts there.
-            arrays.root_interval[flyer_row(arrays, e, n)] = j + 1
+            arrays.root_interval[flyer_row(arrays.hist, e, n)] = j + 1
             wake = wake_from_passage(arrays, consts, physics, e, up, t, j, sigma, k0, k1, amp_up, length, base)
     # After the wake, which waits on the delay root (the critical path):
     # started first, the root overlaps with this independent rotation.
@@ -381,7 +371,7 @@ def period_flown(hist: ti.template(), flyer: ti.template(), e, up, j, length, ba
 @ti.func
 def period_flown_to(x_up, hist: ti.template(), flyer: ti.template(), e, up, j, length, base):
     """:func:`period_flown` with the upstream position at knot j, ``x_up``, already read."""
-    period_steps = ti.cast(flyer[e * hist.flyers + up][P_PERIOD_STEPS], ti.i32)
+    period_steps = ti.cast(flyer[flyer_row(hist, e, up)][P_PERIOD_STEPS], ti.i32)
     flown = x_up - knot(hist, e, up, j - period_steps, length, base)[0]
     return flown, ti.cast(period_steps, ti.f64)
 
@@ -539,8 +529,8 @@ def sense(arrays: ti.template(), consts, ctrl, physics: ti.template(), amp_up, e
             before = knot(arrays.hist, e, up, j - w, length, base)[0] - knot(arrays.hist, e, n, j - w, length, base)[0]
             relative = (ku[0] - kn[0] - before) / (ti.cast(w, ti.f64) * consts[F_DT])
         if ti.static(physics.senses_wake):
-            code, jw, sigma, k0, k1 = find_passage(arrays.hist, e, up, target, newest, arrays.root_interval[flyer_row(arrays, e, n)] - 1 - delay_steps,
-                                                   arrays.last_uncertified[flyer_row(arrays, e, up)], length, base, consts[F_DT])
+            code, jw, sigma, k0, k1 = find_passage(arrays.hist, e, up, target, newest, arrays.root_interval[flyer_row(arrays.hist, e, n)] - 1 - delay_steps,
+                                                   arrays.last_uncertified[flyer_row(arrays.hist, e, up)], length, base, consts[F_DT])
             if code == PASSAGE_FOUND:
                 t_j = ti.cast(j - (length - 1), ti.f64) * consts[F_DT]
                 felt = wake_from_passage(arrays, consts, physics, e, up, t_j, jw, sigma, k0, k1, amp_up, length, base)
@@ -605,11 +595,11 @@ def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), 
         newest_up = j_now + 1         # the upstream flyer has finished this step ...
         if n == 0:
             newest_up = j_now         # ... except the ring leader's (flyer N, or itself)
-        row = flyer_row(arrays, e, n)
+        row = flyer_row(arrays.hist, e, n)
         flyer_params = arrays.flyer[row]
         amp_up = 0.0
         if up >= 0:
-            amp_up = arrays.flyer[flyer_row(arrays, e, up)][P_AMP]
+            amp_up = arrays.flyer[flyer_row(arrays.hist, e, up)][P_AMP]
         sensed = ti.Vector([0.0, 0.0, 0.0, ctrl[0], ctrl[1], ctrl[2], ctrl[3]])
         if ti.static(physics.samples):
             # Sampled-data sensing: the knot reaction_delay before t_k.
@@ -783,7 +773,7 @@ class KernelArrays(NamedTuple):
     last_uncertified: object  # (E N,) i32: newest knot whose piece is not certified monotone
     slopes: object            # (E N,) vec3 or vec6: past accelerations, newest first (flat, as below)
     form: object              # (E, FORMATION_COLUMNS)
-    flyer: object             # (E N,) vec4: FLYER_COLUMNS (flat, rows as flyer_row)
+    flyer: object             # (E N,) vec4: FLYER_COLUMNS (flat, rows as history.flyer_row)
     forcing: object           # (E, K, 6): forcing terms
     status: object            # (E, STATUS_COLUMNS) i32
     event_time: object        # (E,)
@@ -816,7 +806,8 @@ def advance(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_interval: N
     """
     # The one place the arrays are named: by keyword, so no order can slip.
     arrays = ti.static(KernelArrays(
-        state=state, hist=Past(knots=hist, flyers=state.shape[1], length=history_length), amp_hist=amp_hist, root_interval=root_interval, last_uncertified=last_uncertified,
+        state=state, hist=Past(knots=hist, flyers=state.shape[1], length=history_length), amp_hist=amp_hist,
+        root_interval=root_interval, last_uncertified=last_uncertified,
         slopes=slopes, form=form, flyer=flyer, forcing=forcing, status=status, event_time=event_time,
         flyer_kind=flyer_kind, flyer_time=flyer_time, sep_since=sep_since, control=control, saves=saves,
         stats_acc=stats_acc, stats_out=stats_out, next_formation=next_formation))
