@@ -25,8 +25,8 @@ from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem, config_text
 from .physics import Physics
 from .result import Result
 from .stepper import (
-    METHODS, N_ACC, NOT_PENDING, STATS_NAMES, STATUS_COLUMNS, STATUS_NAMES, STATUS_OK, KernelArrays, advance, vec3, vec4,
-    vec6,
+    METHODS, N_ACC, NOT_PENDING, STATS_NAMES, STATUS_COLUMNS, STATUS_NAMES, STATUS_OK, KernelArrays, advance, flyer_vec,
+    vec3, vec6,
 )
 
 __all__ = ["run", "DEFAULT_PHYSICS", "FLYER_STEPS_PER_LAUNCH"]
@@ -41,7 +41,7 @@ GATHERED = ("state", "status", "event_time", "flyer_kind", "flyer_time", "saves"
 
 @ti.kernel
 def fill_steady_past(hist: ti.types.ndarray(dtype=vec6, ndim=1), state: ti.types.ndarray(dtype=vec3, ndim=2),
-                     flyer: ti.types.ndarray(dtype=vec4, ndim=1), form: ti.types.ndarray(dtype=ti.f64, ndim=2)):
+                     flyer: ti.types.ndarray(dtype=flyer_vec, ndim=1), form: ti.types.ndarray(dtype=ti.f64, ndim=2)):
     """Default past: steady cruise at the initial speed, flapping continued backwards."""
     for e, n in ti.ndrange(state.shape[0], state.shape[1]):
         length = hist.shape[0] // (state.shape[0] * state.shape[1])
@@ -105,7 +105,8 @@ def _device_arrays(problem: Problem, physics: Physics, alloc: _Allocation) -> Ke
     e, n, length = problem.n_formations, problem.n_flyers, problem.history_length
     state_np = np.stack([problem.x0, problem.u0, problem.theta0], axis=-1)
     state = alloc.filled(vec3, state_np, 3)
-    flyer = alloc.filled(vec4, problem.flyer.reshape(e * n, 4), 4)   # flat, rows as history.flyer_row
+    columns = len(FLYER_COLUMNS)
+    flyer = alloc.filled(flyer_vec, problem.flyer.reshape(e * n, columns), columns)   # flat, rows as history.flyer_row
     form = alloc.filled(ti.f64, problem.form)
     forcing = alloc.filled(ti.f64, problem.forcing)
     control = alloc.filled(ti.f64, problem.control)

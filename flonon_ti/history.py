@@ -4,8 +4,10 @@ Each flyer keeps, at every step time t_j, a knot (X, U, theta, dtheta/dt,
 cos theta, sin theta).  The cosine and sine let every phase within a step of a
 knot be had by a rotation through the small angle from it (a short
 polynomial) instead of a cosine call: the heave speeds need one per flyer and
-evaluation, and they were the costliest part of a flyer-step.  The
-past between knots is the cubic Hermite interpolant of X (with U as its slope)
+evaluation, and they were the costliest part of a flyer-step.  A steady
+phase (the default law) turns by the same angle every step, so the new knot's
+cosine and sine come from that angle's, tabulated, with no series
+(:func:`turn_by_step`).  The past between knots is the cubic Hermite interpolant of X (with U as its slope)
 and of the flapping phase theta (with its rate), so the wake a follower meets
 is taken from the upstream flyer's *recorded* kinematics, whatever they were.
 
@@ -33,7 +35,7 @@ from .backend import ti
 
 __all__ = ["PASSAGE_FOUND", "PASSAGE_AHEAD", "PASSAGE_TOO_OLD", "NEWTON_ITERATIONS", "BISECTIONS",
            "Past", "flyer_row", "ring_base", "ring_slot", "knot", "ring_entry", "put_knot", "find_passage", "phase_offset_at", "certified_monotone",
-           "ROTATION_LIMIT", "RESYNC_STEPS", "cos_sin_near", "rotate_by"]
+           "ROTATION_LIMIT", "RESYNC_STEPS", "cos_sin_near", "rotate_by", "turn_by_step"]
 
 PASSAGE_FOUND, PASSAGE_AHEAD, PASSAGE_TOO_OLD = 0, 1, 2
 NEWTON_ITERATIONS = 12   # safeguarded Newton, where one Halley step does not suffice
@@ -346,6 +348,22 @@ def rotate_by(c0, s0, theta0, d):
         c = ti.cos(theta0 + d)
         s = ti.sin(theta0 + d)
     return c, s
+
+
+@ti.func
+def turn_by_step(c0, s0, theta0, theta1, step, cos_step, sin_step):
+    """(cos, sin) of theta1 = theta0 + step as rounded, from those of theta0 and of ``step``.
+
+    A steady phase turns by the same ``step`` every step, so its cosine and
+    sine are tabulated and no series is needed.  The rounding of theta0 +
+    step is exact to undo (theta1 - theta0 and its difference from step are
+    both exact): a first-order turn by it keeps the cosine and sine those of
+    the stored phase (its square, below 1e-26, is far below round-off).
+    """
+    c = c0 * cos_step - s0 * sin_step
+    s = s0 * cos_step + c0 * sin_step
+    rounding = (theta1 - theta0) - step
+    return c - s * rounding, s + c * rounding
 
 
 @ti.func

@@ -36,10 +36,13 @@ FORMATION_COLUMNS = {name: i for i, name in enumerate((
     "reaction_steps", "window_steps",
     "forcing_terms",
 ))}
-# Columns of the per-flyer parameter table (E, N, 4): 1/mass ratio, kappa_A,
-# flapping angular frequency 2 pi kappa_f, phase.
-# period_steps: the flyer's prescribed period in whole steps (the separation check's window).
-FLYER_COLUMNS = {name: i for i, name in enumerate(("inv_mass", "amplitude", "omega", "period_steps"))}
+# Columns of the per-flyer parameter table (E, N, 7): 1/mass ratio, kappa_A,
+# flapping angular frequency 2 pi kappa_f; period_steps: the flyer's prescribed
+# period in whole steps (the separation check's window); phase_step = omega dt,
+# and its cosine and sine: a steady phase turns by it every step (the kernel
+# rotates the newest knot's cosine and sine by it, no series).
+FLYER_COLUMNS = {name: i for i, name in enumerate(("inv_mass", "amplitude", "omega", "period_steps",
+                                                   "phase_step", "cos_step", "sin_step"))}
 
 # Paper's "gap slightly above zero" (Sec. V.A), as a spacing S = g f / U.
 DEFAULT_COLLISION_SPACING = 0.01
@@ -62,7 +65,7 @@ class Problem:
     stats_stride: int           # steps per statistics window (0: none)
     history_length: int         # knots per flyer in the ring buffer
     form: np.ndarray            # (E, len(FORMATION_COLUMNS))
-    flyer: np.ndarray           # (E, N, 4)
+    flyer: np.ndarray           # (E, N, len(FLYER_COLUMNS))
     forcing: np.ndarray         # (E, K, 6): kind, flyer (0-based), 4 parameters
     control: np.ndarray         # (E, 4) numbers for a Physics controller
     x0: np.ndarray              # (E, N) initial positions
@@ -88,10 +91,10 @@ class Problem:
         Per flyer: 48 B per history knot (X, U, theta, rate, cos and sin of
         theta), plus state (24), Adams-Bashforth
         accelerations (24, and 48 more for ABM6), root bookkeeping (8),
-        parameters (32), window sums (88).
+        parameters (56), window sums (88).
         """
         flyers = self.n_formations * self.n_flyers
-        per_flyer = 176 + (48 if self.method == "abm6" else 0)
+        per_flyer = 200 + (48 if self.method == "abm6" else 0)
         return flyers * (KNOT_BYTES * self.history_length + per_flyer) + self.form.nbytes + self.forcing.nbytes
 
 
@@ -566,7 +569,7 @@ def _initial_lattice(inputs, groups, geometry, e, n) -> Lattice:
 
 
 def _event_table(inputs, groups, lattice, timing, choices, e, n) -> tuple:
-    """The per-formation table (E, len(FORMATION_COLUMNS)), per-flyer table (E, N, 4) and the event thresholds."""
+    """The per-formation table (E, len(FORMATION_COLUMNS)), per-flyer table (E, N, len(FLYER_COLUMNS)) and the event thresholds."""
     v, g, dt = inputs.values, groups, timing.dt
     fe = lambda a: _to_ensemble(a, e)  # noqa: E731
     coll_gap = (1.0 / g.a_star) if inputs.gap_in_chords else np.zeros(e)  # one chord, in units of A_1
@@ -600,11 +603,16 @@ def _event_table(inputs, groups, lattice, timing, choices, e, n) -> tuple:
     form[:, FORMATION_COLUMNS["window_steps"]] = np.maximum(1.0, np.round(window / dt_e)) if window > 0 else 0.0
     # The forcing table has at least one (empty) row; the kernel loops over the real ones only.
     form[:, FORMATION_COLUMNS["forcing_terms"]] = len(inputs.forcing)
-    flyer = np.zeros((e, n, 4))
+    flyer = np.zeros((e, n, len(FLYER_COLUMNS)))
     flyer[..., FLYER_COLUMNS["inv_mass"]] = 1.0 / g.mass_ratio
     flyer[..., FLYER_COLUMNS["amplitude"]] = g.kA
-    flyer[..., FLYER_COLUMNS["omega"]] = 2.0 * math.pi * g.kf
+    omega = 2.0 * math.pi * g.kf
+    flyer[..., FLYER_COLUMNS["omega"]] = omega
     flyer[..., FLYER_COLUMNS["period_steps"]] = np.maximum(1.0, np.floor(1.0 / (g.kf * dt_e[:, None]) + 0.5))
+    phase_step = omega * dt_e[:, None]
+    flyer[..., FLYER_COLUMNS["phase_step"]] = phase_step
+    flyer[..., FLYER_COLUMNS["cos_step"]] = np.cos(phase_step)
+    flyer[..., FLYER_COLUMNS["sin_step"]] = np.sin(phase_step)
     return form, flyer, sep_e, coll_e, dwell_e
 
 

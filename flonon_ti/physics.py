@@ -40,8 +40,11 @@ upstream flyer had when it passed.  A controlled amplitude scales the heave
 instance compiles its own kernel.
 """
 
+import ast
+import functools
 import inspect
 import math
+import textwrap
 
 from .backend import ti
 
@@ -67,6 +70,18 @@ class Physics:
     def varies_amplitude(self) -> bool:
         """True when ``amplitude`` is overridden (the history then records it)."""
         return type(self).amplitude is not Physics.amplitude
+
+    @property
+    def steady_phase(self) -> bool:
+        """True when ``phase_rate`` is the default law: this class's, or one whose statements are its.
+
+        The phase then turns by the same angle omega dt every step, and the
+        kernel rotates the newest knot's cosine and sine by that angle's,
+        kept in the flyer table, instead of integrating the phase and
+        rotating by a series.  A copied default law takes the same path, so
+        it changes nothing, bit for bit.
+        """
+        return _same_statements(type(self).phase_rate, Physics.phase_rate)
 
     @property
     def samples(self) -> bool:
@@ -125,6 +140,23 @@ class Physics:
     def external(self, t, flyer, position, speed):
         """An extra force in units of F0 (like ``fl.DC``); none in the paper's model."""
         return 0.0
+
+
+@functools.lru_cache(maxsize=None)
+def _same_statements(law, default) -> bool:
+    """True when two laws' bodies are the same statements, docstrings aside (their parameters are checked apart)."""
+    if law is default:
+        return True
+    try:
+        bodies = [ast.parse(textwrap.dedent(inspect.getsource(f))).body[0].body for f in (law, default)]
+    except (OSError, TypeError, SyntaxError, IndexError, AttributeError):
+        return False      # no source to compare: treat it as a law of its own
+    def statements(body):
+        if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant) \
+                and isinstance(body[0].value.value, str):
+            body = body[1:]
+        return [ast.dump(statement) for statement in body]
+    return statements(bodies[0]) == statements(bodies[1])
 
 
 LAWS = ("heave_speed", "acceleration", "thrust", "drag", "wake", "phase_rate", "amplitude", "external")

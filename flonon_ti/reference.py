@@ -226,6 +226,9 @@ class Twin:
         self.amp = [fl[i, FLYER_COLUMNS["amplitude"]] for i in range(n)]
         self.inv_mass = [fl[i, FLYER_COLUMNS["inv_mass"]] for i in range(n)]
         self.period_steps = [int(fl[i, FLYER_COLUMNS["period_steps"]]) for i in range(n)]
+        # The default law's phase is steady: it turns by phase_step a step (cosine and sine tabulated).
+        self.phase_step = [fl[i, FLYER_COLUMNS["phase_step"]] for i in range(n)]
+        self.step_turn = [(fl[i, FLYER_COLUMNS["cos_step"]], fl[i, FLYER_COLUMNS["sin_step"]]) for i in range(n)]
         self.past = [_Past(self.x[i], self.u[i], self.theta[i], self.omega[i], self.h, self.capacity)
                      for i in range(n)]
         self.accel_history = [[0.0] * 6 for _ in range(n)]   # newest first
@@ -262,9 +265,9 @@ class Twin:
         delay = t - ((j - self.j0) + sigma) * h
         return heave_up * math.exp(-delay * self.inv_tau) if self.inv_tau > 0 else heave_up
 
-    def flyer_rates(self, i, t, xi, ui, thi, newest_up, own):
-        """(code, dX/dt, dU/dt, dtheta/dt) of flyer i; ``own`` its knot at the step's start."""
-        own_heave = self.amp[i] * self.omega[i] * _INV_TWO_PI * _cos_sin_near(own[4], own[5], own[2], thi)[0]
+    def flyer_rates(self, i, t, xi, ui, cos_own, newest_up):
+        """(code, dX/dt, dU/dt, dtheta/dt) of flyer i; ``cos_own`` the cosine of its phase there."""
+        own_heave = self.amp[i] * self.omega[i] * _INV_TWO_PI * cos_own
         wake, code = 0.0, PASSAGE_FOUND
         up = self.upstream_of(i)
         if up >= 0 and not abs(xi) <= 1e300:
@@ -287,17 +290,20 @@ class Twin:
 
     def rk4_flyer(self, i, t, y, newest_up, own):
         h = self.h
-        c1, *k1 = self.flyer_rates(i, t, *y, newest_up, own)
-        c2, *k2 = self.flyer_rates(i, t + h / 2, *(y[m] + h / 2 * k1[m] for m in range(3)), newest_up, own)
-        c3, *k3 = self.flyer_rates(i, t + h / 2, *(y[m] + h / 2 * k2[m] for m in range(3)), newest_up, own)
-        c4, *k4 = self.flyer_rates(i, t + h, *(y[m] + h * k3[m] for m in range(3)), newest_up, own)
+        def at(stage, slope):      # the state h stage on along slope, with its phase's cosine
+            return (y[0] + stage * slope[0], y[1] + stage * slope[1],
+                    _cos_sin_near(own[4], own[5], own[2], y[2] + stage * slope[2])[0])
+        c1, *k1 = self.flyer_rates(i, t, y[0], y[1], own[4], newest_up)
+        c2, *k2 = self.flyer_rates(i, t + h / 2, *at(h / 2, k1), newest_up)
+        c3, *k3 = self.flyer_rates(i, t + h / 2, *at(h / 2, k2), newest_up)
+        c4, *k4 = self.flyer_rates(i, t + h, *at(h, k3), newest_up)
         wt, w = RK4_TABLEAU["b"], h / RK4_TABLEAU["b_denominator"]
         new = [y[m] + w * (wt[0] * k1[m] + wt[1] * k2[m] + wt[2] * k3[m] + wt[3] * k4[m]) for m in range(3)]
         return {c1, c2, c3, c4}, new, k1[1], self.accel_history[i]
 
     def ab4_flyer(self, i, t, y, newest_up, own, j_now):
         """Adams-Bashforth 4: slopes of X and theta from the knots, of U kept."""
-        c1, *k1 = self.flyer_rates(i, t, *y, newest_up, own)
+        c1, *k1 = self.flyer_rates(i, t, y[0], y[1], own[4], newest_up)
         p1, p2, p3 = (self.past[i].get(j_now - d) for d in (1, 2, 3))
         f1, f2, f3 = self.accel_history[i][:3]
         c, w = AB4.predictor, self.h / AB4.denominator
@@ -307,7 +313,7 @@ class Twin:
         new = [known[m] + (w * c[0]) * k1[m] for m in range(3)]
         return {c1}, new, k1[1], self.accel_history[i]
 
-    def abm6_flyer(self, i, t, y, newest_up, own, j_now, first):
+    def abm6_flyer(self, i, t, y, newest_up, own, j_now, first, turned):
         """ABM6, PEC: predict (AB6), evaluate at t + h, correct (AM6).
 
         The acceleration at the prediction is kept as the next step's f_k; on
@@ -317,14 +323,14 @@ class Twin:
         codes = set()
         acc = self.accel_history[i]
         if first:
-            c0, _, f_now, _ = self.flyer_rates(i, t, *y, newest_up, own)
+            c0, _, f_now, _ = self.flyer_rates(i, t, y[0], y[1], own[4], newest_up)
             codes.add(c0)
             acc = [f_now] + acc[:5]
         knots = [self.past[i].get(j_now - d) for d in range(6)]
         slopes = ([kn[1] for kn in knots], acc, [kn[3] for kn in knots])   # of X, U, theta
         w = h / ABM6.denominator
         guess = [y[m] + w * _ab6_sum(slopes[m]) for m in range(3)]
-        c1, *kp = self.flyer_rates(i, t + h, *guess, newest_up, own)
+        c1, *kp = self.flyer_rates(i, t + h, guess[0], guess[1], turned[0], newest_up)   # the phase one step on
         codes.add(c1)
         new = [(y[m] + w * _am6_known_sum(slopes[m])) + (w * _AM6[0]) * kp[m] for m in range(3)]
         return codes, new, kp[1], acc
@@ -433,29 +439,33 @@ class Twin:
     # The step.
 
     def step_flyer(self, i, k, j_now):
-        """Flyer i's step with the problem's scheme: (codes, new state)."""
+        """Flyer i's step with the problem's scheme: (codes, new state, (cos, sin) of the new phase)."""
         t = k * self.h
         newest_up = j_now if i == 0 else j_now + 1
         y = (self.x[i], self.u[i], self.theta[i])
         own = self.past[i].get(j_now)
+        theta_next = own[2] + self.phase_step[i]      # the steady phase
+        c_step, s_step = self.step_turn[i]
+        c, s = own[4] * c_step - own[5] * s_step, own[5] * c_step + own[4] * s_step
+        rounding = (theta_next - own[2]) - self.phase_step[i]   # undone, as the kernel does
+        turned = (c - s * rounding, s + c * rounding)
         if self.problem.method == "rk4" or k < self.start:
             codes, new, newest_accel, older = self.rk4_flyer(i, t, y, newest_up, own)
         elif self.problem.method == "ab4":
             codes, new, newest_accel, older = self.ab4_flyer(i, t, y, newest_up, own, j_now)
         else:
-            codes, new, newest_accel, older = self.abm6_flyer(i, t, y, newest_up, own, j_now, k == self.start)
+            codes, new, newest_accel, older = self.abm6_flyer(i, t, y, newest_up, own, j_now, k == self.start, turned)
         self.accel_history[i] = [newest_accel] + older[:5]
+        new[2] = theta_next
         if codes == {PASSAGE_FOUND} and not (all(abs(v) <= 1e300 for v in new) and abs(new[1]) <= 1e12):
             codes = {"nonfinite"}
-        return codes, new
+        return codes, new, turned
 
-    def append_knot(self, i, k, j_now, new):
+    def append_knot(self, i, k, new, turned):
         self.x[i], self.u[i], self.theta[i] = new
-        old = self.past[i].get(j_now)
+        c, s = turned
         if (k + 1) % RESYNC_STEPS == 0:
             c, s = math.cos(new[2]), math.sin(new[2])
-        else:
-            c, s = _cos_sin_near(old[4], old[5], old[2], new[2])
         self.past[i].append((new[0], new[1], new[2], self.omega[i], c, s))
 
     def step_formation(self, k):
@@ -463,13 +473,13 @@ class Twin:
         j_now = k + self.j0
         i = 0
         while i < self.alive and not self.frozen:
-            codes, new = self.step_flyer(i, k, j_now)
+            codes, new, turned = self.step_flyer(i, k, j_now)
             if codes != {PASSAGE_FOUND}:
                 worst = next(c for c in WORST_FIRST if c in codes)
                 kind, time = self.passage_event(i, worst, j_now)
                 self.record_event(kind, i, time)
                 break                     # flyers behind wait; a truncated formation still checks events
-            self.append_knot(i, k, j_now, new)
+            self.append_knot(i, k, new, turned)
             i += 1
         if not self.frozen:
             self.check_events(k)

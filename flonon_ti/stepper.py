@@ -25,7 +25,7 @@ from .backend import ti
 from .forcing import KIND_AC, KIND_DC, KIND_IMPULSE
 from .history import (
     PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, RESYNC_STEPS, certified_monotone, cos_sin_near, find_passage,
-    Past, flyer_row, knot, phase_offset_at, put_knot, ring_base, ring_entry, rotate_by,
+    Past, flyer_row, knot, phase_offset_at, put_knot, ring_base, ring_entry, rotate_by, turn_by_step,
 )
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS
 from .schemes import AB4, ABM6, CODES, RK4, RK4_TABLEAU, SCHEMES
@@ -71,6 +71,7 @@ TWO_PI = 2.0 * math.pi
 BIG = 1e300
 vec3 = ti.types.vector(3, ti.f64)
 vec4 = ti.types.vector(4, ti.f64)
+flyer_vec = ti.types.vector(len(FLYER_COLUMNS), ti.f64)   # a row of the flyer table
 vec6 = ti.types.vector(6, ti.f64)   # ABM6's six past accelerations
 
 F_DT, F_THRUST, F_DRAG, F_INV_TAU, F_LENGTH, F_CYCLIC = (
@@ -83,10 +84,11 @@ F_FORCING_TERMS = FORMATION_COLUMNS["forcing_terms"]
 N_FORMATION_COLUMNS = len(FORMATION_COLUMNS)
 P_INV_MASS, P_AMP, P_OMEGA = FLYER_COLUMNS["inv_mass"], FLYER_COLUMNS["amplitude"], FLYER_COLUMNS["omega"]
 P_PERIOD_STEPS = FLYER_COLUMNS["period_steps"]
+P_PHASE_STEP, P_COS_STEP, P_SIN_STEP = FLYER_COLUMNS["phase_step"], FLYER_COLUMNS["cos_step"], FLYER_COLUMNS["sin_step"]
 
 ND_VEC3 = ti.types.ndarray(dtype=vec3, ndim=2)
 ND_KNOTS = ti.types.ndarray(dtype=vec6, ndim=1)   # (X, U, theta, rate, cos theta, sin theta), flat
-ND_VEC4_1 = ti.types.ndarray(dtype=vec4, ndim=1)
+ND_FLYERS = ti.types.ndarray(dtype=flyer_vec, ndim=1)
 ND_F64_1 = ti.types.ndarray(dtype=ti.f64, ndim=1)
 ND_I32_1 = ti.types.ndarray(dtype=ti.i32, ndim=1)
 ND_F64_2 = ti.types.ndarray(dtype=ti.f64, ndim=2)
@@ -170,10 +172,10 @@ def wake_from_passage(arrays: ti.template(), consts, physics: ti.template(), e, 
 
 @ti.func
 def flyer_rates(arrays: ti.template(), consts, flyer_params, amp_up, physics: ti.template(), e, n, up, newest_up, t,
-                x, u, theta, sensed, base, own):
+                x, u, cos_own, sensed, base):
     """Right-hand side for flyer n at a stage: (code, dX/dt, dU/dt, dtheta/dt).
 
-    ``own`` is the flyer's knot at the step's start, whose phase is near theta.
+    ``cos_own`` is the cosine of the flyer's phase there (see :func:`cos_at`).
     """
     length = arrays.hist.length
     rate, amp = flapping(physics, t, n, flyer_params, sensed)
@@ -197,13 +199,17 @@ def flyer_rates(arrays: ti.template(), consts, flyer_params, amp_up, physics: ti
             # The passage moves about one knot a step: the next walk starts there.
             arrays.root_interval[flyer_row(arrays.hist, e, n)] = j + 1
             wake = wake_from_passage(arrays, consts, physics, e, up, t, j, sigma, k0, k1, amp_up, length, base)
-    # After the wake, which waits on the delay root (the critical path):
-    # started first, the root overlaps with this independent rotation.
-    cos_own, sin_own = cos_sin_near(own[4], own[5], own[2], theta)
     own_heave = physics.heave_speed(amp, rate, cos_own)
     force = applied_force(arrays.forcing, ti.cast(consts[F_FORCING_TERMS], ti.i32), e, n, t) + physics.external(t, n, x, u)
     accel = physics.acceleration(consts[F_THRUST], consts[F_DRAG], own_heave - wake, u, force, flyer_params[P_INV_MASS])
     return code, u, accel, rate
+
+
+@ti.func
+def cos_at(own, theta):
+    """cos theta, by rotating from ``own``, the knot of the step's start (its phase is near theta)."""
+    c, _ = cos_sin_near(own[4], own[5], own[2], theta)
+    return c
 
 
 @ti.func
@@ -213,13 +219,13 @@ def rk4_flyer(arrays: ti.template(), consts, flyer_params, amp_up, physics: ti.t
     h = consts[F_DT]
     y = vec3(own[0], own[1], own[2])   # the newest knot is the state (one array read fewer)
     c1, x1, u1, r1 = flyer_rates(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t, y[0], y[1],
-                                 y[2], sensed, base, own)
+                                 own[4], sensed, base)
     c2, x2, u2, r2 = flyer_rates(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t + 0.5 * h,
-                                 y[0] + 0.5 * h * x1, y[1] + 0.5 * h * u1, y[2] + 0.5 * h * r1, sensed, base, own)
+                                 y[0] + 0.5 * h * x1, y[1] + 0.5 * h * u1, cos_at(own, y[2] + 0.5 * h * r1), sensed, base)
     c3, x3, u3, r3 = flyer_rates(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t + 0.5 * h,
-                                 y[0] + 0.5 * h * x2, y[1] + 0.5 * h * u2, y[2] + 0.5 * h * r2, sensed, base, own)
+                                 y[0] + 0.5 * h * x2, y[1] + 0.5 * h * u2, cos_at(own, y[2] + 0.5 * h * r2), sensed, base)
     c4, x4, u4, r4 = flyer_rates(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t + h,
-                                 y[0] + h * x3, y[1] + h * u3, y[2] + h * r3, sensed, base, own)
+                                 y[0] + h * x3, y[1] + h * u3, cos_at(own, y[2] + h * r3), sensed, base)
     b = RK4_B
     w = h / RK4_TABLEAU["b_denominator"]
     new = vec3(
@@ -243,7 +249,7 @@ def ab4_flyer(arrays: ti.template(), f, consts, flyer_params, amp_up, physics: t
     length = arrays.hist.length
     y = vec3(own[0], own[1], own[2])   # the newest knot is the state (one array read fewer)
     code, xd, ud, rd = flyer_rates(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t, y[0], y[1],
-                                   y[2], sensed, base, own)
+                                   own[4], sensed, base)
     k1 = knot(arrays.hist, e, n, j_now - 1, length, base)
     k2 = knot(arrays.hist, e, n, j_now - 2, length, base)
     k3 = knot(arrays.hist, e, n, j_now - 3, length, base)
@@ -274,7 +280,7 @@ def am6_known_sum(v):
 
 @ti.func
 def abm6_flyer(arrays: ti.template(), f, consts, flyer_params, amp_up, physics: ti.template(), e, n, up, newest_up,
-               t, j_now, first, sensed, base, own):
+               t, j_now, first, sensed, base, own, turned):
     """One sixth-order Adams-Bashforth-Moulton step of flyer n from t, PEC mode.
 
     Predict with AB6, evaluate once at t + h, correct with AM6; the
@@ -282,8 +288,9 @@ def abm6_flyer(arrays: ti.template(), f, consts, flyer_params, amp_up, physics: 
     steps (PEC: no second evaluation).  The slopes of X and theta are U and
     d(theta)/dt from the flyer's own knots.  ``f`` holds (f_k, f_{k-1}, ...),
     except on the first step after the RK4 start (``first``): (f_{k-1}, ...),
-    and f_k is evaluated here.  Returns (code, new state, the accelerations
-    (f_{k+1}, f_k, ..., f_{k-4})).
+    and f_k is evaluated here.  ``turned`` is (cos, sin) of a steady phase
+    one step on (see :func:`step_formation`).  Returns (code, new state, the
+    accelerations (f_{k+1}, f_k, ..., f_{k-4})).
     """
     h = consts[F_DT]
     length = arrays.hist.length
@@ -306,11 +313,16 @@ def abm6_flyer(arrays: ti.template(), f, consts, flyer_params, amp_up, physics: 
         stage = 0
     while stage < 2:
         at = t
+        cos_own = own[4]
         if stage == 1:
             predicted = y + w * vec3(ab6_sum(speeds), ab6_sum(past), ab6_sum(rates_past))
             at = t + h
+            if ti.static(physics.steady_phase):
+                cos_own = turned[0]
+            else:
+                cos_own = cos_at(own, predicted[2])
         c, xd, ud, rd = flyer_rates(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, at,
-                                    predicted[0], predicted[1], predicted[2], sensed, base, own)
+                                    predicted[0], predicted[1], cos_own, sensed, base)
         code = ti.max(code, c)
         if stage == 0:
             past[0] = ud
@@ -610,6 +622,16 @@ def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), 
         new = vec3(0.0, 0.0, 0.0)
         accel = 0.0
         own = knot(arrays.hist, e, n, j_now, length, base)
+        # A steady phase (the default law) turns by the same angle every step,
+        # whose cosine and sine the flyer table holds: the next knot's phase
+        # needs neither the scheme's sum nor a series.
+        theta_next = own[2]
+        turned = ti.math.vec2(own[4], own[5])
+        if ti.static(physics.steady_phase):
+            theta_next = own[2] + flyer_params[P_PHASE_STEP]
+            c_next, s_next = turn_by_step(own[4], own[5], own[2], theta_next, flyer_params[P_PHASE_STEP],
+                                          flyer_params[P_COS_STEP], flyer_params[P_SIN_STEP])
+            turned = ti.math.vec2(c_next, s_next)
         # The scheme is fixed at compile time: each kernel holds only its own.
         start = ti.static(rk4_steps_first(method))
         f = arrays.slopes[row]               # past accelerations, newest first
@@ -624,9 +646,12 @@ def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), 
                 arrays.slopes[row] = vec6(accel, f[0], f[1], f[2], f[3], f[4])
             else:
                 code, new, arrays.slopes[row] = abm6_flyer(arrays, f, consts, flyer_params, amp_up, physics, e, n,
-                                                            up, newest_up, t, j_now, k == start, sensed, base, own)
+                                                            up, newest_up, t, j_now, k == start, sensed, base, own,
+                                                            turned)
         else:
             arrays.slopes[row] = vec3(accel, f[0], f[1])
+        if ti.static(physics.steady_phase):
+            new[2] = theta_next   # (the scheme's sum for it is then dead code)
         if code == PASSAGE_FOUND and (is_bad(new[0]) or is_bad(new[1]) or is_bad(new[2])
                                       or ti.abs(new[1]) > RUNAWAY_SPEED):
             code = CODE_NONFINITE     # caught before a follower reads it: diverged wins
@@ -642,7 +667,9 @@ def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), 
             slot = j_now + 1 - base
             if slot >= length:
                 slot -= length
-            c, s = cos_sin_near(old[4], old[5], old[2], new[2])
+            c, s = turned[0], turned[1]
+            if ti.static(not physics.steady_phase):
+                c, s = cos_sin_near(old[4], old[5], old[2], new[2])
             if (k + 1) % RESYNC_STEPS == 0:
                 c = ti.cos(new[2])
                 s = ti.sin(new[2])
@@ -773,7 +800,7 @@ class KernelArrays(NamedTuple):
     last_uncertified: object  # (E N,) i32: newest knot whose piece is not certified monotone
     slopes: object            # (E N,) vec3 or vec6: past accelerations, newest first (flat, as below)
     form: object              # (E, FORMATION_COLUMNS)
-    flyer: object             # (E N,) vec4: FLYER_COLUMNS (flat, rows as history.flyer_row)
+    flyer: object             # (E N,) flyer_vec: FLYER_COLUMNS (flat, rows as history.flyer_row)
     forcing: object           # (E, K, 6): forcing terms
     status: object            # (E, STATUS_COLUMNS) i32
     event_time: object        # (E,)
@@ -789,7 +816,7 @@ class KernelArrays(NamedTuple):
 
 @ti.kernel
 def advance(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_interval: ND_I32_1, last_uncertified: ND_I32_1,
-            slopes: ti.types.ndarray(ndim=1), form: ND_F64_2, flyer: ND_VEC4_1,
+            slopes: ti.types.ndarray(ndim=1), form: ND_F64_2, flyer: ND_FLYERS,
             forcing: ND_F64_3, status: ND_I32_2, event_time: ND_F64_1,
             flyer_kind: ND_I32_2, flyer_time: ND_F64_2, sep_since: ND_F64_2, control: ND_F64_2, saves: ND_F64_4,
             stats_acc: ND_F64_3, stats_out: ND_F64_4, next_formation: ND_I32_1,

@@ -6,8 +6,8 @@ import pytest
 import flonon_ti as fl
 from flonon_ti.backend import ti
 from flonon_ti.history import (
-    PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, Past, certified_monotone, cos_sin_near, find_passage,
-    latest_root_in_piece, monotone_root, ring_base,
+    PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, RESYNC_STEPS, Past, certified_monotone, cos_sin_near, find_passage,
+    latest_root_in_piece, monotone_root, ring_base, turn_by_step,
 )
 
 vec6 = ti.types.vector(6, ti.f64)
@@ -43,6 +43,18 @@ def passage(knots: ti.types.ndarray(dtype=vec6, ndim=1), x: ti.f64, newest: ti.i
 @ti.kernel
 def rotate(c0: ti.f64, s0: ti.f64, theta0: ti.f64, theta: ti.f64, out: ti.types.ndarray(dtype=ti.f64, ndim=1)):
     out[0], out[1] = cos_sin_near(c0, s0, theta0, theta)
+
+
+@ti.kernel
+def turn_steadily(theta0: ti.f64, step: ti.f64, steps: ti.i32, out: ti.types.ndarray(dtype=ti.f64, ndim=1)):
+    for _ in range(1):
+        theta, c, s = theta0, ti.cos(theta0), ti.sin(theta0)
+        cos_step, sin_step = ti.cos(step), ti.sin(step)
+        for _step in range(steps):
+            theta_next = theta + step
+            c, s = turn_by_step(c, s, theta, theta_next, step, cos_step, sin_step)
+            theta = theta_next
+        out[0], out[1], out[2] = theta, c, s
 
 
 def on_piece(x_of, v_of, h, x):
@@ -150,3 +162,15 @@ def test_rotation_matches_cos_and_sin():
         rotate(np.cos(theta0), np.sin(theta0), theta0, theta0 + d, out)
         c, s = out.to_numpy()
         assert abs(c - np.cos(theta0 + d)) < 4e-16 and abs(s - np.sin(theta0 + d)) < 4e-16
+
+
+def test_a_steady_phase_keeps_the_cosine_of_its_stored_phase():
+    # A steady phase of ~600 rad (100 periods) turned by a tabulated step for
+    # as many steps as lie between fresh cosines: each theta + step rounds by
+    # up to 5.7e-14, which turning by the step alone would accumulate (~1e-12).
+    out = ti.ndarray(ti.f64, shape=(3,))
+    for theta0, step in ((600.3, 2 * np.pi * 0.01), (-3.0, 2 * np.pi * 0.025 * 1.05), (0.0, 0.5)):
+        turn_steadily(theta0, step, RESYNC_STEPS, out)
+        theta, c, s = out.to_numpy()
+        assert abs(theta - (theta0 + RESYNC_STEPS * step)) < 1e-11      # the phase advanced by steps
+        assert abs(c - np.cos(theta)) < 1e-14 and abs(s - np.sin(theta)) < 1e-14

@@ -1,7 +1,7 @@
 """10^5 formations of 10 flyers fit in a few GB (measured, in a fresh process).
 
 At dt = 0.02 and separation_spacing = 1.5 each flyer keeps L = 95 knots of
-48 B (X, U, theta, rate, cos and sin of theta) and 176 B more: 4.7 GB.
+48 B (X, U, theta, rate, cos and sin of theta) and 200 B more: 4.8 GB.
 """
 
 import json
