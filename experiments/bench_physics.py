@@ -30,6 +30,11 @@ from other work on the machine: the medians are noisier than the minima):
 Again on the final tree, quiet (load 0.2):
     built-in 3.133 s (1.6e7 flyer-steps/s), copied 3.134 s: ratio 1.000 (bitwise equal);
     controller 3.430 s: ratio 1.095.
+On 2026-12-18, after the default law's steady phase (load 1.4, once):
+    built-in 2.764 s (1.81e7 flyer-steps/s), copied 2.699 s: ratio 0.977
+    (bitwise equal: the copy's phase law has the default's statements, so it
+    takes the steady path too); controller 3.284 s: ratio 1.188 (a phase law
+    of its own integrates the phase and rotates by a series, as before).
 The copy costs nothing: Taichi inlines the laws, so the copied kernel is the
 built-in one (on a fresh process it came out of Taichi's offline cache in
 under a second, where the controller's kernel compiled for 25 s).

@@ -20,18 +20,19 @@ All ratios come from one run.  Usage:
 
     python experiments/bench_solver.py [--formations 1000] [--jitcdde-formations 8]
 
-Measured on the 2-core development machine, 2026-12-18, one run, nothing else
-running (README, Performance, has the history):
-    ab4  dt 0.01:  1.61 s, 3.10e7 flyer-steps/s, error 1.05e-7;
-                   jitcdde (tol 5e-7, error 9.5e-8) 10.7 ms per formation: 6.6x
-    abm6 dt 0.01:  2.16 s, 2.32e7 flyer-steps/s, error 1.50e-10;
-                   jitcdde (tol 7.9e-10, error 1.46e-10) 78.2 ms: 36.3x
-    abm6 dt 0.025: 0.88 s, 2.28e7 flyer-steps/s, error 7.53e-8;
-                   jitcdde (tol 3.2e-7, error 6.0e-8) 11.9 ms: 13.5x
-    rk4  dt 0.01:  3.74 s, 1.34e7 flyer-steps/s, error 1.99e-9;
-                   jitcdde (tol 1e-8, error 1.85e-9) 37.2 ms: 9.9x
+Measured on the 2-core development machine, 2026-12-18, two runs, nothing
+else running (README, Performance; docs/performance_history.md has earlier ones):
+    ab4  dt 0.01:  1.46 s, 3.43e7 flyer-steps/s, error 1.05e-7;
+                   jitcdde (tol 5e-7, error 9.5e-8) 10.9 ms per formation: 7.5x
+    abm6 dt 0.01:  1.74-1.77 s, 2.82-2.88e7 flyer-steps/s, error 1.50e-10;
+                   jitcdde (tol 7.9e-10, error 1.46e-10) 84.8-90.3 ms: 48.8-50.9x
+    abm6 dt 0.025: 0.72-0.73 s, 2.74-2.76e7 flyer-steps/s, error 7.53e-8;
+                   jitcdde (tol 3.2e-7, error 6.0e-8) 13.1-14.3 ms: 18.1-19.6x
+    rk4  dt 0.01:  3.74-3.77 s, 1.33-1.34e7 flyer-steps/s, error 1.99e-9;
+                   jitcdde (tol 1e-8, error 1.85e-9) 37.6-39.3 ms: 10.1-10.4x
 The targets (4.5e7 flyer-steps/s; 30x at error 1e-7) are missed:
-3.10e7 and 13.5x.  For a change to the kernel, compare trees with
+3.43e7 and 16-20x (jitcdde's own time at a tolerance varies by ~20 % between
+runs).  For a change to the kernel, compare trees with
 experiments/bench_ab.py, which alternates them in fresh processes, and count
 its instructions with experiments/profile_kernel.py (exact, unlike timings
 on this machine).
