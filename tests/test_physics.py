@@ -151,6 +151,43 @@ class WrongSignature(fl.Physics):
         return speed
 
 
+@ti.data_oriented
+class DocumentedSteadyPhase(fl.Physics):
+    @ti.func
+    def phase_rate(self, t, flyer, prescribed_rate, gap, relative_speed, felt_wake, control):
+        """The prescribed rate, said again: still the default law."""
+        return prescribed_rate   # a comment changes nothing either
+
+
+@ti.data_oriented
+class DoubledPhase(fl.Physics):
+    @ti.func
+    def phase_rate(self, t, flyer, prescribed_rate, gap, relative_speed, felt_wake, control):
+        return 2.0 * prescribed_rate
+
+
+def test_only_the_default_phase_law_is_steady():
+    # The steady path turns the phase by a tabulated omega dt: it must be taken
+    # by the default law and its copies, and by no other law.
+    assert fl.Physics().steady_phase and NoInteraction().steady_phase
+    assert CopiedDefaults().steady_phase and DocumentedSteadyPhase().steady_phase
+    assert not SpacingController(0.5).steady_phase and not DoubledPhase().steady_phase
+
+
+def test_a_phase_law_of_its_own_flaps_at_its_own_rate():
+    # A one-flyer run whose law doubles the rate: its heave (through its speed)
+    # must oscillate at twice the frequency of the default's.
+    kw = dict(BASE, n_flyers=1, t_end=20.0, save_every=0.01)
+    spectra = []
+    for physics in (fl.Physics(), DoubledPhase()):
+        u = fl.simulate(physics=physics, **kw).U[0, 1000:, 0]
+        spectra.append(np.abs(np.fft.rfft(u - u.mean())))
+    freqs = np.fft.rfftfreq(1001, d=0.01)
+    peak_default, peak_doubled = (freqs[np.argmax(spec)] for spec in spectra)
+    # Thrust goes with the square of the heave speed: its ripple is at twice the flapping frequency.
+    assert abs(peak_default - 2.0) < 0.1 and abs(peak_doubled - 4.0) < 0.1
+
+
 def test_copied_default_laws_are_bitwise_identical():
     kw = dict(BASE, n_flyers=3, spacing=1.2, tau=2.0, forcing=(fl.AC(1, 0.05, 0.3),))
     default = fl.simulate(**kw)
