@@ -70,7 +70,6 @@ SHIFT, SUM, SUM_SQ, LOW, HIGH = range(5)              # offsets inside a block
 TWO_PI = 2.0 * math.pi
 BIG = 1e300
 vec3 = ti.types.vector(3, ti.f64)
-vec4 = ti.types.vector(4, ti.f64)
 flyer_vec = ti.types.vector(len(FLYER_COLUMNS), ti.f64)   # a row of the flyer table
 vec6 = ti.types.vector(6, ti.f64)   # ABM6's six past accelerations
 
