@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from .forcing import KIND_AC, KIND_DC, KIND_IMPULSE
-from .history import COS_SERIES, RESYNC_STEPS, ROTATION_LIMIT, SIN_SERIES
+from .history import COS_SERIES, MEDIUM_ROTATION, RESYNC_STEPS, ROTATION_LIMIT, SHORT_ROTATION, SIN_SERIES
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem
 from .physics import INV_TWO_PI as _INV_TWO_PI
 
@@ -63,8 +63,15 @@ def _rotate_by(c0, s0, theta0, d):
     x2 = x * x
     x4 = x2 * x2
     S, C = SIN_SERIES, COS_SERIES
-    sin_d = ((S[0] + S[1] * x) + x2 * (S[2] + S[3] * x) + x4 * ((S[4] + S[5] * x) + x2 * S[6])) * d
-    cos_d = (C[0] + C[1] * x) + x2 * (C[2] + C[3] * x) + x4 * ((C[4] + C[5] * x) + x2 * (C[6] + C[7] * x))
+    low_sin = (S[0] + S[1] * x) + x2 * (S[2] + S[3] * x)
+    low_cos = (C[0] + C[1] * x) + x2 * (C[2] + C[3] * x)
+    if abs(d) <= SHORT_ROTATION:        # fewer terms for a small angle, as the kernel takes
+        sin_d, cos_d = (low_sin + x4 * S[4]) * d, low_cos + x4 * C[4]
+    elif abs(d) <= MEDIUM_ROTATION:
+        sin_d, cos_d = (low_sin + x4 * (S[4] + S[5] * x)) * d, low_cos + x4 * (C[4] + C[5] * x)
+    else:
+        sin_d = (low_sin + x4 * ((S[4] + S[5] * x) + x2 * S[6])) * d
+        cos_d = low_cos + x4 * ((C[4] + C[5] * x) + x2 * (C[6] + C[7] * x))
     return c0 * cos_d - s0 * sin_d, s0 * cos_d + c0 * sin_d
 
 
@@ -258,9 +265,8 @@ class Twin:
         """The wake met at time t from flyer up's passage at t_j + sigma h."""
         h = self.h
         k0, k1 = self.past[up].get(j), self.past[up].get(j + 1)
-        _, (a1, a2, a3) = _hermite(k0[2], k0[3], k1[2], k1[3], h, sigma)
-        offset_up = sigma * (a1 + sigma * (a2 + sigma * a3))   # the phase past k0's, as the kernel has it
-        rate_up = k0[3] + sigma * (k1[3] - k0[3])
+        offset_up = sigma * (k1[2] - k0[2])    # the steady phase past k0's, as the kernel has it
+        rate_up = k0[3]
         heave_up = self.amp[up] * rate_up * _INV_TWO_PI * _rotate_by(k0[4], k0[5], k0[2], offset_up)[0]
         delay = t - ((j - self.j0) + sigma) * h
         return heave_up * math.exp(-delay * self.inv_tau) if self.inv_tau > 0 else heave_up

@@ -158,7 +158,14 @@ def wake_from_passage(arrays: ti.template(), consts, physics: ti.template(), e, 
     recorded phase, rate and (if it varies) amplitude.
     """
     h = consts[F_DT]
-    offset_up, rate_up = phase_offset_at(k0, k1, sigma, h)
+    offset_up = 0.0
+    rate_up = k0[3]
+    if ti.static(physics.steady_phase):
+        # Linear between the knots: the Hermite piece of a steady phase differs
+        # from it by a part of the knot phases' rounding (1e-14), and costs more.
+        offset_up = sigma * (k1[2] - k0[2])
+    else:
+        offset_up, rate_up = phase_offset_at(k0, k1, sigma, h)
     amp = amp_up
     if ti.static(physics.varies_amplitude):
         a0 = ring_entry(arrays.amp_hist, e, up, j, length, base)
@@ -651,8 +658,11 @@ def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), 
             arrays.slopes[row] = vec3(accel, f[0], f[1])
         if ti.static(physics.steady_phase):
             new[2] = theta_next   # (the scheme's sum for it is then dead code)
-        if code == PASSAGE_FOUND and (is_bad(new[0]) or is_bad(new[1]) or is_bad(new[2])
-                                      or ti.abs(new[1]) > RUNAWAY_SPEED):
+        # (A speed that is not below the runaway one is also NaN or infinite; a steady phase is finite.)
+        bad = is_bad(new[0]) or not ti.abs(new[1]) <= RUNAWAY_SPEED
+        if ti.static(not physics.steady_phase):
+            bad = bad or is_bad(new[2])
+        if code == PASSAGE_FOUND and bad:
             code = CODE_NONFINITE     # caught before a follower reads it: diverged wins
         if code != PASSAGE_FOUND:
             kind, time = passage_event(arrays, consts, e, n, up, code, j_now, length, base, cyclic)
@@ -753,14 +763,21 @@ def close_window(arrays: ti.template(), consts, e, w):
 
 
 @ti.func
-def advance_formation(arrays: ti.template(), e, first_step, n_steps, save_stride, stats_stride, truncate,
+def advance_formation(given: ti.template(), e, first_step, n_steps, save_stride, stats_stride, truncate,
                       method: ti.template(), physics: ti.template()):
     """Advance formation e from step ``first_step`` by ``n_steps`` steps (one thread)."""
     # The formation's constants, read once into registers: the ndarrays
     # may alias as far as the compiler knows, so reads after stores repeat.
+    # So would the history's sizes (a kernel argument, an array's shape): they
+    # become locals, and the record the functions see carries those.  (Measured
+    # in instructions a flyer-step: 25 fewer for AB4, but 24 more for ABM6,
+    # whose registers they crowd, so ABM6 keeps the reads.)
+    flyers = given.hist.flyers
+    length = given.hist.length
+    arrays = ti.static(given._replace(hist=given.hist._replace(flyers=flyers, length=length))
+                       if method != METHOD_ABM6 else given)
     consts = ti.Vector([arrays.form[e, c] for c in ti.static(range(N_FORMATION_COLUMNS))])
     ctrl = ti.Vector([arrays.control[e, c] for c in ti.static(range(4))])
-    length = arrays.hist.length
     running = arrays.status[e, COL_FROZEN] == 0
     for i in range(n_steps):
         if arrays.status[e, COL_FROZEN] != 0:
