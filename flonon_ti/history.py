@@ -8,7 +8,8 @@ evaluation, and they were the costliest part of a flyer-step.  A steady
 phase (the default law) turns by the same angle every step, so the new knot's
 cosine and sine come from that angle's, tabulated, with no series
 (:func:`turn_by_step`).  The past between knots is the cubic Hermite interpolant of X (with U as its slope)
-and of the flapping phase theta (with its rate), so the wake a follower meets
+and of the flapping phase theta (with its rate; a steady phase's is linear to
+its knots' rounding, and the kernel takes it linear), so the wake a follower meets
 is taken from the upstream flyer's *recorded* kinematics, whatever they were.
 
 The follower meets the wake where the upstream flyer passed its current
@@ -35,7 +36,7 @@ from .backend import ti
 
 __all__ = ["PASSAGE_FOUND", "PASSAGE_AHEAD", "PASSAGE_TOO_OLD", "NEWTON_ITERATIONS", "BISECTIONS",
            "Past", "flyer_row", "ring_base", "ring_slot", "knot", "ring_entry", "put_knot", "find_passage", "phase_offset_at", "certified_monotone",
-           "ROTATION_LIMIT", "SHORT_ROTATION", "MEDIUM_ROTATION", "RESYNC_STEPS", "cos_sin_near", "rotate_by", "turn_by_step"]
+           "ROTATION_LIMIT", "RESYNC_STEPS", "cos_sin_near", "rotate_by", "turn_by_step"]
 
 PASSAGE_FOUND, PASSAGE_AHEAD, PASSAGE_TOO_OLD = 0, 1, 2
 NEWTON_ITERATIONS = 12   # safeguarded Newton, where one Halley step does not suffice
@@ -44,10 +45,6 @@ EPS = 2.220446049250313e-16
 # Rotations by at most this angle use the Taylor series below (error under
 # 1e-17); a larger one (a huge step or phase rate) calls cos and sin.
 ROTATION_LIMIT = 0.5
-# Smaller angles take fewer of its terms, still with an error under 1e-17 (the
-# first term left out, d^10 / 10! and d^12 / 12!, is below 1e-18 there): a
-# step's turn, omega dt, is 0.063 at dt = 0.01 and 0.16 at dt = 0.025.
-SHORT_ROTATION, MEDIUM_ROTATION = 0.07, 0.17
 # Every this many steps a knot's cosine and sine are computed afresh, so that
 # rounding does not accumulate from rotation to rotation.
 RESYNC_STEPS = 64
@@ -344,19 +341,8 @@ def rotate_by(c0, s0, theta0, d):
         x2 = x * x
         x4 = x2 * x2
         S, C = SIN_SERIES, COS_SERIES
-        low_sin = (S[0] + S[1] * x) + x2 * (S[2] + S[3] * x)
-        low_cos = (C[0] + C[1] * x) + x2 * (C[2] + C[3] * x)
-        sin_d = 0.0
-        cos_d = 0.0
-        if ti.abs(d) <= SHORT_ROTATION:
-            sin_d = (low_sin + x4 * S[4]) * d
-            cos_d = low_cos + x4 * C[4]
-        elif ti.abs(d) <= MEDIUM_ROTATION:
-            sin_d = (low_sin + x4 * (S[4] + S[5] * x)) * d
-            cos_d = low_cos + x4 * (C[4] + C[5] * x)
-        else:
-            sin_d = (low_sin + x4 * ((S[4] + S[5] * x) + x2 * S[6])) * d
-            cos_d = low_cos + x4 * ((C[4] + C[5] * x) + x2 * (C[6] + C[7] * x))
+        sin_d = ((S[0] + S[1] * x) + x2 * (S[2] + S[3] * x) + x4 * ((S[4] + S[5] * x) + x2 * S[6])) * d
+        cos_d = (C[0] + C[1] * x) + x2 * (C[2] + C[3] * x) + x4 * ((C[4] + C[5] * x) + x2 * (C[6] + C[7] * x))
         c = c0 * cos_d - s0 * sin_d
         s = s0 * cos_d + c0 * sin_d
     else:

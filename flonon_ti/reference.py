@@ -17,7 +17,7 @@ import math
 import numpy as np
 
 from .forcing import KIND_AC, KIND_DC, KIND_IMPULSE
-from .history import COS_SERIES, MEDIUM_ROTATION, RESYNC_STEPS, ROTATION_LIMIT, SHORT_ROTATION, SIN_SERIES
+from .history import COS_SERIES, RESYNC_STEPS, ROTATION_LIMIT, SIN_SERIES
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem
 from .physics import INV_TWO_PI as _INV_TWO_PI
 
@@ -63,15 +63,8 @@ def _rotate_by(c0, s0, theta0, d):
     x2 = x * x
     x4 = x2 * x2
     S, C = SIN_SERIES, COS_SERIES
-    low_sin = (S[0] + S[1] * x) + x2 * (S[2] + S[3] * x)
-    low_cos = (C[0] + C[1] * x) + x2 * (C[2] + C[3] * x)
-    if abs(d) <= SHORT_ROTATION:        # fewer terms for a small angle, as the kernel takes
-        sin_d, cos_d = (low_sin + x4 * S[4]) * d, low_cos + x4 * C[4]
-    elif abs(d) <= MEDIUM_ROTATION:
-        sin_d, cos_d = (low_sin + x4 * (S[4] + S[5] * x)) * d, low_cos + x4 * (C[4] + C[5] * x)
-    else:
-        sin_d = (low_sin + x4 * ((S[4] + S[5] * x) + x2 * S[6])) * d
-        cos_d = low_cos + x4 * ((C[4] + C[5] * x) + x2 * (C[6] + C[7] * x))
+    sin_d = ((S[0] + S[1] * x) + x2 * (S[2] + S[3] * x) + x4 * ((S[4] + S[5] * x) + x2 * S[6])) * d
+    cos_d = (C[0] + C[1] * x) + x2 * (C[2] + C[3] * x) + x4 * ((C[4] + C[5] * x) + x2 * (C[6] + C[7] * x))
     return c0 * cos_d - s0 * sin_d, s0 * cos_d + c0 * sin_d
 
 

@@ -6,8 +6,8 @@ import pytest
 import flonon_ti as fl
 from flonon_ti.backend import ti
 from flonon_ti.history import (
-    MEDIUM_ROTATION, PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, RESYNC_STEPS, ROTATION_LIMIT, SHORT_ROTATION, Past,
-    certified_monotone, cos_sin_near, find_passage, latest_root_in_piece, monotone_root, ring_base, turn_by_step,
+    PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, RESYNC_STEPS, Past, certified_monotone, cos_sin_near, find_passage,
+    latest_root_in_piece, monotone_root, ring_base, turn_by_step,
 )
 
 vec6 = ti.types.vector(6, ti.f64)
@@ -158,15 +158,10 @@ def test_the_latest_passage_when_the_flyer_moved_backwards():
 
 def test_rotation_matches_cos_and_sin():
     out = ti.ndarray(ti.f64, shape=(2,))
-    # Each series length at the largest angle it takes, and just past it (a
-    # series one term too short there would be off by 1e-15 or more).
-    edges = [limit * scale for limit in (SHORT_ROTATION, MEDIUM_ROTATION, ROTATION_LIMIT) for scale in (1.0, 1.0001)]
-    cases = [(0.3, 0.0), (1.0, 0.063), (-2.0, -0.25), (5.0, 0.5), (0.1, 0.9)] + [(1.3, d) for d in edges] \
-        + [(-0.7, -d) for d in edges]
-    for theta0, d in cases:
+    for theta0, d in ((0.3, 0.0), (1.0, 0.063), (-2.0, -0.25), (5.0, 0.5), (0.1, 0.9)):
         rotate(np.cos(theta0), np.sin(theta0), theta0, theta0 + d, out)
         c, s = out.to_numpy()
-        assert abs(c - np.cos(theta0 + d)) < 4e-16 and abs(s - np.sin(theta0 + d)) < 4e-16, (theta0, d)
+        assert abs(c - np.cos(theta0 + d)) < 4e-16 and abs(s - np.sin(theta0 + d)) < 4e-16
 
 
 def test_a_steady_phase_keeps_the_cosine_of_its_stored_phase():
