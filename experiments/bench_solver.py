@@ -22,17 +22,18 @@ All ratios come from one run.  Usage:
 
 Measured on the 2-core development machine, 2026-12-18, two runs, nothing
 else running (README, Performance; docs/performance_history.md has earlier ones):
-    ab4  dt 0.01:  1.46 s, 3.43e7 flyer-steps/s, error 1.05e-7;
-                   jitcdde (tol 5e-7, error 9.5e-8) 10.9 ms per formation: 7.5x
-    abm6 dt 0.01:  1.74-1.77 s, 2.82-2.88e7 flyer-steps/s, error 1.50e-10;
-                   jitcdde (tol 7.9e-10, error 1.46e-10) 84.8-90.3 ms: 48.8-50.9x
-    abm6 dt 0.025: 0.72-0.73 s, 2.74-2.76e7 flyer-steps/s, error 7.53e-8;
-                   jitcdde (tol 3.2e-7, error 6.0e-8) 13.1-14.3 ms: 18.1-19.6x
-    rk4  dt 0.01:  3.74-3.77 s, 1.33-1.34e7 flyer-steps/s, error 1.99e-9;
-                   jitcdde (tol 1e-8, error 1.85e-9) 37.6-39.3 ms: 10.1-10.4x
+    ab4  dt 0.01:  1.32-1.40 s, 3.57-3.79e7 flyer-steps/s, error 1.05e-7;
+                   jitcdde (tol 5e-7, error 9.5e-8) 11.0-12.2 ms per formation: 7.8-9.3x
+    abm6 dt 0.01:  1.71-1.83 s, 2.73-2.92e7 flyer-steps/s, error 1.50e-10;
+                   jitcdde (tol 7.9e-10, error 1.46e-10) 82.9-99.2 ms: 45.3-58.0x
+    abm6 dt 0.025: 0.71-0.72 s, 2.78-2.82e7 flyer-steps/s, error 7.53e-8;
+                   jitcdde (tol 3.2e-7, error 6.0e-8) 12.1-12.2 ms: 17.0x
+    rk4  dt 0.01:  3.30-3.32 s, 1.51e7 flyer-steps/s, error 1.99e-9;
+                   jitcdde (tol 1e-8, error 1.85e-9) 36.9-38.5 ms: 11.1-11.6x
 The targets (4.5e7 flyer-steps/s; 30x at error 1e-7) are missed:
-3.43e7 and 16-20x (jitcdde's own time at a tolerance varies by ~20 % between
-runs).  For a change to the kernel, compare trees with
+3.57-3.79e7 and 17x (jitcdde's own time at a tolerance varies by 10-20 % between
+runs; experiments/error_budget.py shows where the error at 1e-7 comes from).
+For a change to the kernel, compare trees with
 experiments/bench_ab.py, which alternates them in fresh processes, and count
 its instructions with experiments/profile_kernel.py (exact, unlike timings
 on this machine).
