@@ -769,13 +769,13 @@ def advance_formation(given: ti.template(), e, first_step, n_steps, save_stride,
     # The formation's constants, read once into registers: the ndarrays
     # may alias as far as the compiler knows, so reads after stores repeat.
     # So would the history's sizes (a kernel argument, an array's shape): they
-    # become locals, and the record the functions see carries those, for AB4
-    # (25 instructions a flyer-step fewer; ABM6 took 23 more, the locals
+    # become locals, and the record the functions see carries those (AB4 25
+    # instructions a flyer-step fewer, RK4 10; ABM6 took 23 more, the locals
     # crowding its registers, so it keeps the reads).
     flyers = given.hist.flyers
     length = given.hist.length
     arrays = ti.static(given._replace(hist=given.hist._replace(flyers=flyers, length=length))
-                       if method == METHOD_AB4 else given)
+                       if method != METHOD_ABM6 else given)
     consts = ti.Vector([arrays.form[e, c] for c in ti.static(range(N_FORMATION_COLUMNS))])
     ctrl = ti.Vector([arrays.control[e, c] for c in ti.static(range(4))])
     running = arrays.status[e, COL_FROZEN] == 0
