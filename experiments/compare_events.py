@@ -8,8 +8,9 @@ runs in a fresh process.  Usage:
 
     python experiments/compare_events.py TREE_A TREE_B
 
-Measured 2026-12-18, 24abe93 against the steady-phase tree: the same kinds and
-flyers everywhere, times within 1.8e-11.
+Measured 2026-12-18, 24abe93 against the steady-phase tree (e9d57e2): the same
+kinds and flyers everywhere, times within 1.8e-11; e9d57e2 against the next
+round's tree (the linear steady upstream phase): the same, within 5.7e-12.
 """
 
 import json
