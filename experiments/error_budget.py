@@ -17,10 +17,14 @@ flyer's error follows the leader's, which grows to 5.0e-8 at t = 100.
 """
 
 import argparse
+import os
+import sys
 
 import numpy as np
 
-SYSTEM = dict(m_star=0.16, re_f=1500.0, a_star=0.375)
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from bench_solver import N_FLYERS, SYSTEM, spacings  # noqa: E402  (the benchmark's problem)
+
 REFERENCE_DT = 0.0025
 TIMES = (0.1, 0.3, 0.6, 1.0, 2.0, 3.0, 5.0, 10.0, 20.0, 50.0, 100.0)
 
@@ -34,10 +38,9 @@ def main():
 
     import flonon_ti as fl
     fl.init("cpu")
-    # Formation 0 of the benchmark: the same jittered spacing.
-    s0 = 7 / 6 * (1 + 0.01 * np.random.default_rng(2024).uniform(-1, 1, 1))
+    s0 = spacings(1)   # formation 0 of the benchmark
     save = 0.05   # a whole number of both steps
-    kw = dict(n_flyers=5, t_end=args.periods, save_every=save, spacing=s0[:, None], **SYSTEM)
+    kw = dict(n_flyers=N_FLYERS, t_end=args.periods, save_every=save, spacing=s0[:, None], **SYSTEM)
     ref = fl.simulate(**kw, dt=REFERENCE_DT, method="rk4")
     run = fl.simulate(**kw, dt=args.dt, method=args.method)
     scale = np.max(np.abs(ref.X[0]))

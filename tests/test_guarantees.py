@@ -107,8 +107,10 @@ def test_run_sweep_and_to_hdf5_on_one_output_refuse_each_other(tmp_path):
         long_run.kill()
         long_run.wait()
     assert not os.path.exists(out)                      # the killed run left nothing under the name
-    # The reverse order: a sweep holds the output; a run is refused.
-    longer = SLOW.replace("t_end = 800.0", "t_end = 8000.0")
+    # The reverse order: a sweep holds the output; a run is refused.  Its chunks
+    # take seconds each (2 flyers x 10^5 periods), so it still holds the output
+    # while the refused run's process starts, however fast the kernel.
+    longer = SLOW.replace("t_end = 800.0", "t_end = 100000.0")
     sweep = subprocess.Popen(FLONON + ["sweep", write(tmp_path, longer, "slow.toml"), "-o", out, "--workers", "0",
                                        "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     try:
