@@ -4,10 +4,10 @@ The benchmark (``bench_solver.py``) reports one number per scheme, the largest
 relative position error of formation 0 over 100 periods.  This script splits it:
 the error of each flyer against RK4 at dt = 0.0025 (whose own error is about
 10^-11), at the times given, and the time and flyer where the largest is reached.
-As in the benchmark, errors are relative to the largest |X| of the run, so they
-scale with 1 / ``--periods``.
 It shows whether a scheme's error is made all along or in the start-up
-transient, and how much the chain amplifies the leader's.
+transient, and how much the chain amplifies the leader's.  As in the benchmark,
+errors are relative to the largest |X| of the run, so they scale with
+1 / ``--periods``.
 
     python experiments/error_budget.py [--method abm6] [--dt 0.025] [--periods 100]
 
