@@ -46,8 +46,10 @@ EPS = 2.220446049250313e-16
 # 1e-17); a larger one (a huge step or phase rate) calls cos and sin.
 ROTATION_LIMIT = 0.5
 # Every this many steps a knot's cosine and sine are computed afresh, so that
-# rounding does not accumulate from rotation to rotation.
+# rounding does not accumulate from rotation to rotation.  A power of two, so
+# the kernel tests it with a mask.
 RESYNC_STEPS = 64
+assert RESYNC_STEPS & (RESYNC_STEPS - 1) == 0
 # Taylor coefficients of sin(d)/d and cos(d) in d^2, to d^13 and d^14.
 SIN_SERIES = (1.0, -1.0 / 6.0, 1.0 / 120.0, -1.0 / 5040.0, 1.0 / 362880.0, -1.0 / 39916800.0,
               1.0 / 6227020800.0)
@@ -201,9 +203,13 @@ def latest_root_in_piece(x0, u0, x1, u1, h, x):
 
 
 @ti.func
-def ring_base(j_now, length):
-    """Absolute index of ring slot 0 in the lap holding knot j_now (one division a step)."""
-    return j_now - j_now % length
+def ring_base(j_newest, length):
+    """Absolute index of ring slot 0 in the lap holding the newest knot, j_newest.
+
+    Every knot kept is at most a buffer length older than j_newest, so it
+    lies within one lap before this base: see :func:`ring_slot`.
+    """
+    return j_newest - ti.raw_mod(j_newest, length)   # (j >= 0: C's remainder is Python's)
 
 
 class Past(NamedTuple):
@@ -237,14 +243,13 @@ def ring_row(hist: ti.template(), e, who, slot, length):
 def ring_slot(j, length, base):
     """The ring slot of knot j (absolute index): j - base, wrapped once.
 
-    Valid for every j within a buffer length of the step's base, and free of
-    integer division.
+    ``base`` is :func:`ring_base` of the newest knot, so every knot kept
+    (from a buffer length before the newest) lies in the lap before it or
+    in its own: one test, and free of integer division.
     """
     slot = j - base
     if slot < 0:
         slot += length
-    elif slot >= length:
-        slot -= length
     return slot
 
 
@@ -267,15 +272,15 @@ def put_knot(hist: ti.template(), e, who, slot, length, value):
 
 
 @ti.func
-def find_passage(hist: ti.template(), e, up, x, newest, guess, last_uncertified, length, base, h):
-    """Latest passage of flyer ``up`` through position x.
+def find_passage(hist: ti.template(), e, up, x, newest, oldest, guess, last_uncertified, length, base, h):
+    """Latest passage of flyer ``up`` through position x, between knots ``oldest`` and ``newest``.
 
     Returns (code, j, sigma, k0, k1): the root is at t_j + sigma h in the
     interval [j, j+1], whose knots are k0 and k1.  ``guess`` is the interval
     of the previous root, where the walk starts (it moves a knot or so).
+    ``oldest`` is the oldest knot the ring still holds, or a later one.
     """
     code = PASSAGE_FOUND
-    oldest = newest - length + 1
     lo = ti.max(oldest, last_uncertified + 1)
     j = ti.min(ti.max(guess, lo), newest - 1)
     sigma = 0.0

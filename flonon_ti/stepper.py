@@ -193,7 +193,8 @@ def flyer_rates(arrays: ti.template(), consts, flyer_params, amp_up, physics: ti
         target = x
         if n == 0:
             target = x - consts[F_LENGTH]  # the ring's leader follows flyer N one lap on
-        code, j, sigma, k0, k1 = find_passage(arrays.hist, e, up, target, newest_up, arrays.root_interval[flyer_row(arrays.hist, e, n)],
+        code, j, sigma, k0, k1 = find_passage(arrays.hist, e, up, target, newest_up, newest_up - length + 1,
+                                              arrays.root_interval[flyer_row(arrays.hist, e, n)],
                                               arrays.last_uncertified[flyer_row(arrays.hist, e, up)], length, base, consts[F_DT])
         if code == PASSAGE_TOO_OLD:
             # A stage a whole buffer's span behind the oldest knot fell back that
@@ -440,7 +441,7 @@ def crossing_time(t, h, before, after, threshold):
 
 @ti.func
 def check_events(arrays: ti.template(), consts, e, k, truncate, base):
-    """Thresholds on spacing, gap and speed after the step from t_k (first flyer wins).
+    """Thresholds on spacing, gap and speed after the step from t_k (first flyer wins); True if one froze it.
 
     Collision: the event spacing (initial wavelength) or the gap below its
     threshold.  Separation: the physical spacing above ``separation_spacing``
@@ -464,6 +465,7 @@ def check_events(arrays: ti.template(), consts, e, k, truncate, base):
     # The status table is read again only after an event writes it (every
     # read after a store to any array is a fresh load).
     alive = arrays.status[e, COL_ALIVE]
+    frozen = False
     n = 0
     ahead = vec6(0.0, 0.0, 0.0, 0.0, 0.0, 0.0)   # the knot of flyer n - 1, read by the last pass
     while n < alive:
@@ -512,8 +514,10 @@ def check_events(arrays: ti.template(), consts, e, k, truncate, base):
             if arrays.status[e, COL_FROZEN] != 0:
                 write_state(arrays, e, n_flyers, j_old, length, base)
                 alive = 0
+                frozen = True
         ahead = now
         n += 1
+    return frozen
 
 
 @ti.func
@@ -547,7 +551,13 @@ def sense(arrays: ti.template(), consts, ctrl, physics: ti.template(), amp_up, e
             before = knot(arrays.hist, e, up, j - w, length, base)[0] - knot(arrays.hist, e, n, j - w, length, base)[0]
             relative = (ku[0] - kn[0] - before) / (ti.cast(w, ti.f64) * consts[F_DT])
         if ti.static(physics.senses_wake):
-            code, jw, sigma, k0, k1 = find_passage(arrays.hist, e, up, target, newest, arrays.root_interval[flyer_row(arrays.hist, e, n)] - 1 - delay_steps,
+            # The ring holds the upstream flyer's last `length` knots up to the
+            # step's (up to t_k for the ring leader's flyer N), not up to `newest`.
+            oldest = j + delay_steps + 2 - length
+            if n == 0:
+                oldest -= 1
+            code, jw, sigma, k0, k1 = find_passage(arrays.hist, e, up, target, newest, oldest,
+                                                   arrays.root_interval[flyer_row(arrays.hist, e, n)] - 1 - delay_steps,
                                                    arrays.last_uncertified[flyer_row(arrays.hist, e, up)], length, base, consts[F_DT])
             if code == PASSAGE_FOUND:
                 t_j = ti.cast(j - (length - 1), ti.f64) * consts[F_DT]
@@ -595,18 +605,21 @@ def write_state(arrays: ti.template(), e, n_stepped, j_old, length, base):
 
 
 @ti.func
-def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), e, k, truncate,
+def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), e, k, truncate, base,
                    method: ti.template()):
-    """Advance every live flyer of formation e from t_k to t_{k+1}, leader first."""
+    """Advance every live flyer of formation e from t_k to t_{k+1}, leader first; True if it froze.
+
+    ``base`` is :func:`ring_base` of the knot the step writes, t_{k+1}'s.
+    """
     length = arrays.hist.length
     n_flyers = arrays.hist.flyers
     h = consts[F_DT]
     t = k * h
     j_now = k + length - 1    # knot index of t_k
-    base = ring_base(j_now, length)
     cyclic = consts[F_CYCLIC] > 0.5
     # Only an event changes the flyers alive, and it ends this loop: read them once.
     alive = arrays.status[e, COL_ALIVE]
+    frozen = False
     n = 0
     while n < alive:
         up = upstream_of(n, n_flyers, cyclic)
@@ -669,17 +682,16 @@ def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), 
             record_event(arrays, e, kind, n, time, truncate)
             if arrays.status[e, COL_FROZEN] != 0:
                 write_state(arrays, e, n, j_now, length, base)
+                frozen = True
             n = n_flyers
         else:
             rate, amp = flapping(physics, t + h, n, flyer_params, sensed)
             old = own
             slot = j_now + 1 - base
-            if slot >= length:
-                slot -= length
             c, s = turned[0], turned[1]
             if ti.static(not physics.steady_phase):
                 c, s = cos_sin_near(old[4], old[5], old[2], new[2])
-            if (k + 1) % RESYNC_STEPS == 0:
+            if ((k + 1) & (RESYNC_STEPS - 1)) == 0:   # (a power of two: the remainder)
                 c = ti.cos(new[2])
                 s = ti.sin(new[2])
             put_knot(arrays.hist, e, n, slot, length, vec6(new[0], new[1], new[2], rate, c, s))
@@ -688,12 +700,13 @@ def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), 
             if certified_monotone(old[0], old[1], new[0], new[1], h) == 0:
                 arrays.last_uncertified[row] = j_now
             n += 1
-    if arrays.status[e, COL_FROZEN] == 0:
-        check_events(arrays, consts, e, k, truncate, base)
+    if not frozen:
+        frozen = check_events(arrays, consts, e, k, truncate, base)
+    return frozen
 
 
 @ti.func
-def accumulate_stats(arrays: ti.template(), consts, e, k):
+def accumulate_stats(arrays: ti.template(), consts, e, k, base):
     """Add gaps and speeds at t_{k+1} to the running window sums.
 
     The spacing is accumulated as q = g f_up (a gap in units of the upstream
@@ -704,7 +717,6 @@ def accumulate_stats(arrays: ti.template(), consts, e, k):
     length = arrays.hist.length
     n_flyers = arrays.hist.flyers
     j_new = k + length
-    base = ring_base(j_new - 1, length)
     cyclic = consts[F_CYCLIC] > 0.5
     for n in range(arrays.status[e, COL_ALIVE]):
         u = knot(arrays.hist, e, n, j_new, length, base)[1]
@@ -779,24 +791,28 @@ def advance_formation(given: ti.template(), e, first_step, n_steps, save_stride,
     consts = ti.Vector([arrays.form[e, c] for c in ti.static(range(N_FORMATION_COLUMNS))])
     ctrl = ti.Vector([arrays.control[e, c] for c in ti.static(range(4))])
     running = arrays.status[e, COL_FROZEN] == 0
-    for i in range(n_steps):
-        if arrays.status[e, COL_FROZEN] != 0:
-            break
+    frozen = not running
+    # The ring's base moves a lap every `length` steps: kept here, not divided out each step.
+    base = ring_base(first_step + length, length)
+    i = 0
+    while i < n_steps and not frozen:
         k = first_step + i
-        step_formation(arrays, consts, ctrl, physics, e, k, truncate, method)
-        if arrays.status[e, COL_FROZEN] == 0:
-            if save_stride > 0 and (k + 1) % save_stride == 0:
-                slot = (k + 1) // save_stride
-                base = ring_base(k + length - 1, length)
+        if k + length - base >= length:
+            base += length
+        frozen = step_formation(arrays, consts, ctrl, physics, e, k, truncate, base, method)
+        if not frozen:
+            if save_stride > 0 and ti.raw_mod(k + 1, save_stride) == 0:   # (k >= 0: C's remainder)
+                slot = ti.raw_div(k + 1, save_stride)
                 for n in range(arrays.status[e, COL_ALIVE]):
                     newest = knot(arrays.hist, e, n, k + length, length, base)
                     arrays.saves[e, slot, n, 0] = newest[0]
                     arrays.saves[e, slot, n, 1] = newest[1]
             if stats_stride > 0:
-                accumulate_stats(arrays, consts, e, k)
-                if (k + 1) % stats_stride == 0:
-                    close_window(arrays, consts, e, (k + 1) // stats_stride - 1)
-    if running and arrays.status[e, COL_FROZEN] == 0:
+                accumulate_stats(arrays, consts, e, k, base)
+                if ti.raw_mod(k + 1, stats_stride) == 0:
+                    close_window(arrays, consts, e, ti.raw_div(k + 1, stats_stride) - 1)
+        i += 1
+    if running and not frozen:
         # Not frozen: every live flyer's newest knot is the launch's last (a frozen one wrote its own).
         j_last = first_step + n_steps + length - 1
         write_state(arrays, e, 0, j_last, length, ring_base(j_last, length))

@@ -33,7 +33,7 @@ def passage(knots: ti.types.ndarray(dtype=vec6, ndim=1), x: ti.f64, newest: ti.i
     hist = ti.static(Past(knots=knots, flyers=1, length=knots.shape[0]))
     for _ in range(1):
         length = knots.shape[0]
-        code, j, sigma, k0, k1 = find_passage(hist, 0, 0, x, newest, guess, last_uncertified, length,
+        code, j, sigma, k0, k1 = find_passage(hist, 0, 0, x, newest, newest - length + 1, guess, last_uncertified, length,
                                               ring_base(newest, length), h)
         out[0] = code
         out[1] = j
