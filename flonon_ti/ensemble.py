@@ -22,6 +22,7 @@ import numpy as np
 from . import backend
 from .backend import ti
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem, config_text
+from .lockstep import LANES, START as LOCKSTEP_START, advance_lockstep
 from .physics import Physics
 from .result import Result
 from .stepper import (
@@ -156,6 +157,19 @@ def _device_arrays(problem: Problem, physics: Physics, alloc: _Allocation) -> Ke
         stats_acc=stats_acc, stats_out=stats_out, next_formation=alloc.empty(ti.i32, (1,)))
 
 
+# The lockstep kernel serves the runs it covers (flonon_ti.lockstep); False
+# makes every run take the scalar kernel (the tests compare the two).
+LOCKSTEP = True
+
+
+def lockstep_applies(problem: Problem, physics: Physics) -> bool:
+    """True when the lockstep kernel covers the run: the paper's laws, AB4, an open chain, no forcing or decay."""
+    return bool(LOCKSTEP and backend.current_arch() == "cpu" and type(physics) is Physics
+                and problem.method == "ab4" and problem.geometry == "open" and not problem.stats_stride
+                and problem.n_formations >= LANES and not np.any(problem.forcing[..., 0] != 0)
+                and not np.any(problem.form[:, FORMATION_COLUMNS["inv_tau"]] != 0.0))
+
+
 def run(problem: Problem, physics: "Physics | None" = None, progress: bool = False) -> Result:
     """Advance ``problem`` to its end and return the :class:`Result`."""
     backend.ensure_initialized()
@@ -167,6 +181,7 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     # (Taichi's CPU loop does not split a range of a few iterations, so a
     # handful of lanes runs on at most that many threads): only for a limit
     # below the machine's cores, e.g. one thread per sweep worker.
+    kernel = advance_lockstep if lockstep_applies(problem, physics) else advance
     n_lanes = e
     limit = backend.thread_limit()
     if backend.current_arch() == "cpu" and limit < backend.core_count() and limit < e:
@@ -174,19 +189,23 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
 
     def launch(first, steps):
         arrays.next_formation.fill(n_lanes)
-        advance(**arrays._asdict(), first_step=first, n_steps=steps, save_stride=problem.save_stride,
+        kernel(**arrays._asdict(), first_step=first, n_steps=steps, save_stride=problem.save_stride,
                 stats_stride=problem.stats_stride, truncate=int(problem.truncate), n_lanes=n_lanes,
                 history_length=problem.history_length,
                 method=METHODS[problem.method], physics=physics)
 
     # The first launch is one step: it is the one that may compile, so the
     # notice covers it and the bar's rate and ETA start after it.
-    with _compile_notice(progress, (problem.method, id(physics))):
+    with _compile_notice(progress, (problem.method, id(physics), kernel)):
         launch(0, min(1, problem.n_steps))
     chunk = max(1, min(problem.n_steps, FLYER_STEPS_PER_LAUNCH // max(1, e * problem.n_flyers)))
     bar = _progress_bar(problem, progress)
-    for first in range(min(1, problem.n_steps), problem.n_steps, chunk):
-        steps = min(chunk, problem.n_steps - first)
+    starts = list(range(min(1, problem.n_steps), problem.n_steps, chunk))
+    if kernel is advance_lockstep and problem.n_steps > LOCKSTEP_START:
+        # AB4's RK4 start is scalar code: a launch of its own, so the next one runs in lockstep.
+        starts = sorted({first for first in starts if first > LOCKSTEP_START} | {min(1, problem.n_steps), LOCKSTEP_START})
+    for first, end in zip(starts, starts[1:] + [problem.n_steps]):
+        steps = end - first
         launch(first, steps)
         if bar is not None:
             bar.update(steps)

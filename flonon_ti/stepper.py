@@ -605,11 +605,13 @@ def write_state(arrays: ti.template(), e, n_stepped, j_old, length, base):
 
 
 @ti.func
-def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), e, k, truncate, base,
+def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), e, k, truncate, base, first_flyer,
                    method: ti.template()):
     """Advance every live flyer of formation e from t_k to t_{k+1}, leader first; True if it froze.
 
     ``base`` is :func:`ring_base` of the knot the step writes, t_{k+1}'s.
+    Flyers before ``first_flyer`` have taken this step already (the
+    lockstep kernel hands a formation over within a step).
     """
     length = arrays.hist.length
     n_flyers = arrays.hist.flyers
@@ -620,7 +622,7 @@ def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), 
     # Only an event changes the flyers alive, and it ends this loop: read them once.
     alive = arrays.status[e, COL_ALIVE]
     frozen = False
-    n = 0
+    n = first_flyer
     while n < alive:
         up = upstream_of(n, n_flyers, cyclic)
         newest_up = j_now + 1         # the upstream flyer has finished this step ...
@@ -775,9 +777,12 @@ def close_window(arrays: ti.template(), consts, e, w):
 
 
 @ti.func
-def advance_formation(given: ti.template(), e, first_step, n_steps, save_stride, stats_stride, truncate,
+def advance_formation(given: ti.template(), e, first_step, first_flyer, n_steps, save_stride, stats_stride, truncate,
                       method: ti.template(), physics: ti.template()):
-    """Advance formation e from step ``first_step`` by ``n_steps`` steps (one thread)."""
+    """Advance formation e from step ``first_step`` by ``n_steps`` steps (one thread).
+
+    In the first step, flyers before ``first_flyer`` have taken it already.
+    """
     # The formation's constants, read once into registers: the ndarrays
     # may alias as far as the compiler knows, so reads after stores repeat.
     # So would the history's sizes (a kernel argument, an array's shape): they
@@ -799,7 +804,8 @@ def advance_formation(given: ti.template(), e, first_step, n_steps, save_stride,
         k = first_step + i
         if k + length - base >= length:
             base += length
-        frozen = step_formation(arrays, consts, ctrl, physics, e, k, truncate, base, method)
+        frozen = step_formation(arrays, consts, ctrl, physics, e, k, truncate, base, first_flyer if i == 0 else 0,
+                                method)
         if not frozen:
             if save_stride > 0 and ti.raw_mod(k + 1, save_stride) == 0:   # (k >= 0: C's remainder)
                 slot = ti.raw_div(k + 1, save_stride)
@@ -846,6 +852,11 @@ class KernelArrays(NamedTuple):
     next_formation: object    # (1,) i32: the next formation a free lane takes
 
 
+def kernel_arrays(hist, history_length, **named) -> KernelArrays:
+    """The record a kernel builds from its array arguments: by keyword, so no order can slip."""
+    return KernelArrays(hist=Past(knots=hist, flyers=named["state"].shape[1], length=history_length), **named)
+
+
 @ti.kernel
 def advance(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_interval: ND_I32_1, last_uncertified: ND_I32_1,
             slopes: ti.types.ndarray(ndim=1), form: ND_F64_2, flyer: ND_FLYERS,
@@ -863,17 +874,15 @@ def advance(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_interval: N
     holds it, starting at ``n_lanes``).  With one lane per formation this is
     the plain parallel loop; fewer lanes cap the threads without recompiling.
     """
-    # The one place the arrays are named: by keyword, so no order can slip.
-    arrays = ti.static(KernelArrays(
-        state=state, hist=Past(knots=hist, flyers=state.shape[1], length=history_length), amp_hist=amp_hist,
-        root_interval=root_interval, last_uncertified=last_uncertified,
+    arrays = ti.static(kernel_arrays(
+        state=state, hist=hist, amp_hist=amp_hist, root_interval=root_interval, last_uncertified=last_uncertified,
         slopes=slopes, form=form, flyer=flyer, forcing=forcing, status=status, event_time=event_time,
         flyer_kind=flyer_kind, flyer_time=flyer_time, sep_since=sep_since, control=control, saves=saves,
-        stats_acc=stats_acc, stats_out=stats_out, next_formation=next_formation))
+        stats_acc=stats_acc, stats_out=stats_out, next_formation=next_formation, history_length=history_length))
     for lane in range(n_lanes):
         e = lane
         while e < state.shape[0]:
-            advance_formation(arrays, e, first_step, n_steps, save_stride, stats_stride, truncate, method, physics)
+            advance_formation(arrays, e, first_step, 0, n_steps, save_stride, stats_stride, truncate, method, physics)
             e = state.shape[0]
             if n_lanes < state.shape[0]:
                 e = ti.atomic_add(next_formation[0], 1)

@@ -1,0 +1,314 @@
+"""The AB4 kernel for the paper's model: eight formations side by side in one thread.
+
+The stepping kernel (:mod:`flonon_ti.stepper`) advances one formation per
+thread in scalar code.  This kernel advances groups of ``LANES`` formations
+in lockstep, each flyer-step written without branches (a select where the
+scalar step branches), so that the compiler makes vector instructions of the
+eight lanes (AVX-512 on the development machine; the knot reads become
+gathers).  It does the scalar step's arithmetic in the same order, so its
+results are the same to the bit (``tests/test_lockstep.py``).
+
+It covers the common path only: the default :class:`~flonon_ti.physics.Physics`,
+an open chain, no forcing, no wake decay, AB4 past its RK4 start, no window
+statistics (``ensemble.run`` chooses the scalar kernel otherwise).  Within
+it, a flyer-step stays on the path when the delay root's walk moves at most a
+knot either way, the rotation is within its series, and no step-end threshold
+is crossed (the safeguarded Newton of the root, which every follower needs
+about once a period, is done masked).  A formation whose step leaves the path
+is handed to the scalar code at that flyer, which finishes the step, records
+any event and takes the formation to the launch's end.  Formations beyond the
+last whole group take the scalar code throughout.
+
+The stores come last in a flyer-step, each lane's behind a test of its
+own: the arithmetic before them stays one straight block.  (Unconditional
+stores, a lane off the path writing into a spare row, were 10 % faster on one
+thread, but on two the threads' writes to the one spare row fought over its
+cache line.)
+"""
+
+from .backend import ti
+from .history import COS_SERIES, EPS, NEWTON_ITERATIONS, RESYNC_STEPS, ROTATION_LIMIT, SIN_SERIES, ring_base
+from .params import FLYER_COLUMNS, FORMATION_COLUMNS
+from .physics import INV_TWO_PI
+from .schemes import AB4
+from .stepper import (
+    COL_ALIVE, COL_FROZEN, METHOD_AB4, ND_F64_1, ND_F64_2, ND_F64_3, ND_F64_4, ND_FLYERS, ND_I32_1, ND_I32_2,
+    ND_KNOTS, ND_VEC3, NOT_PENDING, RUNAWAY_SPEED, TWO_PI, advance_formation, kernel_arrays, rk4_steps_first,
+    vec3, vec6, write_state,
+)
+
+__all__ = ["LANES", "advance_lockstep"]
+
+LANES = 8
+lane_f64 = ti.types.vector(LANES, ti.f64)
+lane_i32 = ti.types.vector(LANES, ti.i32)
+START = rk4_steps_first(METHOD_AB4)    # AB4's RK4 start is the scalar code's
+P_INV_MASS, P_AMP, P_OMEGA = FLYER_COLUMNS["inv_mass"], FLYER_COLUMNS["amplitude"], FLYER_COLUMNS["omega"]
+P_PERIOD_STEPS, P_PHASE_STEP = FLYER_COLUMNS["period_steps"], FLYER_COLUMNS["phase_step"]
+P_COS_STEP, P_SIN_STEP = FLYER_COLUMNS["cos_step"], FLYER_COLUMNS["sin_step"]
+S, C = SIN_SERIES, COS_SERIES
+
+
+@ti.func
+def gather(array: ti.template(), rows, column: ti.template()):
+    """The lanes' entry ``column`` of a vector ndarray's rows."""
+    return lane_f64([array[rows[m]][column] for m in ti.static(range(LANES))])
+
+
+@ti.func
+def any_off(flags):
+    """True if some lane's flag is 0."""
+    off = 0
+    for m in ti.static(range(LANES)):
+        off |= 1 - flags[m]
+    return off != 0
+
+
+@ti.func
+def any_on(flags):
+    """True if some lane's flag is 1."""
+    on = 0
+    for m in ti.static(range(LANES)):
+        on |= flags[m]
+    return on != 0
+
+
+@ti.func
+def lane_value(values, m):
+    """Lane m of ``values``, m known only at run time."""
+    value = values[0]
+    for mm in ti.static(range(1, LANES)):
+        if m == mm:
+            value = values[mm]
+    return value
+
+
+@ti.func
+def per_lane(form: ti.template(), e, column: ti.template()):
+    """The lanes' formation-table column."""
+    return lane_f64([form[e[m], FORMATION_COLUMNS[column]] for m in ti.static(range(LANES))])
+
+
+@ti.func
+def slot_of(j, base, length):
+    """history.ring_slot for the lanes' knots j."""
+    slot = j - base
+    return slot + ti.select(slot < 0, length, 0)
+
+
+@ti.func
+def delay_root(ok, x, x0, v0, x1, v1, h):
+    """history.monotone_root for the lanes: the Halley step where it is accepted, else the safeguarded Newton."""
+    d = x1 - x0
+    a1 = h * v0
+    a2 = 3.0 * d - 2.0 * a1 - h * v1
+    a3 = -2.0 * d + a1 + h * v1
+    c0 = x0 - x
+    inv_d = 1.0 / d
+    tol = 4.0 * EPS * (1.0 + (ti.abs(x) + ti.abs(x0)) * inv_d)
+    t = -c0 * inv_d
+    r = t * (t - 1.0) * (a2 + a3 * (t + 1.0))
+    dr = a1 + t * (2.0 * a2 + 3.0 * a3 * t)
+    ddr = 2.0 * a2 + 6.0 * a3 * t
+    den = 2.0 * dr * dr - r * ddr
+    step = 2.0 * r * dr / den
+    sigma = t - step
+    size = ti.abs(step)
+    accepted = (den > 0.0) & (dr > 0.0) & (sigma >= 0.0) & (sigma <= 1.0)
+    accepted &= (0.25 * ddr * ddr + ti.abs(a3) * dr) * size * size * size <= tol * dr * dr
+    done = accepted | (ok == 0)
+    if any_off(done):
+        s = ti.min(ti.max(t - r * inv_d, 0.0), 1.0)
+        lo = lane_f64(0.0)
+        hi = lane_f64(1.0)
+        it = 0
+        while it < NEWTON_ITERATIONS and any_off(done):
+            res = c0 + s * (a1 + s * (a2 + s * a3))
+            done |= res == 0.0
+            below = res < 0.0
+            lo = ti.select((done == 0) & below, s, lo)
+            hi = ti.select((done == 0) & (below == 0), s, hi)
+            slope = a1 + s * (2.0 * a2 + 3.0 * s * a3)
+            trial = s - res / slope
+            newton = (slope > 0.0) & (trial >= lo) & (trial <= hi)
+            s_new = ti.select(newton, trial, 0.5 * (lo + hi))
+            moved = ti.abs(s_new - s)
+            converged = (moved <= tol) | (newton & (ti.abs(a2 + 3.0 * a3 * s) * moved * moved <= tol * slope))
+            s = ti.select(done, s, s_new)
+            done |= converged
+            it += 1
+        sigma = ti.select(accepted, sigma, s)
+    return sigma
+
+
+@ti.func
+def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride):
+    """Advance group g's formations by ``n_steps`` steps from ``first_step`` while they stay on the path.
+
+    Returns (on the path to the end, the step and flyer where each other
+    lane left it): the scalar code takes those on from there.
+    """
+    length = arrays.hist.length
+    n_flyers = arrays.hist.flyers
+    e = lane_i32([g * LANES + m for m in ti.static(range(LANES))])
+    h = per_lane(arrays.form, e, "dt")
+    a = per_lane(arrays.form, e, "thrust")
+    b = per_lane(arrays.form, e, "drag")
+    collision_product = per_lane(arrays.form, e, "collision_spacing") * (TWO_PI * per_lane(arrays.form, e, "reference_speed"))
+    collision_gap = per_lane(arrays.form, e, "collision_gap")
+    separation_factor = per_lane(arrays.form, e, "separation_spacing") * TWO_PI
+    stall_speed = per_lane(arrays.form, e, "stall_speed")
+    w = h / AB4.denominator
+    c = AB4.predictor
+    # A lane steps here while its formation is whole and running; left_step and
+    # left_flyer say where the scalar code takes over.
+    active = lane_i32([ti.select((arrays.status[e[m], COL_FROZEN] == 0) & (arrays.status[e[m], COL_ALIVE] == n_flyers)
+                                 & (first_step >= START), 1, 0) for m in ti.static(range(LANES))])
+    left_step = lane_i32(first_step)
+    left_flyer = lane_i32(0)
+    i = 0
+    while i < n_steps and any_on(active):
+        k = first_step + i
+        j_now = k + length - 1
+        base = ring_base(j_now + 1, length)
+        up_x_new = lane_f64(0.0)       # the upstream flyer's new position and rate, for the bond checks
+        up_rate_new = lane_f64(0.0)
+        n = 0
+        while n < n_flyers:
+            row = e * n_flyers + n
+            ring = row * length
+            own = ring + slot_of(j_now, base, length)
+            x, u, theta = gather(arrays.hist.knots, own, 0), gather(arrays.hist.knots, own, 1), gather(arrays.hist.knots, own, 2)
+            cos_own, sin_own = gather(arrays.hist.knots, own, 4), gather(arrays.hist.knots, own, 5)
+            inv_mass, amp, omega = gather(arrays.flyer, row, P_INV_MASS), gather(arrays.flyer, row, P_AMP), gather(arrays.flyer, row, P_OMEGA)
+            ok = active
+            wake = lane_f64(0.0)
+            if n > 0:
+                up = row - 1
+                up_ring = up * length
+                newest = j_now + 1
+                lo = ti.max(newest - length + 1, lane_i32([arrays.last_uncertified[up[m]] for m in ti.static(range(LANES))]) + 1)
+                j = ti.min(ti.max(lane_i32([arrays.root_interval[row[m]] for m in ti.static(range(LANES))]), lo), newest - 1)
+                # The scalar walk, where the passage moved at most a knot: one move either way.
+                x_at_j = gather(arrays.hist.knots, up_ring + slot_of(j, base, length), 0)
+                x_after = gather(arrays.hist.knots, up_ring + slot_of(j + 1, base, length), 0)
+                j += ti.select(x_after < x, 1, 0) - ti.select(x_at_j > x, 1, 0)
+                k0 = up_ring + slot_of(j, base, length)
+                k1 = up_ring + slot_of(j + 1, base, length)
+                x0, v0, theta0 = gather(arrays.hist.knots, k0, 0), gather(arrays.hist.knots, k0, 1), gather(arrays.hist.knots, k0, 2)
+                rate0, c0, s0 = gather(arrays.hist.knots, k0, 3), gather(arrays.hist.knots, k0, 4), gather(arrays.hist.knots, k0, 5)
+                x1, v1, theta1 = gather(arrays.hist.knots, k1, 0), gather(arrays.hist.knots, k1, 1), gather(arrays.hist.knots, k1, 2)
+                ok &= (lo < newest) & (j >= lo) & (j + 1 <= newest) & (x0 <= x) & (x1 >= x)
+                sigma = delay_root(ok, x, x0, v0, x1, v1, h)
+                # The upstream heave at the passage (stepper.wake_from_passage: steady phase, no decay).
+                offset = sigma * (theta1 - theta0)
+                ok &= ti.abs(offset) <= ROTATION_LIMIT
+                q = offset * offset
+                q2 = q * q
+                q4 = q2 * q2
+                sin_d = ((S[0] + S[1] * q) + q2 * (S[2] + S[3] * q) + q4 * ((S[4] + S[5] * q) + q2 * S[6])) * offset
+                cos_d = (C[0] + C[1] * q) + q2 * (C[2] + C[3] * q) + q4 * ((C[4] + C[5] * q) + q2 * (C[6] + C[7] * q))
+                cos_up = ti.select(offset == 0.0, c0, c0 * cos_d - s0 * sin_d)
+                wake = gather(arrays.flyer, up, P_AMP) * rate0 * INV_TWO_PI * cos_up
+                for m in ti.static(range(LANES)):
+                    if ok[m]:
+                        arrays.root_interval[row[m]] = j[m] + 1
+            # stepper.flyer_rates and ab4_flyer, with Physics' laws and no force.
+            relative = amp * omega * INV_TWO_PI * cos_own - wake
+            accel = (a * relative * relative - b * ti.sqrt(ti.abs(u)) * u + a * 0.0) * inv_mass
+            f = [gather(arrays.slopes, row, m) for m in ti.static(range(3))]
+            u_past = [gather(arrays.hist.knots, ring + slot_of(j_now - m, base, length), 1) for m in ti.static(range(1, 4))]
+            x_new = (x + w * (c[1] * u_past[0] + c[2] * u_past[1] + c[3] * u_past[2])) + (w * c[0]) * u
+            u_new = (u + w * (c[1] * f[0] + c[2] * f[1] + c[3] * f[2])) + (w * c[0]) * accel
+            phase_step = gather(arrays.flyer, row, P_PHASE_STEP)
+            theta_new = theta + phase_step
+            cos_step, sin_step = gather(arrays.flyer, row, P_COS_STEP), gather(arrays.flyer, row, P_SIN_STEP)
+            cos_new = cos_own * cos_step - sin_own * sin_step
+            sin_new = sin_own * cos_step + cos_own * sin_step
+            rounding = (theta_new - theta) - phase_step
+            cos_new, sin_new = cos_new - sin_new * rounding, sin_new + cos_new * rounding
+            if ((k + 1) & (RESYNC_STEPS - 1)) == 0:
+                for m in ti.static(range(LANES)):
+                    cos_new[m], sin_new[m] = ti.cos(theta_new[m]), ti.sin(theta_new[m])
+            ok &= (ti.abs(x_new) <= 1e300) & (ti.abs(u_new) <= RUNAWAY_SPEED)
+            # This flyer's step-end checks (stepper.check_events): a threshold crossed leaves the path.
+            ok &= u_new > stall_speed
+            if n > 0:
+                gap = up_x_new - x_new
+                ok &= (gap * up_rate_new >= collision_product) & (gap >= collision_gap)
+                period = lane_i32([ti.cast(arrays.flyer[row[m] - 1][P_PERIOD_STEPS], ti.i32) for m in ti.static(range(LANES))])
+                flown = up_x_new - gather(arrays.hist.knots, (row - 1) * length + slot_of(j_now + 1 - period, base, length), 0)
+                ok &= (flown > 0.0) & (gap * up_rate_new * (ti.cast(period, ti.f64) * h) <= separation_factor * flown)
+                ok &= lane_f64([arrays.sep_since[e[m], n] for m in ti.static(range(LANES))]) == NOT_PENDING
+            moved = x_new - x
+            certified = (moved > 0.0) & (u >= 0.0) & (u_new >= 0.0) & ((h * u) ** 2 + (h * u_new) ** 2 <= 9.0 * moved * moved)
+            knots = ring + (j_now + 1 - base)
+            for m in ti.static(range(LANES)):
+                if ok[m]:
+                    arrays.hist.knots[knots[m]] = vec6(x_new[m], u_new[m], theta_new[m], omega[m], cos_new[m], sin_new[m])
+                    arrays.slopes[row[m]] = vec3(accel[m], f[0][m], f[1][m])
+                    if certified[m] == 0:
+                        arrays.last_uncertified[row[m]] = j_now
+            leaving = active & (ok == 0)
+            left_step = ti.select(leaving, k, left_step)
+            left_flyer = ti.select(leaving, n, left_flyer)
+            active = ok
+            up_x_new = x_new
+            up_rate_new = omega
+            n += 1
+        if save_stride > 0 and ti.raw_mod(k + 1, save_stride) == 0:
+            slot = ti.raw_div(k + 1, save_stride)
+            for m in ti.static(range(LANES)):
+                if active[m]:
+                    for f_n in range(n_flyers):
+                        newest_knot = arrays.hist.knots[(e[m] * n_flyers + f_n) * length + (j_now + 1 - base)]
+                        arrays.saves[e[m], slot, f_n, 0] = newest_knot[0]
+                        arrays.saves[e[m], slot, f_n, 1] = newest_knot[1]
+        i += 1
+    return active, left_step, left_flyer
+
+
+@ti.kernel
+def advance_lockstep(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_interval: ND_I32_1,
+                     last_uncertified: ND_I32_1, slopes: ti.types.ndarray(dtype=vec3, ndim=1), form: ND_F64_2,
+                     flyer: ND_FLYERS, forcing: ND_F64_3, status: ND_I32_2, event_time: ND_F64_1,
+                     flyer_kind: ND_I32_2, flyer_time: ND_F64_2, sep_since: ND_F64_2, control: ND_F64_2,
+                     saves: ND_F64_4, stats_acc: ND_F64_3, stats_out: ND_F64_4, next_formation: ND_I32_1,
+                     first_step: ti.i32, n_steps: ti.i32, save_stride: ti.i32, stats_stride: ti.i32,
+                     truncate: ti.i32, n_lanes: ti.i32, history_length: ti.i32, method: ti.template(),
+                     physics: ti.template()):
+    """:func:`flonon_ti.stepper.advance` for the common path: the same arguments, the same results."""
+    arrays = ti.static(kernel_arrays(
+        state=state, hist=hist, amp_hist=amp_hist, root_interval=root_interval, last_uncertified=last_uncertified,
+        slopes=slopes, form=form, flyer=flyer, forcing=forcing, status=status, event_time=event_time,
+        flyer_kind=flyer_kind, flyer_time=flyer_time, sep_since=sep_since, control=control, saves=saves,
+        stats_acc=stats_acc, stats_out=stats_out, next_formation=next_formation, history_length=history_length))
+    # Over formations, as advance: a group is the item of its first formation
+    # (Taichi's CPU loop hands a thread a block of consecutive iterations, so
+    # the groups spread over the threads as advance's formations do).
+    for lane in range(n_lanes):
+        e = lane
+        while e < state.shape[0]:
+            n_grouped = state.shape[0] - state.shape[0] % LANES
+            j_last = first_step + n_steps + history_length - 1
+            first = e
+            count = 0
+            on_path = lane_i32(0)
+            left_step = lane_i32(first_step)
+            left_flyer = lane_i32(0)
+            if e >= n_grouped:
+                count = 1                     # a left-over formation: all scalar
+            elif e % LANES == 0:
+                count = LANES
+                on_path, left_step, left_flyer = step_group(arrays, e // LANES, first_step, n_steps, save_stride)
+            # One call site of the scalar code, for every formation off the path.
+            for m in range(count):
+                if lane_value(on_path, m) != 0:
+                    write_state(arrays, first + m, 0, j_last, history_length, ring_base(j_last, history_length))
+                else:
+                    at = lane_value(left_step, m)
+                    advance_formation(arrays, first + m, at, lane_value(left_flyer, m), first_step + n_steps - at,
+                                      save_stride, 0, truncate, METHOD_AB4, physics)
+            e = state.shape[0]
+            if n_lanes < state.shape[0]:
+                e = ti.atomic_add(next_formation[0], 1)
