@@ -22,7 +22,7 @@ import numpy as np
 from . import backend
 from .backend import ti
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem, config_text
-from .lockstep import LANES, START as LOCKSTEP_START, advance_lockstep
+from .lockstep import LANES, advance_lockstep, start_of
 from .physics import Physics
 from .result import Result
 from .stepper import (
@@ -163,9 +163,9 @@ LOCKSTEP = True
 
 
 def lockstep_applies(problem: Problem, physics: Physics) -> bool:
-    """True when the lockstep kernel covers the run: the paper's laws, AB4, an open chain, no forcing or decay."""
+    """True when the lockstep kernel covers the run: the paper's laws, AB4 or ABM6, an open chain, no forcing or decay."""
     return bool(LOCKSTEP and backend.current_arch() == "cpu" and type(physics) is Physics
-                and problem.method == "ab4" and problem.geometry == "open" and not problem.stats_stride
+                and problem.method in ("ab4", "abm6") and problem.geometry == "open" and not problem.stats_stride
                 and problem.n_formations >= LANES and not np.any(problem.forcing[..., 0] != 0)
                 and not np.any(problem.form[:, FORMATION_COLUMNS["inv_tau"]] != 0.0))
 
@@ -201,9 +201,10 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     chunk = max(1, min(problem.n_steps, FLYER_STEPS_PER_LAUNCH // max(1, e * problem.n_flyers)))
     bar = _progress_bar(problem, progress)
     starts = list(range(min(1, problem.n_steps), problem.n_steps, chunk))
-    if kernel is advance_lockstep and problem.n_steps > LOCKSTEP_START:
-        # AB4's RK4 start is scalar code: a launch of its own, so the next one runs in lockstep.
-        starts = sorted({first for first in starts if first > LOCKSTEP_START} | {min(1, problem.n_steps), LOCKSTEP_START})
+    lockstep_start = start_of(METHODS[problem.method])
+    if kernel is advance_lockstep and problem.n_steps > lockstep_start:
+        # The start is scalar code: a launch of its own, so the next one runs in lockstep.
+        starts = sorted({first for first in starts if first > lockstep_start} | {min(1, problem.n_steps), lockstep_start})
     for first, end in zip(starts, starts[1:] + [problem.n_steps]):
         steps = end - first
         launch(first, steps)

@@ -30,10 +30,11 @@ from .backend import ti
 from .history import COS_SERIES, EPS, NEWTON_ITERATIONS, RESYNC_STEPS, ROTATION_LIMIT, SIN_SERIES, ring_base
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS
 from .physics import INV_TWO_PI
-from .schemes import AB4
+from .schemes import AB4, ABM6
 from .stepper import (
-    COL_ALIVE, COL_FROZEN, METHOD_AB4, ND_F64_1, ND_F64_2, ND_F64_3, ND_F64_4, ND_FLYERS, ND_I32_1, ND_I32_2,
-    ND_KNOTS, ND_VEC3, NOT_PENDING, RUNAWAY_SPEED, TWO_PI, advance_formation, kernel_arrays, rk4_steps_first,
+    COL_ALIVE, COL_FROZEN, METHOD_AB4, METHOD_ABM6, ND_F64_1, ND_F64_2, ND_F64_3, ND_F64_4, ND_FLYERS, ND_I32_1, ND_I32_2,
+    ND_KNOTS, ND_VEC3, NOT_PENDING, RUNAWAY_SPEED, TWO_PI, ab6_sum, advance_formation, am6_known_sum, kernel_arrays,
+    rk4_steps_first,
     vec3, vec6, write_state,
 )
 
@@ -42,7 +43,15 @@ __all__ = ["LANES", "advance_lockstep"]
 LANES = 8
 lane_f64 = ti.types.vector(LANES, ti.f64)
 lane_i32 = ti.types.vector(LANES, ti.i32)
-START = rk4_steps_first(METHOD_AB4)    # AB4's RK4 start is the scalar code's
+# The schemes it runs, and their past accelerations kept.
+SCHEME = {METHOD_AB4: AB4, METHOD_ABM6: ABM6}
+DEPTH = {METHOD_AB4: 3, METHOD_ABM6: 6}
+AM6 = ABM6.corrector
+
+
+def start_of(method) -> int:
+    """The first step it takes: the RK4 start is the scalar code's, and so is ABM6's first step after it."""
+    return rk4_steps_first(method) + (1 if method == METHOD_ABM6 else 0)
 P_INV_MASS, P_AMP, P_OMEGA = FLYER_COLUMNS["inv_mass"], FLYER_COLUMNS["amplitude"], FLYER_COLUMNS["omega"]
 P_PERIOD_STEPS, P_PHASE_STEP = FLYER_COLUMNS["period_steps"], FLYER_COLUMNS["phase_step"]
 P_COS_STEP, P_SIN_STEP = FLYER_COLUMNS["cos_step"], FLYER_COLUMNS["sin_step"]
@@ -142,7 +151,7 @@ def delay_root(ok, x, x0, v0, x1, v1, h):
 
 
 @ti.func
-def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride):
+def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, method: ti.template()):
     """Advance group g's formations by ``n_steps`` steps from ``first_step`` while they stay on the path.
 
     Returns (on the path to the end, the step and flyer where each other
@@ -158,12 +167,11 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride):
     collision_gap = per_lane(arrays.form, e, "collision_gap")
     separation_factor = per_lane(arrays.form, e, "separation_spacing") * TWO_PI
     stall_speed = per_lane(arrays.form, e, "stall_speed")
-    w = h / AB4.denominator
-    c = AB4.predictor
+    w = h / SCHEME[method].denominator
     # A lane steps here while its formation is whole and running; left_step and
     # left_flyer say where the scalar code takes over.
     active = lane_i32([ti.select((arrays.status[e[m], COL_FROZEN] == 0) & (arrays.status[e[m], COL_ALIVE] == n_flyers)
-                                 & (first_step >= START), 1, 0) for m in ti.static(range(LANES))])
+                                 & (first_step >= ti.static(start_of(method))), 1, 0) for m in ti.static(range(LANES))])
     left_step = lane_i32(first_step)
     left_flyer = lane_i32(0)
     i = 0
@@ -182,6 +190,23 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride):
             cos_own, sin_own = gather(arrays.hist.knots, own, 4), gather(arrays.hist.knots, own, 5)
             inv_mass, amp, omega = gather(arrays.flyer, row, P_INV_MASS), gather(arrays.flyer, row, P_AMP), gather(arrays.flyer, row, P_OMEGA)
             ok = active
+            # The steady phase one step on (stepper.turn_by_step).
+            phase_step = gather(arrays.flyer, row, P_PHASE_STEP)
+            theta_new = theta + phase_step
+            cos_step, sin_step = gather(arrays.flyer, row, P_COS_STEP), gather(arrays.flyer, row, P_SIN_STEP)
+            cos_new = cos_own * cos_step - sin_own * sin_step
+            sin_new = sin_own * cos_step + cos_own * sin_step
+            rounding = (theta_new - theta) - phase_step
+            cos_new, sin_new = cos_new - sin_new * rounding, sin_new + cos_new * rounding
+            # Where the scheme evaluates: AB4 at the step's start, ABM6 at its AB6 prediction.
+            f = [gather(arrays.slopes, row, m) for m in ti.static(range(DEPTH[method]))]
+            x_eval, u_eval, cos_eval = x, u, cos_own
+            speeds = [gather(arrays.hist.knots, ring + slot_of(j_now - m, base, length), 1)
+                      for m in ti.static(range(1 if method == METHOD_AB4 else 0, DEPTH[method] + (1 if method == METHOD_AB4 else 0)))]
+            if ti.static(method == METHOD_ABM6):
+                x_eval = x + w * ab6_sum(speeds)
+                u_eval = u + w * ab6_sum(f)
+                cos_eval = cos_new
             wake = lane_f64(0.0)
             if n > 0:
                 up = row - 1
@@ -192,14 +217,14 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride):
                 # The scalar walk, where the passage moved at most a knot: one move either way.
                 x_at_j = gather(arrays.hist.knots, up_ring + slot_of(j, base, length), 0)
                 x_after = gather(arrays.hist.knots, up_ring + slot_of(j + 1, base, length), 0)
-                j += ti.select(x_after < x, 1, 0) - ti.select(x_at_j > x, 1, 0)
+                j += ti.select(x_after < x_eval, 1, 0) - ti.select(x_at_j > x_eval, 1, 0)
                 k0 = up_ring + slot_of(j, base, length)
                 k1 = up_ring + slot_of(j + 1, base, length)
                 x0, v0, theta0 = gather(arrays.hist.knots, k0, 0), gather(arrays.hist.knots, k0, 1), gather(arrays.hist.knots, k0, 2)
                 rate0, c0, s0 = gather(arrays.hist.knots, k0, 3), gather(arrays.hist.knots, k0, 4), gather(arrays.hist.knots, k0, 5)
                 x1, v1, theta1 = gather(arrays.hist.knots, k1, 0), gather(arrays.hist.knots, k1, 1), gather(arrays.hist.knots, k1, 2)
-                ok &= (lo < newest) & (j >= lo) & (j + 1 <= newest) & (x0 <= x) & (x1 >= x)
-                sigma = delay_root(ok, x, x0, v0, x1, v1, h)
+                ok &= (lo < newest) & (j >= lo) & (j + 1 <= newest) & (x0 <= x_eval) & (x1 >= x_eval)
+                sigma = delay_root(ok, x_eval, x0, v0, x1, v1, h)
                 # The upstream heave at the passage (stepper.wake_from_passage: steady phase, no decay).
                 offset = sigma * (theta1 - theta0)
                 ok &= ti.abs(offset) <= ROTATION_LIMIT
@@ -213,20 +238,17 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride):
                 for m in ti.static(range(LANES)):
                     if ok[m]:
                         arrays.root_interval[row[m]] = j[m] + 1
-            # stepper.flyer_rates and ab4_flyer, with Physics' laws and no force.
-            relative = amp * omega * INV_TWO_PI * cos_own - wake
-            accel = (a * relative * relative - b * ti.sqrt(ti.abs(u)) * u + a * 0.0) * inv_mass
-            f = [gather(arrays.slopes, row, m) for m in ti.static(range(3))]
-            u_past = [gather(arrays.hist.knots, ring + slot_of(j_now - m, base, length), 1) for m in ti.static(range(1, 4))]
-            x_new = (x + w * (c[1] * u_past[0] + c[2] * u_past[1] + c[3] * u_past[2])) + (w * c[0]) * u
-            u_new = (u + w * (c[1] * f[0] + c[2] * f[1] + c[3] * f[2])) + (w * c[0]) * accel
-            phase_step = gather(arrays.flyer, row, P_PHASE_STEP)
-            theta_new = theta + phase_step
-            cos_step, sin_step = gather(arrays.flyer, row, P_COS_STEP), gather(arrays.flyer, row, P_SIN_STEP)
-            cos_new = cos_own * cos_step - sin_own * sin_step
-            sin_new = sin_own * cos_step + cos_own * sin_step
-            rounding = (theta_new - theta) - phase_step
-            cos_new, sin_new = cos_new - sin_new * rounding, sin_new + cos_new * rounding
+            # stepper.flyer_rates with Physics' laws and no force, then the scheme's sums.
+            relative = amp * omega * INV_TWO_PI * cos_eval - wake
+            accel = (a * relative * relative - b * ti.sqrt(ti.abs(u_eval)) * u_eval + a * 0.0) * inv_mass
+            x_new, u_new = x, u
+            if ti.static(method == METHOD_AB4):
+                c = AB4.predictor
+                x_new = (x + w * (c[1] * speeds[0] + c[2] * speeds[1] + c[3] * speeds[2])) + (w * c[0]) * u
+                u_new = (u + w * (c[1] * f[0] + c[2] * f[1] + c[3] * f[2])) + (w * c[0]) * accel
+            else:
+                x_new = (x + w * am6_known_sum(speeds)) + (w * AM6[0]) * u_eval
+                u_new = (u + w * am6_known_sum(f)) + (w * AM6[0]) * accel
             if ((k + 1) & (RESYNC_STEPS - 1)) == 0:
                 for m in ti.static(range(LANES)):
                     cos_new[m], sin_new[m] = ti.cos(theta_new[m]), ti.sin(theta_new[m])
@@ -246,7 +268,10 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride):
             for m in ti.static(range(LANES)):
                 if ok[m]:
                     arrays.hist.knots[knots[m]] = vec6(x_new[m], u_new[m], theta_new[m], omega[m], cos_new[m], sin_new[m])
-                    arrays.slopes[row[m]] = vec3(accel[m], f[0][m], f[1][m])
+                    if ti.static(method == METHOD_AB4):
+                        arrays.slopes[row[m]] = vec3(accel[m], f[0][m], f[1][m])
+                    else:
+                        arrays.slopes[row[m]] = vec6(accel[m], f[0][m], f[1][m], f[2][m], f[3][m], f[4][m])
                     if certified[m] == 0:
                         arrays.last_uncertified[row[m]] = j_now
             leaving = active & (ok == 0)
@@ -270,7 +295,7 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride):
 
 @ti.kernel
 def advance_lockstep(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_interval: ND_I32_1,
-                     last_uncertified: ND_I32_1, slopes: ti.types.ndarray(dtype=vec3, ndim=1), form: ND_F64_2,
+                     last_uncertified: ND_I32_1, slopes: ti.types.ndarray(ndim=1), form: ND_F64_2,
                      flyer: ND_FLYERS, forcing: ND_F64_3, status: ND_I32_2, event_time: ND_F64_1,
                      flyer_kind: ND_I32_2, flyer_time: ND_F64_2, sep_since: ND_F64_2, control: ND_F64_2,
                      saves: ND_F64_4, stats_acc: ND_F64_3, stats_out: ND_F64_4, next_formation: ND_I32_1,
@@ -300,7 +325,8 @@ def advance_lockstep(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_in
                 count = 1                     # a left-over formation: all scalar
             elif e % LANES == 0:
                 count = LANES
-                on_path, left_step, left_flyer = step_group(arrays, e // LANES, first_step, n_steps, save_stride)
+                on_path, left_step, left_flyer = step_group(arrays, e // LANES, first_step, n_steps, save_stride,
+                                                            method)
             # One call site of the scalar code, for every formation off the path.
             for m in range(count):
                 if lane_value(on_path, m) != 0:
@@ -308,7 +334,7 @@ def advance_lockstep(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_in
                 else:
                     at = lane_value(left_step, m)
                     advance_formation(arrays, first + m, at, lane_value(left_flyer, m), first_step + n_steps - at,
-                                      save_stride, 0, truncate, METHOD_AB4, physics)
+                                      save_stride, 0, truncate, method, physics)
             e = state.shape[0]
             if n_lanes < state.shape[0]:
                 e = ti.atomic_add(next_formation[0], 1)
