@@ -1,5 +1,8 @@
 """Probe: the AB4 flyer-step of 8 formations side by side in one thread, against the stepping kernel.
 
+This is the first form of ``flonon_ti/lockstep.py``, kept because it times the
+common path alone (no hand-over, no saves) on the kernel's own arrays.
+
 The stepping kernel advances one formation per thread in scalar code.  Eight
 formations stepped in lockstep, their flyer-step written without branches
 (a select where the kernel branches), let LLVM's SLP vectoriser turn the

@@ -208,6 +208,7 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
                 u_eval = u + w * ab6_sum(f)
                 cos_eval = cos_new
             wake = lane_f64(0.0)
+            j = lane_i32(0)     # the passage's interval
             if n > 0:
                 up = row - 1
                 up_ring = up * length
@@ -235,9 +236,6 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
                 cos_d = (C[0] + C[1] * q) + q2 * (C[2] + C[3] * q) + q4 * ((C[4] + C[5] * q) + q2 * (C[6] + C[7] * q))
                 cos_up = ti.select(offset == 0.0, c0, c0 * cos_d - s0 * sin_d)
                 wake = gather(arrays.flyer, up, P_AMP) * rate0 * INV_TWO_PI * cos_up
-                for m in ti.static(range(LANES)):
-                    if ok[m]:
-                        arrays.root_interval[row[m]] = j[m] + 1
             # stepper.flyer_rates with Physics' laws and no force, then the scheme's sums.
             relative = amp * omega * INV_TWO_PI * cos_eval - wake
             accel = (a * relative * relative - b * ti.sqrt(ti.abs(u_eval)) * u_eval + a * 0.0) * inv_mass
@@ -272,6 +270,8 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
                         arrays.slopes[row[m]] = vec3(accel[m], f[0][m], f[1][m])
                     else:
                         arrays.slopes[row[m]] = vec6(accel[m], f[0][m], f[1][m], f[2][m], f[3][m], f[4][m])
+                    if n > 0:
+                        arrays.root_interval[row[m]] = j[m] + 1   # the next walk starts there
                     if certified[m] == 0:
                         arrays.last_uncertified[row[m]] = j_now
             leaving = active & (ok == 0)

@@ -16,6 +16,10 @@ the history after each step also records d(theta)/dt (and, in ``amp_hist``,
 the amplitude, when a Physics law varies it).  Events (collision,
 separation, stall, diverged) are checked at step ends; the crossing time of a
 threshold is interpolated linearly within the step.
+
+For the paper's model ``lockstep.py`` steps eight formations side by side in
+one thread instead, with the same results, and hands this code a formation
+that leaves its common path.
 """
 
 import math
