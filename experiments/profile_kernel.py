@@ -14,7 +14,10 @@ wake: root, phase, rotation), once a formation-step (loop and launch
 overhead), and rarely (start-up, saves).  A native run of the same problem
 with more formations gives the time, hence instructions per nanosecond.
 
-    python experiments/profile_kernel.py [--tree .] [--method ab4] [--dt 0.01]
+    python experiments/profile_kernel.py [--tree .] [--method ab4] [--dt 0.01] [--lockstep]
+
+It counts the scalar kernel (``stepper.advance``) unless ``--lockstep`` is
+given; a tree from before the lockstep kernel ignores the switch.
 
 Needs ``valgrind`` on the PATH; takes 2-3 minutes (Taichi's start under
 valgrind is most of it).
@@ -38,6 +41,8 @@ sys.path.insert(0, sys.argv[1])
 import numpy as np
 import flonon_ti as fl
 fl.init("cpu", threads=1)
+from flonon_ti import ensemble
+ensemble.LOCKSTEP = sys.argv[8] == "1"
 kw = dict(t_end=float(sys.argv[4]), n_flyers=int(sys.argv[5]), dt=float(sys.argv[3]), save_every=1.0,
           m_star=0.16, re_f=1500.0, a_star=0.375, method=sys.argv[2],
           spacing=np.full((int(sys.argv[6]), 1), 7 / 6))
@@ -91,20 +96,23 @@ def main():
     parser.add_argument("--tree", default=os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
     parser.add_argument("--method", default="ab4")
     parser.add_argument("--dt", type=float, default=0.01)
+    parser.add_argument("--lockstep", action="store_true",
+                        help="count the lockstep kernel (its 16 formations in groups, 4 left over in scalar code)")
     args = parser.parse_args()
     if shutil.which("valgrind") is None:
         sys.exit("profile_kernel: valgrind is not on the PATH")
     steps = round(PERIODS / args.dt)
     common = [os.path.abspath(args.tree), args.method, str(args.dt), str(PERIODS), str(FLYERS)]
+    lockstep = "1" if args.lockstep else "0"   # the scalar kernel unless asked
     with tempfile.TemporaryDirectory() as tmp:
         script = os.path.join(tmp, "run.py")
         with open(script, "w") as f:
             f.write(RUN)
-        seconds = float(subprocess.run([sys.executable, script, *common, str(NATIVE_FORMATIONS), "5"],
+        seconds = float(subprocess.run([sys.executable, script, *common, str(NATIVE_FORMATIONS), "5", lockstep],
                                        capture_output=True, text=True, check=True).stdout.split()[-1])
         out = os.path.join(tmp, "callgrind.out")
         subprocess.run(["valgrind", "--tool=callgrind", "--dump-instr=yes", "--smc-check=all",
-                        f"--callgrind-out-file={out}", sys.executable, script, *common, str(FORMATIONS), "1"],
+                        f"--callgrind-out-file={out}", sys.executable, script, *common, str(FORMATIONS), "1", lockstep],
                        capture_output=True, text=True, check=True)
         costs = per_instruction_costs(out)
     kernel = max(costs.values(), key=lambda c: sum(c.values()))

@@ -35,7 +35,7 @@ from typing import NamedTuple
 from .backend import ti
 
 __all__ = ["PASSAGE_FOUND", "PASSAGE_AHEAD", "PASSAGE_TOO_OLD", "NEWTON_ITERATIONS", "BISECTIONS",
-           "Past", "flyer_row", "ring_base", "ring_slot", "knot", "ring_entry", "put_knot", "find_passage", "phase_offset_at", "certified_monotone",
+           "Past", "halley_step", "flyer_row", "ring_base", "ring_slot", "knot", "ring_entry", "put_knot", "find_passage", "phase_offset_at", "certified_monotone",
            "ROTATION_LIMIT", "RESYNC_STEPS", "cos_sin_near", "rotate_by", "turn_by_step"]
 
 PASSAGE_FOUND, PASSAGE_AHEAD, PASSAGE_TOO_OLD = 0, 1, 2
@@ -86,12 +86,14 @@ def certified_monotone(x0, u0, x1, u1, h):
 
 
 @ti.func
-def monotone_root(x0, u0, x1, u1, h, x):
-    """sigma in [0, 1] with Hermite(sigma) = x on a certified increasing piece.
+def halley_step(x0, u0, x1, u1, h, x):
+    """The delay root's first try on a piece: one Halley step from the secant root.
 
-    One Halley step from the secant root where that is accurate to what the
-    data's rounding allows (round-off on the interpolant), else safeguarded
-    Newton, which stops when its step is below that.
+    Returns (a1, a2, a3, c0, inv_d, tol, t, r, sigma, accepted): the piece's
+    coefficients (c0 = a0 - x), 1 / (x1 - x0), the tolerance, the secant root
+    t and its residual r, the Halley root sigma, and 1 where that is accurate
+    to what the data's rounding allows.  Free of branches, so that the
+    lockstep kernel runs it for eight formations at once.
     """
     a0, a1, a2, a3 = hermite_coefficients(x0, u0, x1, u1, h)
     c0 = a0 - x
@@ -107,13 +109,26 @@ def monotone_root(x0, u0, x1, u1, h, x):
     ddr = 2.0 * a2 + 6.0 * a3 * t
     den = 2.0 * dr * dr - r * ddr
     step = 2.0 * r * dr / den
-    s = t - step
-    # Halley's error is about (p''^2 / 4 p'^2 - p''' / 6 p') step^3.
+    sigma = t - step
+    # Halley's error is about (p''^2 / 4 p'^2 - p''' / 6 p') step^3 (dr > 0: no division).
     size = ti.abs(step)
+    accepted = (den > 0.0) & (dr > 0.0) & (sigma >= 0.0) & (sigma <= 1.0) \
+        & ((0.25 * ddr * ddr + ti.abs(a3) * dr) * size * size * size <= tol * dr * dr)
+    return a1, a2, a3, c0, inv_d, tol, t, r, sigma, accepted
+
+
+@ti.func
+def monotone_root(x0, u0, x1, u1, h, x):
+    """sigma in [0, 1] with Hermite(sigma) = x on a certified increasing piece.
+
+    One Halley step from the secant root where that is accurate to what the
+    data's rounding allows (round-off on the interpolant), else safeguarded
+    Newton, which stops when its step is below that.
+    """
+    a1, a2, a3, c0, inv_d, tol, t, r, s, accepted = halley_step(x0, u0, x1, u1, h, x)
     iterations = NEWTON_ITERATIONS
-    if den > 0.0 and dr > 0.0 and s >= 0.0 and s <= 1.0:
-        if (0.25 * ddr * ddr + ti.abs(a3) * dr) * size * size * size <= tol * dr * dr:   # (dr > 0: no division)
-            iterations = 0
+    if accepted:
+        iterations = 0
     if iterations > 0:
         s = ti.min(ti.max(t - r * inv_d, 0.0), 1.0)   # one chord step on the secant root
     lo = 0.0

@@ -27,7 +27,7 @@ cache line.)
 """
 
 from .backend import ti
-from .history import COS_SERIES, EPS, NEWTON_ITERATIONS, RESYNC_STEPS, ROTATION_LIMIT, SIN_SERIES, ring_base
+from .history import COS_SERIES, NEWTON_ITERATIONS, RESYNC_STEPS, ROTATION_LIMIT, SIN_SERIES, halley_step, ring_base
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS
 from .physics import INV_TWO_PI
 from .schemes import AB4, ABM6
@@ -108,23 +108,7 @@ def slot_of(j, base, length):
 @ti.func
 def delay_root(ok, x, x0, v0, x1, v1, h):
     """history.monotone_root for the lanes: the Halley step where it is accepted, else the safeguarded Newton."""
-    d = x1 - x0
-    a1 = h * v0
-    a2 = 3.0 * d - 2.0 * a1 - h * v1
-    a3 = -2.0 * d + a1 + h * v1
-    c0 = x0 - x
-    inv_d = 1.0 / d
-    tol = 4.0 * EPS * (1.0 + (ti.abs(x) + ti.abs(x0)) * inv_d)
-    t = -c0 * inv_d
-    r = t * (t - 1.0) * (a2 + a3 * (t + 1.0))
-    dr = a1 + t * (2.0 * a2 + 3.0 * a3 * t)
-    ddr = 2.0 * a2 + 6.0 * a3 * t
-    den = 2.0 * dr * dr - r * ddr
-    step = 2.0 * r * dr / den
-    sigma = t - step
-    size = ti.abs(step)
-    accepted = (den > 0.0) & (dr > 0.0) & (sigma >= 0.0) & (sigma <= 1.0)
-    accepted &= (0.25 * ddr * ddr + ti.abs(a3) * dr) * size * size * size <= tol * dr * dr
+    a1, a2, a3, c0, inv_d, tol, t, r, sigma, accepted = halley_step(x0, v0, x1, v1, h, x)
     done = accepted | (ok == 0)
     if any_off(done):
         s = ti.min(ti.max(t - r * inv_d, 0.0), 1.0)
