@@ -1,4 +1,4 @@
-"""The AB4 kernel for the paper's model: eight formations side by side in one thread.
+"""The AB4 and ABM6 kernel for the paper's model: eight formations side by side in one thread.
 
 The stepping kernel (:mod:`flonon_ti.stepper`) advances one formation per
 thread in scalar code.  This kernel advances groups of ``LANES`` formations
@@ -9,8 +9,9 @@ gathers).  It does the scalar step's arithmetic in the same order, so its
 results are the same to the bit (``tests/test_lockstep.py``).
 
 It covers the common path only: the default :class:`~flonon_ti.physics.Physics`,
-an open chain, no forcing, no wake decay, AB4 past its RK4 start, no window
-statistics (``ensemble.run`` chooses the scalar kernel otherwise).  Within
+an open chain, no forcing, no wake decay, AB4 or ABM6 past its start (see
+:func:`start_of`), no window statistics (``ensemble.lockstep_applies``; the
+scalar kernel otherwise).  Within
 it, a flyer-step stays on the path when the delay root's walk moves at most a
 knot either way, the rotation is within its series, and no step-end threshold
 is crossed (the safeguarded Newton of the root, which every follower needs
@@ -34,8 +35,7 @@ from .schemes import AB4, ABM6
 from .stepper import (
     COL_ALIVE, COL_FROZEN, METHOD_AB4, METHOD_ABM6, ND_F64_1, ND_F64_2, ND_F64_3, ND_F64_4, ND_FLYERS, ND_I32_1, ND_I32_2,
     ND_KNOTS, ND_VEC3, NOT_PENDING, RUNAWAY_SPEED, TWO_PI, ab6_sum, advance_formation, am6_known_sum, kernel_arrays,
-    rk4_steps_first,
-    vec3, vec6, write_state,
+    rk4_steps_first, vec3, vec6, write_state,
 )
 
 __all__ = ["LANES", "advance_lockstep"]
@@ -52,6 +52,8 @@ AM6 = ABM6.corrector
 def start_of(method) -> int:
     """The first step it takes: the RK4 start is the scalar code's, and so is ABM6's first step after it."""
     return rk4_steps_first(method) + (1 if method == METHOD_ABM6 else 0)
+
+
 P_INV_MASS, P_AMP, P_OMEGA = FLYER_COLUMNS["inv_mass"], FLYER_COLUMNS["amplitude"], FLYER_COLUMNS["omega"]
 P_PERIOD_STEPS, P_PHASE_STEP = FLYER_COLUMNS["period_steps"], FLYER_COLUMNS["phase_step"]
 P_COS_STEP, P_SIN_STEP = FLYER_COLUMNS["cos_step"], FLYER_COLUMNS["sin_step"]
