@@ -21,8 +21,8 @@ import numpy as np
 
 from . import backend
 from .backend import ti
-from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem, config_text
 from .lockstep import LANES, advance_lockstep, start_of
+from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem, config_text
 from .physics import Physics
 from .result import Result
 from .stepper import (
@@ -190,9 +190,9 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     def launch(first, steps):
         arrays.next_formation.fill(n_lanes)
         kernel(**arrays._asdict(), first_step=first, n_steps=steps, save_stride=problem.save_stride,
-                stats_stride=problem.stats_stride, truncate=int(problem.truncate), n_lanes=n_lanes,
-                history_length=problem.history_length,
-                method=METHODS[problem.method], physics=physics)
+               stats_stride=problem.stats_stride, truncate=int(problem.truncate), n_lanes=n_lanes,
+               history_length=problem.history_length,
+               method=METHODS[problem.method], physics=physics)
 
     # The first launch is one step: it is the one that may compile, so the
     # notice covers it and the bar's rate and ETA start after it.
