@@ -35,7 +35,7 @@ from typing import NamedTuple
 from .backend import ti
 
 __all__ = ["PASSAGE_FOUND", "PASSAGE_AHEAD", "PASSAGE_TOO_OLD", "NEWTON_ITERATIONS", "BISECTIONS",
-           "Past", "halley_step", "flyer_row", "ring_base", "ring_slot", "knot", "ring_entry", "put_knot", "find_passage", "phase_offset_at", "certified_monotone",
+           "Past", "halley_step", "rotation_series", "flyer_row", "ring_base", "ring_slot", "knot", "ring_entry", "put_knot", "find_passage", "phase_offset_at", "certified_monotone",
            "ROTATION_LIMIT", "RESYNC_STEPS", "cos_sin_near", "rotate_by", "turn_by_step"]
 
 PASSAGE_FOUND, PASSAGE_AHEAD, PASSAGE_TOO_OLD = 0, 1, 2
@@ -348,6 +348,23 @@ def cos_sin_near(c0, s0, theta0, theta):
 
 
 @ti.func
+def rotation_series(c0, s0, d):
+    """(cos, sin) of an angle d past one whose are (c0, s0), by the series (|d| <= ROTATION_LIMIT).
+
+    Estrin's scheme in x = d^2: the rotation is on the critical path, and
+    pairs of terms evaluated side by side halve Horner's chain of products.
+    Free of branches, so that the lockstep kernel runs it for eight lanes.
+    """
+    x = d * d
+    x2 = x * x
+    x4 = x2 * x2
+    S, C = SIN_SERIES, COS_SERIES
+    sin_d = ((S[0] + S[1] * x) + x2 * (S[2] + S[3] * x) + x4 * ((S[4] + S[5] * x) + x2 * S[6])) * d
+    cos_d = (C[0] + C[1] * x) + x2 * (C[2] + C[3] * x) + x4 * ((C[4] + C[5] * x) + x2 * (C[6] + C[7] * x))
+    return c0 * cos_d - s0 * sin_d, s0 * cos_d + c0 * sin_d
+
+
+@ti.func
 def rotate_by(c0, s0, theta0, d):
     """(cos, sin) of theta0 + d from (cos theta0, sin theta0): a rotation through the small angle d."""
     c = c0
@@ -355,16 +372,7 @@ def rotate_by(c0, s0, theta0, d):
     if d == 0.0:
         pass    # the knot's own phase (AB4's one evaluation, the first RK4 stage): nothing to rotate
     elif ti.abs(d) <= ROTATION_LIMIT:
-        # Estrin's scheme in x = d^2: the rotation is on the critical path, and
-        # pairs of terms evaluated side by side halve Horner's chain of products.
-        x = d * d
-        x2 = x * x
-        x4 = x2 * x2
-        S, C = SIN_SERIES, COS_SERIES
-        sin_d = ((S[0] + S[1] * x) + x2 * (S[2] + S[3] * x) + x4 * ((S[4] + S[5] * x) + x2 * S[6])) * d
-        cos_d = (C[0] + C[1] * x) + x2 * (C[2] + C[3] * x) + x4 * ((C[4] + C[5] * x) + x2 * (C[6] + C[7] * x))
-        c = c0 * cos_d - s0 * sin_d
-        s = s0 * cos_d + c0 * sin_d
+        c, s = rotation_series(c0, s0, d)
     else:
         c = ti.cos(theta0 + d)
         s = ti.sin(theta0 + d)

@@ -28,9 +28,8 @@ cache line.)
 """
 
 from .backend import ti
-from .history import COS_SERIES, NEWTON_ITERATIONS, RESYNC_STEPS, ROTATION_LIMIT, SIN_SERIES, halley_step, ring_base
+from .history import NEWTON_ITERATIONS, RESYNC_STEPS, ROTATION_LIMIT, halley_step, ring_base, rotation_series, turn_by_step
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS
-from .physics import INV_TWO_PI
 from .schemes import AB4, ABM6
 from .stepper import (
     COL_ALIVE, COL_FROZEN, METHOD_AB4, METHOD_ABM6, ND_F64_1, ND_F64_2, ND_F64_3, ND_F64_4, ND_FLYERS, ND_I32_1, ND_I32_2,
@@ -57,7 +56,6 @@ def start_of(method) -> int:
 P_INV_MASS, P_AMP, P_OMEGA = FLYER_COLUMNS["inv_mass"], FLYER_COLUMNS["amplitude"], FLYER_COLUMNS["omega"]
 P_PERIOD_STEPS, P_PHASE_STEP = FLYER_COLUMNS["period_steps"], FLYER_COLUMNS["phase_step"]
 P_COS_STEP, P_SIN_STEP = FLYER_COLUMNS["cos_step"], FLYER_COLUMNS["sin_step"]
-S, C = SIN_SERIES, COS_SERIES
 
 
 @ti.func
@@ -137,7 +135,8 @@ def delay_root(ok, x, x0, v0, x1, v1, h):
 
 
 @ti.func
-def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, method: ti.template()):
+def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, method: ti.template(),
+               physics: ti.template()):
     """Advance group g's formations by ``n_steps`` steps from ``first_step`` while they stay on the path.
 
     Returns (on the path to the end, the step and flyer where each other
@@ -180,10 +179,7 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
             phase_step = gather(arrays.flyer, row, P_PHASE_STEP)
             theta_new = theta + phase_step
             cos_step, sin_step = gather(arrays.flyer, row, P_COS_STEP), gather(arrays.flyer, row, P_SIN_STEP)
-            cos_new = cos_own * cos_step - sin_own * sin_step
-            sin_new = sin_own * cos_step + cos_own * sin_step
-            rounding = (theta_new - theta) - phase_step
-            cos_new, sin_new = cos_new - sin_new * rounding, sin_new + cos_new * rounding
+            cos_new, sin_new = turn_by_step(cos_own, sin_own, theta, theta_new, phase_step, cos_step, sin_step)
             # Where the scheme evaluates: AB4 at the step's start, ABM6 at its AB6 prediction.
             f = [gather(arrays.slopes, row, m) for m in ti.static(range(DEPTH[method]))]
             x_eval, u_eval, cos_eval = x, u, cos_own
@@ -215,16 +211,13 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
                 # The upstream heave at the passage (stepper.wake_from_passage: steady phase, no decay).
                 offset = sigma * (theta1 - theta0)
                 ok &= ti.abs(offset) <= ROTATION_LIMIT
-                q = offset * offset
-                q2 = q * q
-                q4 = q2 * q2
-                sin_d = ((S[0] + S[1] * q) + q2 * (S[2] + S[3] * q) + q4 * ((S[4] + S[5] * q) + q2 * S[6])) * offset
-                cos_d = (C[0] + C[1] * q) + q2 * (C[2] + C[3] * q) + q4 * ((C[4] + C[5] * q) + q2 * (C[6] + C[7] * q))
-                cos_up = ti.select(offset == 0.0, c0, c0 * cos_d - s0 * sin_d)
-                wake = gather(arrays.flyer, up, P_AMP) * rate0 * INV_TWO_PI * cos_up
+                rotated, _ = rotation_series(c0, s0, offset)
+                cos_up = ti.select(offset == 0.0, c0, rotated)
+                # (Physics.wake with no decay is the heave itself.)
+                wake = physics.heave_speed(gather(arrays.flyer, up, P_AMP), rate0, cos_up)
             # stepper.flyer_rates with Physics' laws and no force, then the scheme's sums.
-            relative = amp * omega * INV_TWO_PI * cos_eval - wake
-            accel = (a * relative * relative - b * ti.sqrt(ti.abs(u_eval)) * u_eval + a * 0.0) * inv_mass
+            own_heave = physics.heave_speed(amp, omega, cos_eval)
+            accel = physics.acceleration(a, b, own_heave - wake, u_eval, lane_f64(0.0), inv_mass)
             x_new, u_new = x, u
             if ti.static(method == METHOD_AB4):
                 c = AB4.predictor
@@ -312,7 +305,7 @@ def advance_lockstep(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_in
             elif e % LANES == 0:
                 count = LANES
                 on_path, left_step, left_flyer = step_group(arrays, e // LANES, first_step, n_steps, save_stride,
-                                                            method)
+                                                            method, physics)
             # One call site of the scalar code, for every formation off the path.
             for m in range(count):
                 if lane_value(on_path, m) != 0:
