@@ -10,7 +10,7 @@ compares the histories, past accelerations, root intervals and uncertified
 knots bit for bit.  Unlike ``bench_ab.py`` it times the stepping alone (no
 allocation, no saves, no download).
 
-    python experiments/probe_lockstep.py [--formations 200] [--periods 30] [--method ab4]
+    python experiments/probe_lockstep.py [--formations 200] [--periods 30] [--method ab4] [--dt 0.01]
 """
 
 import argparse
@@ -21,7 +21,8 @@ import numpy as np
 import flonon_ti as fl
 from flonon_ti import ensemble
 from flonon_ti.backend import ti
-from flonon_ti.lockstep import LANES, advance_lockstep
+from flonon_ti.history import LANES, knots_by_formation, knots_in_lanes, lane_f64
+from flonon_ti.lockstep import advance_lockstep
 from flonon_ti.params import build_problem
 from flonon_ti.stepper import METHODS, advance, vec3, vec6
 
@@ -34,10 +35,11 @@ def main():
     parser.add_argument("--formations", type=int, default=200)
     parser.add_argument("--periods", type=float, default=30.0)
     parser.add_argument("--method", default="ab4", choices=["ab4", "abm6"])
+    parser.add_argument("--dt", type=float, default=0.01)
     args = parser.parse_args()
     e = args.formations - args.formations % LANES
     fl.init("cpu", threads=1)
-    kw = dict(t_end=args.periods, n_flyers=5, dt=0.01, save_every=None, m_star=0.16, re_f=1500.0, a_star=0.375,
+    kw = dict(t_end=args.periods, n_flyers=5, dt=args.dt, save_every=None, m_star=0.16, re_f=1500.0, a_star=0.375,
               method=args.method, spacing=(7 / 6 * (1 + 0.01 * np.random.default_rng(2024).uniform(-1, 1, e)))[:, None])
     problem = build_problem(kw)
     assert ensemble.lockstep_applies(problem, ensemble.DEFAULT_PHYSICS)
@@ -51,13 +53,20 @@ def main():
 
     launch(advance, arrays, 0, FIRST)
     copied = {name: getattr(arrays, name).to_numpy() for name in COMPARED}
+    # The lockstep kernel's knots are in lanes (history.Past): the same knots, rearranged.
+    shape = (e, problem.n_flyers, problem.history_length)
+    copied["hist"] = knots_in_lanes(copied["hist"], *shape)
     slopes_type = vec6 if args.method == "abm6" else vec3
-    mine = arrays._replace(**{name: ti.ndarray(dtype={"hist": vec6, "slopes": slopes_type}.get(name, ti.i32),
+    mine = arrays._replace(**{name: ti.ndarray(dtype={"hist": lane_f64, "slopes": slopes_type}.get(name, ti.i32),
                                                shape=values.shape[:1]) for name, values in copied.items()})
 
     def restore():
         for name, values in copied.items():
             getattr(mine, name).from_numpy(values)
+
+    def final(on, name):
+        values = getattr(on, name).to_numpy()
+        return knots_by_formation(values, *shape) if on is mine and name == "hist" else values
 
     restore()
     launch(advance_lockstep, mine, FIRST, 1)      # it compiles here; the step is taken again below
@@ -73,7 +82,7 @@ def main():
         print(f"{name:9s}: {seconds * 1e9 / flyer_steps:5.1f} ns a flyer-step "
               f"({args.method}, {e} formations x 5 flyers x {steps} steps, one thread)")
     print(f"lockstep / scalar time: {timings['lockstep'] / timings['scalar']:.3f}")
-    same = all(np.array_equal(getattr(arrays, name).to_numpy(), getattr(mine, name).to_numpy()) for name in COMPARED)
+    same = all(np.array_equal(final(arrays, name), final(mine, name)) for name in COMPARED)
     print(f"histories, past accelerations, root intervals, last uncertified knots bitwise equal: {same}")
 
 

@@ -9,7 +9,9 @@ Memory per formation (device): N x (48 L + 176) bytes for state, history and
 bookkeeping (48 more for ABM6's accelerations), L knots per flyer
 (``Problem.history_length``; 8 L more when a Physics law varies the
 amplitude), as ``Problem.memory_bytes`` counts, plus the saved trajectories,
-E x nt x N x 16 bytes, and window statistics, E x nw x N x 64 bytes.
+E x nt x N x 16 bytes, and window statistics, E x nw x N x 64 bytes.  (The
+lockstep kernel's knot layout rounds E up to a multiple of 8 for the history,
+at most 7 formations' worth more.)
 """
 
 
@@ -21,7 +23,8 @@ import numpy as np
 
 from . import backend
 from .backend import ti
-from .lockstep import LANES, advance_lockstep, start_of
+from .history import KNOT_SIZE, LANES, Past, lane_f64, put_knot
+from .lockstep import advance_lockstep, start_of
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem, config_text
 from .physics import Physics
 from .result import Result
@@ -41,18 +44,19 @@ GATHERED = ("state", "status", "event_time", "flyer_kind", "flyer_time", "saves"
 
 
 @ti.kernel
-def fill_steady_past(hist: ti.types.ndarray(dtype=vec6, ndim=1), state: ti.types.ndarray(dtype=vec3, ndim=2),
-                     flyer: ti.types.ndarray(dtype=flyer_vec, ndim=1), form: ti.types.ndarray(dtype=ti.f64, ndim=2)):
+def fill_steady_past(hist: ti.types.ndarray(ndim=1), state: ti.types.ndarray(dtype=vec3, ndim=2),
+                     flyer: ti.types.ndarray(dtype=flyer_vec, ndim=1), form: ti.types.ndarray(dtype=ti.f64, ndim=2),
+                     length: ti.i32, lanes: ti.template()):
     """Default past: steady cruise at the initial speed, flapping continued backwards."""
+    past = ti.static(Past(knots=hist, flyers=state.shape[1], length=length, lanes=lanes))
     for e, n in ti.ndrange(state.shape[0], state.shape[1]):
-        length = hist.shape[0] // (state.shape[0] * state.shape[1])
         h = form[e, FORMATION_COLUMNS["dt"]]
         omega = flyer[e * state.shape[1] + n][FLYER_COLUMNS["omega"]]
         y = state[e, n]
         for j in range(length):
             t = ti.cast(j - (length - 1), ti.f64) * h
             theta = y[2] + omega * t
-            hist[(e * state.shape[1] + n) * length + j] = vec6(y[0] + y[1] * t, y[1], theta, omega, ti.cos(theta), ti.sin(theta))
+            put_knot(past, e, n, j, length, vec6(y[0] + y[1] * t, y[1], theta, omega, ti.cos(theta), ti.sin(theta)))
 
 
 # Small runs in a Python loop spent most of their time making device arrays
@@ -101,8 +105,11 @@ class _Allocation:
             _pool["free"] = free
 
 
-def _device_arrays(problem: Problem, physics: Physics, alloc: _Allocation) -> KernelArrays:
-    """The kernel's arrays for ``problem``: initial state, steady past, empty event and output tables."""
+def _device_arrays(problem: Problem, physics: Physics, alloc: _Allocation, knot_lanes: int = 1) -> KernelArrays:
+    """The kernel's arrays for ``problem``: initial state, steady past, empty event and output tables.
+
+    ``knot_lanes``: the knots' layout (history.Past), LANES for the lockstep kernel.
+    """
     e, n, length = problem.n_formations, problem.n_flyers, problem.history_length
     state_np = np.stack([problem.x0, problem.u0, problem.theta0], axis=-1)
     state = alloc.filled(vec3, state_np, 3)
@@ -111,8 +118,11 @@ def _device_arrays(problem: Problem, physics: Physics, alloc: _Allocation) -> Ke
     form = alloc.filled(ti.f64, problem.form)
     forcing = alloc.filled(ti.f64, problem.forcing)
     control = alloc.filled(ti.f64, problem.control)
-    hist = alloc.empty(vec6, (e * n * length,))   # flat: see history.Past
-    fill_steady_past(hist, state, flyer, form)
+    if knot_lanes == 1:
+        hist = alloc.empty(vec6, (e * n * length,))   # flat: see history.Past
+    else:
+        hist = alloc.empty(lane_f64, (-(-e // LANES) * n * length * KNOT_SIZE,))
+    fill_steady_past(hist, state, flyer, form, length, knot_lanes)
     # A recorded amplitude (the past: the prescribed one) only when a law varies
     # it; otherwise a placeholder the kernel never reads.
     if physics.varies_amplitude:
@@ -176,12 +186,12 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     physics = DEFAULT_PHYSICS if physics is None else physics
     e = problem.n_formations
     alloc = _Allocation()
-    arrays = _device_arrays(problem, physics, alloc)
+    kernel = advance_lockstep if lockstep_applies(problem, physics) else advance
+    arrays = _device_arrays(problem, physics, alloc, LANES if kernel is advance_lockstep else 1)
     # One lane per formation uses the whole pool.  Fewer lanes cap the threads
     # (Taichi's CPU loop does not split a range of a few iterations, so a
     # handful of lanes runs on at most that many threads): only for a limit
     # below the machine's cores, e.g. one thread per sweep worker.
-    kernel = advance_lockstep if lockstep_applies(problem, physics) else advance
     n_lanes = e
     limit = backend.thread_limit()
     if backend.current_arch() == "cpu" and limit < backend.core_count() and limit < e:

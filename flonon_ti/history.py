@@ -32,16 +32,23 @@ short for this delay).  The kernel turns the last two into events.
 
 from typing import NamedTuple
 
+import numpy as np
+
 from .backend import ti
 
 __all__ = ["PASSAGE_FOUND", "PASSAGE_AHEAD", "PASSAGE_TOO_OLD", "NEWTON_ITERATIONS", "BISECTIONS",
-           "Past", "halley_step", "rotation_series", "flyer_row", "ring_base", "ring_slot", "knot", "ring_entry", "put_knot", "find_passage", "phase_offset_at", "certified_monotone",
+           "Past", "LANES", "KNOT_SIZE", "lane_f64", "lane_row", "knots_in_lanes", "knots_by_formation", "halley_step", "rotation_series", "flyer_row", "ring_base", "ring_slot", "knot", "ring_entry", "put_knot", "find_passage", "phase_offset_at", "certified_monotone",
            "ROTATION_LIMIT", "RESYNC_STEPS", "cos_sin_near", "rotate_by", "turn_by_step"]
 
 PASSAGE_FOUND, PASSAGE_AHEAD, PASSAGE_TOO_OLD = 0, 1, 2
 NEWTON_ITERATIONS = 12   # safeguarded Newton, where one Halley step does not suffice
 BISECTIONS = 64          # rare non-monotone path: bisection to the last bit
 EPS = 2.220446049250313e-16
+KNOT_SIZE = 6            # X, U, theta, dtheta/dt, cos theta, sin theta
+# Formations stepped side by side by the lockstep kernel, and the knot layout
+# of its runs (Past.lanes): 8 doubles, one AVX-512 register.
+LANES = 8
+lane_f64 = ti.types.vector(LANES, ti.f64)
 # Rotations by at most this angle use the Taylor series below (error under
 # 1e-17); a larger one (a huge step or phase rate) calls cos and sin.
 ROTATION_LIMIT = 0.5
@@ -230,16 +237,38 @@ def ring_base(j_newest, length):
 class Past(NamedTuple):
     """Every flyer's ring of knots, as the kernel sees it (a compile-time record).
 
-    ``knots`` is one flat array of vec6, flyer (e, n)'s ring at rows
-    (e flyers + n) length ...: a one-dimensional array's address needs no
-    shape, so a knot's six stores share one address instead of reloading the
-    shapes after each store (the compiler cannot rule out that a store
-    changed them).
+    ``knots`` is one flat array in one of two layouts (``lanes``):
+
+    * 1: vec6 knots, flyer (e, n)'s ring at rows (e N + n) L ...: a
+      one-dimensional array's address needs no shape, so a knot's six
+      stores share one address instead of reloading the shapes after each
+      store (the compiler cannot rule out that a store changed them).
+    * LANES (the lockstep kernel's runs): formations in groups of LANES, and
+      each of a knot's six numbers one vector of the group's LANES formations,
+      at rows ((g N + n) L + slot) 6 + c for formation g LANES + m, lane m.
+      The lockstep kernel reads a group's knot as six vector loads, where
+      the first layout needs six gathers.
     """
 
-    knots: object      # (E N L,) vec6: X, U, theta, dtheta/dt, cos theta, sin theta
+    knots: object      # the knots (X, U, theta, dtheta/dt, cos theta, sin theta), laid out as ``lanes`` says
     flyers: object     # N
     length: object     # L
+    lanes: int = 1     # 1 or LANES
+
+
+def knots_in_lanes(knots, n_formations, n_flyers, length):
+    """Layout 1's knots, (E N L, 6) in NumPy, in layout LANES: (ceil(E / LANES) N L 6, LANES)."""
+    groups = -(-n_formations // LANES)
+    padded = np.zeros((groups * LANES, n_flyers, length, KNOT_SIZE))
+    padded[:n_formations] = knots.reshape(n_formations, n_flyers, length, KNOT_SIZE)
+    lanes = padded.reshape(groups, LANES, n_flyers, length, KNOT_SIZE).transpose(0, 2, 3, 4, 1)
+    return np.ascontiguousarray(lanes).reshape(-1, LANES)
+
+
+def knots_by_formation(lanes, n_formations, n_flyers, length):
+    """The inverse of :func:`knots_in_lanes`."""
+    grouped = lanes.reshape(-1, n_flyers, length, KNOT_SIZE, LANES).transpose(0, 4, 1, 2, 3)
+    return np.ascontiguousarray(grouped.reshape(-1, n_flyers, length, KNOT_SIZE)[:n_formations]).reshape(-1, KNOT_SIZE)
 
 
 @ti.func
@@ -250,8 +279,14 @@ def flyer_row(hist: ti.template(), e, who):
 
 @ti.func
 def ring_row(hist: ti.template(), e, who, slot, length):
-    """Row of flyer (e, who)'s ring slot in the flat knot array."""
+    """Row of flyer (e, who)'s ring slot in the flat knot array (layout 1)."""
     return flyer_row(hist, e, who) * length + slot
+
+
+@ti.func
+def lane_row(hist: ti.template(), group, who, slot, length):
+    """Row of the X vector of the knot in ring slot ``slot`` of flyer ``who`` of group ``group``'s formations (layout LANES)."""
+    return ((group * hist.flyers + who) * length + slot) * KNOT_SIZE
 
 
 @ti.func
@@ -271,7 +306,15 @@ def ring_slot(j, length, base):
 @ti.func
 def knot(hist: ti.template(), e, who, j, length, base):
     """Knot j (absolute index) of flyer ``who``: (X, U, theta, theta_rate, cos theta, sin theta)."""
-    return hist.knots[ring_row(hist, e, who, ring_slot(j, length, base), length)]
+    slot = ring_slot(j, length, base)
+    value = ti.Vector([0.0] * KNOT_SIZE, dt=ti.f64)
+    if ti.static(hist.lanes == 1):
+        value = hist.knots[ring_row(hist, e, who, slot, length)]
+    else:
+        row = lane_row(hist, ti.raw_div(e, LANES), who, slot, length)   # (e >= 0)
+        lane = ti.raw_mod(e, LANES)
+        value = ti.Vector([hist.knots[row + c][lane] for c in ti.static(range(KNOT_SIZE))], dt=ti.f64)
+    return value
 
 
 @ti.func
@@ -283,7 +326,13 @@ def ring_entry(array: ti.template(), e, who, j, length, base):
 @ti.func
 def put_knot(hist: ti.template(), e, who, slot, length, value):
     """Store ``value`` in flyer (e, who)'s ring slot."""
-    hist.knots[ring_row(hist, e, who, slot, length)] = value
+    if ti.static(hist.lanes == 1):
+        hist.knots[ring_row(hist, e, who, slot, length)] = value
+    else:
+        row = lane_row(hist, ti.raw_div(e, LANES), who, slot, length)
+        lane = ti.raw_mod(e, LANES)
+        for c in ti.static(range(KNOT_SIZE)):
+            hist.knots[row + c][lane] = value[c]
 
 
 @ti.func

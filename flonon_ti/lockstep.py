@@ -28,19 +28,20 @@ cache line.)
 """
 
 from .backend import ti
-from .history import NEWTON_ITERATIONS, RESYNC_STEPS, ROTATION_LIMIT, halley_step, ring_base, rotation_series, turn_by_step
+from .history import (
+    KNOT_SIZE, LANES, NEWTON_ITERATIONS, RESYNC_STEPS, ROTATION_LIMIT, halley_step, lane_f64, lane_row, ring_base,
+    rotation_series, turn_by_step,
+)
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS
 from .schemes import AB4, ABM6
 from .stepper import (
     COL_ALIVE, COL_FROZEN, METHOD_AB4, METHOD_ABM6, ND_F64_1, ND_F64_2, ND_F64_3, ND_F64_4, ND_FLYERS, ND_I32_1, ND_I32_2,
-    ND_KNOTS, ND_VEC3, NOT_PENDING, RUNAWAY_SPEED, TWO_PI, ab6_sum, advance_formation, am6_known_sum, kernel_arrays,
+    ND_VEC3, NOT_PENDING, RUNAWAY_SPEED, TWO_PI, ab6_sum, advance_formation, am6_known_sum, kernel_arrays,
     rk4_steps_first, vec3, vec6, write_state,
 )
 
 __all__ = ["LANES", "advance_lockstep"]
 
-LANES = 8
-lane_f64 = ti.types.vector(LANES, ti.f64)
 lane_i32 = ti.types.vector(LANES, ti.i32)
 # The schemes it runs, and their past accelerations kept.
 SCHEME = {METHOD_AB4: AB4, METHOD_ABM6: ABM6}
@@ -62,6 +63,12 @@ P_COS_STEP, P_SIN_STEP = FLYER_COLUMNS["cos_step"], FLYER_COLUMNS["sin_step"]
 def gather(array: ti.template(), rows, column: ti.template()):
     """The lanes' entry ``column`` of a vector ndarray's rows."""
     return lane_f64([array[rows[m]][column] for m in ti.static(range(LANES))])
+
+
+@ti.func
+def knot_gather(knots: ti.template(), rows, column: ti.template()):
+    """The lanes' entry ``column`` of knots at their own rows (history.lane_row): the lanes' knots differ."""
+    return lane_f64([knots[rows[m] + column][m] for m in ti.static(range(LANES))])
 
 
 @ti.func
@@ -144,6 +151,7 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
     """
     length = arrays.hist.length
     n_flyers = arrays.hist.flyers
+    knots = ti.static(arrays.hist.knots)
     e = lane_i32([g * LANES + m for m in ti.static(range(LANES))])
     h = per_lane(arrays.form, e, "dt")
     a = per_lane(arrays.form, e, "thrust")
@@ -169,10 +177,9 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
         n = 0
         while n < n_flyers:
             row = e * n_flyers + n
-            ring = row * length
-            own = ring + slot_of(j_now, base, length)
-            x, u, theta = gather(arrays.hist.knots, own, 0), gather(arrays.hist.knots, own, 1), gather(arrays.hist.knots, own, 2)
-            cos_own, sin_own = gather(arrays.hist.knots, own, 4), gather(arrays.hist.knots, own, 5)
+            # The group's knots of this flyer are vectors (history.Past, layout LANES).
+            own = lane_row(arrays.hist, g, n, slot_of(j_now, base, length), length)
+            x, u, theta, cos_own, sin_own = knots[own], knots[own + 1], knots[own + 2], knots[own + 4], knots[own + 5]
             inv_mass, amp, omega = gather(arrays.flyer, row, P_INV_MASS), gather(arrays.flyer, row, P_AMP), gather(arrays.flyer, row, P_OMEGA)
             ok = active
             # The steady phase one step on (stepper.turn_by_step).
@@ -183,7 +190,7 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
             # Where the scheme evaluates: AB4 at the step's start, ABM6 at its AB6 prediction.
             f = [gather(arrays.slopes, row, m) for m in ti.static(range(DEPTH[method]))]
             x_eval, u_eval, cos_eval = x, u, cos_own
-            speeds = [gather(arrays.hist.knots, ring + slot_of(j_now - m, base, length), 1)
+            speeds = [knots[lane_row(arrays.hist, g, n, slot_of(j_now - m, base, length), length) + 1]
                       for m in ti.static(range(1 if method == METHOD_AB4 else 0, DEPTH[method] + (1 if method == METHOD_AB4 else 0)))]
             if ti.static(method == METHOD_ABM6):
                 x_eval = x + w * ab6_sum(speeds)
@@ -193,19 +200,18 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
             j = lane_i32(0)     # the passage's interval
             if n > 0:
                 up = row - 1
-                up_ring = up * length
                 newest = j_now + 1
                 lo = ti.max(newest - length + 1, lane_i32([arrays.last_uncertified[up[m]] for m in ti.static(range(LANES))]) + 1)
                 j = ti.min(ti.max(lane_i32([arrays.root_interval[row[m]] for m in ti.static(range(LANES))]), lo), newest - 1)
                 # The scalar walk, where the passage moved at most a knot: one move either way.
-                x_at_j = gather(arrays.hist.knots, up_ring + slot_of(j, base, length), 0)
-                x_after = gather(arrays.hist.knots, up_ring + slot_of(j + 1, base, length), 0)
+                x_at_j = knot_gather(knots, lane_row(arrays.hist, g, n - 1, slot_of(j, base, length), length), 0)
+                x_after = knot_gather(knots, lane_row(arrays.hist, g, n - 1, slot_of(j + 1, base, length), length), 0)
                 j += ti.select(x_after < x_eval, 1, 0) - ti.select(x_at_j > x_eval, 1, 0)
-                k0 = up_ring + slot_of(j, base, length)
-                k1 = up_ring + slot_of(j + 1, base, length)
-                x0, v0, theta0 = gather(arrays.hist.knots, k0, 0), gather(arrays.hist.knots, k0, 1), gather(arrays.hist.knots, k0, 2)
-                rate0, c0, s0 = gather(arrays.hist.knots, k0, 3), gather(arrays.hist.knots, k0, 4), gather(arrays.hist.knots, k0, 5)
-                x1, v1, theta1 = gather(arrays.hist.knots, k1, 0), gather(arrays.hist.knots, k1, 1), gather(arrays.hist.knots, k1, 2)
+                k0 = lane_row(arrays.hist, g, n - 1, slot_of(j, base, length), length)
+                k1 = lane_row(arrays.hist, g, n - 1, slot_of(j + 1, base, length), length)
+                x0, v0, theta0 = knot_gather(knots, k0, 0), knot_gather(knots, k0, 1), knot_gather(knots, k0, 2)
+                rate0, c0, s0 = knot_gather(knots, k0, 3), knot_gather(knots, k0, 4), knot_gather(knots, k0, 5)
+                x1, v1, theta1 = knot_gather(knots, k1, 0), knot_gather(knots, k1, 1), knot_gather(knots, k1, 2)
                 ok &= (lo < newest) & (j >= lo) & (j + 1 <= newest) & (x0 <= x_eval) & (x1 >= x_eval)
                 sigma = delay_root(ok, x_eval, x0, v0, x1, v1, h)
                 # The upstream heave at the passage (stepper.wake_from_passage: steady phase, no decay).
@@ -236,15 +242,19 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
                 gap = up_x_new - x_new
                 ok &= (gap * up_rate_new >= collision_product) & (gap >= collision_gap)
                 period = lane_i32([ti.cast(arrays.flyer[row[m] - 1][P_PERIOD_STEPS], ti.i32) for m in ti.static(range(LANES))])
-                flown = up_x_new - gather(arrays.hist.knots, (row - 1) * length + slot_of(j_now + 1 - period, base, length), 0)
+                flown = up_x_new - knot_gather(knots, lane_row(arrays.hist, g, n - 1, slot_of(j_now + 1 - period, base, length),
+                                                               length), 0)
                 ok &= (flown > 0.0) & (gap * up_rate_new * (ti.cast(period, ti.f64) * h) <= separation_factor * flown)
                 ok &= lane_f64([arrays.sep_since[e[m], n] for m in ti.static(range(LANES))]) == NOT_PENDING
             moved = x_new - x
             certified = (moved > 0.0) & (u >= 0.0) & (u_new >= 0.0) & ((h * u) ** 2 + (h * u_new) ** 2 <= 9.0 * moved * moved)
-            knots = ring + (j_now + 1 - base)
+            # The new knot: a lane off the path keeps the one there (a vector store, not a lane's own).
+            new_row = lane_row(arrays.hist, g, n, j_now + 1 - base, length)
+            new_knot = ti.static([x_new, u_new, theta_new, omega, cos_new, sin_new])
+            for c in ti.static(range(KNOT_SIZE)):
+                knots[new_row + c] = ti.select(ok, new_knot[c], knots[new_row + c])
             for m in ti.static(range(LANES)):
                 if ok[m]:
-                    arrays.hist.knots[knots[m]] = vec6(x_new[m], u_new[m], theta_new[m], omega[m], cos_new[m], sin_new[m])
                     if ti.static(method == METHOD_AB4):
                         arrays.slopes[row[m]] = vec3(accel[m], f[0][m], f[1][m])
                     else:
@@ -262,18 +272,19 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
             n += 1
         if save_stride > 0 and ti.raw_mod(k + 1, save_stride) == 0:
             slot = ti.raw_div(k + 1, save_stride)
-            for m in ti.static(range(LANES)):
-                if active[m]:
-                    for f_n in range(n_flyers):
-                        newest_knot = arrays.hist.knots[(e[m] * n_flyers + f_n) * length + (j_now + 1 - base)]
-                        arrays.saves[e[m], slot, f_n, 0] = newest_knot[0]
-                        arrays.saves[e[m], slot, f_n, 1] = newest_knot[1]
+            for f_n in range(n_flyers):
+                newest_row = lane_row(arrays.hist, g, f_n, j_now + 1 - base, length)
+                x_saved, u_saved = knots[newest_row], knots[newest_row + 1]
+                for m in ti.static(range(LANES)):
+                    if active[m]:
+                        arrays.saves[e[m], slot, f_n, 0] = x_saved[m]
+                        arrays.saves[e[m], slot, f_n, 1] = u_saved[m]
         i += 1
     return active, left_step, left_flyer
 
 
 @ti.kernel
-def advance_lockstep(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_interval: ND_I32_1,
+def advance_lockstep(state: ND_VEC3, hist: ti.types.ndarray(dtype=lane_f64, ndim=1), amp_hist: ND_F64_3, root_interval: ND_I32_1,
                      last_uncertified: ND_I32_1, slopes: ti.types.ndarray(ndim=1), form: ND_F64_2,
                      flyer: ND_FLYERS, forcing: ND_F64_3, status: ND_I32_2, event_time: ND_F64_1,
                      flyer_kind: ND_I32_2, flyer_time: ND_F64_2, sep_since: ND_F64_2, control: ND_F64_2,
@@ -286,7 +297,8 @@ def advance_lockstep(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_in
         state=state, hist=hist, amp_hist=amp_hist, root_interval=root_interval, last_uncertified=last_uncertified,
         slopes=slopes, form=form, flyer=flyer, forcing=forcing, status=status, event_time=event_time,
         flyer_kind=flyer_kind, flyer_time=flyer_time, sep_since=sep_since, control=control, saves=saves,
-        stats_acc=stats_acc, stats_out=stats_out, next_formation=next_formation, history_length=history_length))
+        stats_acc=stats_acc, stats_out=stats_out, next_formation=next_formation, history_length=history_length,
+        knot_lanes=LANES))
     # Over formations, as advance: a group is the item of its first formation
     # (Taichi's CPU loop hands a thread a block of consecutive iterations, so
     # the groups spread over the threads as advance's formations do).

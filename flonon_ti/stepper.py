@@ -836,7 +836,7 @@ class KernelArrays(NamedTuple):
     """
 
     state: object             # (E, N) vec3: X, U, theta now
-    hist: object              # Past: (E N L,) vec6 knots (X, U, theta, dtheta/dt, cos theta, sin theta), N, L
+    hist: object              # Past: the knots (X, U, theta, dtheta/dt, cos theta, sin theta), N, L, their layout
     amp_hist: object          # (E, N, L) amplitude at each knot, or (1, 1, 1) when no law varies it
     root_interval: object     # (E N,) i32: the knot where the next delay root is looked for first
     last_uncertified: object  # (E N,) i32: newest knot whose piece is not certified monotone
@@ -856,9 +856,13 @@ class KernelArrays(NamedTuple):
     next_formation: object    # (1,) i32: the next formation a free lane takes
 
 
-def kernel_arrays(hist, history_length, **named) -> KernelArrays:
-    """The record a kernel builds from its array arguments: by keyword, so no order can slip."""
-    return KernelArrays(hist=Past(knots=hist, flyers=named["state"].shape[1], length=history_length), **named)
+def kernel_arrays(hist, history_length, knot_lanes=1, **named) -> KernelArrays:
+    """The record a kernel builds from its array arguments: by keyword, so no order can slip.
+
+    ``knot_lanes`` is the knots' layout (:class:`~flonon_ti.history.Past`).
+    """
+    return KernelArrays(hist=Past(knots=hist, flyers=named["state"].shape[1], length=history_length, lanes=knot_lanes),
+                        **named)
 
 
 @ti.kernel
