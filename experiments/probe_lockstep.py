@@ -21,10 +21,10 @@ import numpy as np
 import flonon_ti as fl
 from flonon_ti import ensemble
 from flonon_ti.backend import ti
-from flonon_ti.history import LANES, knots_by_formation, knots_in_lanes, lane_f64
+from flonon_ti.history import LANES, by_formation, in_lanes, lane_f64, lane_i32
 from flonon_ti.lockstep import advance_lockstep
 from flonon_ti.params import build_problem
-from flonon_ti.stepper import METHODS, advance, vec3, vec6
+from flonon_ti.stepper import METHODS, advance
 
 FIRST = 100          # steps the scalar kernel takes before the copy
 COMPARED = ("hist", "slopes", "root_interval", "last_uncertified")
@@ -53,20 +53,18 @@ def main():
 
     launch(advance, arrays, 0, FIRST)
     copied = {name: getattr(arrays, name).to_numpy() for name in COMPARED}
-    # The lockstep kernel's knots are in lanes (history.Past): the same knots, rearranged.
-    shape = (e, problem.n_flyers, problem.history_length)
-    copied["hist"] = knots_in_lanes(copied["hist"], *shape)
-    slopes_type = vec6 if args.method == "abm6" else vec3
-    mine = arrays._replace(**{name: ti.ndarray(dtype={"hist": lane_f64, "slopes": slopes_type}.get(name, ti.i32),
-                                               shape=values.shape[:1]) for name, values in copied.items()})
+    # The lockstep kernel's per-flyer arrays are in lanes (history.Past): the same numbers, rearranged.
+    in_groups = {name: in_lanes(values.reshape(e, -1)) for name, values in copied.items()}
+    mine = arrays._replace(**{name: ti.ndarray(dtype=lane_i32 if values.dtype == np.int32 else lane_f64,
+                                               shape=values.shape[:1]) for name, values in in_groups.items()})
 
     def restore():
-        for name, values in copied.items():
+        for name, values in in_groups.items():
             getattr(mine, name).from_numpy(values)
 
     def final(on, name):
         values = getattr(on, name).to_numpy()
-        return knots_by_formation(values, *shape) if on is mine and name == "hist" else values
+        return by_formation(values, e).reshape(copied[name].shape) if on is mine else values
 
     restore()
     launch(advance_lockstep, mine, FIRST, 1)      # it compiles here; the step is taken again below

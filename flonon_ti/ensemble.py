@@ -23,13 +23,13 @@ import numpy as np
 
 from . import backend
 from .backend import ti
-from .history import KNOT_SIZE, LANES, Past, lane_f64, put_knot
+from .history import KNOT_SIZE, LANES, Past, in_lanes, lane_f64, lane_i32, put_knot
 from .lockstep import advance_lockstep, start_of
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem, config_text
 from .physics import Physics
 from .result import Result
 from .stepper import (
-    METHODS, N_ACC, NOT_PENDING, STATS_NAMES, STATUS_COLUMNS, STATUS_NAMES, STATUS_OK, KernelArrays, advance, flyer_vec,
+    METHODS, N_ACC, NOT_PENDING, SLOPES_KEPT, STATS_NAMES, STATUS_COLUMNS, STATUS_NAMES, STATUS_OK, KernelArrays, advance, flyer_vec,
     vec3, vec6,
 )
 
@@ -83,7 +83,7 @@ class _Allocation:
             arr = free.pop() if free else None
         if arr is None:
             arr = ti.ndarray(dtype, shape=shape)
-        size = 4 if dtype == ti.i32 else 8 * getattr(dtype, "n", 1)
+        size = (4 if getattr(dtype, "dtype", dtype) == ti.i32 else 8) * getattr(dtype, "n", 1)
         self.taken.append((key, arr, size * int(np.prod(shape))))
         return arr
 
@@ -108,7 +108,8 @@ class _Allocation:
 def _device_arrays(problem: Problem, physics: Physics, alloc: _Allocation, knot_lanes: int = 1) -> KernelArrays:
     """The kernel's arrays for ``problem``: initial state, steady past, empty event and output tables.
 
-    ``knot_lanes``: the knots' layout (history.Past), LANES for the lockstep kernel.
+    ``knot_lanes``: the layout (history.Past) of the knots and the other per-flyer
+    arrays the stepping writes, LANES for the lockstep kernel.
     """
     e, n, length = problem.n_formations, problem.n_flyers, problem.history_length
     state_np = np.stack([problem.x0, problem.u0, problem.theta0], axis=-1)
@@ -137,11 +138,19 @@ def _device_arrays(problem: Problem, physics: Physics, alloc: _Allocation, knot_
         gaps = problem.x0[:, :-1] - problem.x0[:, 1:]
         delay_steps[:, 1:] = gaps / problem.u0[:, 1:] / problem.form[:, [FORMATION_COLUMNS["dt"]]]
     guess = np.clip(length - 2 - np.ceil(delay_steps), 0, length - 2).astype(np.int32)
-    # Flat, (E N,): rows as in history.flyer_row.
-    root_interval = alloc.filled(ti.i32, guess.reshape(-1))
-    last_uncertified = alloc.filled(ti.i32, np.full(e * n, -1, dtype=np.int32))
-    slopes_type = vec6 if problem.method == "abm6" else vec3      # past accelerations kept
-    slopes = alloc.filled(slopes_type, np.zeros((e * n, slopes_type.n)), slopes_type.n)
+    uncertified = np.full((e, n), -1, dtype=np.int32)
+    slopes_np = np.zeros((e, n, SLOPES_KEPT[METHODS[problem.method]]))     # past accelerations kept
+    if knot_lanes == 1:
+        # Flat, (E N,): rows as in history.flyer_row.
+        root_interval = alloc.filled(ti.i32, guess.reshape(-1))
+        last_uncertified = alloc.filled(ti.i32, uncertified.reshape(-1))
+        slopes_type = vec6 if problem.method == "abm6" else vec3
+        slopes = alloc.filled(slopes_type, slopes_np.reshape(e * n, -1), slopes_type.n)
+    else:
+        # In lanes, as the knots (history.flyer_entries).
+        root_interval = alloc.filled(lane_i32, in_lanes(guess), LANES)
+        last_uncertified = alloc.filled(lane_i32, in_lanes(uncertified), LANES)
+        slopes = alloc.filled(lane_f64, in_lanes(slopes_np), LANES)
     status_np = np.zeros((e, 4), dtype=np.int32)
     status_np[:, STATUS_COLUMNS.index("n_alive")] = n
     status = alloc.filled(ti.i32, status_np)

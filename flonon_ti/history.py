@@ -37,7 +37,7 @@ import numpy as np
 from .backend import ti
 
 __all__ = ["PASSAGE_FOUND", "PASSAGE_AHEAD", "PASSAGE_TOO_OLD", "NEWTON_ITERATIONS", "BISECTIONS",
-           "Past", "LANES", "KNOT_SIZE", "lane_f64", "lane_row", "knots_in_lanes", "knots_by_formation", "halley_step", "rotation_series", "flyer_row", "ring_base", "ring_slot", "knot", "ring_entry", "put_knot", "find_passage", "phase_offset_at", "certified_monotone",
+           "Past", "LANES", "KNOT_SIZE", "lane_f64", "lane_i32", "lane_row", "flyer_entries", "put_flyer_entries", "in_lanes", "by_formation", "halley_step", "rotation_series", "flyer_row", "ring_base", "ring_slot", "knot", "ring_entry", "put_knot", "find_passage", "phase_offset_at", "certified_monotone",
            "ROTATION_LIMIT", "RESYNC_STEPS", "cos_sin_near", "rotate_by", "turn_by_step"]
 
 PASSAGE_FOUND, PASSAGE_AHEAD, PASSAGE_TOO_OLD = 0, 1, 2
@@ -49,6 +49,7 @@ KNOT_SIZE = 6            # X, U, theta, dtheta/dt, cos theta, sin theta
 # of its runs (Past.lanes): 8 doubles, one AVX-512 register.
 LANES = 8
 lane_f64 = ti.types.vector(LANES, ti.f64)
+lane_i32 = ti.types.vector(LANES, ti.i32)
 # Rotations by at most this angle use the Taylor series below (error under
 # 1e-17); a larger one (a huge step or phase rate) calls cos and sin.
 ROTATION_LIMIT = 0.5
@@ -256,19 +257,26 @@ class Past(NamedTuple):
     lanes: int = 1     # 1 or LANES
 
 
-def knots_in_lanes(knots, n_formations, n_flyers, length):
-    """Layout 1's knots, (E N L, 6) in NumPy, in layout LANES: (ceil(E / LANES) N L 6, LANES)."""
+def in_lanes(values):
+    """A NumPy array with formations first, (E, ...), in layout LANES: (ceil(E / LANES) R, LANES).
+
+    Row g R + r holds entry r of the rest, flattened, for formations g LANES ...
+    (g + 1) LANES - 1 (zeros past the last one): for the knots, (E N L, 6)
+    as (E, N L 6), row ((g N + n) L + slot) 6 + c, as :func:`lane_row` has it.
+    """
+    n_formations = values.shape[0]
     groups = -(-n_formations // LANES)
-    padded = np.zeros((groups * LANES, n_flyers, length, KNOT_SIZE))
-    padded[:n_formations] = knots.reshape(n_formations, n_flyers, length, KNOT_SIZE)
-    lanes = padded.reshape(groups, LANES, n_flyers, length, KNOT_SIZE).transpose(0, 2, 3, 4, 1)
-    return np.ascontiguousarray(lanes).reshape(-1, LANES)
+    flat = values.reshape(n_formations, -1)
+    padded = np.zeros((groups * LANES, flat.shape[1]), dtype=flat.dtype)
+    padded[:n_formations] = flat
+    return np.ascontiguousarray(padded.reshape(groups, LANES, -1).transpose(0, 2, 1)).reshape(-1, LANES)
 
 
-def knots_by_formation(lanes, n_formations, n_flyers, length):
-    """The inverse of :func:`knots_in_lanes`."""
-    grouped = lanes.reshape(-1, n_flyers, length, KNOT_SIZE, LANES).transpose(0, 4, 1, 2, 3)
-    return np.ascontiguousarray(grouped.reshape(-1, n_flyers, length, KNOT_SIZE)[:n_formations]).reshape(-1, KNOT_SIZE)
+def by_formation(lanes, n_formations):
+    """The inverse of :func:`in_lanes`: (E, R)."""
+    rows = lanes.shape[0] * LANES // (-(-n_formations // LANES) * LANES)
+    grouped = lanes.reshape(-1, rows, LANES).transpose(0, 2, 1).reshape(-1, rows)
+    return np.ascontiguousarray(grouped[:n_formations])
 
 
 @ti.func
@@ -301,6 +309,39 @@ def ring_slot(j, length, base):
     if slot < 0:
         slot += length
     return slot
+
+
+@ti.func
+def flyer_entries(hist: ti.template(), array: ti.template(), e, who, size: ti.template()):
+    """Flyer (e, who)'s ``size`` numbers in a per-flyer array laid out as the knots (:class:`Past`).
+
+    Layout 1: a vector (or, size 0, a number) at row e N + who.  Layout
+    LANES: lane e mod LANES of the vectors at rows ((e div LANES) N + who) size ...
+    """
+    if ti.static(hist.lanes == 1):
+        return array[flyer_row(hist, e, who)]
+    else:
+        row = (ti.raw_div(e, LANES) * hist.flyers + who) * ti.max(size, 1)
+        lane = ti.raw_mod(e, LANES)
+        if ti.static(size == 0):
+            return array[row][lane]
+        else:
+            return ti.Vector([array[row + c][lane] for c in ti.static(range(size))])
+
+
+@ti.func
+def put_flyer_entries(hist: ti.template(), array: ti.template(), e, who, size: ti.template(), value):
+    """Store ``value`` as flyer (e, who)'s ``size`` numbers (:func:`flyer_entries`)."""
+    if ti.static(hist.lanes == 1):
+        array[flyer_row(hist, e, who)] = value
+    else:
+        row = (ti.raw_div(e, LANES) * hist.flyers + who) * ti.max(size, 1)
+        lane = ti.raw_mod(e, LANES)
+        if ti.static(size == 0):
+            array[row][lane] = value
+        else:
+            for c in ti.static(range(size)):
+                array[row + c][lane] = value[c]
 
 
 @ti.func

@@ -29,7 +29,7 @@ cache line.)
 
 from .backend import ti
 from .history import (
-    KNOT_SIZE, LANES, NEWTON_ITERATIONS, RESYNC_STEPS, ROTATION_LIMIT, halley_step, lane_f64, lane_row, ring_base,
+    KNOT_SIZE, LANES, NEWTON_ITERATIONS, RESYNC_STEPS, ROTATION_LIMIT, halley_step, lane_f64, lane_i32, lane_row, ring_base,
     rotation_series, turn_by_step,
 )
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS
@@ -37,12 +37,13 @@ from .schemes import AB4, ABM6
 from .stepper import (
     COL_ALIVE, COL_FROZEN, METHOD_AB4, METHOD_ABM6, ND_F64_1, ND_F64_2, ND_F64_3, ND_F64_4, ND_FLYERS, ND_I32_1, ND_I32_2,
     ND_VEC3, NOT_PENDING, RUNAWAY_SPEED, TWO_PI, ab6_sum, advance_formation, am6_known_sum, kernel_arrays,
-    rk4_steps_first, vec3, vec6, write_state,
+    rk4_steps_first, write_state,
 )
 
 __all__ = ["LANES", "advance_lockstep"]
 
-lane_i32 = ti.types.vector(LANES, ti.i32)
+ND_LANES_F64 = ti.types.ndarray(dtype=lane_f64, ndim=1)
+ND_LANES_I32 = ti.types.ndarray(dtype=lane_i32, ndim=1)
 # The schemes it runs, and their past accelerations kept.
 SCHEME = {METHOD_AB4: AB4, METHOD_ABM6: ABM6}
 DEPTH = {METHOD_AB4: 3, METHOD_ABM6: 6}
@@ -165,6 +166,13 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
     # left_flyer say where the scalar code takes over.
     active = lane_i32([ti.select((arrays.status[e[m], COL_FROZEN] == 0) & (arrays.status[e[m], COL_ALIVE] == n_flyers)
                                  & (first_step >= ti.static(start_of(method))), 1, 0) for m in ti.static(range(LANES))])
+    # A pending separation is the scalar code's to time.  Only the scalar code
+    # starts one (a lane crossing the threshold leaves the path), so a lane
+    # without one at the start has none to the end.
+    for n in range(1, n_flyers):
+        for m in ti.static(range(LANES)):
+            if arrays.sep_since[e[m], n] != NOT_PENDING:
+                active[m] = 0
     left_step = lane_i32(first_step)
     left_flyer = lane_i32(0)
     i = 0
@@ -188,7 +196,10 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
             cos_step, sin_step = gather(arrays.flyer, row, P_COS_STEP), gather(arrays.flyer, row, P_SIN_STEP)
             cos_new, sin_new = turn_by_step(cos_own, sin_own, theta, theta_new, phase_step, cos_step, sin_step)
             # Where the scheme evaluates: AB4 at the step's start, ABM6 at its AB6 prediction.
-            f = [gather(arrays.slopes, row, m) for m in ti.static(range(DEPTH[method]))]
+            # The past accelerations, the root's interval and the uncertified knots are in lanes too.
+            flyer_at = g * n_flyers + n
+            slopes_row = flyer_at * DEPTH[method]
+            f = [arrays.slopes[slopes_row + m] for m in ti.static(range(DEPTH[method]))]
             x_eval, u_eval, cos_eval = x, u, cos_own
             speeds = [knots[lane_row(arrays.hist, g, n, slot_of(j_now - m, base, length), length) + 1]
                       for m in ti.static(range(1 if method == METHOD_AB4 else 0, DEPTH[method] + (1 if method == METHOD_AB4 else 0)))]
@@ -201,8 +212,8 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
             if n > 0:
                 up = row - 1
                 newest = j_now + 1
-                lo = ti.max(newest - length + 1, lane_i32([arrays.last_uncertified[up[m]] for m in ti.static(range(LANES))]) + 1)
-                j = ti.min(ti.max(lane_i32([arrays.root_interval[row[m]] for m in ti.static(range(LANES))]), lo), newest - 1)
+                lo = ti.max(newest - length + 1, arrays.last_uncertified[flyer_at - 1] + 1)
+                j = ti.min(ti.max(arrays.root_interval[flyer_at], lo), newest - 1)
                 # The scalar walk, where the passage moved at most a knot: one move either way.
                 x_at_j = knot_gather(knots, lane_row(arrays.hist, g, n - 1, slot_of(j, base, length), length), 0)
                 x_after = knot_gather(knots, lane_row(arrays.hist, g, n - 1, slot_of(j + 1, base, length), length), 0)
@@ -245,7 +256,6 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
                 flown = up_x_new - knot_gather(knots, lane_row(arrays.hist, g, n - 1, slot_of(j_now + 1 - period, base, length),
                                                                length), 0)
                 ok &= (flown > 0.0) & (gap * up_rate_new * (ti.cast(period, ti.f64) * h) <= separation_factor * flown)
-                ok &= lane_f64([arrays.sep_since[e[m], n] for m in ti.static(range(LANES))]) == NOT_PENDING
             moved = x_new - x
             certified = (moved > 0.0) & (u >= 0.0) & (u_new >= 0.0) & ((h * u) ** 2 + (h * u_new) ** 2 <= 9.0 * moved * moved)
             # The new knot: a lane off the path keeps the one there (a vector store, not a lane's own).
@@ -253,16 +263,13 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
             new_knot = ti.static([x_new, u_new, theta_new, omega, cos_new, sin_new])
             for c in ti.static(range(KNOT_SIZE)):
                 knots[new_row + c] = ti.select(ok, new_knot[c], knots[new_row + c])
-            for m in ti.static(range(LANES)):
-                if ok[m]:
-                    if ti.static(method == METHOD_AB4):
-                        arrays.slopes[row[m]] = vec3(accel[m], f[0][m], f[1][m])
-                    else:
-                        arrays.slopes[row[m]] = vec6(accel[m], f[0][m], f[1][m], f[2][m], f[3][m], f[4][m])
-                    if n > 0:
-                        arrays.root_interval[row[m]] = j[m] + 1   # the next walk starts there
-                    if certified[m] == 0:
-                        arrays.last_uncertified[row[m]] = j_now
+            new_slopes = ti.static([accel] + f[:-1])
+            for c in ti.static(range(DEPTH[method])):
+                arrays.slopes[slopes_row + c] = ti.select(ok, new_slopes[c], f[c])
+            if n > 0:
+                arrays.root_interval[flyer_at] = ti.select(ok, j + 1, arrays.root_interval[flyer_at])   # the next walk starts there
+            if any_on(ok & (certified == 0)):
+                arrays.last_uncertified[flyer_at] = ti.select(ok & (certified == 0), j_now, arrays.last_uncertified[flyer_at])
             leaving = active & (ok == 0)
             left_step = ti.select(leaving, k, left_step)
             left_flyer = ti.select(leaving, n, left_flyer)
@@ -284,8 +291,8 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
 
 
 @ti.kernel
-def advance_lockstep(state: ND_VEC3, hist: ti.types.ndarray(dtype=lane_f64, ndim=1), amp_hist: ND_F64_3, root_interval: ND_I32_1,
-                     last_uncertified: ND_I32_1, slopes: ti.types.ndarray(ndim=1), form: ND_F64_2,
+def advance_lockstep(state: ND_VEC3, hist: ND_LANES_F64, amp_hist: ND_F64_3, root_interval: ND_LANES_I32,
+                     last_uncertified: ND_LANES_I32, slopes: ND_LANES_F64, form: ND_F64_2,
                      flyer: ND_FLYERS, forcing: ND_F64_3, status: ND_I32_2, event_time: ND_F64_1,
                      flyer_kind: ND_I32_2, flyer_time: ND_F64_2, sep_since: ND_F64_2, control: ND_F64_2,
                      saves: ND_F64_4, stats_acc: ND_F64_3, stats_out: ND_F64_4, next_formation: ND_I32_1,

@@ -29,7 +29,7 @@ from .backend import ti
 from .forcing import KIND_AC, KIND_DC, KIND_IMPULSE
 from .history import (
     PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, RESYNC_STEPS, certified_monotone, cos_sin_near, find_passage,
-    Past, flyer_row, knot, phase_offset_at, put_knot, ring_base, ring_entry, rotate_by, turn_by_step,
+    Past, flyer_entries, flyer_row, knot, put_flyer_entries, phase_offset_at, put_knot, ring_base, ring_entry, rotate_by, turn_by_step,
 )
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS
 from .schemes import AB4, ABM6, CODES, RK4, RK4_TABLEAU, SCHEMES
@@ -45,6 +45,8 @@ AB4_W = AB4.predictor
 AB6 = ABM6.predictor
 AM6 = ABM6.corrector
 RK4_B = RK4_TABLEAU["b"]
+# Past accelerations each flyer keeps, newest first (RK4 keeps AB4's, unread).
+SLOPES_KEPT = {METHOD_AB4: 3, METHOD_RK4: 3, METHOD_ABM6: 6}
 
 
 def rk4_steps_first(method):
@@ -198,8 +200,9 @@ def flyer_rates(arrays: ti.template(), consts, flyer_params, amp_up, physics: ti
         if n == 0:
             target = x - consts[F_LENGTH]  # the ring's leader follows flyer N one lap on
         code, j, sigma, k0, k1 = find_passage(arrays.hist, e, up, target, newest_up, newest_up - length + 1,
-                                              arrays.root_interval[flyer_row(arrays.hist, e, n)],
-                                              arrays.last_uncertified[flyer_row(arrays.hist, e, up)], length, base, consts[F_DT])
+                                              flyer_entries(arrays.hist, arrays.root_interval, e, n, 0),
+                                              flyer_entries(arrays.hist, arrays.last_uncertified, e, up, 0), length, base,
+                                              consts[F_DT])
         if code == PASSAGE_TOO_OLD:
             # A stage a whole buffer's span behind the oldest knot fell back that
             # far within one step: it has blown up, the buffer is not the issue.
@@ -208,7 +211,7 @@ def flyer_rates(arrays: ti.template(), consts, flyer_params, amp_up, physics: ti
                 code = CODE_NONFINITE
         if code == PASSAGE_FOUND:
             # The passage moves about one knot a step: the next walk starts there.
-            arrays.root_interval[flyer_row(arrays.hist, e, n)] = j + 1
+            put_flyer_entries(arrays.hist, arrays.root_interval, e, n, 0, j + 1)
             wake = wake_from_passage(arrays, consts, physics, e, up, t, j, sigma, k0, k1, amp_up, length, base)
     own_heave = physics.heave_speed(amp, rate, cos_own)
     force = applied_force(arrays.forcing, ti.cast(consts[F_FORCING_TERMS], ti.i32), e, n, t) + physics.external(t, n, x, u)
@@ -561,8 +564,9 @@ def sense(arrays: ti.template(), consts, ctrl, physics: ti.template(), amp_up, e
             if n == 0:
                 oldest -= 1
             code, jw, sigma, k0, k1 = find_passage(arrays.hist, e, up, target, newest, oldest,
-                                                   arrays.root_interval[flyer_row(arrays.hist, e, n)] - 1 - delay_steps,
-                                                   arrays.last_uncertified[flyer_row(arrays.hist, e, up)], length, base, consts[F_DT])
+                                                   flyer_entries(arrays.hist, arrays.root_interval, e, n, 0) - 1 - delay_steps,
+                                                   flyer_entries(arrays.hist, arrays.last_uncertified, e, up, 0), length, base,
+                                                   consts[F_DT])
             if code == PASSAGE_FOUND:
                 t_j = ti.cast(j - (length - 1), ti.f64) * consts[F_DT]
                 felt = wake_from_passage(arrays, consts, physics, e, up, t_j, jw, sigma, k0, k1, amp_up, length, base)
@@ -659,7 +663,8 @@ def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), 
             turned = ti.math.vec2(c_next, s_next)
         # The scheme is fixed at compile time: each kernel holds only its own.
         start = ti.static(rk4_steps_first(method))
-        f = arrays.slopes[row]               # past accelerations, newest first
+        depth = ti.static(SLOPES_KEPT[method])
+        f = flyer_entries(arrays.hist, arrays.slopes, e, n, depth)   # past accelerations, newest first
         if k < start:
             code, new, accel = rk4_flyer(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t,
                                          sensed, base, own)
@@ -667,14 +672,13 @@ def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), 
             code, new, accel = ab4_flyer(arrays, f, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t,
                                          j_now, sensed, base, own)
         if ti.static(method == METHOD_ABM6):
-            if k < start:
-                arrays.slopes[row] = vec6(accel, f[0], f[1], f[2], f[3], f[4])
-            else:
-                code, new, arrays.slopes[row] = abm6_flyer(arrays, f, consts, flyer_params, amp_up, physics, e, n,
-                                                            up, newest_up, t, j_now, k == start, sensed, base, own,
-                                                            turned)
+            slopes = vec6(accel, f[0], f[1], f[2], f[3], f[4])
+            if k >= start:
+                code, new, slopes = abm6_flyer(arrays, f, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t,
+                                               j_now, k == start, sensed, base, own, turned)
+            put_flyer_entries(arrays.hist, arrays.slopes, e, n, depth, slopes)
         else:
-            arrays.slopes[row] = vec3(accel, f[0], f[1])
+            put_flyer_entries(arrays.hist, arrays.slopes, e, n, depth, vec3(accel, f[0], f[1]))
         if ti.static(physics.steady_phase):
             new[2] = theta_next   # (the scheme's sum for it is then dead code)
         # (A speed that is not below the runaway one is also NaN or infinite; a steady phase is finite.)
@@ -704,7 +708,7 @@ def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), 
             if ti.static(physics.varies_amplitude):
                 arrays.amp_hist[e, n, slot] = amp
             if certified_monotone(old[0], old[1], new[0], new[1], h) == 0:
-                arrays.last_uncertified[row] = j_now
+                put_flyer_entries(arrays.hist, arrays.last_uncertified, e, n, 0, j_now)
             n += 1
     if not frozen:
         frozen = check_events(arrays, consts, e, k, truncate, base)
