@@ -24,7 +24,7 @@ from flonon_ti.backend import ti
 from flonon_ti.history import LANES, by_formation, in_lanes, lane_f64, lane_i32
 from flonon_ti.lockstep import advance_lockstep
 from flonon_ti.params import build_problem
-from flonon_ti.stepper import METHODS, advance
+from flonon_ti.stepper import METHODS, advance, slopes_from_ring, slopes_in_ring
 
 FIRST = 100          # steps the scalar kernel takes before the copy
 COMPARED = ("hist", "slopes", "root_interval", "last_uncertified")
@@ -54,7 +54,10 @@ def main():
     launch(advance, arrays, 0, FIRST)
     copied = {name: getattr(arrays, name).to_numpy() for name in COMPARED}
     # The lockstep kernel's per-flyer arrays are in lanes (history.Past): the same numbers, rearranged.
-    in_groups = {name: in_lanes(values.reshape(e, -1)) for name, values in copied.items()}
+    # (The past accelerations as their ring: stepper.past_accelerations.)
+    depth = copied["slopes"].shape[-1]
+    as_ring = {**copied, "slopes": slopes_in_ring(copied["slopes"].reshape(e, problem.n_flyers, depth), FIRST)}
+    in_groups = {name: in_lanes(values.reshape(e, -1)) for name, values in as_ring.items()}
     mine = arrays._replace(**{name: ti.ndarray(dtype=lane_i32 if values.dtype == np.int32 else lane_f64,
                                                shape=values.shape[:1]) for name, values in in_groups.items()})
 
@@ -64,7 +67,12 @@ def main():
 
     def final(on, name):
         values = getattr(on, name).to_numpy()
-        return by_formation(values, e).reshape(copied[name].shape) if on is mine else values
+        if on is not mine:
+            return values
+        values = by_formation(values, e)
+        if name == "slopes":
+            values = slopes_from_ring(values.reshape(e, problem.n_flyers, -1), FIRST + steps, depth)
+        return values.reshape(copied[name].shape)
 
     restore()
     launch(advance_lockstep, mine, FIRST, 1)      # it compiles here; the step is taken again below

@@ -29,7 +29,7 @@ from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem, config_text
 from .physics import Physics
 from .result import Result
 from .stepper import (
-    METHODS, N_ACC, NOT_PENDING, SLOPES_KEPT, STATS_NAMES, STATUS_COLUMNS, STATUS_NAMES, STATUS_OK, KernelArrays, advance, flyer_vec,
+    METHODS, N_ACC, NOT_PENDING, SLOPES_KEPT, slopes_in_ring, STATS_NAMES, STATUS_COLUMNS, STATUS_NAMES, STATUS_OK, KernelArrays, advance, flyer_vec,
     vec3, vec6,
 )
 
@@ -150,7 +150,7 @@ def _device_arrays(problem: Problem, physics: Physics, alloc: _Allocation, knot_
         # In lanes, as the knots (history.flyer_entries).
         root_interval = alloc.filled(lane_i32, in_lanes(guess), LANES)
         last_uncertified = alloc.filled(lane_i32, in_lanes(uncertified), LANES)
-        slopes = alloc.filled(lane_f64, in_lanes(slopes_np), LANES)
+        slopes = alloc.filled(lane_f64, in_lanes(slopes_in_ring(slopes_np, 0)), LANES)
     status_np = np.zeros((e, 4), dtype=np.int32)
     status_np[:, STATUS_COLUMNS.index("n_alive")] = n
     status = alloc.filled(ti.i32, status_np)

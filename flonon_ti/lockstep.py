@@ -37,7 +37,7 @@ from .schemes import AB4, ABM6
 from .stepper import (
     COL_ALIVE, COL_FROZEN, METHOD_AB4, METHOD_ABM6, ND_F64_1, ND_F64_2, ND_F64_3, ND_F64_4, ND_FLYERS, ND_I32_1, ND_I32_2,
     ND_VEC3, NOT_PENDING, RUNAWAY_SPEED, TWO_PI, ab6_sum, advance_formation, am6_known_sum, kernel_arrays,
-    rk4_steps_first, write_state,
+    SLOPE_RING, rk4_steps_first, write_state,
 )
 
 __all__ = ["LANES", "advance_lockstep"]
@@ -198,8 +198,8 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
             # Where the scheme evaluates: AB4 at the step's start, ABM6 at its AB6 prediction.
             # The past accelerations, the root's interval and the uncertified knots are in lanes too.
             flyer_at = g * n_flyers + n
-            slopes_row = flyer_at * DEPTH[method]
-            f = [arrays.slopes[slopes_row + m] for m in ti.static(range(DEPTH[method]))]
+            slopes_row = flyer_at * SLOPE_RING           # (stepper.past_accelerations)
+            f = [arrays.slopes[slopes_row + ((k - m) & (SLOPE_RING - 1))] for m in ti.static(range(DEPTH[method]))]
             x_eval, u_eval, cos_eval = x, u, cos_own
             speeds = [knots[lane_row(arrays.hist, g, n, slot_of(j_now - m, base, length), length) + 1]
                       for m in ti.static(range(1 if method == METHOD_AB4 else 0, DEPTH[method] + (1 if method == METHOD_AB4 else 0)))]
@@ -260,12 +260,12 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
             certified = (moved > 0.0) & (u >= 0.0) & (u_new >= 0.0) & ((h * u) ** 2 + (h * u_new) ** 2 <= 9.0 * moved * moved)
             # The new knot: a lane off the path keeps the one there (a vector store, not a lane's own).
             new_row = lane_row(arrays.hist, g, n, j_now + 1 - base, length)
-            new_knot = ti.static([x_new, u_new, theta_new, omega, cos_new, sin_new])
-            for c in ti.static(range(KNOT_SIZE)):
-                knots[new_row + c] = ti.select(ok, new_knot[c], knots[new_row + c])
-            new_slopes = ti.static([accel] + f[:-1])
-            for c in ti.static(range(DEPTH[method])):
-                arrays.slopes[slopes_row + c] = ti.select(ok, new_slopes[c], f[c])
+            # (Not the phase rate: the prescribed one, which every knot holds already.)
+            new_knot = ti.static([(0, x_new), (1, u_new), (2, theta_new), (4, cos_new), (5, sin_new)])
+            for c, value in ti.static(new_knot):
+                knots[new_row + c] = ti.select(ok, value, knots[new_row + c])
+            new_slope = slopes_row + ((k + 1) & (SLOPE_RING - 1))
+            arrays.slopes[new_slope] = ti.select(ok, accel, arrays.slopes[new_slope])
             if n > 0:
                 arrays.root_interval[flyer_at] = ti.select(ok, j + 1, arrays.root_interval[flyer_at])   # the next walk starts there
             if any_on(ok & (certified == 0)):

@@ -25,10 +25,12 @@ that leaves its common path.
 import math
 from typing import NamedTuple
 
+import numpy as np
+
 from .backend import ti
 from .forcing import KIND_AC, KIND_DC, KIND_IMPULSE
 from .history import (
-    PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, RESYNC_STEPS, certified_monotone, cos_sin_near, find_passage,
+    LANES,    PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, RESYNC_STEPS, certified_monotone, cos_sin_near, find_passage,
     Past, flyer_entries, flyer_row, knot, put_flyer_entries, phase_offset_at, put_knot, ring_base, ring_entry, rotate_by, turn_by_step,
 )
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS
@@ -47,6 +49,53 @@ AM6 = ABM6.corrector
 RK4_B = RK4_TABLEAU["b"]
 # Past accelerations each flyer keeps, newest first (RK4 keeps AB4's, unread).
 SLOPES_KEPT = {METHOD_AB4: 3, METHOD_RK4: 3, METHOD_ABM6: 6}
+# In layout LANES (history.Past) they are a ring of their own: step k's
+# acceleration at slot (k + 1) mod SLOPE_RING, so a step stores one vector,
+# not all of them moved by one (a lane vector's store costs eight).
+SLOPE_RING = 8
+assert SLOPE_RING & (SLOPE_RING - 1) == 0 and SLOPE_RING > max(SLOPES_KEPT.values())
+
+
+def slopes_in_ring(slopes, next_step):
+    """NumPy: past accelerations (E, N, D), newest first, before step ``next_step``, as the ring (E, N, SLOPE_RING)."""
+    ring = np.zeros(slopes.shape[:-1] + (SLOPE_RING,))
+    for m in range(slopes.shape[-1]):
+        ring[..., (next_step - m) % SLOPE_RING] = slopes[..., m]
+    return ring
+
+
+def slopes_from_ring(ring, next_step, depth):
+    """The inverse of :func:`slopes_in_ring`: (E, N, depth)."""
+    return np.stack([ring[..., (next_step - m) % SLOPE_RING] for m in range(depth)], axis=-1)
+
+
+@ti.func
+def past_accelerations(arrays: ti.template(), e, n, k, depth: ti.template()):
+    """Flyer (e, n)'s past accelerations before step k, newest first."""
+    if ti.static(arrays.hist.lanes == 1):
+        return arrays.slopes[flyer_row(arrays.hist, e, n)]
+    else:
+        row = (ti.raw_div(e, LANES) * arrays.hist.flyers + n) * SLOPE_RING
+        lane = ti.raw_mod(e, LANES)
+        return ti.Vector([arrays.slopes[row + ((k - m) & (SLOPE_RING - 1))][lane] for m in ti.static(range(depth))])
+
+
+@ti.func
+def keep_accelerations(arrays: ti.template(), e, n, k, accelerations, all_new):
+    """Store the past accelerations after step k (``accelerations``, newest first: step k's and those before).
+
+    In the ring only the newest is new, but for ``all_new``: ABM6's first
+    step after the RK4 start, whose accelerations are one step on from the
+    start's (see :func:`abm6_flyer`).
+    """
+    if ti.static(arrays.hist.lanes == 1):
+        arrays.slopes[flyer_row(arrays.hist, e, n)] = accelerations
+    else:
+        row = (ti.raw_div(e, LANES) * arrays.hist.flyers + n) * SLOPE_RING
+        lane = ti.raw_mod(e, LANES)
+        for m in ti.static(range(accelerations.n)):
+            if ti.static(m == 0) or all_new:
+                arrays.slopes[row + ((k + 1 - m) & (SLOPE_RING - 1))][lane] = accelerations[m]
 
 
 def rk4_steps_first(method):
@@ -664,7 +713,7 @@ def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), 
         # The scheme is fixed at compile time: each kernel holds only its own.
         start = ti.static(rk4_steps_first(method))
         depth = ti.static(SLOPES_KEPT[method])
-        f = flyer_entries(arrays.hist, arrays.slopes, e, n, depth)   # past accelerations, newest first
+        f = past_accelerations(arrays, e, n, k, depth)   # newest first
         if k < start:
             code, new, accel = rk4_flyer(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t,
                                          sensed, base, own)
@@ -676,9 +725,9 @@ def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), 
             if k >= start:
                 code, new, slopes = abm6_flyer(arrays, f, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t,
                                                j_now, k == start, sensed, base, own, turned)
-            put_flyer_entries(arrays.hist, arrays.slopes, e, n, depth, slopes)
+            keep_accelerations(arrays, e, n, k, slopes, k == start)
         else:
-            put_flyer_entries(arrays.hist, arrays.slopes, e, n, depth, vec3(accel, f[0], f[1]))
+            keep_accelerations(arrays, e, n, k, vec3(accel, f[0], f[1]), False)
         if ti.static(physics.steady_phase):
             new[2] = theta_next   # (the scheme's sum for it is then dead code)
         # (A speed that is not below the runaway one is also NaN or infinite; a steady phase is finite.)
