@@ -13,12 +13,24 @@ not move results can be seen not to.
 
 A tree is a checkout's root (a ``git worktree add /tmp/before <commit>`` gives
 the old one).
+
+When the machine is busy, pairs of fresh processes spread too (0.8-1.4 for one
+change on 2026-12-22).  ``--one-process N`` times both trees in one process
+instead: tree A's package is imported from a copy renamed ``flonon_a`` (sharing
+tree B's Taichi), and N runs of each alternate, so that both meet the same
+load; it prints the median of the N paired ratios.
+
+    python experiments/bench_ab.py TREE_A TREE_B --one-process 10 [--method abm6 --dt 0.025]
 """
 
 import argparse
 import os
+import re
+import shutil
 import subprocess
 import sys
+import tempfile
+import time
 
 ONE_RUN = r'''
 import os, sys, time
@@ -48,6 +60,49 @@ def one_run(tree, args):
     return float(rate), last
 
 
+def one_process(args):
+    """Both trees in this process, runs alternating: the median of the paired time ratios A / B."""
+    import numpy as np
+    copy = tempfile.mkdtemp(prefix="bench_ab_")
+    shutil.copytree(os.path.join(os.path.abspath(args.tree_a), "flonon_ti"), os.path.join(copy, "flonon_a"))
+    for folder, _, files in os.walk(os.path.join(copy, "flonon_a")):
+        for name in files:
+            if name.endswith(".py"):
+                path = os.path.join(folder, name)
+                with open(path) as f:
+                    text = f.read()
+                with open(path, "w") as f:
+                    f.write(re.sub(r"\bflonon_ti\b", "flonon_a", text))
+    sys.path[:0] = [copy, os.path.abspath(args.tree_b)]
+    import flonon_ti as fl_b
+    assert os.path.realpath(fl_b.__file__).startswith(os.path.realpath(args.tree_b)), fl_b.__file__
+    fl_b.init("cpu", threads=args.threads)
+    import flonon_a as fl_a
+    import flonon_a.backend
+    flonon_a.backend._state = fl_b.backend._state      # one Taichi, initialised once
+    s0 = 7 / 6 * (1 + 0.01 * np.random.default_rng(2024).uniform(-1, 1, args.formations))
+    kw = dict(n_flyers=5, t_end=100.0, dt=args.dt, save_every=1.0, spacing=s0[:, None], m_star=0.16, re_f=1500.0,
+              a_star=0.375, method=args.method)
+    times = {"A": [], "B": []}
+    last = {}
+    for fl in (fl_a, fl_b):
+        fl.simulate(**{**kw, "t_end": 0.2, "save_every": 0.2})     # compile
+    for run in range(args.one_process):
+        order = (("A", fl_a), ("B", fl_b)) if run % 2 == 0 else (("B", fl_b), ("A", fl_a))
+        for name, fl in order:
+            started = time.perf_counter()
+            last[name] = fl.simulate(**kw).X[0, -1, -1]
+            times[name].append(time.perf_counter() - started)
+    flyer_steps = args.formations * 5 * 100 / args.dt
+    for name in "AB":
+        print(f"{name}: fastest {flyer_steps / min(times[name]):.3e}, median {flyer_steps / np.median(times[name]):.3e} "
+              f"flyer-steps/s")
+    ratios = np.array(times["A"]) / np.array(times["B"])
+    print(f"B/A over {args.one_process} paired runs: median {np.median(ratios):.3f} (quartiles "
+          f"{np.quantile(ratios, 0.25):.3f} - {np.quantile(ratios, 0.75):.3f}); last X of formation 0: "
+          f"A {last['A']!r}, B {last['B']!r}")
+
+
 def main():
     parser = argparse.ArgumentParser(description="A/B throughput of two source trees")
     parser.add_argument("tree_a")
@@ -57,7 +112,12 @@ def main():
     parser.add_argument("--method", default="ab4")
     parser.add_argument("--dt", type=float, default=0.01)
     parser.add_argument("--formations", type=int, default=1000)
+    parser.add_argument("--one-process", type=int, default=0, metavar="N",
+                        help="time both trees in one process, N alternating runs each")
     args = parser.parse_args()
+    if args.one_process:
+        one_process(args)
+        return
     ratios = []
     for pair in range(args.pairs):
         (rate_a, last_a), (rate_b, last_b) = one_run(args.tree_a, args), one_run(args.tree_b, args)

@@ -10,8 +10,9 @@ bookkeeping (48 more for ABM6's accelerations), L knots per flyer
 (``Problem.history_length``; 8 L more when a Physics law varies the
 amplitude), as ``Problem.memory_bytes`` counts, plus the saved trajectories,
 E x nt x N x 16 bytes, and window statistics, E x nw x N x 64 bytes.  (The
-lockstep kernel's knot layout rounds E up to a multiple of 8 for the history,
-at most 7 formations' worth more.)
+lockstep kernel's layout rounds E up to a multiple of 8 for the per-flyer
+arrays, at most 7 formations' worth more, and keeps 8 accelerations a flyer,
+64 bytes, for AB4's 24 or ABM6's 48.)
 """
 
 

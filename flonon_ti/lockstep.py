@@ -4,9 +4,15 @@ The stepping kernel (:mod:`flonon_ti.stepper`) advances one formation per
 thread in scalar code.  This kernel advances groups of ``LANES`` formations
 in lockstep, each flyer-step written without branches (a select where the
 scalar step branches), so that the compiler makes vector instructions of the
-eight lanes (AVX-512 on the development machine; the knot reads become
-gathers).  It does the scalar step's arithmetic in the same order, so its
+eight lanes.  It does the scalar step's arithmetic in the same order, so its
 results are the same to the bit (``tests/test_lockstep.py``).
+
+Its runs keep the knots, past accelerations, root intervals and uncertified
+knots in lanes (:class:`~flonon_ti.history.Past`, layout ``LANES``; the
+accelerations as a ring, :func:`~flonon_ti.stepper.past_accelerations`): a
+group's entry is one vector of its eight formations', so the group's own
+knots and accelerations are vector loads.  Only the upstream knots at each
+lane's own delay root, and the flyer table, are read lane by lane.
 
 It covers the common path only: the default :class:`~flonon_ti.physics.Physics`,
 an open chain, no forcing, no wake decay, AB4 or ABM6 past its start (see
@@ -20,11 +26,13 @@ is handed to the scalar code at that flyer, which finishes the step, records
 any event and takes the formation to the launch's end.  Formations beyond the
 last whole group take the scalar code throughout.
 
-The stores come last in a flyer-step, each lane's behind a test of its
-own: the arithmetic before them stays one straight block.  (Unconditional
-stores, a lane off the path writing into a spare row, were 10 % faster on one
-thread, but on two the threads' writes to the one spare row fought over its
-cache line.)
+The stores come last in a flyer-step: a lane off the path keeps the entry
+it had (a select), so each store is the group's whole vector, and no two
+groups' stores share a cache line.  Taichi stores a vector as its eight
+numbers, reloading the array's address after each (its arrays may alias), so
+every store a step saves counts: a step stores five knot entries (not the
+phase rate, which the knot holds already), one acceleration and the root
+interval.
 """
 
 from .backend import ti

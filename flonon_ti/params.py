@@ -90,11 +90,12 @@ class Problem:
 
         Per flyer: 48 B per history knot (X, U, theta, rate, cos and sin of
         theta), plus state (24), Adams-Bashforth
-        accelerations (24, and 48 more for ABM6), root bookkeeping (8),
+        accelerations (24, and 48 more for ABM6; the lockstep kernel keeps a
+        ring of 8, 64 B, for AB4 and ABM6 alike), root bookkeeping (8),
         parameters (56), window sums (88).
         """
         flyers = self.n_formations * self.n_flyers
-        per_flyer = 200 + (48 if self.method == "abm6" else 0)
+        per_flyer = 200 + {"abm6": 48, "ab4": 40}.get(self.method, 0)
         return flyers * (KNOT_BYTES * self.history_length + per_flyer) + self.form.nbytes + self.forcing.nbytes
 
 
@@ -800,7 +801,8 @@ def _memory_parts(inputs, timing, choices, history_length) -> dict:
     saves = flyers * timing.n_saves * 2 * 8                       # X and U, float64
     stats = flyers * max(timing.n_windows, 1) * _STATS * 8
     knot = KNOT_BYTES + (8 if inputs.varies_amplitude else 0)
-    state = 24 + 24 + (48 if choices.method == "abm6" else 0) + 8 + 32 + _STATS_ACC * 8 + 4 + 8 + 8
+    # (Accelerations: 24 B, 72 for ABM6, or the lockstep kernel's ring of 64.)
+    state = 24 + 24 + {"abm6": 48, "ab4": 40}.get(choices.method, 0) + 8 + 32 + _STATS_ACC * 8 + 4 + 8 + 8
     parts = {
         "history": flyers * knot * float(history_length),
         "state": flyers * state + e * (len(FORMATION_COLUMNS) + 4 + 4 + 6 * k + 1) * 8.0,

@@ -6,10 +6,11 @@ import pytest
 import flonon_ti as fl
 from flonon_ti import ensemble
 from flonon_ti.ensemble import lockstep_applies, run
-from flonon_ti.lockstep import LANES
+from flonon_ti.history import KNOT_SIZE, LANES, by_formation, in_lanes
 from flonon_ti.params import DEFAULT_SEPARATION_SPACING, build_problem
 from flonon_ti.physics import Physics
 from flonon_ti.reference import reference_run
+from flonon_ti.stepper import SLOPE_RING, slopes_from_ring, slopes_in_ring
 
 OUTPUTS = ("X", "U", "status", "event_time", "event_flyer", "n_alive", "flyer_status", "flyer_event_time")
 
@@ -102,3 +103,27 @@ def test_a_user_physics_takes_the_scalar_kernel():
     problem = build_problem(dict(n_flyers=3, t_end=4.0, dt=0.01, spacing=np.full((LANES, 1), 1.25)))
     assert lockstep_applies(problem, ensemble.DEFAULT_PHYSICS)
     assert not lockstep_applies(problem, Mine())
+
+
+def test_the_lane_layout_puts_a_groups_numbers_side_by_side():
+    # 13 formations: a whole group and a padded one.  Flyer n's ring slot s,
+    # entry c of formation g LANES + m is row ((g N + n) L + s) 6 + c, lane m.
+    e, n, length = 13, 3, 4
+    values = np.random.default_rng(0).standard_normal((e, n, length, KNOT_SIZE))
+    lanes = in_lanes(values)
+    assert lanes.shape == (2 * n * length * KNOT_SIZE, LANES)
+    g, m = divmod(9, LANES)
+    assert lanes[((g * n + 2) * length + 3) * KNOT_SIZE + 5, m] == values[9, 2, 3, 5]
+    assert np.all(lanes.reshape(2, -1, LANES)[1, :, e - LANES:] == 0.0)     # the padding
+    assert np.array_equal(by_formation(lanes, e).reshape(values.shape), values)
+
+
+def test_the_acceleration_ring_keeps_the_newest_first():
+    # Before step k, slot (k - m) mod SLOPE_RING holds the m-th newest.
+    f = np.random.default_rng(1).standard_normal((2, 3, 6))
+    ring = slopes_in_ring(f, 13)
+    assert np.array_equal(ring[..., (13 - 2) % SLOPE_RING], f[..., 2])
+    assert np.array_equal(slopes_from_ring(ring, 13, 6), f)
+    # A step writes its acceleration one slot on: the ring then holds the next step's.
+    ring[..., 14 % SLOPE_RING] = 7.0
+    assert np.array_equal(slopes_from_ring(ring, 14, 6), np.concatenate([np.full((2, 3, 1), 7.0), f[..., :5]], -1))
