@@ -37,7 +37,7 @@ import numpy as np
 from .backend import ti
 
 __all__ = ["PASSAGE_FOUND", "PASSAGE_AHEAD", "PASSAGE_TOO_OLD", "NEWTON_ITERATIONS", "BISECTIONS",
-           "Past", "LANES", "KNOT_SIZE", "lane_f64", "lane_i32", "lane_row", "flyer_entries", "put_flyer_entries", "in_lanes", "by_formation", "halley_step", "rotation_series", "flyer_row", "ring_base", "ring_slot", "knot", "ring_entry", "put_knot", "find_passage", "phase_offset_at", "certified_monotone",
+           "Past", "LANES", "KNOT_SIZE", "lane_f64", "lane_i32", "lane_row", "flyer_entries", "put_flyer_entries", "in_lanes", "by_formation", "halley_step", "newton_after_halley", "rotation_series", "flyer_row", "ring_base", "ring_slot", "knot", "ring_entry", "put_knot", "find_passage", "phase_offset_at", "certified_monotone",
            "ROTATION_LIMIT", "RESYNC_STEPS", "cos_sin_near", "rotate_by", "turn_by_step"]
 
 PASSAGE_FOUND, PASSAGE_AHEAD, PASSAGE_TOO_OLD = 0, 1, 2
@@ -97,11 +97,12 @@ def certified_monotone(x0, u0, x1, u1, h):
 def halley_step(x0, u0, x1, u1, h, x):
     """The delay root's first try on a piece: one Halley step from the secant root.
 
-    Returns (a1, a2, a3, c0, inv_d, tol, t, r, sigma, accepted): the piece's
-    coefficients (c0 = a0 - x), 1 / (x1 - x0), the tolerance, the secant root
-    t and its residual r, the Halley root sigma, and 1 where that is accurate
-    to what the data's rounding allows.  Free of branches, so that the
-    lockstep kernel runs it for eight formations at once.
+    Returns (a1, a2, a3, c0, inv_d, tol, t, r, sigma, valid, accepted): the
+    piece's coefficients (c0 = a0 - x), 1 / (x1 - x0), the tolerance, the
+    secant root t and its residual r, the Halley root sigma, 1 where it is a
+    Halley root within the piece, and 1 where it is also accurate to what the
+    data's rounding allows.  Free of branches, so that the lockstep kernel
+    runs it for eight formations at once.
     """
     a0, a1, a2, a3 = hermite_coefficients(x0, u0, x1, u1, h)
     c0 = a0 - x
@@ -120,9 +121,28 @@ def halley_step(x0, u0, x1, u1, h, x):
     sigma = t - step
     # Halley's error is about (p''^2 / 4 p'^2 - p''' / 6 p') step^3 (dr > 0: no division).
     size = ti.abs(step)
-    accepted = (den > 0.0) & (dr > 0.0) & (sigma >= 0.0) & (sigma <= 1.0) \
-        & ((0.25 * ddr * ddr + ti.abs(a3) * dr) * size * size * size <= tol * dr * dr)
-    return a1, a2, a3, c0, inv_d, tol, t, r, sigma, accepted
+    valid = (den > 0.0) & (dr > 0.0) & (sigma >= 0.0) & (sigma <= 1.0)
+    accepted = valid & ((0.25 * ddr * ddr + ti.abs(a3) * dr) * size * size * size <= tol * dr * dr)
+    return a1, a2, a3, c0, inv_d, tol, t, r, sigma, valid, accepted
+
+
+@ti.func
+def newton_after_halley(a1, a2, a3, c0, tol, sigma, valid):
+    """The delay root's second try: one Newton step from a Halley root not accurate enough.
+
+    On a strongly curved piece (a long step, a hard flap) Halley's cubic
+    error from the secant root can exceed round-off; one Newton step from its
+    root then squares it.  Returns (sigma, accepted): accepted where the
+    step stays in the piece and its error, about (p''/2p') step^2, is below
+    ``tol``.  Free of branches, as :func:`halley_step`.
+    """
+    residual = c0 + sigma * (a1 + sigma * (a2 + sigma * a3))
+    slope = a1 + sigma * (2.0 * a2 + 3.0 * sigma * a3)
+    s = sigma - residual / slope
+    moved = ti.abs(s - sigma)
+    accepted = valid & (slope > 0.0) & (s >= 0.0) & (s <= 1.0) \
+        & (ti.abs(a2 + 3.0 * a3 * sigma) * moved * moved <= tol * slope)
+    return s, accepted
 
 
 @ti.func
@@ -130,10 +150,15 @@ def monotone_root(x0, u0, x1, u1, h, x):
     """sigma in [0, 1] with Hermite(sigma) = x on a certified increasing piece.
 
     One Halley step from the secant root where that is accurate to what the
-    data's rounding allows (round-off on the interpolant), else safeguarded
-    Newton, which stops when its step is below that.
+    data's rounding allows (round-off on the interpolant), else one Newton
+    step from it (:func:`newton_after_halley`), else safeguarded Newton
+    from the secant root, which stops when its step is below that.
     """
-    a1, a2, a3, c0, inv_d, tol, t, r, s, accepted = halley_step(x0, u0, x1, u1, h, x)
+    a1, a2, a3, c0, inv_d, tol, t, r, s, valid, accepted = halley_step(x0, u0, x1, u1, h, x)
+    if not accepted:
+        s_newton, accepted = newton_after_halley(a1, a2, a3, c0, tol, s, valid)
+        if accepted:
+            s = s_newton
     iterations = NEWTON_ITERATIONS
     if accepted:
         iterations = 0

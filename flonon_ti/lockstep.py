@@ -20,8 +20,9 @@ an open chain, no forcing, no wake decay, AB4 or ABM6 past its start (see
 scalar kernel otherwise).  Within
 it, a flyer-step stays on the path when the delay root's walk moves at most a
 knot either way, the rotation is within its series, and no step-end threshold
-is crossed (the safeguarded Newton of the root, which every follower needs
-about once a period, is done masked).  A formation whose step leaves the path
+is crossed (where Halley's root is not accurate enough, the Newton step
+after it, which half the roots need at dt = 0.025 and 1.4 % at dt = 0.01, and
+where that fails too the safeguarded Newton, are done masked).  A formation whose step leaves the path
 is handed to the scalar code at that flyer, which finishes the step, records
 any event and takes the formation to the launch's end.  Formations beyond the
 last whole group take the scalar code throughout.
@@ -37,7 +38,7 @@ interval.
 
 from .backend import ti
 from .history import (
-    KNOT_SIZE, LANES, NEWTON_ITERATIONS, RESYNC_STEPS, ROTATION_LIMIT, halley_step, lane_f64, lane_i32, lane_row, ring_base,
+    KNOT_SIZE, LANES, NEWTON_ITERATIONS, RESYNC_STEPS, ROTATION_LIMIT, halley_step, lane_f64, newton_after_halley, lane_i32, lane_row, ring_base,
     rotation_series, turn_by_step,
 )
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS
@@ -123,9 +124,15 @@ def slot_of(j, base, length):
 
 @ti.func
 def delay_root(ok, x, x0, v0, x1, v1, h):
-    """history.monotone_root for the lanes: the Halley step where it is accepted, else the safeguarded Newton."""
-    a1, a2, a3, c0, inv_d, tol, t, r, sigma, accepted = halley_step(x0, v0, x1, v1, h, x)
+    """history.monotone_root for the lanes: the Halley step where it is accepted, else a Newton step from it, else the safeguarded Newton."""
+    a1, a2, a3, c0, inv_d, tol, t, r, sigma, valid, accepted = halley_step(x0, v0, x1, v1, h, x)
     done = accepted | (ok == 0)
+    if any_off(done):
+        s_newton, newton_accepted = newton_after_halley(a1, a2, a3, c0, tol, sigma, valid)
+        taken = (done == 0) & newton_accepted
+        sigma = ti.select(taken, s_newton, sigma)
+        accepted |= taken
+        done |= taken
     if any_off(done):
         s = ti.min(ti.max(t - r * inv_d, 0.0), 1.0)
         lo = lane_f64(0.0)

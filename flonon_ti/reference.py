@@ -143,9 +143,20 @@ def _newton(x0, u0, x1, u1, h, x):
     step = 2.0 * r * dr / den if den != 0 else math.inf
     s = t - step
     size = abs(step)
-    if den > 0 and dr > 0 and 0 <= s <= 1 and (0.25 * ddr * ddr + abs(c3) * dr) * size * size * size <= tol * dr * dr:
+    # ... accepted where its error (p''^2/4p'^2 - p'''/6p') step^3 is below round-off,
+    valid = den > 0 and dr > 0 and 0 <= s <= 1
+    if valid and (0.25 * ddr * ddr + abs(c3) * dr) * size * size * size <= tol * dr * dr:
         return s
-    # ... where its error (p''^2/4p'^2 - p'''/6p') step^3 is below round-off, else Newton.
+    # else one Newton step from it, where that one's error (p''/2p') step^2 is,
+    if valid:
+        residual = c0 + s * (c1 + s * (c2 + s * c3))
+        slope = c1 + s * (2.0 * c2 + 3.0 * s * c3)
+        if slope > 0:
+            s_newton = s - residual / slope
+            moved = abs(s_newton - s)
+            if 0 <= s_newton <= 1 and abs(c2 + 3.0 * c3 * s) * moved * moved <= tol * slope:
+                return s_newton
+    # else safeguarded Newton from the secant root.
     s = min(max(t - r * inv_d, 0.0), 1.0)
     lo, hi = 0.0, 1.0
     for _ in range(12):
