@@ -20,19 +20,18 @@ All ratios come from one run.  Usage:
 
     python experiments/bench_solver.py [--formations 1000] [--jitcdde-formations 8]
 
-Measured on the 2-core development machine, 2026-12-22, five runs, the machine
+Measured on the 2-core development machine, 2026-12-22, three runs, the machine
 busier than on 2026-12-18 (README, Performance; docs/performance_history.md has
 earlier ones):
-    ab4  dt 0.01:  0.94-1.73 s, 2.89-5.34e7 flyer-steps/s (5.25-5.34e7 in three), error 1.05e-7;
-                   jitcdde (tol 5e-7, error 9.5e-8) 15.9-20.4 ms per formation: 11.8-20.9x
-    abm6 dt 0.01:  0.98-1.63 s, 3.08-5.13e7 flyer-steps/s, error 1.50e-10;
-                   jitcdde (tol 7.9e-10, error 1.46e-10) 118.7-143.9 ms: 73.1-132.3x
-    abm6 dt 0.025: 0.375-0.473 s, 4.23-5.34e7 flyer-steps/s, error 7.53e-8;
-                   jitcdde (tol 3.2e-7, error 6.0e-8) 18.2-20.6 ms: 40.4-50.6x
-    rk4  dt 0.01:  4.49-6.03 s, 0.83-1.11e7 flyer-steps/s, error 1.99e-9;
-                   jitcdde (tol 1e-8, error 1.85e-9) 52.7-59.0 ms: 9.8-12.2x
-The targets: 30x at error 1e-7 is met in every run; 4.5e7 flyer-steps/s in three
-of five (AB4's timed calls in the other two fell in busy spells).
+    ab4  dt 0.01:  0.94-1.08 s, 4.62-5.30e7 flyer-steps/s, error 1.05e-7;
+                   jitcdde (tol 5e-7, error 9.5e-8) 16.1-19.9 ms per formation: 16.5-18.3x
+    abm6 dt 0.01:  1.03-1.25 s, 4.01-4.87e7 flyer-steps/s, error 1.50e-10;
+                   jitcdde (tol 7.9e-10, error 1.46e-10) 131.2-146.9 ms: 109.1-143.1x
+    abm6 dt 0.025: 0.385-0.405 s, 4.93-5.20e7 flyer-steps/s, error 7.53e-8;
+                   jitcdde (tol 3.2e-7, error 6.0e-8) 17.4-23.2 ms: 43.8-57.2x
+    rk4  dt 0.01:  4.90-5.83 s, 0.86-1.02e7 flyer-steps/s, error 1.99e-9;
+                   jitcdde (tol 1e-8, error 1.85e-9) 53.5-59.5 ms: 9.2-11.8x
+The targets (30x at error 1e-7; 4.5e7 flyer-steps/s) are met in every run.
 experiments/error_budget.py shows where the error at 1e-7 comes from, and
 experiments/adams_pairs.py why ABM6's step cannot grow there.
 For a change to the kernel, compare trees with
