@@ -30,8 +30,8 @@ from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem, config_text
 from .physics import Physics
 from .result import Result
 from .stepper import (
-    METHODS, N_ACC, NOT_PENDING, SLOPES_KEPT, slopes_in_ring, STATS_NAMES, STATUS_COLUMNS, STATUS_NAMES, STATUS_OK, KernelArrays, advance, flyer_vec,
-    vec3, vec6,
+    METHODS, N_ACC, NOT_PENDING, SLOPES_KEPT, STATS_NAMES, STATUS_COLUMNS, STATUS_NAMES, STATUS_OK, KernelArrays, advance,
+    flyer_vec, slopes_in_ring, vec3, vec6,
 )
 
 __all__ = ["run", "DEFAULT_PHYSICS", "FLYER_STEPS_PER_LAUNCH"]

@@ -37,7 +37,7 @@ import numpy as np
 from .backend import ti
 
 __all__ = ["PASSAGE_FOUND", "PASSAGE_AHEAD", "PASSAGE_TOO_OLD", "NEWTON_ITERATIONS", "BISECTIONS",
-           "Past", "LANES", "KNOT_SIZE", "lane_f64", "lane_i32", "lane_row", "flyer_entries", "put_flyer_entries", "in_lanes", "by_formation", "halley_step", "newton_after_halley", "rotation_series", "flyer_row", "ring_base", "ring_slot", "knot", "ring_entry", "put_knot", "find_passage", "phase_offset_at", "certified_monotone",
+           "Past", "LANES", "KNOT_SIZE", "lane_f64", "lane_i32", "lane_row", "lane_place", "flyer_entries", "put_flyer_entries", "in_lanes", "by_formation", "halley_step", "newton_after_halley", "rotation_series", "flyer_row", "ring_base", "ring_slot", "knot", "ring_entry", "put_knot", "find_passage", "phase_offset_at", "certified_monotone",
            "ROTATION_LIMIT", "RESYNC_STEPS", "cos_sin_near", "rotate_by", "turn_by_step"]
 
 PASSAGE_FOUND, PASSAGE_AHEAD, PASSAGE_TOO_OLD = 0, 1, 2
@@ -337,6 +337,12 @@ def ring_slot(j, length, base):
 
 
 @ti.func
+def lane_place(hist: ti.template(), e, who, rows):
+    """(first row, lane) of flyer (e, who)'s ``rows`` rows in a per-flyer array in layout LANES (e >= 0)."""
+    return (ti.raw_div(e, LANES) * hist.flyers + who) * rows, ti.raw_mod(e, LANES)
+
+
+@ti.func
 def flyer_entries(hist: ti.template(), array: ti.template(), e, who, size: ti.template()):
     """Flyer (e, who)'s ``size`` numbers in a per-flyer array laid out as the knots (:class:`Past`).
 
@@ -346,8 +352,7 @@ def flyer_entries(hist: ti.template(), array: ti.template(), e, who, size: ti.te
     if ti.static(hist.lanes == 1):
         return array[flyer_row(hist, e, who)]
     else:
-        row = (ti.raw_div(e, LANES) * hist.flyers + who) * ti.max(size, 1)
-        lane = ti.raw_mod(e, LANES)
+        row, lane = lane_place(hist, e, who, ti.static(max(size, 1)))
         if ti.static(size == 0):
             return array[row][lane]
         else:
@@ -360,8 +365,7 @@ def put_flyer_entries(hist: ti.template(), array: ti.template(), e, who, size: t
     if ti.static(hist.lanes == 1):
         array[flyer_row(hist, e, who)] = value
     else:
-        row = (ti.raw_div(e, LANES) * hist.flyers + who) * ti.max(size, 1)
-        lane = ti.raw_mod(e, LANES)
+        row, lane = lane_place(hist, e, who, ti.static(max(size, 1)))
         if ti.static(size == 0):
             array[row][lane] = value
         else:
@@ -373,14 +377,11 @@ def put_flyer_entries(hist: ti.template(), array: ti.template(), e, who, size: t
 def knot(hist: ti.template(), e, who, j, length, base):
     """Knot j (absolute index) of flyer ``who``: (X, U, theta, theta_rate, cos theta, sin theta)."""
     slot = ring_slot(j, length, base)
-    value = ti.Vector([0.0] * KNOT_SIZE, dt=ti.f64)
     if ti.static(hist.lanes == 1):
-        value = hist.knots[ring_row(hist, e, who, slot, length)]
+        return hist.knots[ring_row(hist, e, who, slot, length)]
     else:
-        row = lane_row(hist, ti.raw_div(e, LANES), who, slot, length)   # (e >= 0)
-        lane = ti.raw_mod(e, LANES)
-        value = ti.Vector([hist.knots[row + c][lane] for c in ti.static(range(KNOT_SIZE))], dt=ti.f64)
-    return value
+        row, lane = lane_place(hist, e, who, length * KNOT_SIZE)
+        return ti.Vector([hist.knots[row + slot * KNOT_SIZE + c][lane] for c in ti.static(range(KNOT_SIZE))])
 
 
 @ti.func
@@ -395,10 +396,9 @@ def put_knot(hist: ti.template(), e, who, slot, length, value):
     if ti.static(hist.lanes == 1):
         hist.knots[ring_row(hist, e, who, slot, length)] = value
     else:
-        row = lane_row(hist, ti.raw_div(e, LANES), who, slot, length)
-        lane = ti.raw_mod(e, LANES)
+        row, lane = lane_place(hist, e, who, length * KNOT_SIZE)
         for c in ti.static(range(KNOT_SIZE)):
-            hist.knots[row + c][lane] = value[c]
+            hist.knots[row + slot * KNOT_SIZE + c][lane] = value[c]
 
 
 @ti.func

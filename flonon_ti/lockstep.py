@@ -38,24 +38,23 @@ interval.
 
 from .backend import ti
 from .history import (
-    KNOT_SIZE, LANES, NEWTON_ITERATIONS, RESYNC_STEPS, ROTATION_LIMIT, halley_step, lane_f64, newton_after_halley, lane_i32, lane_row, ring_base,
-    rotation_series, turn_by_step,
+    KNOT_SIZE, LANES, NEWTON_ITERATIONS, RESYNC_STEPS, ROTATION_LIMIT, halley_step, lane_f64, lane_i32, lane_row,
+    newton_after_halley, ring_base, rotation_series, turn_by_step,
 )
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS
 from .schemes import AB4, ABM6
 from .stepper import (
     COL_ALIVE, COL_FROZEN, METHOD_AB4, METHOD_ABM6, ND_F64_1, ND_F64_2, ND_F64_3, ND_F64_4, ND_FLYERS, ND_I32_1, ND_I32_2,
     ND_VEC3, NOT_PENDING, RUNAWAY_SPEED, TWO_PI, ab6_sum, advance_formation, am6_known_sum, kernel_arrays,
-    SLOPE_RING, rk4_steps_first, write_state,
+    SLOPE_RING, SLOPES_KEPT, rk4_steps_first, write_state,
 )
 
 __all__ = ["LANES", "advance_lockstep"]
 
 ND_LANES_F64 = ti.types.ndarray(dtype=lane_f64, ndim=1)
 ND_LANES_I32 = ti.types.ndarray(dtype=lane_i32, ndim=1)
-# The schemes it runs, and their past accelerations kept.
+# The schemes it runs.
 SCHEME = {METHOD_AB4: AB4, METHOD_ABM6: ABM6}
-DEPTH = {METHOD_AB4: 3, METHOD_ABM6: 6}
 AM6 = ABM6.corrector
 
 
@@ -124,7 +123,7 @@ def slot_of(j, base, length):
 
 @ti.func
 def delay_root(ok, x, x0, v0, x1, v1, h):
-    """history.monotone_root for the lanes: the Halley step where it is accepted, else a Newton step from it, else the safeguarded Newton."""
+    """history.monotone_root for the lanes: Halley's root, else a Newton step from it, else the safeguarded Newton."""
     a1, a2, a3, c0, inv_d, tol, t, r, sigma, valid, accepted = halley_step(x0, v0, x1, v1, h, x)
     done = accepted | (ok == 0)
     if any_off(done):
@@ -214,10 +213,10 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
             # The past accelerations, the root's interval and the uncertified knots are in lanes too.
             flyer_at = g * n_flyers + n
             slopes_row = flyer_at * SLOPE_RING           # (stepper.past_accelerations)
-            f = [arrays.slopes[slopes_row + ((k - m) & (SLOPE_RING - 1))] for m in ti.static(range(DEPTH[method]))]
+            f = [arrays.slopes[slopes_row + ((k - m) & (SLOPE_RING - 1))] for m in ti.static(range(SLOPES_KEPT[method]))]
             x_eval, u_eval, cos_eval = x, u, cos_own
             speeds = [knots[lane_row(arrays.hist, g, n, slot_of(j_now - m, base, length), length) + 1]
-                      for m in ti.static(range(1 if method == METHOD_AB4 else 0, DEPTH[method] + (1 if method == METHOD_AB4 else 0)))]
+                      for m in ti.static(range(1 if method == METHOD_AB4 else 0, SLOPES_KEPT[method] + (1 if method == METHOD_AB4 else 0)))]
             if ti.static(method == METHOD_ABM6):
                 x_eval = x + w * ab6_sum(speeds)
                 u_eval = u + w * ab6_sum(f)
@@ -282,7 +281,8 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
             new_slope = slopes_row + ((k + 1) & (SLOPE_RING - 1))
             arrays.slopes[new_slope] = ti.select(ok, accel, arrays.slopes[new_slope])
             if n > 0:
-                arrays.root_interval[flyer_at] = ti.select(ok, j + 1, arrays.root_interval[flyer_at])   # the next walk starts there
+                # The next walk starts there.
+                arrays.root_interval[flyer_at] = ti.select(ok, j + 1, arrays.root_interval[flyer_at])
             if any_on(ok & (certified == 0)):
                 arrays.last_uncertified[flyer_at] = ti.select(ok & (certified == 0), j_now, arrays.last_uncertified[flyer_at])
             leaving = active & (ok == 0)

@@ -30,8 +30,9 @@ import numpy as np
 from .backend import ti
 from .forcing import KIND_AC, KIND_DC, KIND_IMPULSE
 from .history import (
-    LANES,    PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, RESYNC_STEPS, certified_monotone, cos_sin_near, find_passage,
-    Past, flyer_entries, flyer_row, knot, put_flyer_entries, phase_offset_at, put_knot, ring_base, ring_entry, rotate_by, turn_by_step,
+    PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, RESYNC_STEPS, certified_monotone, cos_sin_near, find_passage,
+    Past, flyer_entries, flyer_row, knot, lane_place, phase_offset_at, put_flyer_entries, put_knot, ring_base,
+    ring_entry, rotate_by, turn_by_step,
 )
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS
 from .schemes import AB4, ABM6, CODES, RK4, RK4_TABLEAU, SCHEMES
@@ -75,8 +76,7 @@ def past_accelerations(arrays: ti.template(), e, n, k, depth: ti.template()):
     if ti.static(arrays.hist.lanes == 1):
         return arrays.slopes[flyer_row(arrays.hist, e, n)]
     else:
-        row = (ti.raw_div(e, LANES) * arrays.hist.flyers + n) * SLOPE_RING
-        lane = ti.raw_mod(e, LANES)
+        row, lane = lane_place(arrays.hist, e, n, SLOPE_RING)
         return ti.Vector([arrays.slopes[row + ((k - m) & (SLOPE_RING - 1))][lane] for m in ti.static(range(depth))])
 
 
@@ -91,8 +91,7 @@ def keep_accelerations(arrays: ti.template(), e, n, k, accelerations, all_new):
     if ti.static(arrays.hist.lanes == 1):
         arrays.slopes[flyer_row(arrays.hist, e, n)] = accelerations
     else:
-        row = (ti.raw_div(e, LANES) * arrays.hist.flyers + n) * SLOPE_RING
-        lane = ti.raw_mod(e, LANES)
+        row, lane = lane_place(arrays.hist, e, n, SLOPE_RING)
         for m in ti.static(range(accelerations.n)):
             if ti.static(m == 0) or all_new:
                 arrays.slopes[row + ((k + 1 - m) & (SLOPE_RING - 1))][lane] = accelerations[m]
@@ -891,9 +890,9 @@ class KernelArrays(NamedTuple):
     state: object             # (E, N) vec3: X, U, theta now
     hist: object              # Past: the knots (X, U, theta, dtheta/dt, cos theta, sin theta), N, L, their layout
     amp_hist: object          # (E, N, L) amplitude at each knot, or (1, 1, 1) when no law varies it
-    root_interval: object     # (E N,) i32: the knot where the next delay root is looked for first
-    last_uncertified: object  # (E N,) i32: newest knot whose piece is not certified monotone
-    slopes: object            # (E N,) vec3 or vec6: past accelerations, newest first (flat, as below)
+    root_interval: object     # (E N,) i32, or in lanes: the knot where the next delay root is looked for first
+    last_uncertified: object  # (E N,) i32, or in lanes: newest knot whose piece is not certified monotone
+    slopes: object            # (E N,) vec3 or vec6: past accelerations, newest first (flat, as below), or their ring in lanes
     form: object              # (E, FORMATION_COLUMNS)
     flyer: object             # (E N,) flyer_vec: FLYER_COLUMNS (flat, rows as history.flyer_row)
     forcing: object           # (E, K, 6): forcing terms
