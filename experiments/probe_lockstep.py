@@ -2,12 +2,13 @@
 
 ``flonon_ti/lockstep.py`` steps groups of 8 formations side by side, each
 flyer-step written without branches, so that LLVM's SLP vectoriser makes
-8-wide vector instructions of the lanes (AVX-512 here; the knot reads become
-gathers).  This probe runs the benchmark problem's first 100 steps with the
-scalar kernel (its RK4 start included), copies the arrays, then times the
-scalar kernel and the lockstep kernel over the same steps on one thread and
-compares the histories, past accelerations, root intervals and uncertified
-knots bit for bit.  Unlike ``bench_ab.py`` it times the stepping alone (no
+vector instructions of the lanes, on arrays laid out in lanes (history.Past).
+This probe runs the benchmark problem's first 100 steps with the scalar
+kernel (its RK4 start included), copies the arrays into the lane layout, then
+times the scalar kernel and the lockstep kernel over the same steps on one
+thread and compares the histories, past accelerations, root intervals and
+uncertified knots, rearranged back, bit for bit.  (It starts after the RK4
+start, so the hand-over from the start is the tests' to check.)  Unlike ``bench_ab.py`` it times the stepping alone (no
 allocation, no saves, no download).
 
     python experiments/probe_lockstep.py [--formations 200] [--periods 30] [--method ab4] [--dt 0.01]

@@ -38,7 +38,7 @@ interval.
 
 from .backend import ti
 from .history import (
-    KNOT_SIZE, LANES, NEWTON_ITERATIONS, RESYNC_STEPS, ROTATION_LIMIT, halley_step, lane_f64, lane_i32, lane_row,
+    LANES, NEWTON_ITERATIONS, RESYNC_STEPS, ROTATION_LIMIT, halley_step, lane_f64, lane_i32, lane_row,
     newton_after_halley, ring_base, rotation_series, turn_by_step,
 )
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS
