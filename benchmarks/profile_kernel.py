@@ -14,7 +14,7 @@ wake: root, phase, rotation), once a formation-step (loop and launch
 overhead), and rarely (start-up, saves).  A native run of the same problem
 with more formations gives the time, hence instructions per nanosecond.
 
-    python experiments/profile_kernel.py [--tree .] [--method ab4] [--dt 0.01] [--lockstep]
+    python benchmarks/profile_kernel.py [--tree .] [--method ab4] [--dt 0.01] [--lockstep]
 
 It counts the scalar kernel (``stepper.advance``) unless ``--lockstep`` is
 given; a tree from before the lockstep kernel ignores the switch.

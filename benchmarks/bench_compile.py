@@ -14,7 +14,7 @@ whole process, Python start and imports included.
 Target (issue 16): cold costs at most 5 s more than warm, and the sweep adds
 nothing to the cache.  Usage:
 
-    python experiments/bench_compile.py
+    python benchmarks/bench_compile.py
 """
 
 import os

@@ -11,7 +11,7 @@ uncertified knots, rearranged back, bit for bit.  (It starts after the RK4
 start, so the hand-over from the start is the tests' to check.)  Unlike ``bench_ab.py`` it times the stepping alone (no
 allocation, no saves, no download).
 
-    python experiments/probe_lockstep.py [--formations 200] [--periods 30] [--method ab4] [--dt 0.01]
+    python benchmarks/probe_lockstep.py [--formations 200] [--periods 30] [--method ab4] [--dt 0.01]
 """
 
 import argparse

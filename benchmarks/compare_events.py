@@ -6,7 +6,7 @@ first event (kind, flyer) the same and its time within round-off.  Chains of
 lighter ones break sooner), 400 periods, each scheme at dt = 0.01.  Each tree
 runs in a fresh process.  Usage:
 
-    python experiments/compare_events.py TREE_A TREE_B
+    python benchmarks/compare_events.py TREE_A TREE_B
 
 Measured 2026-12-18, 24abe93 against the steady-phase tree (e9d57e2): the same
 kinds and flyers everywhere, times within 1.8e-11; e9d57e2 against the next
@@ -39,7 +39,7 @@ def events(tree):
 
 def main():
     if len(sys.argv) != 3:
-        print("usage: python experiments/compare_events.py TREE_A TREE_B", file=sys.stderr)
+        print("usage: python benchmarks/compare_events.py TREE_A TREE_B", file=sys.stderr)
         sys.exit(2)
     worst = 0.0
     for a, b in zip(events(sys.argv[1]), events(sys.argv[2])):

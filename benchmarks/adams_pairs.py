@@ -17,7 +17,7 @@ script computes, for predictors AB3..AB6 and correctors AM4..AM6 in that mode:
 The leader's drag gives lambda = -(3/2) b sqrt(U*) = -1.21 per period, so a
 pair with interval r is stable only below dt = r / 1.21.
 
-    python experiments/adams_pairs.py
+    python benchmarks/adams_pairs.py
 
 Measured 2026-12-22: ABM6 (AB6 + AM6) has the interval 0.046, so dt < 0.038;
 its leader error is 5.0e-8 at dt = 0.025 (the kernel's leader: 5.01e-8,

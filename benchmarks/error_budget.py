@@ -9,7 +9,7 @@ transient, and how much the chain amplifies the leader's.  As in the benchmark,
 errors are relative to the largest |X| of the run, so they scale with
 1 / ``--periods``.
 
-    python experiments/error_budget.py [--method abm6] [--dt 0.025] [--periods 100]
+    python benchmarks/error_budget.py [--method abm6] [--dt 0.025] [--periods 100]
 
 Measured on 2026-12-18 (README, Performance): ABM6 at dt = 0.025 reaches its
 largest error, 7.53e-8, at t = 10 on the last flyer, a start-up transient that

@@ -18,7 +18,7 @@ S0 = 7/6 (each formation's S0 jittered by up to 1% so that they differ).
 
 All ratios come from one run.  Usage:
 
-    python experiments/bench_solver.py [--formations 1000] [--jitcdde-formations 8]
+    python benchmarks/bench_solver.py [--formations 1000] [--jitcdde-formations 8]
 
 Measured on the 2-core development machine, 2026-12-22, three runs, the machine
 busier than on 2026-12-18 (README, Performance; docs/performance_history.md has
@@ -32,12 +32,12 @@ earlier ones):
     rk4  dt 0.01:  4.90-5.83 s, 0.86-1.02e7 flyer-steps/s, error 1.99e-9;
                    jitcdde (tol 1e-8, error 1.85e-9) 53.5-59.5 ms: 9.2-11.8x
 The targets (30x at error 1e-7; 4.5e7 flyer-steps/s) are met in every run.
-experiments/error_budget.py shows where the error at 1e-7 comes from, and
-experiments/adams_pairs.py why ABM6's step cannot grow there.
+benchmarks/error_budget.py shows where the error at 1e-7 comes from, and
+benchmarks/adams_pairs.py why ABM6's step cannot grow there.
 For a change to the kernel, compare trees with
-experiments/bench_ab.py, which alternates them in fresh processes (or in one
+benchmarks/bench_ab.py, which alternates them in fresh processes (or in one
 process, --one-process N, when the machine is busy), and count
-its instructions with experiments/profile_kernel.py (exact, unlike timings
+its instructions with benchmarks/profile_kernel.py (exact, unlike timings
 on this machine).
 """
 

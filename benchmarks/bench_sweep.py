@@ -2,7 +2,7 @@
 
 Usage (from the repository root)::
 
-    /work/venv/bin/python experiments/bench_sweep.py [--formations 256] [--t-end 6000]
+    /work/venv/bin/python benchmarks/bench_sweep.py [--formations 256] [--t-end 6000]
         [--chunk-size 16] [--repeats 3] [--wait-load L] [--out DIR]
 
 It writes ``DIR/bench.toml`` (E formations of 2 flyers, a spacing x mass grid

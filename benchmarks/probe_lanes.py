@@ -10,7 +10,7 @@ statically unrolled loop.  It prints the time per formation-step of each
 and how many LLVM vector values (``<N x double>``) the optimised code of the
 side-by-side kernel holds.
 
-    python experiments/probe_lanes.py
+    python benchmarks/probe_lanes.py
 
 A speed-up with no vector values is instruction-level parallelism (eight
 independent chains hide each other's latency), not SIMD: the stepping

@@ -1,6 +1,6 @@
 """Benchmark: what user-written laws cost, against the built-in ``fl.Physics``.
 
-Problem (issue 2, as experiments/bench_solver.py): 1,000 open formations x 5
+Problem (issue 2, as benchmarks/bench_solver.py): 1,000 open formations x 5
 flyers x 100 periods at dt = 0.01 period, dimensionless, M* = 0.16,
 Re_f = 1500, A* = 0.375, S0 = 7/6 (jittered by up to 1 % per formation).
 
@@ -19,10 +19,10 @@ The runs alternate (the order rotates each round) and each law keeps its
 fastest of ``--repeats`` rounds, on one Taichi thread by default, because
 the machine is shared and noisy.  Usage:
 
-    python experiments/bench_physics.py [--formations 1000] [--periods 100] [--repeats 5] [--threads 1]
+    python benchmarks/bench_physics.py [--formations 1000] [--periods 100] [--repeats 5] [--threads 1]
 
 Measured on the 2-core development machine, 2026-12-13, one thread, default
-sizes, ``python experiments/bench_physics.py``, twice (load average 2.0-2.9
+sizes, ``python benchmarks/bench_physics.py``, twice (load average 2.0-2.9
 from other work on the machine: the medians are noisier than the minima):
     built-in   3.888 s / 3.912 s (medians 3.99 / 4.04 s), 1.29e7 flyer-steps/s
     copied     3.878 s / 3.916 s: ratio 0.997 / 1.001 (target <= 1.10); results bitwise equal

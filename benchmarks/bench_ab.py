@@ -8,7 +8,7 @@ x 100 periods, AB4 at dt = 0.01 unless told otherwise; the best of three
 calls).  The last position of formation 0 is printed, so a change that should
 not move results can be seen not to.
 
-    python experiments/bench_ab.py TREE_A TREE_B [--pairs 3] [--threads 2]
+    python benchmarks/bench_ab.py TREE_A TREE_B [--pairs 3] [--threads 2]
         [--method ab4] [--dt 0.01] [--formations 1000]
 
 A tree is a checkout's root (a ``git worktree add /tmp/before <commit>`` gives
@@ -20,7 +20,7 @@ instead: tree A's package is imported from a copy renamed ``flonon_a`` (sharing
 tree B's Taichi), and N runs of each alternate, so that both meet the same
 load; it prints the median of the N paired ratios.
 
-    python experiments/bench_ab.py TREE_A TREE_B --one-process 10 [--method abm6 --dt 0.025]
+    python benchmarks/bench_ab.py TREE_A TREE_B --one-process 10 [--method abm6 --dt 0.025]
 """
 
 import argparse

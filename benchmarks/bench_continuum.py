@@ -7,10 +7,10 @@ after the other in the same process, in the stable regime (``M* = 0.1``, ``f tau
 absolutely unstable at short label scales and would break from round-off long
 before 1,000 periods), with a kick on the leader so that something happens::
 
-    python experiments/bench_continuum.py                         # 1e5 cells, 1000 flaps, dt 0.05, both kernels
-    python experiments/bench_continuum.py --backend taichi        # one kernel only
-    python experiments/bench_continuum.py --cells 1000000 --flaps 100
-    python experiments/bench_continuum.py --check-dt              # dt error of the setting, small chain
+    python benchmarks/bench_continuum.py                         # 1e5 cells, 1000 flaps, dt 0.05, both kernels
+    python benchmarks/bench_continuum.py --backend taichi        # one kernel only
+    python benchmarks/bench_continuum.py --cells 1000000 --flaps 100
+    python benchmarks/bench_continuum.py --check-dt              # dt error of the setting, small chain
 
 Prints wall and CPU time, cell-steps per second, the machine's load average
 (the box may be shared) per kernel, the largest difference between the two

@@ -7,7 +7,7 @@ runs the NumPy twin, which does the kernel's arithmetic (the kernel-vs-twin
 tests are bitwise), on two flyers at dt = 0.01 and prints the worst
 |cos - cos theta|, |sin - sin theta| over all knots written.  Usage:
 
-    python experiments/phase_consistency.py [--tree .] [--periods 100] [--dt 0.01]
+    python benchmarks/phase_consistency.py [--tree .] [--periods 100] [--dt 0.01]
 
 ``--tree`` imports flonon_ti from another checkout (an older commit, to compare).
 Measured 2026-12-18, 100 periods: 1.5e-15 (this tree), 2.7e-15 (24abe93, the series).
