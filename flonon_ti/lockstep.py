@@ -21,8 +21,8 @@ scalar kernel otherwise).  Within
 it, a flyer-step stays on the path when the delay root's walk moves at most a
 knot either way, the rotation is within its series, and no step-end threshold
 is crossed (where Halley's root is not accurate enough, the Newton step
-after it, which half the roots need at dt = 0.025 and 1.4 % at dt = 0.01, and
-where that fails too the safeguarded Newton, are done masked).  A formation whose step leaves the path
+after it, and where that fails too the safeguarded Newton, are done masked;
+how often each is needed is measured in ``docs/performance_history.md``).  A formation whose step leaves the path
 is handed to the scalar code at that flyer, which finishes the step, records
 any event and takes the formation to the launch's end.  Formations beyond the
 last whole group take the scalar code throughout.
