@@ -138,7 +138,8 @@ def run(path, quick=False):
         gbar = CC.period_mean(res.t, gaps, axis=0)
         grp = f["discrete"].create_group("block")
         C.put_result(grp, res, trajectories=False, description="compressed block in a lattice")
-        C.put(grp, "t", res.t[keep], "periods", "snapshot times", "snap")
+        # the Result group already holds its own (empty) ``t``: the snapshots get their own name
+        C.put(grp, "snapshot_time", res.t[keep], "periods", "snapshot times", "snap")
         C.put(grp, "gap_mean", gbar[keep], "A", "gaps g_n (n = 2..N) averaged over a period", "snap, member")
 
         def g_init(lab):
@@ -199,7 +200,7 @@ def headline(h5_path):
         for key in ("shock_speed", "c_star", "c_block", "u_block"):
             out[f"block_theory_{key}"] = float(a.attrs[key])
         d = f["discrete"]["block"]
-        t, gd = C.get(d, "t"), C.get(d, "gap_mean")
+        t, gd = C.get(d, "snapshot_time"), C.get(d, "gap_mean")
         out.update(_block_numbers("discrete", t, np.arange(2, gd.shape[1] + 2, dtype=float), gd, a.attrs))
         last = max(i for i in range(len(gd)) if np.isfinite(gd[i]).any())   # the period mean ends early
         out["block_discrete_undershoot"] = _undershoot(gd[last], a.attrs)
@@ -227,7 +228,7 @@ def plot(h5_path, png_path):
         fig, axes = C.figure(3, 1, width=4.6, height=3.8)
         a = f["analysis"]["block"]
         d = f["discrete"]["block"]
-        t, gd = C.get(d, "t"), C.get(d, "gap_mean")
+        t, gd = C.get(d, "snapshot_time"), C.get(d, "gap_mean")
         c = CC.read_continuum(f["continuum"]["block"])
         ax = axes[0][0]
         members = np.arange(2, gd.shape[1] + 2)
