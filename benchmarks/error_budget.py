@@ -11,7 +11,7 @@ errors are relative to the largest |X| of the run, so they scale with
 
     python benchmarks/error_budget.py [--method abm6] [--dt 0.025] [--periods 100]
 
-Measured on 2026-12-18 (README, Performance): ABM6 at dt = 0.025 reaches its
+Measured on 2026-12-18 (docs/performance_history.md): ABM6 at dt = 0.025 reaches its
 largest error, 7.53e-8, at t = 10 on the last flyer, a start-up transient that
 the chain amplifies (the leader's stays below 1e-8 until then, and is 5.4e-9
 already at t = 0.6, where RK4 at the same step has 1.5e-10); after it every
