@@ -20,10 +20,10 @@ from . import controllers, theory
 from .api import load, simulate
 from .params import estimate_memory
 from .backend import init
-from .forcing import AC, DC, Impulse
+from .forcing import AC, DC, Gust, Impulse
 from .physics import Physics
 from .result import Result
 from . import sweep as _sweep_module            # noqa: F401  (bound before fl.sweep, the function, below)
 from .sweep_api import SweepResult, load_sweep, sweep
 
-__all__ = ["simulate", "estimate_memory", "sweep", "load", "load_sweep", "SweepResult", "init", "DC", "AC", "Impulse", "Physics", "Result", "theory", "controllers", "__version__"]
+__all__ = ["simulate", "estimate_memory", "sweep", "load", "load_sweep", "SweepResult", "init", "DC", "AC", "Impulse", "Gust", "Physics", "Result", "theory", "controllers", "__version__"]

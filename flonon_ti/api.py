@@ -21,7 +21,7 @@ def simulate(
     rho=1.0, mu=0.01, chord=3.8, span=29.0 / 3.8, mass=None, amplitude=None, frequency=None,
     phase=0.0, tau=math.inf, c_t=1.0, c_d=10.0,
     geometry="open", length=None, spacing=1.25, speed=None,
-    forcing=(),
+    forcing=(), seed=0,
     collision_spacing=DEFAULT_COLLISION_SPACING, separation_spacing=DEFAULT_SEPARATION_SPACING,
     separation_dwell=None, stall_speed=0.0, on_collision="stop",
     method="ab4", history=None, physics=None, control=(), reaction_delay=0.0,

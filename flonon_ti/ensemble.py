@@ -119,6 +119,9 @@ def _device_arrays(problem: Problem, physics: Physics, alloc: _Allocation, knot_
     flyer = alloc.filled(flyer_vec, problem.flyer.reshape(e * n, columns), columns)   # flat, rows as history.flyer_row
     form = alloc.filled(ti.f64, problem.form)
     forcing = alloc.filled(ti.f64, problem.forcing)
+    seed = alloc.filled(ti.u64, np.ascontiguousarray(problem.seed, dtype=np.uint64))
+    # A Gust's held force per flyer and forcing term, 0 until its t_on (stepper.gust_row); a placeholder otherwise.
+    gusts = alloc.filled(ti.f64, np.zeros(e * n * problem.forcing.shape[1] if problem.gusty else 1))
     control = alloc.filled(ti.f64, problem.control)
     if knot_lanes == 1:
         hist = alloc.empty(vec6, (e * n * length,))   # flat: see history.Past
@@ -172,7 +175,8 @@ def _device_arrays(problem: Problem, physics: Physics, alloc: _Allocation, knot_
 
     return KernelArrays(
         state=state, hist=hist, amp_hist=amp_hist, root_interval=root_interval, last_uncertified=last_uncertified,
-        slopes=slopes, form=form, flyer=flyer, forcing=forcing, status=status, event_time=event_time,
+        slopes=slopes, form=form, flyer=flyer, forcing=forcing, seed=seed, gusts=gusts, status=status,
+        event_time=event_time,
         flyer_kind=flyer_kind, flyer_time=flyer_time, sep_since=sep_since, control=control, saves=saves,
         stats_acc=stats_acc, stats_out=stats_out, next_formation=alloc.empty(ti.i32, (1,)))
 

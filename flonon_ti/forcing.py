@@ -5,6 +5,10 @@ leader's A and f, in both unit systems.  Positive pushes the flyer forward
 (+x, toward its upstream neighbour).  Times and frequencies are in the call's
 units (leader periods when dimensionless, seconds and Hz in cgs).  Any argument
 may be an (E,) array: one value per formation.
+
+:class:`Gust` is random: an Ornstein-Uhlenbeck force per flyer, drawn from the
+formation's counter-based stream (:mod:`flonon_ti.rng`, keyed by
+``simulate(seed=...)``), so the same seed gives the same gusts.
 """
 
 from __future__ import annotations
@@ -14,10 +18,12 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["DC", "AC", "Impulse", "FORCING_KINDS"]
+__all__ = ["DC", "AC", "Impulse", "Gust", "FORCING_KINDS", "ALL_FLYERS"]
 
 # Kind codes used in the kernels' forcing table; 0 marks an empty row.
-KIND_NONE, KIND_DC, KIND_AC, KIND_IMPULSE = 0, 1, 2, 3
+KIND_NONE, KIND_DC, KIND_AC, KIND_IMPULSE, KIND_GUST = 0, 1, 2, 3, 4
+# A Gust's ``flyers`` naming every flyer.
+ALL_FLYERS = "all"
 
 
 @dataclass(frozen=True)
@@ -67,9 +73,46 @@ class Impulse:
     fields = ("flyer", "magnitude", "t0", "duration", "sigma")
 
 
-FORCING_KINDS = (DC, AC, Impulse)
+@dataclass(frozen=True)
+class Gust:
+    """Random gusts: an Ornstein-Uhlenbeck force on each of ``flyers`` from ``t_on``.
+
+    ``flyers`` is one flyer (1-based, or an (E,) array of them) or ``"all"``;
+    each named flyer feels its own independent force F(t), stationary,
+    Gaussian, of mean 0, standard deviation ``intensity`` (units of F0) and
+    autocorrelation ``exp(-|s| / correlation)`` (``correlation`` in the
+    call's time unit; ``inf`` gives a random force constant in time).  At the
+    first step at or after ``t_on`` F is drawn from its stationary law, and
+    after each step it takes the exact discrete update
+
+        F <- F exp(-dt / correlation) + intensity sqrt(1 - exp(-2 dt / correlation)) xi,
+
+    xi a standard normal of the formation's stream counted by (step, flyer,
+    term), so its statistics are exact at any ``dt``.
+
+    In every scheme (AB4, ABM6, RK4) the force is held over a step at its
+    value at the step's start: all the step's evaluations (RK4's four stages,
+    ABM6's at the prediction) see F(t_k).  The deterministic terms keep the
+    scheme's order; the gust's own part of the response converges at first
+    order in dt / correlation (a held, rough signal), so a statistic wants
+    ``dt`` well below ``correlation`` and a check at dt / 2.
+    """
+
+    flyers: Any
+    intensity: Any
+    correlation: Any
+    t_on: Any = 0.0
+
+    kind = KIND_GUST
+    fields = ("flyers", "intensity", "correlation", "t_on")
+
+
+FORCING_KINDS = (DC, AC, Impulse, Gust)
 
 
 def forcing_arrays(term) -> dict[str, np.ndarray]:
-    """The term's arguments as float arrays (scalars stay 0-d)."""
-    return {name: np.asarray(getattr(term, name), dtype=float) for name in term.fields}
+    """The term's arguments as float arrays (scalars stay 0-d); a Gust's ``"all"`` flyers are 0."""
+    def value(name):
+        v = getattr(term, name)
+        return 0.0 if isinstance(v, str) and v == ALL_FLYERS and name == "flyers" else v
+    return {name: np.asarray(value(name), dtype=float) for name in term.fields}

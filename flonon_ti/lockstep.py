@@ -45,7 +45,7 @@ from .params import FLYER_COLUMNS, FORMATION_COLUMNS
 from .schemes import AB4, ABM6
 from .stepper import (
     COL_ALIVE, COL_FROZEN, METHOD_AB4, METHOD_ABM6, ND_F64_1, ND_F64_2, ND_F64_3, ND_F64_4, ND_FLYERS, ND_I32_1, ND_I32_2,
-    ND_VEC3, NOT_PENDING, RUNAWAY_SPEED, TWO_PI, ab6_sum, advance_formation, am6_known_sum, kernel_arrays,
+    ND_U64_1, ND_VEC3, NOT_PENDING, RUNAWAY_SPEED, TWO_PI, ab6_sum, advance_formation, am6_known_sum, kernel_arrays,
     SLOPE_RING, SLOPES_KEPT, rk4_steps_first, write_state,
 )
 
@@ -308,7 +308,8 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
 @ti.kernel
 def advance_lockstep(state: ND_VEC3, hist: ND_LANES_F64, amp_hist: ND_F64_3, root_interval: ND_LANES_I32,
                      last_uncertified: ND_LANES_I32, slopes: ND_LANES_F64, form: ND_F64_2,
-                     flyer: ND_FLYERS, forcing: ND_F64_3, status: ND_I32_2, event_time: ND_F64_1,
+                     flyer: ND_FLYERS, forcing: ND_F64_3, seed: ND_U64_1, gusts: ND_F64_1, status: ND_I32_2,
+                     event_time: ND_F64_1,
                      flyer_kind: ND_I32_2, flyer_time: ND_F64_2, sep_since: ND_F64_2, control: ND_F64_2,
                      saves: ND_F64_4, stats_acc: ND_F64_3, stats_out: ND_F64_4, next_formation: ND_I32_1,
                      first_step: ti.i32, n_steps: ti.i32, save_stride: ti.i32, stats_stride: ti.i32,
@@ -317,7 +318,8 @@ def advance_lockstep(state: ND_VEC3, hist: ND_LANES_F64, amp_hist: ND_F64_3, roo
     """:func:`flonon_ti.stepper.advance` for the common path: the same arguments, the same results."""
     arrays = ti.static(kernel_arrays(
         state=state, hist=hist, amp_hist=amp_hist, root_interval=root_interval, last_uncertified=last_uncertified,
-        slopes=slopes, form=form, flyer=flyer, forcing=forcing, status=status, event_time=event_time,
+        slopes=slopes, form=form, flyer=flyer, forcing=forcing, seed=seed, gusts=gusts, status=status,
+        event_time=event_time,
         flyer_kind=flyer_kind, flyer_time=flyer_time, sep_since=sep_since, control=control, saves=saves,
         stats_acc=stats_acc, stats_out=stats_out, next_formation=next_formation, history_length=history_length,
         knot_lanes=LANES))

@@ -22,7 +22,7 @@ from numbers import Integral
 import numpy as np
 from scipy.special import ndtr
 
-from .forcing import FORCING_KINDS, KIND_AC, KIND_DC, KIND_IMPULSE
+from .forcing import ALL_FLYERS, FORCING_KINDS, KIND_AC, KIND_DC, KIND_GUST, KIND_IMPULSE
 
 __all__ = ["Problem", "build_problem", "FORMATION_COLUMNS", "FLYER_COLUMNS", "DIMENSIONLESS_ONLY", "CGS_ONLY", "FLYER_ARGS",
            "Parameter", "PARAMETERS", "PARAMETER", "DEFAULTS", "keys_of", "numpydoc_parameters", "readme_table",
@@ -66,7 +66,7 @@ class Problem:
     history_length: int         # knots per flyer in the ring buffer
     form: np.ndarray            # (E, len(FORMATION_COLUMNS))
     flyer: np.ndarray           # (E, N, len(FLYER_COLUMNS))
-    forcing: np.ndarray         # (E, K, 6): kind, flyer (0-based), 4 parameters
+    forcing: np.ndarray         # (E, K, 6): kind, flyer (0-based; -1: every flyer), 4 parameters
     control: np.ndarray         # (E, 4) numbers for a Physics controller
     x0: np.ndarray              # (E, N) initial positions
     u0: np.ndarray              # (E, N) initial speeds
@@ -80,6 +80,16 @@ class Problem:
     method: str = "ab4"
     config: dict = field(default_factory=dict)          # the call's keywords
     per_formation: dict = field(default_factory=dict)   # broadcast inputs, for storage
+    seed: np.ndarray = None     # (E,) uint64: each formation's key of its random stream (flonon_ti.rng)
+
+    def __post_init__(self):
+        if self.seed is None:
+            self.seed = np.zeros(self.n_formations, dtype=np.uint64)
+
+    @property
+    def gusty(self) -> bool:
+        """True when a forcing term is a Gust: the kernels then keep a force per flyer and term."""
+        return bool(np.any(self.forcing[..., 0] == KIND_GUST))
 
     @property
     def speed_scale(self) -> np.ndarray:
@@ -92,11 +102,13 @@ class Problem:
         theta), plus state (24), Adams-Bashforth
         accelerations (24, and 48 more for ABM6; the lockstep kernel keeps a
         ring of 8, 64 B, for AB4 and ABM6 alike), root bookkeeping (8),
-        parameters (56), window sums (88).
+        parameters (56), window sums (88); with a Gust, the held force of
+        each forcing term (8 K), and the seed (8 per formation).
         """
         flyers = self.n_formations * self.n_flyers
-        per_flyer = 200 + {"abm6": 48, "ab4": 40}.get(self.method, 0)
-        return flyers * (KNOT_BYTES * self.history_length + per_flyer) + self.form.nbytes + self.forcing.nbytes
+        per_flyer = 200 + {"abm6": 48, "ab4": 40}.get(self.method, 0) + (8 * self.forcing.shape[1] if self.gusty else 0)
+        return (flyers * (KNOT_BYTES * self.history_length + per_flyer) + self.form.nbytes + self.forcing.nbytes
+                + 8 * self.n_formations)
 
 
 def config_text(config: dict) -> str:
@@ -438,18 +450,28 @@ def _forcing_inputs(forcing, n, dt, shapes) -> tuple:
     terms = []
     for i, term in enumerate(forcing):
         if not isinstance(term, FORCING_KINDS):
-            _fail(f"forcing[{i}]", term, "use fl.DC, fl.AC or fl.Impulse")
-        args = {name: _as_float_array(f"forcing[{i}].{name}", getattr(term, name)) for name in term.fields}
+            _fail(f"forcing[{i}]", term, "use fl.DC, fl.AC, fl.Impulse or fl.Gust")
+        gust = term.kind == KIND_GUST
+        who = term.fields[0]          # "flyer", or a Gust's "flyers"
+        given = getattr(term, who)
+        every = gust and isinstance(given, str) and given == ALL_FLYERS
+        if isinstance(given, str) and not every:
+            _fail(f"forcing[{i}].{who}", given, f"a flyer 1..{n}" + (f" or {ALL_FLYERS!r}" if gust else ""))
+        args = {name: np.asarray(0.0) if (every and name == who)
+                else _as_float_array(f"forcing[{i}].{name}", getattr(term, name)) for name in term.fields}
         for name, arr in args.items():
             label = f"forcing[{i}].{name}"
             if arr.ndim > 1:
                 _fail(label, arr, "a scalar or an (E,) array")
-            _check_values(label, arr)
+            _check_values(label, arr, allow_inf=gust and name == "correlation")
             if arr.ndim == 1:
                 shapes.claim(label, arr.shape[0])
-        flyer_idx = args["flyer"]
-        if np.any(flyer_idx != np.round(flyer_idx)) or np.any(flyer_idx < 1) or np.any(flyer_idx > n):
-            _fail(f"forcing[{i}].flyer", term.flyer, f"flyers are numbered 1..{n}")
+        flyer_idx = args[who]
+        if not every and (np.any(flyer_idx != np.round(flyer_idx)) or np.any(flyer_idx < 1) or np.any(flyer_idx > n)):
+            _fail(f"forcing[{i}].{who}", given, f"flyers are numbered 1..{n}" + (f", or {ALL_FLYERS!r}" if gust else ""))
+        if gust:
+            _check_values(f"forcing[{i}].intensity", args["intensity"], nonnegative=True)
+            _check_values(f"forcing[{i}].correlation", args["correlation"], positive=True, allow_inf=True)
         if term.kind == KIND_IMPULSE:
             _check_values(f"forcing[{i}].duration", args["duration"], positive=True)
             _check_values(f"forcing[{i}].sigma", args["sigma"], positive=True)
@@ -460,6 +482,40 @@ def _forcing_inputs(forcing, n, dt, shapes) -> tuple:
             _check_values(f"forcing[{i}].frequency", args["frequency"], nonnegative=True)
         terms.append((term, args))
     return tuple(terms)
+
+
+def _seed_arg(value, shapes):
+    """``seed``: an integer in [0, 2**64) or an (E,) array of them, as uint64 (scalar stays 0-d)."""
+    allowed = "an integer in [0, 2**64) or a 1-D (E,) array of them"
+    why = _not_real(value)
+    if why:
+        _fail("seed", value, f"{allowed} ({why})")
+    arr = np.asarray(value)
+    if arr.dtype == object:
+        try:
+            arr = np.asarray([int(v) for v in np.ravel(arr)], dtype=object).reshape(arr.shape)
+        except (TypeError, ValueError):
+            _fail("seed", value, allowed)
+        if any(not (0 <= int(v) < 2**64) for v in np.ravel(arr)):
+            _fail("seed", value, allowed)
+        arr = np.array([int(v) for v in np.ravel(arr)], dtype=np.uint64).reshape(arr.shape)
+    elif arr.dtype.kind == "f":
+        # A whole float (a config's number) is taken where it is exact.
+        if not (np.all(np.isfinite(arr)) and np.all(arr == np.round(arr)) and np.all(arr >= 0)
+                and np.all(arr <= 2.0**53)):
+            _fail("seed", value, f"{allowed}; a float must be a whole number up to 2**53")
+        arr = arr.astype(np.uint64)
+    elif arr.dtype.kind == "i":
+        if np.any(arr < 0):
+            _fail("seed", value, allowed)
+        arr = arr.astype(np.uint64)
+    elif arr.dtype.kind != "u":
+        _fail("seed", value, allowed)
+    if arr.ndim > 1:
+        _fail("seed", value, allowed)
+    if arr.ndim == 1:
+        shapes.claim("seed", arr.shape[0])
+    return arr.astype(np.uint64)
 
 
 SPACING_BEYOND_SEPARATION = 10.0
@@ -501,6 +557,7 @@ def _inputs(take, kw, choices, timing) -> Inputs:
     speed_arg = take("speed")
     v["speed"] = None if speed_arg is None else _formation_arg("speed", speed_arg, shapes, positive=True)
     forcing = _forcing_inputs(take("forcing"), n, timing.dt, shapes)
+    v["seed"] = _seed_arg(take("seed"), shapes)
     control_arg = take("control")
     if not isinstance(control_arg, (list, tuple)) or len(control_arg) > 4:
         _fail("control", control_arg, "a tuple of at most four formation arguments (scalars or (E,) arrays)")
@@ -691,15 +748,16 @@ def build_problem(kw: dict, check_memory: bool = True) -> Problem:
         "mass_ratio": g.mass_ratio, "phase": lattice.phi, "speed": g.u0 * g.length_scale / g.time_scale,
         "spacing": lattice.gaps_s, "length": lattice.length_d * g.length_scale,
         "collision_spacing": coll_e, "separation_spacing": sep_e, "separation_dwell": dwell_e * g.time_scale,
+        "seed": np.broadcast_to(v["seed"], (e,)).copy(),
     }
     return Problem(
         n_formations=e, n_flyers=n, n_steps=timing.n_steps, save_stride=timing.save_stride,
         stats_stride=timing.stats_stride, history_length=history_length, form=form, flyer=flyer,
-        forcing=_forcing_table(inputs.forcing, e, g.time_scale), control=control, x0=lattice.x0,
+        forcing=_forcing_table(inputs.forcing, e, g.time_scale, timing.dt), control=control, x0=lattice.x0,
         u0=np.broadcast_to(g.u0[:, None], (e, n)).copy(), theta0=-lattice.phi,
         time_scale=g.time_scale, length_scale=g.length_scale, dt=timing.dt, units=choices.units,
         geometry=choices.geometry, truncate=(choices.on_collision == "truncate"), method=choices.method,
-        config=dict(kw), per_formation=per_formation,
+        config=dict(kw), per_formation=per_formation, seed=per_formation["seed"],
     )
 
 
@@ -723,11 +781,12 @@ def _bond_period(m_star, re_f, a_star, c_t, c_d, f_tau):
     return periods
 
 
-def _forcing_table(terms, e, time_scale):
-    """(E, K, 6) rows: kind, flyer (0-based), and four kind-specific numbers.
+def _forcing_table(terms, e, time_scale, dt):
+    """(E, K, 6) rows: kind, flyer (0-based; -1: every flyer), and four kind-specific numbers.
 
     DC: force, t_on.  AC: amplitude, angular frequency, phase, t_on.
     Impulse: peak coefficient, t0, half duration, 1 / (2 sigma^2).
+    Gust: rho = exp(-dt / correlation), intensity sqrt(1 - rho^2), intensity, t_on.
     Times are converted to periods; an impulse's magnitude (force x time) too.
     """
     table = np.zeros((e, max(len(terms), 1), 6))
@@ -735,8 +794,14 @@ def _forcing_table(terms, e, time_scale):
         b = {name: np.broadcast_to(arr.reshape(-1) if arr.ndim else arr, (e,)).astype(float)
              for name, arr in args.items()}
         table[:, k, 0] = term.kind
-        table[:, k, 1] = b["flyer"] - 1
-        if term.kind == KIND_DC:
+        table[:, k, 1] = b[term.fields[0]] - 1
+        if term.kind == KIND_GUST:
+            ratio = dt / b["correlation"]          # both in the call's time unit (0 for inf)
+            table[:, k, 2] = np.exp(-ratio)
+            table[:, k, 3] = b["intensity"] * np.sqrt(-np.expm1(-2.0 * ratio))
+            table[:, k, 4] = b["intensity"]
+            table[:, k, 5] = b["t_on"] / time_scale
+        elif term.kind == KIND_DC:
             table[:, k, 2] = b["force"]
             table[:, k, 3] = b["t_on"] / time_scale
         elif term.kind == KIND_AC:
@@ -803,9 +868,11 @@ def _memory_parts(inputs, timing, choices, history_length) -> dict:
     knot = KNOT_BYTES + (8 if inputs.varies_amplitude else 0)
     # (Accelerations: 24 B, 72 for ABM6, or the lockstep kernel's ring of 64.)
     state = 24 + 24 + {"abm6": 48, "ab4": 40}.get(choices.method, 0) + 8 + 32 + _STATS_ACC * 8 + 4 + 8 + 8
+    if any(term.kind == KIND_GUST for term, _ in inputs.forcing):
+        state += 8 * k                        # the held force of each term (stepper.gust_row)
     parts = {
         "history": flyers * knot * float(history_length),
-        "state": flyers * state + e * (len(FORMATION_COLUMNS) + 4 + 4 + 6 * k + 1) * 8.0,
+        "state": flyers * state + e * (len(FORMATION_COLUMNS) + 4 + 4 + 6 * k + 2) * 8.0,
         # Saves and statistics: on the device, and on the host the initial fill,
         # the copy back and the Result's arrays in the call's units.
         "saves": 4.0 * saves,
@@ -966,8 +1033,12 @@ PARAMETERS = (
     _P("speed", None, "formation", "float or None", _SPEED,
        "initial speed U0 of every flyer; None: the leader's isolated equilibrium U*", "geometry and start",
        none_ok=True),
-    _P("forcing", (), "forcing", "sequence of fl.DC, fl.AC, fl.Impulse", "F0 = rho C_T c s (pi A f)^2 / 2",
+    _P("forcing", (), "forcing", "sequence of fl.DC, fl.AC, fl.Impulse, fl.Gust", "F0 = rho C_T c s (pi A f)^2 / 2",
        "external forces; positive pushes forward; flyers 1-based", "forcing"),
+    _P("seed", 0, "formation", "int", "-",
+       "key of each formation's random stream (Philox4x64-10), from which fl.Gust draws: an integer in "
+       "[0, 2**64); one value gives every formation the same gusts, an (E,) array (e.g. numpy.arange(E)) "
+       "independent ones", "forcing"),
     _P("collision_spacing", DEFAULT_COLLISION_SPACING, "formation", 'float or "chord"',
        "upstream wavelengths",
        "S below which a bond collides (the paper's 'slightly above zero'), or 'chord': a gap below one "

@@ -16,10 +16,11 @@ import math
 
 import numpy as np
 
-from .forcing import KIND_AC, KIND_DC, KIND_IMPULSE
+from .forcing import KIND_AC, KIND_DC, KIND_GUST, KIND_IMPULSE
 from .history import COS_SERIES, RESYNC_STEPS, ROTATION_LIMIT, SIN_SERIES
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem
 from .physics import INV_TWO_PI as _INV_TWO_PI
+from .rng import STREAM_GUST, gauss
 
 from .schemes import AB4, ABM6, RK4_TABLEAU, SCHEMES
 
@@ -190,12 +191,19 @@ def _latest_root(x0, u0, x1, u1, h, x):
     return min(max(max(real), 0.0), 1.0) if real else None
 
 
-def _applied_force(table, n, t):
+def _acts_on(kind, flyer, n):
+    return int(kind) != 0 and int(flyer) in (n, -1)
+
+
+def _applied_force(table, n, t, held=None):
+    """The forcing terms on flyer n at t; ``held``: the Gusts' forces held for the step, by term."""
     total = 0.0
-    for kind, flyer, p0, p1, p2, p3 in table:
-        if int(kind) == 0 or int(flyer) != n:
+    for term, (kind, flyer, p0, p1, p2, p3) in enumerate(table):
+        if not _acts_on(kind, flyer, n):
             continue
-        if kind == KIND_DC and t >= p1:
+        if kind == KIND_GUST:
+            total += held[term]
+        elif kind == KIND_DC and t >= p1:
             total += p0
         elif kind == KIND_AC and t >= p3:
             total += p0 * math.sin(p1 * t - p2)
@@ -252,6 +260,8 @@ class Twin:
         self.status, self.event_time, self.event_flyer, self.alive = "ok", math.nan, 0, n
         self.flyer_status, self.flyer_event_time = ["ok"] * n, [math.nan] * n
         self.sep_since = [None] * n       # when a pending separation crossed its threshold
+        self.seed = int(problem.seed[e])
+        self.gusts = [[0.0] * len(self.forcing) for _ in range(n)]   # held force by flyer and term
         self.frozen = False
 
     def column(self, name):
@@ -293,7 +303,8 @@ class Twin:
                 wake = self.wake_from_passage(up, t, j, sigma)
         rel = own_heave - wake
         a, b = self.thrust, self.drag
-        acc = (a * rel * rel - b * math.sqrt(abs(ui)) * ui + a * _applied_force(self.forcing, i, t)) * self.inv_mass[i]
+        force = _applied_force(self.forcing, i, t, self.gusts[i])
+        acc = (a * rel * rel - b * math.sqrt(abs(ui)) * ui + a * force) * self.inv_mass[i]
         return code, ui, acc, self.omega[i]
 
     # The schemes: each returns (codes, new state, newest acceleration, older ones).
@@ -448,9 +459,22 @@ class Twin:
 
     # The step.
 
+    def update_gusts(self, i, k):
+        """Flyer i's Gust forces for the step from t_k: stationary draw at t_on, then the exact OU update."""
+        h = self.h
+        t = k * h
+        for term, (kind, flyer, rho, kick, intensity, t_on) in enumerate(self.forcing):
+            if int(kind) == KIND_GUST and _acts_on(kind, flyer, i) and t >= t_on:
+                xi = gauss(self.seed, k, i, term, STREAM_GUST)
+                if k > 0 and (k - 1) * h >= t_on:
+                    self.gusts[i][term] = rho * self.gusts[i][term] + kick * xi
+                else:
+                    self.gusts[i][term] = intensity * xi
+
     def step_flyer(self, i, k, j_now):
         """Flyer i's step with the problem's scheme: (codes, new state, (cos, sin) of the new phase)."""
         t = k * self.h
+        self.update_gusts(i, k)
         newest_up = j_now if i == 0 else j_now + 1
         y = (self.x[i], self.u[i], self.theta[i])
         own = self.past[i].get(j_now)

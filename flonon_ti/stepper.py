@@ -28,13 +28,14 @@ from typing import NamedTuple
 import numpy as np
 
 from .backend import ti
-from .forcing import KIND_AC, KIND_DC, KIND_IMPULSE
+from .forcing import KIND_AC, KIND_DC, KIND_GUST, KIND_IMPULSE
 from .history import (
     PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, RESYNC_STEPS, certified_monotone, cos_sin_near, find_passage,
     Past, flyer_entries, flyer_row, knot, lane_place, phase_offset_at, put_flyer_entries, put_knot, ring_base,
     ring_entry, rotate_by, turn_by_step,
 )
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS
+from .rng import STREAM_GUST, ti_gauss
 from .schemes import AB4, ABM6, CODES, RK4, RK4_TABLEAU, SCHEMES
 
 __all__ = ["advance", "KernelArrays", "STATUS_NAMES", "STATUS_OK", "STATUS_COLLISION", "STATUS_SEPARATION",
@@ -148,6 +149,7 @@ ND_F64_2 = ti.types.ndarray(dtype=ti.f64, ndim=2)
 ND_F64_3 = ti.types.ndarray(dtype=ti.f64, ndim=3)
 ND_F64_4 = ti.types.ndarray(dtype=ti.f64, ndim=4)
 ND_I32_2 = ti.types.ndarray(dtype=ti.i32, ndim=2)
+ND_U64_1 = ti.types.ndarray(dtype=ti.u64, ndim=1)
 
 
 @ti.func
@@ -157,15 +159,57 @@ def is_bad(x):
 
 
 @ti.func
-def applied_force(forcing: ti.template(), terms, e, n, t):
-    """Sum of the DC, AC and impulse terms acting on flyer n at time t (units of F0); ``terms`` rows of the table."""
+def gust_row(arrays: ti.template(), e, n, term):
+    """Row of flyer (e, n)'s held force of forcing term ``term`` in the flat ``gusts`` array."""
+    return (e * arrays.hist.flyers + n) * arrays.forcing.shape[1] + term
+
+
+@ti.func
+def acts_on(forcing: ti.template(), e, term, n):
+    """True if forcing term ``term`` of formation e acts on flyer n (flyer -1: a Gust on every flyer)."""
+    who = ti.cast(forcing[e, term, 1], ti.i32)
+    return ti.cast(forcing[e, term, 0], ti.i32) != 0 and (who == n or who == -1)
+
+
+@ti.func
+def update_gusts(arrays: ti.template(), consts, e, n, k):
+    """Flyer n's Gust forces for the step from t_k: drawn afresh at t_on, then the exact OU update.
+
+    F <- rho F + intensity sqrt(1 - rho^2) xi, with rho = exp(-dt / correlation)
+    and xi the formation's normal of counter (k, n, term); at the first step
+    at or after t_on F = intensity xi, its stationary law.  The force is then
+    held over the step (:func:`applied_force`).
+    """
+    h = consts[F_DT]
+    t = k * h
+    for term in range(ti.cast(consts[F_FORCING_TERMS], ti.i32)):
+        if ti.cast(arrays.forcing[e, term, 0], ti.i32) == KIND_GUST and acts_on(arrays.forcing, e, term, n):
+            t_on = arrays.forcing[e, term, 5]
+            if t >= t_on:
+                xi = ti_gauss(arrays.seed[e], k, n, term, STREAM_GUST)
+                row = gust_row(arrays, e, n, term)
+                held = arrays.forcing[e, term, 4] * xi
+                if k > 0 and (k - 1) * h >= t_on:
+                    held = arrays.forcing[e, term, 2] * arrays.gusts[row] + arrays.forcing[e, term, 3] * xi
+                arrays.gusts[row] = held
+
+
+@ti.func
+def applied_force(arrays: ti.template(), terms, e, n, t):
+    """Sum of the forcing terms acting on flyer n at time t (units of F0); ``terms`` rows of the table.
+
+    A Gust's force is the one :func:`update_gusts` holds for the step (0 before t_on).
+    """
+    forcing = ti.static(arrays.forcing)
     total = 0.0
     for k in range(terms):
         kind = ti.cast(forcing[e, k, 0], ti.i32)
-        if kind != 0 and ti.cast(forcing[e, k, 1], ti.i32) == n:
+        if acts_on(forcing, e, k, n):
             p0 = forcing[e, k, 2]
             p1 = forcing[e, k, 3]
-            if kind == KIND_DC:
+            if kind == KIND_GUST:
+                total += arrays.gusts[gust_row(arrays, e, n, k)]
+            elif kind == KIND_DC:
                 if t >= p1:
                     total += p0
             elif kind == KIND_AC:
@@ -262,7 +306,7 @@ def flyer_rates(arrays: ti.template(), consts, flyer_params, amp_up, physics: ti
             put_flyer_entries(arrays.hist, arrays.root_interval, e, n, 0, j + 1)
             wake = wake_from_passage(arrays, consts, physics, e, up, t, j, sigma, k0, k1, amp_up, length, base)
     own_heave = physics.heave_speed(amp, rate, cos_own)
-    force = applied_force(arrays.forcing, ti.cast(consts[F_FORCING_TERMS], ti.i32), e, n, t) + physics.external(t, n, x, u)
+    force = applied_force(arrays, ti.cast(consts[F_FORCING_TERMS], ti.i32), e, n, t) + physics.external(t, n, x, u)
     accel = physics.acceleration(consts[F_THRUST], consts[F_DRAG], own_heave - wake, u, force, flyer_params[P_INV_MASS])
     return code, u, accel, rate
 
@@ -689,6 +733,7 @@ def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), 
         amp_up = 0.0
         if up >= 0:
             amp_up = arrays.flyer[flyer_row(arrays.hist, e, up)][P_AMP]
+        update_gusts(arrays, consts, e, n, k)
         sensed = ti.Vector([0.0, 0.0, 0.0, ctrl[0], ctrl[1], ctrl[2], ctrl[3]])
         if ti.static(physics.samples):
             # Sampled-data sensing: the knot reaction_delay before t_k.
@@ -896,6 +941,8 @@ class KernelArrays(NamedTuple):
     form: object              # (E, FORMATION_COLUMNS)
     flyer: object             # (E N,) flyer_vec: FLYER_COLUMNS (flat, rows as history.flyer_row)
     forcing: object           # (E, K, 6): forcing terms
+    seed: object              # (E,) u64: each formation's key of its random stream (flonon_ti.rng)
+    gusts: object             # (E N K,) the held force of each forcing term on each flyer (row stepper.gust_row), or (1,) without a Gust
     status: object            # (E, STATUS_COLUMNS) i32
     event_time: object        # (E,)
     flyer_kind: object        # (E, N) i32: each flyer's status
@@ -920,7 +967,7 @@ def kernel_arrays(hist, history_length, knot_lanes=1, **named) -> KernelArrays:
 @ti.kernel
 def advance(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_interval: ND_I32_1, last_uncertified: ND_I32_1,
             slopes: ti.types.ndarray(ndim=1), form: ND_F64_2, flyer: ND_FLYERS,
-            forcing: ND_F64_3, status: ND_I32_2, event_time: ND_F64_1,
+            forcing: ND_F64_3, seed: ND_U64_1, gusts: ND_F64_1, status: ND_I32_2, event_time: ND_F64_1,
             flyer_kind: ND_I32_2, flyer_time: ND_F64_2, sep_since: ND_F64_2, control: ND_F64_2, saves: ND_F64_4,
             stats_acc: ND_F64_3, stats_out: ND_F64_4, next_formation: ND_I32_1,
             first_step: ti.i32, n_steps: ti.i32, save_stride: ti.i32, stats_stride: ti.i32,
@@ -936,7 +983,7 @@ def advance(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_interval: N
     """
     arrays = ti.static(kernel_arrays(
         state=state, hist=hist, amp_hist=amp_hist, root_interval=root_interval, last_uncertified=last_uncertified,
-        slopes=slopes, form=form, flyer=flyer, forcing=forcing, status=status, event_time=event_time,
+        slopes=slopes, form=form, flyer=flyer, forcing=forcing, seed=seed, gusts=gusts, status=status, event_time=event_time,
         flyer_kind=flyer_kind, flyer_time=flyer_time, sep_since=sep_since, control=control, saves=saves,
         stats_acc=stats_acc, stats_out=stats_out, next_formation=next_formation, history_length=history_length))
     for lane in range(n_lanes):

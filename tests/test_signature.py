@@ -21,7 +21,7 @@ EXPECTED_DEFAULTS = {
     "units": "dimensionless", "m_star": 0.16, "re_f": 1500.0, "a_star": 0.375, "amplitude_ratio": 1.0,
     "frequency_ratio": 1.0, "mass_ratio": 1.0, "rho": 1.0, "mu": 0.01, "chord": 3.8, "span": 29.0 / 3.8,
     "mass": None, "amplitude": None, "frequency": None, "phase": 0.0, "tau": math.inf, "c_t": 1.0,
-    "c_d": 10.0, "geometry": "open", "length": None, "spacing": 1.25, "speed": None, "forcing": (),
+    "c_d": 10.0, "geometry": "open", "length": None, "spacing": 1.25, "speed": None, "forcing": (), "seed": 0,
     "collision_spacing": 0.01, "separation_spacing": 4.0, "separation_dwell": None, "stall_speed": 0.0,
     "on_collision": "stop",
     "method": "ab4", "history": None, "physics": None, "control": (), "reaction_delay": 0.0,

@@ -1,0 +1,137 @@
+"""Random gusts: the Philox stream against NumPy's, the OU force's law, a lone flyer's response, layout independence."""
+
+import math
+
+import numpy as np
+import pytest
+
+import flonon_ti as fl
+from flonon_ti import backend, ensemble, rng
+from flonon_ti.backend import ti
+from flonon_ti.params import FORMATION_COLUMNS, build_problem
+from flonon_ti.reference import reference_run
+from flonon_ti.stepper import METHODS, advance
+
+
+# ----------------------------------------------------------------- the stream
+
+def _numpy_block(counter, key):
+    """NumPy's Philox4x64-10 block at ``counter``: it increments its counter before each block."""
+    c = sum(int(v) << (64 * i) for i, v in enumerate(counter))
+    k = int(key[0]) + (int(key[1]) << 64)
+    return [int(w) for w in np.random.Philox(key=k, counter=c - 1).random_raw(4)]
+
+
+@ti.kernel
+def _draw_blocks(counters: ti.types.ndarray(dtype=ti.u64, ndim=2), keys: ti.types.ndarray(dtype=ti.u64, ndim=2),
+                 out: ti.types.ndarray(dtype=ti.u64, ndim=2)):
+    for i in range(counters.shape[0]):
+        w = rng.ti_philox(counters[i, 0], counters[i, 1], counters[i, 2], counters[i, 3], keys[i, 0], keys[i, 1])
+        for c in ti.static(range(4)):
+            out[i, c] = w[c]
+
+
+@ti.kernel
+def _draw_normals(seeds: ti.types.ndarray(dtype=ti.u64, ndim=1), steps: ti.types.ndarray(dtype=ti.i32, ndim=1),
+                  out: ti.types.ndarray(dtype=ti.f64, ndim=1)):
+    for i in range(seeds.shape[0]):
+        out[i] = rng.ti_gauss(seeds[i], steps[i], i % 7, i % 3, rng.STREAM_GUST)
+
+
+def test_philox_equals_numpy_bit_for_bit():
+    g = np.random.default_rng(2026)
+    m = 200
+    counters = g.integers(0, 2**64, (m, 4), dtype=np.uint64)
+    counters[:4] = [[0, 0, 0, 1], [2**64 - 1, 0, 0, 1], [5, 2**64 - 1, 3, 1], [1, 2, 3, 4]]
+    keys = g.integers(0, 2**64, (m, 2), dtype=np.uint64)
+    keys[0] = [0, 0]
+    expected = [_numpy_block(c, k) for c, k in zip(counters, keys)]
+    assert [rng.philox(c, k) for c, k in zip(counters, keys)] == expected
+    arrays = [ti.ndarray(ti.u64, a.shape) for a in (counters, keys, counters)]
+    arrays[0].from_numpy(counters)
+    arrays[1].from_numpy(keys)
+    _draw_blocks(*arrays)
+    assert arrays[2].to_numpy().astype(object).tolist() == expected
+
+
+def test_normals_in_taichi_equal_the_python_ones_and_are_standard():
+    m = 20000
+    seeds = np.arange(m, dtype=np.uint64) * np.uint64(0x9E3779B97F4A7C15)
+    steps = (np.arange(m) % 1000).astype(np.int32)
+    s, k, out = ti.ndarray(ti.u64, m), ti.ndarray(ti.i32, m), ti.ndarray(ti.f64, m)
+    s.from_numpy(seeds)
+    k.from_numpy(steps)
+    _draw_normals(s, k, out)
+    z = out.to_numpy()
+    python = [rng.gauss(int(seeds[i]), int(steps[i]), i % 7, i % 3) for i in range(0, m, 97)]
+    assert np.array_equal(z[::97], python)
+    # Mean 0 and variance 1 within 4 standard errors; the fourth moment 3.
+    assert abs(z.mean()) < 4 / math.sqrt(m)
+    assert abs(z.var() - 1) < 4 * math.sqrt(2 / m)
+    assert abs(np.mean(z**4) - 3) < 4 * math.sqrt(96 / m)
+
+
+# ----------------------------------------------------------------- the OU force
+
+def _held_gusts(problem):
+    """The Gust forces the kernel holds for the problem's last step, (E, N, K), in F0."""
+    backend.ensure_initialized()
+    alloc = ensemble._Allocation()
+    arrays = ensemble._device_arrays(problem, ensemble.DEFAULT_PHYSICS, alloc)
+    advance(**arrays._asdict(), first_step=0, n_steps=problem.n_steps, save_stride=problem.save_stride,
+            stats_stride=0, truncate=0, n_lanes=problem.n_formations, history_length=problem.history_length,
+            method=METHODS[problem.method], physics=ensemble.DEFAULT_PHYSICS)
+    return arrays.gusts.to_numpy().reshape(problem.n_formations, problem.n_flyers, -1)
+
+
+def test_ou_force_has_its_stationary_variance_and_autocorrelation():
+    e, sigma, tc, dt = 100_000, 0.3, 0.5, 0.01
+    lag = round(tc / dt)          # one correlation time
+    kw = dict(n_flyers=1, dt=dt, save_every=None, seed=np.arange(e) + 17,
+              forcing=(fl.Gust(1, sigma, tc, t_on=0.2),))
+    first = _held_gusts(build_problem(dict(t_end=0.2 + dt, **kw)))[:, 0, 0]     # drawn at t_on
+    later = _held_gusts(build_problem(dict(t_end=0.2 + dt * (lag + 1), **kw)))[:, 0, 0]
+    for f in (first, later):
+        assert abs(f.mean()) < 3 * sigma / math.sqrt(e)
+        assert abs(f.var() / sigma**2 - 1) < 3 * math.sqrt(2 / e)
+    r = np.corrcoef(first, later)[0, 1]
+    assert abs(r - math.exp(-1)) < 3 * (1 - math.exp(-2)) / math.sqrt(e)
+    # Before t_on there is no force.
+    assert np.all(_held_gusts(build_problem(dict(t_end=0.1, **kw))) == 0.0)
+
+
+def test_lone_flyer_speed_variance_matches_linear_response():
+    # dU/dt = a V^2 - b |U|^(1/2) U + a F (params.py: thrust a, drag b; the force in F0 enters as a F).
+    # Linearised about U*, dU' = -lambda dU + a F with lambda = (3/2) b U*^(1/2), so an OU force of
+    # variance sigma^2 and correlation time tc gives Var dU = a^2 sigma^2 tc / (lambda (1 + lambda tc)).
+    e, sigma, tc = 1000, 0.002, 1.0
+    kw = dict(n_flyers=1, t_end=210.0, dt=0.01, save_every=0.5)
+    gusty = fl.simulate(seed=np.arange(e), forcing=(fl.Gust(1, sigma, tc),), **kw)
+    calm = fl.simulate(**kw)
+    p = build_problem(dict(n_flyers=1))
+    a, b = p.form[0, FORMATION_COLUMNS["thrust"]], p.form[0, FORMATION_COLUMNS["drag"]]
+    u_star = fl.theory.equilibrium_speed_dimensionless(1500.0)
+    lam = 1.5 * b * math.sqrt(u_star)
+    expected = a**2 * sigma**2 * tc / (lam * (1 + lam * tc))
+    tail = gusty.t >= 10.0            # the response's start transient decays as exp(-lambda t)
+    du = gusty.U[:, tail, 0] - calm.U[0, tail, 0]
+    assert np.all(gusty.status == "ok")
+    assert abs(du.var() / expected - 1) < 0.05, (du.var(), expected)
+
+
+# ----------------------------------------------------------------- the twin
+
+@pytest.mark.parametrize("method", ["ab4", "abm6", "rk4"])
+def test_kernel_agrees_with_twin_under_gusts(method):
+    forcing = (fl.Gust("all", 0.05, 0.5), fl.Gust(2, np.array([0.1, 0.0, 0.2]), 2.0, t_on=1.5), fl.DC(3, 0.05))
+    problem = build_problem(dict(n_flyers=3, t_end=6.0, dt=0.01, save_every=0.25, method=method, spacing=1.2,
+                                 seed=np.array([0, 1, 2**64 - 1], dtype=np.uint64), forcing=forcing))
+    res = ensemble.run(problem)
+    calm = ensemble.run(build_problem(dict(n_flyers=3, t_end=6.0, dt=0.01, save_every=0.25, method=method,
+                                           spacing=1.2)))
+    for f in range(3):
+        twin = reference_run(problem, f)
+        assert np.max(np.abs(res.X[f] - twin["X"])) <= 1e-12 * np.max(np.abs(twin["X"]))
+        assert np.max(np.abs(res.U[f] - twin["U"])) <= 1e-12 * np.max(np.abs(twin["U"]))
+        assert res.status[f] == twin["status"] == "ok"
+        assert np.max(np.abs(res.U[f] - calm.U[0])) > 1e-3      # the gusts did push
