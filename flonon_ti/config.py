@@ -94,7 +94,7 @@ from numbers import Integral, Real
 
 import numpy as np
 
-from .forcing import AC, DC, Impulse
+from .forcing import AC, DC, Gust, Impulse
 from .params import CGS_ONLY, DIMENSIONLESS_ONLY, PARAMETERS, keys_of
 from .plugins import PhysicsSpec, physics_spec  # noqa: F401  (names of this module too)
 
@@ -124,7 +124,7 @@ FILE_KEYS = ("physics_args",)
 NOT_IN_FILES = {p.name: p.not_in_config for p in PARAMETERS if not p.in_config}
 SWEEP_KEYS = ("grid", "random", "repeats", "seed", "chunk_size")
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice")
-FORCING_TYPES = {"DC": DC, "AC": AC, "Impulse": Impulse}
+FORCING_TYPES = {"DC": DC, "AC": AC, "Impulse": Impulse, "Gust": Gust}
 _NONE_ALLOWED = tuple(p.name for p in PARAMETERS if p.none_ok)
 _FORCING_KEY = re.compile(r"^forcing\[(\d+)\]\.([a-z_]+)$")
 
