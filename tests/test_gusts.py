@@ -135,3 +135,79 @@ def test_kernel_agrees_with_twin_under_gusts(method):
         assert np.max(np.abs(res.U[f] - twin["U"])) <= 1e-12 * np.max(np.abs(twin["U"]))
         assert res.status[f] == twin["status"] == "ok"
         assert np.max(np.abs(res.U[f] - calm.U[0])) > 1e-3      # the gusts did push
+
+
+# ----------------------------------------------------------------- independence of the layout
+
+_GUSTY = dict(n_flyers=3, t_end=8.0, dt=0.01, save_every=0.1, spacing=1.2,
+              forcing=(fl.Gust("all", 0.03, 0.7), fl.Gust(3, 0.05, 0.2, t_on=2.0)))
+
+
+def _batch(e=24):
+    g = np.random.default_rng(5)
+    return dict(seed=g.integers(0, 2**64, e, dtype=np.uint64), m_star=g.uniform(0.14, 0.2, e), **_GUSTY)
+
+
+def test_formation_is_the_same_alone_and_at_another_index_of_a_batch():
+    kw = _batch()
+    batch = fl.simulate(**kw)
+    reordered = fl.simulate(**{**kw, "seed": kw["seed"][::-1], "m_star": kw["m_star"][::-1]})
+    i = 9
+    alone = fl.simulate(**{**kw, "seed": kw["seed"][i], "m_star": kw["m_star"][i]})
+    for other, j in ((alone, 0), (reordered, len(kw["seed"]) - 1 - i)):
+        assert np.array_equal(batch.X[i], other.X[j]) and np.array_equal(batch.U[i], other.U[j])
+    # Its gusts moved it: without them it flies otherwise.
+    calm = fl.simulate(**{**kw, "forcing": (), "seed": 0, "m_star": kw["m_star"][i]})
+    assert not np.array_equal(batch.U[i], calm.U[0])
+
+
+def test_formation_is_the_same_with_one_thread_or_two_and_in_chunked_launches(monkeypatch):
+    kw = _batch()
+    both = fl.simulate(**kw)
+    try:
+        fl.init("cpu", threads=1)
+        one = fl.simulate(**kw)
+    finally:
+        fl.init("cpu")
+    monkeypatch.setattr(ensemble, "FLYER_STEPS_PER_LAUNCH", 24 * 3 * 37)    # launches of 37 steps
+    chunked = fl.simulate(**kw)
+    for other in (one, chunked):
+        assert np.array_equal(both.X, other.X) and np.array_equal(both.U, other.U)
+
+
+def test_same_seeds_same_gusts_other_seeds_other_gusts():
+    kw = _batch(8)
+    first, again = fl.simulate(**kw), fl.simulate(**kw)
+    assert np.array_equal(first.U, again.U)
+    other = fl.simulate(**{**kw, "seed": kw["seed"] + np.uint64(1)})
+    assert np.all(np.max(np.abs(other.U - first.U), axis=(1, 2)) > 1e-4)
+    # One seed for all: every formation meets the same gusts (common random numbers).
+    common = fl.simulate(**{**_GUSTY, "seed": 11, "m_star": np.full(4, 0.16)})
+    assert all(np.array_equal(common.U[0], common.U[m]) for m in range(1, 4))
+
+
+@pytest.mark.parametrize("kw,name", [
+    (dict(seed=-1), "seed"), (dict(seed=2**64), "seed"), (dict(seed=1.5), "seed"), (dict(seed=True), "seed"),
+    (dict(seed="7"), "seed"), (dict(seed=np.zeros((2, 2), int)), "seed"),
+    (dict(forcing=(fl.Gust(3, 0.1, 1.0),)), "forcing[0].flyers"),
+    (dict(forcing=(fl.Gust("every", 0.1, 1.0),)), "forcing[0].flyers"),
+    (dict(forcing=(fl.Gust(1, -0.1, 1.0),)), "forcing[0].intensity"),
+    (dict(forcing=(fl.Gust(1, 0.1, 0.0),)), "forcing[0].correlation"),
+    (dict(forcing=(fl.Gust(1, 0.1, 1.0, np.nan),)), "forcing[0].t_on"),
+])
+def test_bad_seed_or_gust_is_a_one_line_value_error(kw, name):
+    with pytest.raises(ValueError) as err:
+        build_problem(dict(n_flyers=2, **kw))
+    message = str(err.value)
+    assert message.startswith(name) and "\n" not in message
+
+
+def test_seed_is_per_formation_and_recorded():
+    p = build_problem(dict(n_flyers=2, seed=np.array([3, 2**64 - 1], dtype=np.uint64)))
+    assert p.n_formations == 2 and p.seed.dtype == np.uint64 and int(p.seed[1]) == 2**64 - 1
+    assert build_problem(dict(n_flyers=2, seed=2**63 + 5)).seed.tolist() == [2**63 + 5]
+    with pytest.raises(ValueError, match="seed has 3 formations"):
+        build_problem(dict(n_flyers=2, seed=[1, 2, 3], m_star=[0.1, 0.2]))
+    # A correlation time of inf is a random force constant in time.
+    res = fl.simulate(n_flyers=1, t_end=1.0, dt=0.01, save_every=None, forcing=(fl.Gust(1, 0.1, math.inf),))
+    assert res.status[0] == "ok"
