@@ -27,7 +27,7 @@ Constants
 Files
     Each experiment writes one HDF5 file through :func:`output_file`: root
     attributes name the package, version, creation time, experiment, figure,
-    size (quick or full), units and the parameter block (JSON); groups hold
+    size (smoke, quick or full), units and the parameter block (JSON); groups hold
     the simulations (:func:`put_result`, each a Result in the layout of a
     result file, read by ``fl.load(path, group=...)``) and the derived arrays
     (:func:`put`), every dataset with CF ``units`` and ``long_name`` and its
@@ -55,7 +55,7 @@ __all__ = [
     "BASELINE_AMPLITUDE", "BASELINE_SPAN", "BASELINE_CGS",
     "mass_from_m_star", "m_star_from_mass", "output_file", "put", "put_result", "get",
     "read_group", "read_parameters", "described", "cluster", "true_runs", "figure", "save_figure",
-    "COLORS", "parabolic_peak",
+    "COLORS", "parabolic_peak", "SIZES", "size_name", "size_index",
 ]
 
 RHO = 1.0                 # g/cm^3, water
@@ -83,6 +83,19 @@ BASELINE_CGS = dict(units="cgs", rho=RHO, mu=MU, chord=BASELINE_CHORD, span=BASE
 
 # One colour per state / curve, readable in print.
 COLORS = ("#1b9e77", "#d95f02", "#7570b3", "#e7298a", "#66a61e", "#e6ab02", "#a6761d", "#666666")
+
+
+SIZES = ("full", "quick", "smoke")
+
+
+def size_name(quick=False, smoke=False):
+    """The size of a run: "smoke" (CI, seconds), "quick" (well under a minute) or "full"."""
+    return "smoke" if smoke else ("quick" if quick else "full")
+
+
+def size_index(quick=False, smoke=False):
+    """Index of a parameter tuple ``(full, quick, smoke)`` for the run's size."""
+    return SIZES.index(size_name(quick, smoke))
 
 
 def mass_from_m_star(m_star, chord=CHORD, span=SPAN):
@@ -120,6 +133,8 @@ EXPERIMENT_LAYOUT = """An experiment file (flonon reproduce NAME writes NAME.h5)
     /                     attrs: package ("flonon_ti"), version, format_version,
                           created (UTC, ISO 8601), kind ("experiment"),
                           code_sha256, experiment, figure, paper, quick,
+                          size ("full", "quick" or "smoke"; quick is true
+                          for both reduced sizes),
                           units (text), parameters (the experiment's parameter
                           block as JSON), description, runtime_s, layout
     /<group>              a group with attrs kind = "result" holds one Result
@@ -145,7 +160,7 @@ _PENDING: dict[str, dict[str, tuple]] = {}
 
 @contextlib.contextmanager
 def output_file(path, *, experiment, figure, quick, parameters, description, units=CGS_UNITS,
-                runtime_s=None):
+                runtime_s=None, smoke=False):
     """Open a new experiment file; it appears under ``path`` only when complete.
 
     The file is written under ``path.tmp-PID`` and renamed on success, so an
@@ -163,6 +178,9 @@ def output_file(path, *, experiment, figure, quick, parameters, description, uni
         The paper's figure(s), e.g. ``"Fig. 3"``.
     quick : bool
         Reduced size for tests.
+    smoke : bool
+        The smallest size (a few seconds: CI runs every experiment at it);
+        implies ``quick``.
     parameters : dict
         The experiment's parameter block as used (stored as JSON).
     description : str
@@ -182,7 +200,8 @@ def output_file(path, *, experiment, figure, quick, parameters, description, uni
             f.attrs["experiment"] = experiment
             f.attrs["figure"] = figure
             f.attrs["paper"] = "Mavroyiakoumou, Wu, Ristroph: Modeling flying formations as flow-mediated matter"
-            f.attrs["quick"] = bool(quick)
+            f.attrs["quick"] = bool(quick or smoke)
+            f.attrs["size"] = size_name(quick, smoke)
             f.attrs["units"] = units
             f.attrs["parameters"] = json.dumps(_jsonable(parameters), sort_keys=True)
             f.attrs["description"] = description

@@ -35,13 +35,14 @@ from . import continuum_common as CC
 NAME = "continuum_ac"
 
 # ------------------------------------------------------------------ parameter block
-N = (200, 60)
+# sizes: full / quick / smoke
+N = (200, 60, 20)
 # cycles per period; the lock-in window holds at least three cycles of the lowest
-FREQUENCIES = (np.linspace(0.02, 0.26, 9), np.array([0.06, 0.1, 0.16, 0.24]))
+FREQUENCIES = (np.linspace(0.02, 0.26, 9), np.array([0.06, 0.1, 0.16, 0.24]), np.array([0.16]))
 AMPLITUDE = 0.002                     # F0
 PHASE = -np.pi / 2                    # force a cos(2 pi f t): no net impulse, so no drifting shift
-T_END = (300.0, 110.0)
-WINDOW = (150.0, 50.0)
+T_END = (300.0, 110.0, 40.0)
+WINDOW = (150.0, 50.0, 20.0)
 FIT_MEMBERS = (2, 16)
 DT_DISCRETE = 0.01
 SAVE_DISCRETE = 0.1
@@ -69,7 +70,7 @@ KAPPA_RESOLVED = 2.0
 # period): at 16 and 32 cells per member the full record filled 2.9 GB at full size.
 STORED_EVERY = 10
 N_BASE = 6
-FREQ_BASE = (np.array([0.3, 0.4, 0.45, 0.5, 0.6]), np.array([0.4, 0.47]))
+FREQ_BASE = (np.array([0.3, 0.4, 0.45, 0.5, 0.6]), np.array([0.4, 0.47]), np.array([0.4]))
 AMP_BASE = 1e-5
 T_BASE = 30.0
 WINDOW_BASE = 14.0
@@ -91,18 +92,18 @@ def _fit_kappa(amp, members):
     return float(np.polyfit(members[sel], np.log(np.abs(amp[sel])), 1)[0])
 
 
-def run(path, quick=False):
+def run(path, quick=False, smoke=False):
     import flonon_ti as fl
     from flonon_ti.continuum import linear as L
 
-    k = 1 if quick else 0
+    k = C.size_index(quick, smoke)
     n, freqs, t_end, window = N[k], FREQUENCIES[k], T_END[k], WINDOW[k]
     params = dict(regime=CC.STABLE, n=n, frequencies=freqs, amplitude=AMPLITUDE, t_end=t_end,
                   window=window, fit_members=FIT_MEMBERS, phase=PHASE, dt_discrete=DT_DISCRETE, dt_continuum=DT_CONTINUUM,
                   cells_per_member=CELLS_PER_MEMBER, resolution_reason=RESOLUTION_REASON,
                   cells_base=CELLS_BASE, dt_base=DT_BASE, baseline=CC.BASELINE, n_base=N_BASE,
                   freq_base=FREQ_BASE[k], amp_base=AMP_BASE, t_base=T_BASE, window_base=WINDOW_BASE)
-    with CC.output_file(path, experiment=NAME, quick=quick, parameters=params,
+    with CC.output_file(path, experiment=NAME, quick=quick, smoke=smoke, parameters=params,
                         description="AC forcing of the leader: spatial growth, chain vs continuum") as f:
         study = {suffix: {} for suffix, _, _ in CC.RESOLUTIONS}
         for regime_name, regime, nn, fr, amp0, te, win, cpm, dtc in (

@@ -50,10 +50,10 @@ UNITS = "dimensionless: time in leader periods 1/f, length in A, speed in A f, f
 
 
 @contextlib.contextmanager
-def output_file(path, *, experiment, quick, parameters, description):
+def output_file(path, *, experiment, quick, parameters, description, smoke=False):
     """:func:`experiments._common.output_file` with the dimensionless unit attribute."""
     with C.output_file(path, experiment=experiment, figure="beyond the paper (Conclusions)",
-                       quick=quick, parameters=parameters, description=description) as f:
+                       quick=quick, parameters=parameters, description=description, smoke=smoke) as f:
         f.attrs["units"] = UNITS
         f.create_group("discrete")
         f.create_group("continuum")

@@ -52,9 +52,9 @@ from . import continuum_common as CC
 NAME = "continuum_kick"
 
 # ------------------------------------------------------------------ parameter block
-N = (1000, 150)                 # discrete and continuum chain, full / quick
-N_LONG = (10000, 1000)          # continuum only
-T_END = (460.0, 160.0)
+N = (1000, 150, 40)             # discrete and continuum chain, full / quick / smoke
+N_LONG = (10000, 1000, 80)      # continuum only
+T_END = (460.0, 160.0, 90.0)
 # KICK slows the leader by a |KICK| ~ 0.019 A f (0.26 %): the linear regime, where the
 # long-wave theory applies.  At KICK_LARGE (2.6 %) the measured front diffusion of the
 # PDE is 4.0 % (full size; quick 7.0 %) below the small-kick value: the pulse's own
@@ -84,7 +84,7 @@ T_UNSTABLE = 40.0
 CELLS_UNSTABLE, DT_UNSTABLE = 16, 0.02
 # A1 family: M* doubled at each step, f tau from zeta = zeta(STABLE); kick time and run
 # time scaled with 1/c1 so that the fronts travel the same numbers of members.
-MODULATION_M_STAR = ((0.1, 0.2, 0.4, 0.8), (0.1, 0.4))
+MODULATION_M_STAR = ((0.1, 0.2, 0.4, 0.8), (0.1, 0.4), (0.1,))
 MODULATION_N = 80
 MODULATION_KICK = -1e-4
 
@@ -222,11 +222,11 @@ def _gain(peak):
     return float(np.exp(np.polyfit(m[sel], np.log(peak[sel]), 1)[0]))
 
 
-def run(path, quick=False):
+def run(path, quick=False, smoke=False):
     import flonon_ti as fl
     from flonon_ti.continuum.solver import Grid, solve
 
-    k = 1 if quick else 0
+    k = C.size_index(quick, smoke)
     n, n_long, t_end = N[k], N_LONG[k], T_END[k]
     params = dict(regime=CC.STABLE, n=n, n_long=n_long, t_end=t_end, kick=KICK, kick_large=KICK_LARGE,
                   kick_t0=KICK_T0, kick_t0_unstable=KICK_T0_UNSTABLE, kick_duration=KICK_DURATION, kick_sigma=KICK_SIGMA,
@@ -238,7 +238,7 @@ def run(path, quick=False):
                   cells_unstable=CELLS_UNSTABLE, dt_unstable=DT_UNSTABLE, baseline=CC.BASELINE,
                   modulation_m_star=MODULATION_M_STAR[k], modulation_n=MODULATION_N,
                   modulation_kick=MODULATION_KICK)
-    with CC.output_file(path, experiment=NAME, quick=quick, parameters=params,
+    with CC.output_file(path, experiment=NAME, quick=quick, smoke=smoke, parameters=params,
                         description="kick on the leader: displacement front, chain vs continuum") as f:
         model = CC.continuum_model(CC.STABLE)
         lat, chain = model.lattice(), model.linear_chain()

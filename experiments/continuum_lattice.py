@@ -28,13 +28,13 @@ from . import continuum_common as CC
 NAME = "continuum_lattice"
 
 # ------------------------------------------------------------------ parameter block
-RUNS = {  # regime -> (N, t_end) full / quick
-    "stable": ((100, 150.0), (30, 40.0)),
-    "weak": ((100, 150.0), (30, 40.0)),
-    "baseline": ((5, 60.0), (5, 30.0)),
+RUNS = {  # regime -> (N, t_end) full / quick / smoke
+    "stable": ((100, 150.0), (30, 40.0), (10, 12.0)),
+    "weak": ((100, 150.0), (30, 40.0), (10, 12.0)),
+    "baseline": ((5, 60.0), (5, 30.0), (5, 12.0)),
 }
 RING_N = 20
-AVERAGE_WINDOW = (40.0, 15.0)     # periods, full / quick
+AVERAGE_WINDOW = (40.0, 15.0, 5.0)     # periods, full / quick / smoke
 DT_DISCRETE = 0.01
 SAVE_DISCRETE = 0.05
 DT_CONTINUUM = 0.05
@@ -43,25 +43,26 @@ DT_CONTINUUM = 0.05
 CELLS_PER_MEMBER = 4
 
 
-def _runs(quick):
+def _runs(k):
     out = {}
-    for regime, (full, small) in RUNS.items():
-        out[regime] = dict(zip(("n", "t_end"), small if quick else full), geometry="open")
-    n, t_end = (RING_N, RUNS["stable"][1 if quick else 0][1])
+    for regime, sizes in RUNS.items():
+        out[regime] = dict(zip(("n", "t_end"), sizes[k]), geometry="open")
+    n, t_end = (RING_N, RUNS["stable"][k][1])
     out["ring"] = dict(n=n, t_end=t_end, geometry="cyclic", regime="stable")
     return out
 
 
-def run(path, quick=False):
+def run(path, quick=False, smoke=False):
     import flonon_ti as fl
     from flonon_ti.continuum.solver import Grid, solve
 
-    runs = _runs(quick)
-    window = AVERAGE_WINDOW[1 if quick else 0]
+    k = C.size_index(quick, smoke)
+    runs = _runs(k)
+    window = AVERAGE_WINDOW[k]
     params = dict(runs=runs, average_window=window, dt_discrete=DT_DISCRETE, dt_continuum=DT_CONTINUUM,
                   cells_per_member=CELLS_PER_MEMBER, regimes=CC.REGIMES,
                   resolution_reason="a steady state of the scheme: exact at any resolution")
-    with CC.output_file(path, experiment=NAME, quick=quick, parameters=params,
+    with CC.output_file(path, experiment=NAME, quick=quick, smoke=smoke, parameters=params,
                         description="uniform lattice: discrete chain (flapping) vs continuum") as f:
         study = {suffix: {} for suffix, _, _ in CC.RESOLUTIONS}
         for name, spec in runs.items():

@@ -38,14 +38,15 @@ from . import continuum_common as CC
 NAME = "continuum_school"
 
 # ------------------------------------------------------------------ parameter block
-N_BLOCK = (300, 120)
-BLOCK = ((51, 150), (21, 60))          # first and last member of the compressed block
+# sizes: full / quick / smoke
+N_BLOCK = (300, 120, 40)
+BLOCK = ((51, 150), (21, 60), (8, 20))   # first and last member of the compressed block
 S_BLOCK = 1.15                         # S* = 1.243 in the stable regime: 7.5 % compression
-T_BLOCK = (300.0, 80.0)
+T_BLOCK = (300.0, 80.0, 24.0)
 N_RING = 32
 RING_MODE = 4
-RING_SEED = (0.02, 0.08)
-T_RING = (3000.0, 900.0)
+RING_SEED = (0.02, 0.08, 0.08)
+T_RING = (3000.0, 900.0, 60.0)
 DT_DISCRETE = 0.01
 DT_CONTINUUM = 0.05
 # Resolution (the study: /analysis/resolution, JSON _2x_cells/_2x_steps).
@@ -113,16 +114,16 @@ def _ring_numbers(t, g, labels, lattice, q):
                      label_speed=float(rate.imag / q), late_growth=float(rate.real))
 
 
-def run(path, quick=False):
+def run(path, quick=False, smoke=False):
     import flonon_ti as fl
     from flonon_ti.continuum.solver import Grid, solve
 
-    k = 1 if quick else 0
+    k = C.size_index(quick, smoke)
     params = dict(stable=CC.STABLE, weak=CC.WEAK, n_block=N_BLOCK[k], block=BLOCK[k], s_block=S_BLOCK,
                   t_block=T_BLOCK[k], n_ring=N_RING, ring_mode=RING_MODE, ring_seed=RING_SEED[k],
                   t_ring=T_RING[k], dt_discrete=DT_DISCRETE, dt_continuum=DT_CONTINUUM,
                   cells_per_member=CELLS_PER_MEMBER, resolution_reason=RESOLUTION_REASON)
-    with CC.output_file(path, experiment=NAME, quick=quick, parameters=params,
+    with CC.output_file(path, experiment=NAME, quick=quick, smoke=smoke, parameters=params,
                         description="block spreading (shock + rarefaction) and ring travelling waves") as f:
         # ---------------------------------------------------------------- block
         model = CC.continuum_model(CC.STABLE)

@@ -4,13 +4,23 @@ Every experiment module defines, at its top, a parameter block (plain
 constants, with a quick size) and three functions:
 
     run(path, quick=False) -> None      # simulate and write NAME.h5 (HDF5 only)
+                                        # (run(path, quick, smoke=False) where the
+                                        # module has a smoke size of its own)
     plot(h5_path, png_path) -> None     # read ONLY the HDF5 file, write the figure
     headline(h5_path) -> dict           # flat {key: number} from the HDF5 file
 
 and is registered by an entry in ``EXPERIMENTS`` below (module, one-line
 description, typical quick and full runtimes, which ``flonon reproduce
---list`` prints).  :func:`reproduce` runs all three and writes DIR/NAME.h5,
-DIR/NAME.png and DIR/NAME.json.
+--list`` prints, and the smoke size's where the module has one).
+:func:`reproduce` runs all three and writes DIR/NAME.h5, DIR/NAME.png and
+DIR/NAME.json.
+
+Sizes: "full" (the headline numbers), "quick" (well under a minute) and
+"smoke" (a few seconds; CI runs every registered experiment at it,
+``tests/test_experiments_smoke.py``).  An experiment whose quick size already
+takes a few seconds has no smoke size of its own (``smoke_s`` None): its smoke
+run is the quick run.  These runtimes are the one source the galleries and
+the README quote (``tests/test_experiments_smoke.py`` checks them).
 """
 
 from __future__ import annotations
@@ -21,7 +31,10 @@ import os
 import time
 from dataclasses import dataclass
 
-__all__ = ["EXPERIMENTS", "Experiment", "names", "describe_line", "reproduce"]
+__all__ = ["EXPERIMENTS", "Experiment", "SIZES", "names", "describe_line", "reproduce", "smoke_runtime"]
+
+SIZES = ("full", "quick", "smoke")
+SMOKE_LIMIT_S = 15.0    # a smoke run takes at most this long (typical, warm kernel cache)
 
 @dataclass(frozen=True)
 class Experiment:
@@ -36,27 +49,33 @@ class Experiment:
     description: str
     quick_s: float
     full_s: float
+    smoke_s: float | None = None     # None: the quick size is the smoke size
 
 
 _E = Experiment
 # name -> experiment (modules are imported lazily, so listing names is instant)
 EXPERIMENTS: dict[str, Experiment] = {
     "continuum_ac": _E("flonon_ti.experiments.continuum_ac",
-                       "continuum vs chain: response of a long school to an AC force on the leader", 80, 760),
+                       "continuum vs chain: response of a long school to an AC force on the leader", 80, 760,
+                       smoke_s=8),
     "continuum_dispersion": _E("flonon_ti.experiments.continuum_dispersion",
-                               "continuum vs chain: dispersion of longitudinal waves on a ring", 19, 55),
+                               "continuum vs chain: dispersion of longitudinal waves on a ring", 19, 55,
+                               smoke_s=12),
     "continuum_kick": _E("flonon_ti.experiments.continuum_kick",
-                         "continuum vs chain: the front a kick on the leader sends down a long chain", 56, 300),
+                         "continuum vs chain: the front a kick on the leader sends down a long chain", 56, 300,
+                         smoke_s=10),
     "continuum_lattice": _E("flonon_ti.experiments.continuum_lattice",
-                            "continuum vs chain: the settled density of a long formation", 10, 30),
+                            "continuum vs chain: the settled density of a long formation", 10, 30,
+                            smoke_s=4),
     "continuum_school": _E("flonon_ti.experiments.continuum_school",
-                           "continuum vs chain: a dense school spreading into its lattice", 87, 610),
+                           "continuum vs chain: a dense school spreading into its lattice", 87, 610,
+                           smoke_s=10),
     "control": _E("flonon_ti.experiments.control",
                   "beyond the paper: amplitude feedback (GapDamper) keeps 100+ flyers together", 4, 33),
     "disorder": _E("flonon_ti.experiments.disorder",
                    "beyond the paper: N_max and failure with mass, amplitude, frequency disorder", 4, 175),
     "failure": _E("flonon_ti.experiments.failure",
-                  "Fig. 15: failure percentage against size N and the forcing on the leader", 1, 11),
+                  "Fig. 15: failure percentage against size N and the forcing on the leader", 1, 3),
     "failure_large": _E("flonon_ti.experiments.failure_large",
                         "Fig. 15 at 10^5 realisations per map, with Wilson intervals", 5, 1800),
     "five": _E("flonon_ti.experiments.five",
@@ -69,7 +88,7 @@ EXPERIMENTS: dict[str, Experiment] = {
                     "Fig. 13 on a 64 x 64 grid, with the distribution at small M*", 3, 400),
     "pair": _E("flonon_ti.experiments.pair", "Fig. 5: the equilibrium spacings of an identical pair", 2, 2),
     "pair_force": _E("flonon_ti.experiments.pair_force",
-                     "Fig. 6: a pair under a steady force, strains and spring constant", 2, 5),
+                     "Fig. 6: a pair under a steady force, strains and spring constant", 2, 3),
     "pair_kinematics": _E("flonon_ti.experiments.pair_kinematics",
                           "Figs. 7-8: pairs with distinct phases and amplitudes", 2, 5),
     "propagation": _E("flonon_ti.experiments.propagation",
@@ -91,19 +110,41 @@ def names() -> list[str]:
     return sorted(EXPERIMENTS)
 
 
+def smoke_runtime(name: str) -> float:
+    """Typical seconds of the smoke run of ``name`` (its quick run where it has no smoke size)."""
+    exp = EXPERIMENTS[name]
+    return exp.quick_s if exp.smoke_s is None else exp.smoke_s
+
+
 def load_module(name: str):
     if name not in EXPERIMENTS:
         raise ValueError(f"experiment {name!r} is not registered; known: {', '.join(names())}")
     return importlib.import_module(EXPERIMENTS[name].module)
 
 
-def reproduce(name: str, out_dir, quick: bool = False) -> dict:
-    """Run experiment ``name``; write DIR/NAME.{h5,png,json}; return the headline numbers."""
+def _size(quick, size):
+    if size is None:
+        return "quick" if quick else "full"
+    if size not in SIZES:
+        raise ValueError(f"size={size!r} is not allowed: it must be one of {', '.join(map(repr, SIZES))}")
+    return size
+
+
+def reproduce(name: str, out_dir, quick: bool = False, size: str | None = None) -> dict:
+    """Run experiment ``name``; write DIR/NAME.{h5,png,json}; return the headline numbers.
+
+    ``size`` ("full", "quick" or "smoke") overrides ``quick``; an experiment
+    without a smoke size of its own runs its quick size for "smoke".
+    """
+    size = _size(quick, size)
     module = load_module(name)
     os.makedirs(out_dir, exist_ok=True)
     h5 = os.path.join(out_dir, f"{name}.h5")
     started = time.perf_counter()
-    module.run(h5, quick=quick)
+    if size == "smoke" and EXPERIMENTS[name].smoke_s is not None:
+        module.run(h5, quick=True, smoke=True)
+    else:
+        module.run(h5, quick=size != "full")
     module.plot(h5, os.path.join(out_dir, f"{name}.png"))
     numbers = {k: float(v) for k, v in module.headline(h5).items()}
     numbers["runtime_s"] = time.perf_counter() - started
