@@ -21,6 +21,8 @@ import argparse
 import os
 import sys
 
+from .outcomes import COLOURS, is_failed, is_invalid
+
 __all__ = ["main"]
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE, EXIT_INTERRUPTED = 0, 1, 2, 130
@@ -284,8 +286,7 @@ class GroupError(ValueError):
     """``plot`` of an experiment file without a (known) ``--group``, or ``--group`` on a file without groups."""
 
 
-STATUS_COLORS = {"ok": "#4c9a2a", "collision": "#c0392b", "separation": "#2e86c1", "stall": "#8e44ad",
-                 "diverged": "#555555", "": "#ffffff"}
+STATUS_COLORS = {**COLOURS, "": "#ffffff"}        # "": a formation not computed
 
 
 def plot_file(path, out, formation=None, group=None) -> str:
@@ -341,9 +342,15 @@ def _status_map(f, keys, plt, np):
     repeats = int(f["sweep"].attrs["repeats"])
     status = read_strings(f["status"])
     point = f["sweep/point"][()]
-    failed = np.zeros(int(np.prod(shape)))
-    np.add.at(failed, point, status != "ok")
-    failed = (failed / repeats).reshape(shape)
+    # The one definition of failure; invalid formations are no outcome and leave the fraction.
+    cells = int(np.prod(shape))
+    failures, valid = np.zeros(cells), np.zeros(cells)
+    np.add.at(failures, point, is_failed(status))
+    np.add.at(valid, point, ~is_invalid(status))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        failed = (failures / valid).reshape(shape)
+    n_invalid = int(np.sum(is_invalid(status)))
+    invalid_note = f"; {n_invalid} invalid formation(s) excluded" if n_invalid else ""
     axes = [f[f"sweep/axes/{k}"][()] for k in keys]
     labels = [_axis_label(k, f[f"sweep/axes/{k}"].attrs.get("units", "")) for k in keys]
     fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
@@ -363,15 +370,17 @@ def _status_map(f, keys, plt, np):
                 ax.scatter(axes[0][i], axes[1][j], color=STATUS_COLORS[kind], label=kind, marker="s", s=60)
             ax.set_ylabel(labels[1])
         ax.legend(loc="best", fontsize="small")
-        ax.set_title("first event per formation")
+        ax.set_title("first event per formation" + invalid_note)
     elif len(keys) == 1:
         ax.plot(axes[0], failed, "o-")
-        ax.set_ylabel(f"fraction failed (of {repeats})")
+        ax.set_ylabel(f"fraction failed (of {repeats} a point)")
         ax.set_ylim(-0.02, 1.02)
+        ax.set_title("collision, separation or stall" + invalid_note, fontsize="medium")
     else:
         mesh = ax.pcolormesh(axes[0], axes[1], failed.T, shading="nearest", vmin=0, vmax=1, cmap="magma")
-        fig.colorbar(mesh, ax=ax, label=f"fraction failed (of {repeats})")
+        fig.colorbar(mesh, ax=ax, label=f"fraction failed (of {repeats} a point)")
         ax.set_ylabel(labels[1])
+        ax.set_title("collision, separation or stall" + invalid_note, fontsize="medium")
     ax.set_xlabel(labels[0])
     for values, set_scale in zip(axes, (ax.set_xscale, ax.set_yscale)):
         if _log_spaced(values, np):

@@ -126,7 +126,7 @@ SWEEP_KEYS = ("grid", "random", "repeats", "seed", "chunk_size")
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice")
 FORCING_TYPES = {"DC": DC, "AC": AC, "Impulse": Impulse, "Gust": Gust}
 _NONE_ALLOWED = tuple(p.name for p in PARAMETERS if p.none_ok)
-_FORCING_KEY = re.compile(r"^forcing\[(\d+)\]\.([a-z_]+)$")
+_FORCING_KEY = re.compile(r"^forcing\[(\d+)\]\.([a-z_][a-z0-9_]*)$")
 
 
 @dataclass(frozen=True)
@@ -440,6 +440,10 @@ def _check_sweepable(key, label, kwargs, allow_base=False):
     if key in GLOBAL_KEYS:
         raise ConfigError(f"{label}: {key} is the same for every formation of a run and cannot be swept; "
                           "run one sweep per value")
+    if key.startswith("forcing"):
+        raise ConfigError(f"{label}: {key!r} is not a forcing argument's key: write "
+                          f'"forcing[K].<argument>" with K the [[forcing]] table\'s index from 0, '
+                          f'e.g. "forcing[0].t0"')
     if key not in SWEEPABLE:
         raise _unknown(key, sorted(SWEEPABLE) + ["forcing[i].<argument>"], where="sweep.grid." if
                        label.startswith("sweep.grid") else "sweep.random.")

@@ -82,6 +82,18 @@ def _status_text(g) -> str:
     return ", ".join(f"{k or 'not computed'} {c}" for k, c in zip(kinds, counts)) or "no formations"
 
 
+def _failure_line(path) -> str:
+    """Failures among valid formations with their interval, read through the checked reader."""
+    from .stats import failure_counts, wilson_interval
+    from .store import load
+    result = load(path)                  # refuses in one line whatever fl.load refuses
+    k, n, n_invalid = failure_counts(result.failed, result.invalid)
+    p, lower, upper = wilson_interval(k, n)
+    share = f"{float(p):.4g}, 95 % Wilson interval [{float(lower):.4g}, {float(upper):.4g}]" if n else "no valid formation"
+    return (f"  failed (collision, separation or stall): {int(k)} of {int(n)} valid formations ({share}); "
+            f"invalid (diverged, history_exceeded; excluded): {int(n_invalid)}")
+
+
 def _experiment_lines(f, path):
     """``flonon info`` of an experiment file: what made it, its parameters, each Result group."""
     a = f.attrs
@@ -151,9 +163,13 @@ def describe(path) -> str:
             + (f" (t = {t[0]:g} .. {t[-1]:g})" if t.size else "")
             + f", statistics windows: {f['stats']['t'].shape[0]}",
             "  status: " + ", ".join(f"{k or 'not computed'} {c}" for k, c in zip(kinds, counts)),
+            _failure_line(path),
         ]
         if "sweep" in f:
             out.extend(_sweep_lines(f["sweep"]))
+            out.append("  as xarray with repeat and the grid keys as dimensions: "
+                       f"fl.load_sweep({path!r}).to_xarray(); failure map with intervals: "
+                       f"fl.load_sweep({path!r}).failure_fraction()")
         out.append("  datasets:")
         out.extend(_dataset_lines(f))
         text = str(a.get("config_toml", "")) or str(a.get("config", ""))

@@ -6,6 +6,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .outcomes import is_failed, is_invalid
+
 __all__ = ["Result"]
 
 
@@ -21,6 +23,12 @@ class Result:
     status : (E,) str, one of "ok", "collision", "separation", "stall", "diverged",
         or "history_exceeded" (not physical: the wake delay outgrew the history
         buffer); the first event; with truncate the formation may have run on.
+    failed : (E,) bool (property), True where the formation ended by a physical
+        failure: collision, separation or stall.  The one definition of failure
+        that every fraction, map and experiment uses.
+    invalid : (E,) bool (property), True for "diverged" and "history_exceeded":
+        a numerical or buffer problem, never counted as an outcome (exclude these
+        formations from a fraction and report how many there were).
     event_time : (E,) time of the first event, NaN if none.
     event_flyer : (E,) 1-based flyer of the first event, 0 if none.
     n_alive : (E,) flyers whose ``flyer_status`` is "ok" at the end.
@@ -61,6 +69,38 @@ class Result:
         return self.X.shape[2]
 
     @property
+    def failed(self) -> np.ndarray:
+        """(E,) bool: the formation ended by a physical failure (collision, separation, stall)."""
+        return is_failed(self.status)
+
+    @property
+    def invalid(self) -> np.ndarray:
+        """(E,) bool: the formation ended "diverged" or "history_exceeded" (not an outcome)."""
+        return is_invalid(self.status)
+
+    @property
+    def flyer_failed(self) -> np.ndarray:
+        """(E, N) bool: each flyer was ended by a physical failure (the per-flyer ``failed``)."""
+        return is_failed(self.flyer_status)
+
+    @property
+    def flyer_invalid(self) -> np.ndarray:
+        """(E, N) bool: each flyer was ended by an invalid (non-physical) event."""
+        return is_invalid(self.flyer_status)
+
+    def failure_fraction(self, level: float = 0.95) -> dict:
+        """Fraction of valid formations that failed, with its Wilson interval.
+
+        Returns a dict with ``p``, ``lower``, ``upper``, ``n`` (valid formations),
+        ``k`` (failed ones) and ``n_invalid`` (excluded).
+        """
+        from .stats import failure_counts, wilson_interval
+        k, n, n_invalid = failure_counts(self.failed, self.invalid)
+        p, lower, upper = wilson_interval(k, n, level)
+        return {"p": float(p), "lower": float(lower), "upper": float(upper), "n": int(n), "k": int(k),
+                "n_invalid": int(n_invalid)}
+
+    @property
     def spacing(self) -> np.ndarray:
         """(E, nt, N) S_n = g_n f_{n-1} / U_{n-1}; NaN for the open leader.
 
@@ -81,10 +121,12 @@ class Result:
     def to_hdf5(self, path, overwrite: bool = True) -> None:
         """Write a self-describing HDF5 file (see :mod:`flonon_ti.store`), atomically.
 
-        With ``overwrite=False`` an existing ``path`` is a ``FileExistsError``,
-        and the output's lock is held while writing, so another writer of the
+        The output's lock is held while writing, so another writer of the
         same file (``flonon run``, ``flonon sweep``) is refused, or refuses this
-        one (:class:`flonon_ti.journal.LockedError`).
+        one (:class:`flonon_ti.journal.LockedError`); with ``overwrite=False``
+        an existing ``path`` is a ``FileExistsError``.  A missing folder or a
+        failed write (disk full) is one :class:`flonon_ti.journal.OutputError`
+        line, and nothing partial is left.
         """
         from .store import write_result
         write_result(self, path, overwrite=overwrite)
@@ -112,7 +154,7 @@ class Result:
         per_flyer = ("formation", "time", "flyer")
         data = {"X": var("X", per_flyer, self.X), "U": var("U", per_flyer, self.U),
                 **{name: var(name, ("formation",), getattr(self, name))
-                   for name in ("status", "event_time", "event_flyer", "n_alive")}}
+                   for name in ("status", "event_time", "event_flyer", "n_alive", "failed", "invalid")}}
         for name in ("flyer_status", "flyer_event_time"):      # per-flyer outcomes, where the result has them
             if getattr(self, name, None) is not None:
                 data[name] = var(name, ("formation", "flyer"), getattr(self, name))

@@ -19,6 +19,9 @@ each group with attrs kind "result", units, geometry, n_flyers, config)::
     /status               (E,) first event (ASCII: ok, collision, separation,
                           stall, diverged, history_exceeded; empty for a
                           formation not computed)
+    /failed, /invalid     (E,) 1 where status is a physical failure (collision,
+                          separation, stall), 1 where it is invalid (diverged,
+                          history_exceeded: never an outcome); else 0
     /event_time, /event_flyer, /n_alive   (E,)
     /flyer_status, /flyer_event_time      (E, N) what ended each flyer, and when
     /stats/t              (nw,) end time of each statistics window
@@ -116,6 +119,10 @@ DESCRIPTIONS = {
     "flyer_status": ("what ended each flyer: ok (flying at the end) or the event's kind", "",
                      "formation, flyer"),
     "flyer_event_time": ("time of the event that ended each flyer, NaN if none", "time", "formation, flyer"),
+    "failed": ("1 where the formation ended by a physical failure (collision, separation, stall)", "",
+               "formation"),
+    "invalid": ("1 where the formation ended diverged or history_exceeded (not an outcome: "
+                "excluded from failure fractions)", "", "formation"),
     "event_time": ("time of the first event, NaN if none", "time", "formation"),
     "event_flyer": ("1-based flyer of the first event, 0 if none, -1 if not computed", "", "formation"),
     "n_alive": ("flyers whose flyer_status is ok at the end (-1: not computed)", "", "formation"),
@@ -420,6 +427,8 @@ class ResultGroupWriter:
         yield "X", np.asarray(result.X, dtype="f8")
         yield "U", np.asarray(result.U, dtype="f8")
         yield "status", np.asarray(result.status).astype(STATUS_DTYPE)
+        yield "failed", np.asarray(result.failed, dtype="u1")
+        yield "invalid", np.asarray(result.invalid, dtype="u1")
         yield "event_time", np.asarray(result.event_time, dtype="f8")
         yield "event_flyer", np.asarray(result.event_flyer, dtype="i8")
         yield "n_alive", np.asarray(result.n_alive, dtype="i8")
@@ -557,20 +566,25 @@ def write_result_group(group, result: Result, *, trajectories: bool = True, attr
 def write_result(result: Result, path, attrs: dict | None = None, overwrite: bool = True) -> None:
     """Write ``result`` to ``path`` atomically (temporary file, fsync, rename).
 
-    With ``overwrite=False`` the output's lock is held while writing (see
-    :mod:`flonon_ti.journal`) and an existing file is an error: ``FileExistsError``,
-    or :class:`~flonon_ti.journal.LockedError` while another writer has it.
+    The output's lock is held while writing (see :mod:`flonon_ti.journal`):
+    :class:`~flonon_ti.journal.LockedError` while another writer (``flonon run``,
+    ``flonon sweep``) has it.  With ``overwrite=False`` an existing file is a
+    ``FileExistsError``.  A missing folder, or a write that fails (disk full),
+    is one :class:`~flonon_ti.journal.OutputError` line; nothing partial is left.
     """
-    if overwrite:
-        with EnsembleWriter(path, result.n_formations, attrs=attrs) as writer:
-            writer.write(0, result)
-        return
-    from .journal import OutputLock
-    with OutputLock(path):
-        if os.path.exists(path):
-            raise FileExistsError(f"{os.fspath(path)!r} exists; pass overwrite=True to replace it")
-        with EnsembleWriter(path, result.n_formations, attrs=attrs) as writer:
-            writer.write(0, result)
+    from .journal import OutputLock, check_output, clean_output_temporaries, write_failure
+    path = os.fspath(path)
+    check_output(path)                     # one line for a missing or unwritable folder
+    with OutputLock(path):                 # never replaced under a sweep or run writing the same path
+        if not overwrite and os.path.exists(path):
+            raise FileExistsError(f"{path!r} exists; pass overwrite=True to replace it")
+        clean_output_temporaries(path)     # what a killed writer of this output left behind
+        try:
+            with EnsembleWriter(path, result.n_formations, attrs=attrs) as writer:
+                writer.write(0, result)
+        except (OSError, RuntimeError) as exc:
+            # h5py reports a full disk at flush or close as RuntimeError; the writer removed its file.
+            raise write_failure(path, exc) from None
 
 
 # ----------------------------------------------------------------- reading (every byte checked)
@@ -680,10 +694,29 @@ def check_layout(g, path) -> None:
             raise _bad(path, w(f"parameters/{name}"), f"shape {shape} does not have X's {e} formations first")
 
 
+def _check_outcomes(g, path, result, rows) -> None:
+    """Every status is a known kind; stored ``failed``/``invalid`` must be what ``status`` says."""
+    from .outcomes import NAMES
+    known = set(NAMES) | {""}              # "": a formation not computed (a sweep's missing chunk)
+    for name in ("status", "flyer_status"):
+        unknown = sorted(set(np.unique(getattr(result, name)).tolist()) - known)
+        if unknown:
+            raise _bad(path, _where(g, name), f"holds {unknown[0]!r}, not one of the known kinds "
+                                              f"{', '.join(NAMES)} (a damaged file)")
+    for name in ("failed", "invalid"):
+        if name not in g:
+            continue                  # an older file: derived from status
+        stored = _read(g, name, path, rows)
+        if np.shape(stored) != np.shape(result.status):
+            raise _bad(path, _where(g, name), f"shape {np.shape(stored)} does not fit status")
+        if not np.array_equal(np.asarray(stored) != 0, getattr(result, name)):
+            raise _bad(path, _where(g, name), "disagrees with status (a damaged file)")
+
+
 def _result_from(g, path, rows=slice(None)) -> Result:
     check_layout(g, path)
     stats = {name: _read(g, f"stats/{name}", path, rows) for name in g["stats"] if name != "t"}
-    return Result(
+    result = Result(
         t=_read(g, "t", path), X=_read(g, "X", path, rows), U=_read(g, "U", path, rows),
         status=_read(g, "status", path, rows),
         event_time=_read(g, "event_time", path, rows), event_flyer=_read(g, "event_flyer", path, rows),
@@ -694,6 +727,8 @@ def _result_from(g, path, rows=slice(None)) -> Result:
         parameters={name: _read(g, f"parameters/{name}", path, rows) for name in g.get("parameters", {})},
         config=str(g.attrs.get("config", "")),
     )
+    _check_outcomes(g, path, result, rows)
+    return result
 
 
 def result_groups(f) -> list[str]:

@@ -40,6 +40,7 @@ worker (a shared file system), and a module importable there.
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import hashlib
 import json
@@ -61,7 +62,7 @@ from .journal import Journal, LockedError, OutputError, check_output
 from .store import EnsembleWriter, code_fingerprint, read_strings
 
 __all__ = ["Plan", "plan_sweep", "run_sweep", "run_chunk", "SweepError", "SweepInterrupted",
-           "default_chunk_size"]
+           "default_chunk_size", "close_local_cluster"]
 
 _FORCING_PREFIX = "forcing["
 BOND_KEYS = keys_of("bond")
@@ -80,9 +81,31 @@ class SweepInterrupted(KeyboardInterrupt):
     """Ctrl-C during a sweep; the message says how to finish it."""
 
 
-def default_chunk_size(n_formations: int) -> int:
-    """Formations per chunk when the config gives none: about 64 chunks, at most 1024 each."""
-    return int(min(1024, max(1, math.ceil(n_formations / 64))))
+# A chunk carries about a second of one worker thread's stepping (the fast kernel
+# does 2-5e7 flyer-steps a second, the general one about 1e7), so that a task's
+# fixed cost (tens of ms: scheduling, transfer, journal) is a small fraction of it.
+CHUNK_FLYER_STEPS = 4e7
+# ... and at most this many bytes of results, which a worker holds and ships.
+CHUNK_RESULT_BYTES = 128 << 20
+
+
+def default_chunk_size(n_formations: int, flyer_steps: float = 0.0, result_bytes: float = 0.0) -> int:
+    """Formations per chunk when the config gives none: sized by work, not by count.
+
+    Parameters
+    ----------
+    n_formations : E, the sweep's formations.
+    flyer_steps : flyer-steps of one formation (flyers x steps).
+    result_bytes : bytes of one formation's stored results.
+
+    A chunk holds about :data:`CHUNK_FLYER_STEPS` flyer-steps (a second of
+    stepping) and at most :data:`CHUNK_RESULT_BYTES` of results; a sweep
+    smaller than that is one chunk.  The size depends on the configuration
+    only (never on the workers), so any cluster resumes any sweep.
+    """
+    by_work = math.ceil(CHUNK_FLYER_STEPS / flyer_steps) if flyer_steps > 0 else n_formations
+    by_memory = int(CHUNK_RESULT_BYTES // result_bytes) if result_bytes > 0 else n_formations
+    return int(max(1, min(n_formations, by_work, by_memory)))
 
 
 # ----------------------------------------------------------------- the plan
@@ -295,6 +318,25 @@ def _draws(spec: SweepSpec, n_formations: int, n_flyers: int, base: dict, source
     return out
 
 
+def _work_of_one(base: dict, source: str) -> tuple[float, float]:
+    """(flyer-steps, stored bytes) of one formation of the sweep (its top-level values)."""
+    from .params import estimate_memory
+    kwargs = dict(base)
+    kwargs.pop("physics", None)              # the laws do not change the amount of work
+    try:
+        memory = estimate_memory(**kwargs)
+    except ValueError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
+    dt = float(kwargs.get("dt", _parameter_default("dt")))
+    t_end = float(kwargs.get("t_end", _parameter_default("t_end")))
+    n_flyers = int(kwargs.get("n_flyers", _parameter_default("n_flyers")))
+    return n_flyers * max(1.0, t_end / dt), float(memory["file"])
+
+
+def _parameter_default(name):
+    return next(p.default for p in PARAMETERS if p.name == name)
+
+
 def plan_sweep(config: Config) -> Plan:
     """The ensemble and chunks of ``config`` (a config without ``[sweep]`` is one formation).
 
@@ -317,7 +359,7 @@ def plan_sweep(config: Config) -> Plan:
     for key in spec.random:
         if spec.random[key].flyers:
             base.pop(key, None)           # the draw carries the other flyers' top-level value
-    chunk_size = spec.chunk_size or default_chunk_size(e)
+    chunk_size = spec.chunk_size or default_chunk_size(e, *_work_of_one(base, config.source))
     # Key order does not matter (Python and TOML write it differently), except the grid's.
     identity = {"document": config.document, "grid_order": list(axes), "n_formations": e,
                 "chunk_size": chunk_size}
@@ -407,13 +449,58 @@ def _is_this_sweep(path, fingerprint) -> bool:
         return False
 
 
-@contextlib.contextmanager
-def _client(workers, scheduler, quiet):
-    """A Dask client: joined to ``scheduler`` or to a LocalCluster started here."""
+# The local cluster kept between fl.sweep calls of one process: (workers, arch) -> (cluster, client).
+_KEPT: dict = {}
+
+
+def close_local_cluster() -> None:
+    """Close the local cluster that :func:`flonon_ti.sweep` keeps for its next call (if any).
+
+    Also run at the interpreter's exit; ``fl.sweep.close()`` is this function.
+    """
+    while _KEPT:
+        _, (cluster, client) = _KEPT.popitem()
+        _silence_dask()
+        with contextlib.suppress(Exception):
+            client.close()
+        with contextlib.suppress(Exception):
+            cluster.close()
+
+
+atexit.register(close_local_cluster)
+
+
+def _start_local_cluster(workers):
     import logging
 
     import dask
     from distributed import Client, LocalCluster
+    # Spawned (never forked) single-threaded workers: forking after ti.init
+    # hangs, and Taichi runs one kernel at a time per process.
+    # Taichi's import banner would repeat once per worker (set before spawning,
+    # because the spawned process imports the main module, hence Taichi, first).
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {})
+    environ["ENABLE_TAICHI_HEADER_PRINT"] = "0"
+    preload = list(dask.config.get("distributed.worker.preload", default=[]) or [])
+    preload.append("flonon_ti._worker_setup")      # workers leave Ctrl-C to the client
+    with dask.config.set({"distributed.worker.multiprocessing-method": "spawn",
+                          "distributed.nanny.pre-spawn-environ": environ,
+                          "distributed.worker.preload": preload}):
+        # ":0": no fixed dashboard port, so no "port 8787 is already in use" warning.
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                               dashboard_address=":0", silence_logs=logging.CRITICAL)
+    return cluster, Client(cluster)
+
+
+@contextlib.contextmanager
+def _client(workers, scheduler, quiet, keep=False, arch="cpu"):
+    """A Dask client: joined to ``scheduler`` or to a LocalCluster started here.
+
+    With ``keep`` the local cluster outlives the call (for the next fl.sweep
+    of this process; :func:`close_local_cluster` ends it); a cluster that saw
+    an error or Ctrl-C is closed all the same, since its workers may be lost.
+    """
+    from distributed import Client
     if scheduler:
         try:
             if os.path.isfile(scheduler):
@@ -427,26 +514,29 @@ def _client(workers, scheduler, quiet):
         finally:
             client.close()
         return
-    # Spawned (never forked) single-threaded workers: forking after ti.init
-    # hangs, and Taichi runs one kernel at a time per process.
-    # Taichi's import banner would repeat once per worker (set before spawning,
-    # because the spawned process imports the main module, hence Taichi, first).
-    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {})
-    environ["ENABLE_TAICHI_HEADER_PRINT"] = "0"
-    with dask.config.set({"distributed.worker.multiprocessing-method": "spawn",
-                          "distributed.nanny.pre-spawn-environ": environ}):
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
-    client = Client(cluster)
+    key = (int(workers), arch)
+    if keep and key in _KEPT and _KEPT[key][1].status == "running" and \
+            len(_KEPT[key][1].scheduler_info().get("workers", {})) == workers:
+        cluster, client = _KEPT.pop(key)
+    else:
+        close_local_cluster()         # one kept cluster at a time (another size, or a lost worker)
+        cluster, client = _start_local_cluster(workers)
+    ok = False
     try:
         with _quiet_interrupt():
             yield client
+        ok = True
     except BaseException:
         _silence_dask()               # closing on Ctrl-C or an error: no CommClosedError tracebacks
         raise
     finally:
-        client.close()
-        cluster.close()
+        if keep and ok:
+            _KEPT[key] = (cluster, client)
+        else:
+            with contextlib.suppress(Exception):
+                client.close()
+            with contextlib.suppress(Exception):
+                cluster.close()
 
 
 def _silence_dask() -> None:
@@ -485,8 +575,12 @@ def _quiet_interrupt():
         signal.signal(signal.SIGINT, previous)
 
 
-def _compute(plan, pending, journal, *, workers, scheduler, arch, bar, quiet):
-    """Run the ``pending`` chunks and journal each as it arrives (the single writer)."""
+def _compute(plan, pending, journal, *, workers, scheduler, arch, bar, quiet, keep_cluster=False):
+    """Run the ``pending`` chunks and journal each as it arrives (the single writer).
+
+    A sweep of one chunk, with no scheduler named, runs in this process: a
+    local cluster would only add its start-up to a task no worker can share.
+    """
     from . import __version__
 
     def journal_chunk(index, result, info):
@@ -496,7 +590,7 @@ def _compute(plan, pending, journal, *, workers, scheduler, arch, bar, quiet):
         journal.write_chunk(index, result, attrs)
         bar.update(stop - start)
 
-    if workers == 0 and not scheduler:
+    if (workers == 0 or plan.n_chunks == 1) and not scheduler:
         # In this process, no Dask (debugging, tests); same chunks, same writer.
         for index in pending:
             result, info = run_chunk(plan.kwargs_for(*plan.chunk(index)), arch, None, threads=None)
@@ -504,7 +598,7 @@ def _compute(plan, pending, journal, *, workers, scheduler, arch, bar, quiet):
         return
 
     from distributed import as_completed
-    with _client(workers, scheduler, quiet) as client:
+    with _client(workers, scheduler, quiet, keep=keep_cluster, arch=arch) as client:
         todo = list(pending)
         todo.reverse()                  # pop() from the end takes the chunks in order
         keys = {}
@@ -581,7 +675,8 @@ def _write_merged(plan, journal, out, attrs, diag, bar):
 
 
 def run_sweep(config: Config, out, *, resume: bool = False, force: bool = False, workers: int | None = None,
-              scheduler: str | None = None, arch: str = "cpu", quiet: bool = False) -> dict:
+              scheduler: str | None = None, arch: str = "cpu", quiet: bool = False,
+              keep_cluster: bool = False) -> dict:
     """Run ``config``'s sweep into the HDF5 file ``out``.
 
     Parameters
@@ -597,6 +692,8 @@ def run_sweep(config: Config, out, *, resume: bool = False, force: bool = False,
     scheduler : address (or scheduler-file path) of an existing Dask cluster.
     arch : Taichi backend of the workers.
     quiet : no progress bars.
+    keep_cluster : keep the local cluster for the next call of this process
+        (``fl.sweep`` does; :func:`close_local_cluster` closes it).
 
     Returns
     -------
@@ -642,7 +739,8 @@ def run_sweep(config: Config, out, *, resume: bool = False, force: bool = False,
             return {"n_formations": plan.n_formations, "n_chunks": plan.n_chunks, "computed": 0,
                     "seconds": time.perf_counter() - started, "status": _status_counts(out)}
         _check_journal(plan, journal)
-        pending = _run_pending(plan, journal, workers=workers, scheduler=scheduler, arch=arch, quiet=quiet)
+        pending = _run_pending(plan, journal, workers=workers, scheduler=scheduler, arch=arch, quiet=quiet,
+                               keep_cluster=keep_cluster)
         _merge(plan, journal, out, quiet)
         journal.remove()
     finally:
@@ -694,7 +792,7 @@ def _check_journal(plan, journal):
                           "or restore that code and --resume")
 
 
-def _run_pending(plan, journal, *, workers, scheduler, arch, quiet):
+def _run_pending(plan, journal, *, workers, scheduler, arch, quiet, keep_cluster=False):
     """Compute the chunks that have no journal file; return their indices."""
     done = {i for i in journal.done() if i < plan.n_chunks}
     pending = [i for i in range(plan.n_chunks) if i not in done]
@@ -704,7 +802,7 @@ def _run_pending(plan, journal, *, workers, scheduler, arch, quiet):
     try:
         if pending:
             _compute(plan, pending, journal, workers=n_workers, scheduler=scheduler, arch=arch,
-                     bar=bar, quiet=quiet)
+                     bar=bar, quiet=quiet, keep_cluster=keep_cluster)
     except KeyboardInterrupt:
         raise SweepInterrupted(_resume_hint(plan, journal, "interrupted")) from None
     except OSError as exc:

@@ -100,9 +100,16 @@ def sweep(*, grid=None, random=None, repeats=1, seed=None, out, chunk_size=None,
     out : path
         The output file; its journal lives in ``out + ".parts"`` while running.
     chunk_size : int, optional
-        Formations per task (default: about 64 chunks).
+        Formations per task (default: sized by work, about a second of
+        stepping per chunk; a smaller sweep is one chunk, run in this process).
     workers : int, optional
         Local worker processes (default: one per core; 0: in this process).
+        The local cluster is kept for the next ``fl.sweep`` call of this
+        process (only the first pays its start-up) and closed at exit or by
+        ``fl.sweep.close()``.  Worker processes are spawned and re-import the
+        calling script: in a script, call ``fl.sweep`` under
+        ``if __name__ == "__main__":`` (an unguarded call stops with a
+        one-line message saying so).
     scheduler : str, optional
         Address or scheduler file of an existing Dask cluster (instead of workers).
     resume : bool, default False
@@ -125,14 +132,77 @@ def sweep(*, grid=None, random=None, repeats=1, seed=None, out, chunk_size=None,
     """
     from .config import parse_config
     from .sweep import run_sweep
+    if not scheduler and workers != 0:
+        _require_main_guard()
     text = sweep_toml(grid=grid, random=random, repeats=repeats, seed=seed, chunk_size=chunk_size,
                       physics_args=physics_args, **simulate_keywords)
     config = parse_config(text, source="fl.sweep", folder=os.getcwd())
+    if not isinstance(progress, (bool, np.bool_)):
+        raise ValueError(f"progress={progress!r} is not allowed: it must be True or False")
     report = run_sweep(config, out, resume=resume, force=force, workers=workers, scheduler=scheduler,
-                       arch=arch, quiet=not progress)
+                       arch=arch, quiet=not progress, keep_cluster=True)
     result = load_sweep(out)
     result.report = report
     return result
+
+
+def _close():
+    """Close the local cluster that fl.sweep keeps between calls (also done at exit)."""
+    from .sweep import close_local_cluster
+    close_local_cluster()
+
+
+sweep.close = _close
+
+
+def _require_main_guard() -> None:
+    """Stop, in one line, a script that would start worker processes from unguarded top-level code.
+
+    Spawned workers import the main script again; its top-level fl.sweep
+    call would then run once more in every worker (Dask reports "Nanny failed
+    to start").  A script read from standard input cannot be imported by the
+    workers at all.
+    """
+    import inspect
+    import multiprocessing
+    import sys
+    main = sys.modules.get("__main__")
+    if multiprocessing.parent_process() is not None and getattr(main, "__name__", "") == "__mp_main__":
+        raise SystemExit("fl.sweep was called while a worker process imported the script: "
+                         'put the fl.sweep call under `if __name__ == "__main__":`')
+    if main is None or hasattr(sys, "ps1") or sys.flags.interactive or "IPython" in sys.modules:
+        return                                   # an interactive session or a notebook
+    path = getattr(main, "__file__", None)
+    spec = getattr(main, "__spec__", None)
+    if path is None:
+        return                                   # python -c: the workers have nothing to import
+    if not os.path.isfile(path):                 # "<stdin>": the workers would try to run it again
+        raise SystemExit("fl.sweep starts worker processes, which cannot import a script read from "
+                         "standard input: save it as a file and call fl.sweep under "
+                         '`if __name__ == "__main__":` (or pass workers=0)')
+    if spec is not None:
+        return                                   # run as `python -m module`: importable as itself
+    for frame in inspect.stack(context=0):
+        if frame.frame.f_globals is vars(main):
+            if frame.function == "<module>" and not _under_main_guard(path, frame.lineno):
+                raise SystemExit(f"{path}:{frame.lineno}: fl.sweep starts worker processes that import "
+                                 'this script again: put the call under `if __name__ == "__main__":`')
+            return
+
+
+def _under_main_guard(path, lineno) -> bool:
+    """Line ``lineno`` of the script at ``path`` lies inside an ``if __name__ == "__main__":`` block."""
+    import ast
+    try:
+        with open(path) as f:
+            tree = ast.parse(f.read())
+    except (OSError, SyntaxError, ValueError):
+        return True                              # cannot tell: do not stand in the way
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and "__name__" in ast.unparse(node.test) and "__main__" in ast.unparse(node.test):
+            if node.body[0].lineno <= lineno <= max(getattr(n, "end_lineno", n.lineno) for n in node.body):
+                return True
+    return False
 
 
 @dataclass
@@ -163,9 +233,12 @@ class SweepResult:
     def to_xarray(self):
         """An :class:`xarray.Dataset` with the grid keys and ``repeat`` as dimensions instead of formation.
 
-        ``ds.status.isin(["collision", "separation"]).mean("repeat")`` is the
-        failure fraction on the grid.  A grid key with a list per value (a
-        flyer or bond argument) gets a dimension ``<key>_index``.
+        ``failed`` and ``invalid`` are the one definition of failure (see
+        :class:`~flonon_ti.Result`); :meth:`failure_fraction` gives the fraction
+        on the grid with its interval.  A grid key with a list per value (a
+        flyer or bond argument) gets a dimension ``<key>_index``.  Plain
+        ``xarray.open_dataset`` on a sweep file sees the flat ``formation``
+        axis; this view is the one with ``repeat`` and the grid keys.
         """
         import xarray as xr
         flat = self.result.to_xarray().drop_vars("formation")
@@ -188,6 +261,48 @@ class SweepResult:
                 entry = (dims + var.dims[1:], var.values.reshape(shape + var.shape[1:]), var.attrs)
             (data if name in flat.data_vars else coords)[name] = entry
         return xr.Dataset(data, coords=coords, attrs=flat.attrs)
+
+
+    def failure_fraction(self, over="repeat", level: float = 0.95):
+        """Failure fraction with its Wilson interval, reduced over the dimensions ``over``.
+
+        Parameters
+        ----------
+        over : str or sequence of str
+            Dimensions of :meth:`to_xarray` to pool (default: the repeats of
+            each grid point); the result keeps the others.
+        level : float
+            Confidence level of the interval.
+
+        Returns
+        -------
+        xarray.Dataset
+            ``p`` (failed / valid), ``lower``, ``upper`` (Wilson score
+            interval, :func:`flonon_ti.stats.wilson_interval`), ``k`` (failed),
+            ``n`` (valid formations) and ``n_invalid`` (diverged or
+            history_exceeded, excluded) on the remaining grid.
+        """
+        import xarray as xr
+
+        from .stats import wilson_interval
+        ds = self.to_xarray()
+        dims = (over,) if isinstance(over, str) else tuple(over)
+        for dim in dims:
+            if dim not in ds.dims:
+                raise ValueError(f"over={over!r} is not allowed: {dim!r} is not a dimension of this sweep "
+                                 f"(its dimensions: {', '.join(map(str, ds.failed.dims))})")
+        valid = ~ds.invalid.astype(bool)
+        k = (ds.failed.astype(bool) & valid).sum(dims)
+        n = valid.sum(dims)
+        n_invalid = (~valid).sum(dims)
+        p, lower, upper = wilson_interval(k.values, n.values, level)
+        out = xr.Dataset({"p": (k.dims, p), "lower": (k.dims, lower), "upper": (k.dims, upper),
+                          "k": k, "n": n, "n_invalid": n_invalid}, coords=k.coords)
+        out["p"].attrs["long_name"] = "fraction of valid formations that failed (collision, separation, stall)"
+        out["lower"].attrs["long_name"] = f"lower end of the {level:.0%} Wilson score interval"
+        out["upper"].attrs["long_name"] = f"upper end of the {level:.0%} Wilson score interval"
+        out.attrs["level"] = level
+        return out
 
 
 def load_sweep(path) -> SweepResult:
