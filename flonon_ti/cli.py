@@ -1,4 +1,4 @@
-"""The ``flonon`` command line.
+"""The ``flonon`` command line::
 
     flonon run CONFIG.toml -o OUT.h5 [--force] [--threads N]
     flonon sweep CONFIG.toml -o OUT.h5 [--resume | --force] [--workers N | --scheduler ADDRESS]

@@ -106,7 +106,7 @@ class Physics:
 
     @ti.func
     def drag(self, drag_coeff, speed):
-        """Blasius skin friction, b |U|^{1/2} U (signed, so it opposes motion)."""
+        """Blasius skin friction, ``b |U|^{1/2} U`` (signed, so it opposes motion)."""
         return drag_coeff * ti.sqrt(ti.abs(speed)) * speed
 
     @ti.func
