@@ -16,7 +16,7 @@ from . import _source_tree
 
 _source_tree.install(__name__, __file__)   # a checkout serves continuum/ and experiments/ as installed
 
-from . import controllers, theory
+from . import controllers, stats, theory
 from .api import load, simulate
 from .params import estimate_memory
 from .backend import init
@@ -26,4 +26,4 @@ from .result import Result
 from . import sweep as _sweep_module            # noqa: F401  (bound before fl.sweep, the function, below)
 from .sweep_api import SweepResult, load_sweep, sweep
 
-__all__ = ["simulate", "estimate_memory", "sweep", "load", "load_sweep", "SweepResult", "init", "DC", "AC", "Impulse", "Gust", "Physics", "Result", "theory", "controllers", "__version__"]
+__all__ = ["simulate", "estimate_memory", "sweep", "load", "load_sweep", "SweepResult", "init", "DC", "AC", "Impulse", "Gust", "Physics", "Result", "theory", "controllers", "stats", "__version__"]

@@ -211,3 +211,85 @@ def test_seed_is_per_formation_and_recorded():
     # A correlation time of inf is a random force constant in time.
     res = fl.simulate(n_flyers=1, t_end=1.0, dt=0.01, save_every=None, forcing=(fl.Gust(1, 0.1, math.inf),))
     assert res.status[0] == "ok"
+
+
+# ----------------------------------------------------------------- lifetimes
+
+def _by_hand(times, failed):
+    """Kaplan-Meier's product over the distinct failure times: S(t) = prod (1 - d_i / n_i)."""
+    s, curve = 1.0, {}
+    for t in sorted(set(times[failed])):
+        at_risk = np.sum(times >= t)          # a censoring tied with a failure is still at risk
+        d = np.sum((times == t) & failed)
+        s *= 1.0 - d / at_risk
+        curve[t] = s
+    return curve
+
+
+def test_survival_equals_the_kaplan_meier_product_by_hand():
+    from types import SimpleNamespace
+
+    from scipy.stats import norm, poisson
+
+    # Six failures (two tied at t = 3), five survivors censored at t_end = 10, and a diverged
+    # formation that must be left out.
+    status = ["collision", "ok", "separation", "stall", "collision", "ok", "ok", "collision", "diverged", "ok",
+              "collision", "ok"]
+    event = [2.0, np.nan, 3.0, 3.0, 5.0, np.nan, np.nan, 8.0, 1.0, np.nan, 9.5, np.nan]
+    res = SimpleNamespace(status=np.array(status), event_time=np.array(event), config='{"t_end": 10.0}')
+    curve = fl.stats.survival(res)
+    times = np.array([2, 10, 3, 3, 5, 10, 10, 8, 10, 9.5, 10.0])
+    failed = np.array([1, 0, 1, 1, 1, 0, 0, 1, 0, 1, 0], bool)
+    hand = _by_hand(times, failed)
+    assert curve.n == 11 and curve.n_failed == 6 and curve.n_invalid == 1
+    for t, s in hand.items():
+        assert curve(t) == pytest.approx(s, rel=1e-14)
+        assert curve(t - 1e-9) == pytest.approx(hand.get(max([u for u in hand if u < t], default=-1), 1.0))
+    assert list(hand.values()) == pytest.approx(np.cumprod([10 / 11, 8 / 10, 7 / 8, 6 / 7, 5 / 6]))
+    assert curve.median == 9.5                      # S first at or below 1/2 there
+    # Greenwood's band, by hand: S +- z S sqrt(sum d / (n (n - d))).
+    linear = fl.stats.survival(res, method="linear")
+    z, acc = norm.ppf(0.975), 0.0
+    for t, s in hand.items():
+        n_t, d = np.sum(times >= t), np.sum((times == t) & failed)
+        acc += d / (n_t * (n_t - d))
+        i = np.searchsorted(linear.t, t)
+        assert linear.lower[i] == pytest.approx(max(s - z * s * np.sqrt(acc), 0.0), rel=1e-12)
+        assert linear.upper[i] == pytest.approx(min(s + z * s * np.sqrt(acc), 1.0), rel=1e-12)
+    # The hazard: failures over the exposure, with an exact Poisson interval.
+    exposure = times.sum()
+    assert curve.exposure == pytest.approx(exposure) and curve.hazard_rate == pytest.approx(6 / exposure)
+    assert poisson.cdf(6, curve.hazard_upper * exposure) == pytest.approx(0.025, rel=1e-9)
+    assert poisson.sf(5, curve.hazard_lower * exposure) == pytest.approx(0.025, rel=1e-9)
+    # One curve per label.
+    split = fl.stats.survival(res, groups=np.arange(12) % 2)
+    assert split[0].n + split[1].n == 11 and split[0].n_invalid == 1
+
+
+def test_cohesion_survival_from_flyer_events():
+    from types import SimpleNamespace
+
+    nan = np.nan
+    # Truncate mode, four flyers: a drop takes the failing flyer and all behind it.
+    flyer_status = np.array([["ok", "ok", "collision", "collision"],
+                             ["ok", "ok", "ok", "separation"],
+                             ["ok", "collision", "collision", "collision"],
+                             ["ok", "ok", "ok", "ok"],
+                             ["ok", "ok", "diverged", "diverged"]])
+    flyer_time = np.array([[nan, nan, 4.0, 4.0], [nan, nan, nan, 2.0], [nan, 6.0, 6.0, 6.0], [nan] * 4,
+                           [nan, nan, 1.0, 1.0]])
+    res = SimpleNamespace(flyer_status=flyer_status, flyer_event_time=flyer_time,
+                          status=np.array(["collision", "separation", "collision", "ok", "diverged"]),
+                          event_time=np.array([4.0, 2.0, 6.0, nan, 1.0]),
+                          config='{"t_end": 10.0, "on_collision": "truncate"}')
+    curves = fl.stats.cohesion_survival(res)
+    assert curves[1].n_failed == 0 and curves[1](10.0) == 1.0
+    assert curves[2].n == 5 and curves[2].n_failed == 1 and curves[2](6.0) == pytest.approx(4 / 5)
+    # Three together: the fifth formation's third flyer diverged, so it is left out.
+    assert curves[3].n == 4 and curves[3].n_invalid == 1
+    assert curves[3](4.0) == pytest.approx(3 / 4) and curves[3](6.0) == pytest.approx(3 / 4 * 2 / 3)
+    assert curves[4](2.0) == pytest.approx(3 / 4) and curves[4](6.0) == pytest.approx(3 / 4 * 2 / 3 * 1 / 2)
+    # In stop mode the run ends at the first event: a failure behind flyer k censors the first k there.
+    stop = fl.stats.cohesion_survival(res, on_collision="stop")
+    # (censored at 4, 2, 10 and 1, the fifth run's end: at 6 two are at risk)
+    assert stop[2].n == 5 and stop[2].n_failed == 1 and stop[2](10.0) == pytest.approx(1 / 2)
