@@ -13,7 +13,12 @@ Protocols
     ``k`` flyers do not know about the ones behind, so ``n_alive`` at the end is
     the largest cohesive group ``N_max`` -- one run instead of one per ``N``.
     The same argument gives, for any perturbed chain, "a group of ``N`` fails"
-    iff ``n_alive < N`` (:func:`failed_by_size`).
+    iff one of its first ``N`` flyers was dropped by a physical failure
+    (``Result.flyer_failed``; :func:`group_outcomes`), i.e. ``n_alive < N``; a
+    formation that ends "diverged" or "history_exceeded" (``Result.invalid``)
+    has no outcome and is left out of every fraction, whose sample count is
+    stored beside it (:func:`failure_fraction`, Wilson intervals from
+    ``flonon_ti.stats``).
 
     *Separation.*  ``separation_spacing = 2``: past the unstable spacing
     ``1 + 5/6`` a follower falls back to the next lattice site ``2 + 1/6``; the
@@ -51,7 +56,7 @@ from ._common import get, put  # noqa: F401  (one reader and one writer of annot
 
 __all__ = [
     "C_T", "C_D", "LATTICE", "CHAIN", "SEPARATION", "EVENTS", "FAILURE_BASE",
-    "f0_dimensionless", "impulse_for_velocity", "failed_by_size", "wilson",
+    "f0_dimensionless", "impulse_for_velocity", "failed_by_size", "group_outcomes", "failure_fraction",
     "nmax_runs", "output_file", "put", "get", "read_parameters", "Stopwatch",
     "figure", "save_figure", "chunked",
 ]
@@ -85,22 +90,44 @@ def impulse_for_velocity(eta, m_star, a_star, c_t=C_T):
 
 
 def failed_by_size(n_alive, sizes):
-    """(E, len(sizes)) booleans: a group of the first ``N`` flyers broke (``n_alive < N``)."""
+    """(E, len(sizes)) booleans: a group of the first ``N`` flyers broke (``n_alive < N``).
+
+    For runs whose Result is not at hand; :func:`group_outcomes` is the same count
+    from a Result, with invalid formations set apart.
+    """
     return np.asarray(n_alive)[:, None] < np.asarray(sizes)[None, :]
 
 
-def wilson(k, n, z=1.959963984540054):
-    """Wilson score interval of a binomial proportion ``k / n`` (95 % by default).
+def group_outcomes(res, sizes):
+    """``(failed, invalid)``, each (E, len(sizes)) bool: the group of the first ``N`` flyers of each formation.
 
-    Returns ``(p, lower, upper)`` as arrays of the broadcast shape; ``n = 0`` gives NaN.
+    ``res`` is a truncate-mode Result.  *failed*: a flyer among the first ``N``
+    was dropped by a physical failure (``Result.flyer_failed``: collision,
+    separation, stall); with the one-way coupling that is ``n_alive < N``.
+    *invalid*: not failed, but the formation or one of those flyers ended
+    "diverged" or "history_exceeded" (``Result.invalid``, ``Result.flyer_invalid``):
+    its outcome is unknown, so it is left out of every fraction.
     """
-    k, n = np.asarray(k, float), np.asarray(n, float)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        p = k / n
-        denom = 1.0 + z**2 / n
-        centre = (p + z**2 / (2.0 * n)) / denom
-        half = z * np.sqrt(p * (1.0 - p) / n + z**2 / (4.0 * n**2)) / denom
-    return p, centre - half, centre + half
+    n = np.asarray(sizes, int)
+    flyer_failed = np.asarray(res.flyer_failed, bool)
+    flyer_invalid = np.asarray(res.flyer_invalid, bool) | np.asarray(res.invalid, bool)[:, None]
+    # first N flyers: a running "any" along the chain
+    failed = np.logical_or.accumulate(flyer_failed, axis=1)[:, n - 1]
+    invalid = np.logical_or.accumulate(flyer_invalid, axis=1)[:, n - 1] & ~failed
+    return failed, invalid
+
+
+def failure_fraction(failed, invalid, axis=0, level=0.95):
+    """Failure fraction over ``axis`` with its Wilson interval (``fl.stats``) and the counts behind it.
+
+    Returns a dict of arrays: ``p``, ``lower``, ``upper``, ``k`` (failed), ``n``
+    (valid samples: the interval's sample count) and ``n_invalid`` (left out).
+    """
+    from flonon_ti import stats
+
+    k, n, n_invalid = stats.failure_counts(failed, invalid, axis=axis)
+    p, lower, upper = stats.wilson_interval(k, n, level)
+    return dict(p=p, lower=lower, upper=upper, k=k, n=n, n_invalid=n_invalid)
 
 
 def chunked(n, size):

@@ -122,6 +122,7 @@ def _simulate(n_flyers, ratios, spacing, sep, t_end, forcing_for):
 
 def run(path, quick=False):
     import flonon_ti as fl
+    from flonon_ti import stats
 
     p = QUICK if quick else FULL
     rng = np.random.default_rng(SEED)
@@ -199,7 +200,7 @@ def run(path, quick=False):
         L.put(f, "n_max_hist", hist, "runs", "histogram of N_max (index = N_max)", "case, n_max")
         L.put(f, "trials", trials, "realisations", "failure runs per case", "case")
         for name, k in fails.items():
-            frac, lo, hi = L.wilson(k, trials[:, None])
+            frac, lo, hi = stats.wilson_interval(k, trials[:, None])
             g = f.create_group(name)
             L.put(g, "failures", k, "realisations", f"failing groups of N ({name})", "case, size")
             L.put(g, "failure_pct", 100 * frac, "%", "failure percentage", "case, size")

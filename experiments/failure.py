@@ -7,7 +7,11 @@ Setup (paper Sec. V.C)
     chain of 8 flyers per forcing case gives the outcome for every group size
     N = 1..8 at once (one-way coupling: a group of N fails iff ``n_alive < N``).
     Unforced, this chain keeps 7 flyers (N_max = 7 at this point), so N = 8
-    fails in every case; it is shown as the reference column.
+    fails in every case; it is shown as the reference column.  A group fails
+    when one of its flyers is dropped by a physical failure
+    (``Result.flyer_failed``); a case that ends "diverged" or
+    "history_exceeded" is left out (``invalid``), and every percentage is
+    stored with its sample count (``samples``).
 
 (a) Impulse on the leader
     The paper's truncated Gaussian kick of size ``|F_bar_1|`` (impulse in F0 x
@@ -112,9 +116,17 @@ def run(path, quick=False):
               "kick, duration, direction")
         L.put(g, "first_event_flyer", imp.event_flyer.reshape(imp_shape), "", "1-based flyer of the first failure",
               "kick, duration, direction")
-        fail = L.failed_by_size(imp.n_alive, SIZES).reshape(imp_shape + (SIZES.size,))
-        L.put(g, "failure_pct", 100 * fail.mean(axis=(1, 2)), "%", "share of the 10 cases that fail", "kick, size")
-        L.put(g, "failure_pct_by_direction", 100 * fail.mean(axis=1), "%", "share of the 5 durations that fail",
+        failed, invalid = (a.reshape(imp_shape + (SIZES.size,)) for a in L.group_outcomes(imp, SIZES))
+        _put_outcomes(g, failed, invalid, "kick, duration, direction, size")
+        both = L.failure_fraction(failed, invalid, axis=(1, 2))
+        by_dir = L.failure_fraction(failed, invalid, axis=1)
+        L.put(g, "failure_pct", 100 * both["p"], "%", "share of the valid (direction, duration) cases that fail",
+              "kick, size")
+        L.put(g, "samples", both["n"], "cases", "valid cases behind each failure_pct (10 unless some are invalid)",
+              "kick, size")
+        L.put(g, "failure_pct_by_direction", 100 * by_dir["p"], "%", "share of the valid durations that fail",
+              "kick, direction, size")
+        L.put(g, "samples_by_direction", by_dir["n"], "cases", "valid cases behind each failure_pct_by_direction",
               "kick, direction, size")
         g = f.create_group("ac")
         g.attrs["frequency"] = f_r
@@ -122,8 +134,19 @@ def run(path, quick=False):
         L.put(g, "phases", PHASES, "rad", "phase phi", "phase")
         L.put(g, "n_alive", ac.n_alive.reshape(ac_shape), "flyers", "flyers left", "amplitude, phase")
         L.put(g, "first_event", ac.status.reshape(ac_shape), "", "kind of the first failure", "amplitude, phase")
-        fail = L.failed_by_size(ac.n_alive, SIZES).reshape(ac_shape + (SIZES.size,))
-        L.put(g, "failure_pct", 100 * fail.mean(axis=1), "%", "share of the 8 phases that fail", "amplitude, size")
+        failed, invalid = (a.reshape(ac_shape + (SIZES.size,)) for a in L.group_outcomes(ac, SIZES))
+        _put_outcomes(g, failed, invalid, "amplitude, phase, size")
+        frac = L.failure_fraction(failed, invalid, axis=1)
+        L.put(g, "failure_pct", 100 * frac["p"], "%", "share of the valid phases that fail", "amplitude, size")
+        L.put(g, "samples", frac["n"], "cases", "valid phases behind each failure_pct (8 unless some are invalid)",
+              "amplitude, size")
+
+
+def _put_outcomes(g, failed, invalid, dims):
+    L.put(g, "failed", failed.astype(np.int8), "", "1: the group of the first N flyers failed (Result.flyer_failed)",
+          dims)
+    L.put(g, "invalid", invalid.astype(np.int8), "",
+          "1: the case ended diverged or history_exceeded first (no outcome; left out)", dims)
 
 
 def _at(values, grid, x):
@@ -139,20 +162,28 @@ def headline(h5_path):
         by_dir = f["impulse/failure_pct_by_direction"][()]
         amps, ac = f["ac/amplitudes"][()], f["ac/failure_pct"][()]
         n_max = int(f.attrs["n_max_unforced"])
+        n_imp, n_dir = f["impulse/samples"][()], f["impulse/samples_by_direction"][()]
+        n_ac = f["ac/samples"][()]
+        n_invalid = int(f["impulse/invalid"][()].any(axis=-1).sum() + f["ac/invalid"][()].any(axis=-1).sum())
     col = {int(n): i for i, n in enumerate(sizes)}
     big = kicks >= LARGE_KICK
     return dict(
         failure_pct_N2_large_kick=float(_at(imp[:, col[2]], kicks, LARGE_KICK)),
+        samples_N2_large_kick=float(_at(n_imp[:, col[2]], kicks, LARGE_KICK)),
         failure_pct_N2_large_kick_mean=float(imp[big, col[2]].mean()) if big.any() else float("nan"),
         failure_pct_N2_large_kick_backward=float(_at(by_dir[:, 0, col[2]], kicks, LARGE_KICK)),
+        samples_N2_large_kick_backward=float(_at(n_dir[:, 0, col[2]], kicks, LARGE_KICK)),
         failure_pct_N2_large_kick_forward=float(_at(by_dir[:, 1, col[2]], kicks, LARGE_KICK)),
+        samples_N2_large_kick_forward=float(_at(n_dir[:, 1, col[2]], kicks, LARGE_KICK)),
         failure_pct_N2_kick_max=float(imp[-1, col[2]]),
         failure_pct_N6_small_ac=float(_at(ac[:, col[6]], amps, SMALL_AC)),
+        samples_N6_small_ac=float(_at(n_ac[:, col[6]], amps, SMALL_AC)),
         failure_pct_N2_small_ac=float(_at(ac[:, col[2]], amps, SMALL_AC)),
         failure_pct_N2_ac_max=float(ac[-1, col[2]]),
         smallest_failing_ac_N6=float(amps[np.argmax(ac[:, col[6]] > 0)]) if np.any(ac[:, col[6]] > 0) else float("nan"),
         smallest_failing_kick_N6=float(kicks[np.argmax(imp[:, col[6]] > 0)]) if np.any(imp[:, col[6]] > 0) else float("nan"),
         n_max_unforced=n_max,
+        invalid_cases=float(n_invalid),
     )
 
 
@@ -166,11 +197,15 @@ def plot(h5_path, png_path):
         amps, ac = f["ac/amplitudes"][()], f["ac/failure_pct"][()]
         f_r = f["ac"].attrs["frequency"]
         n_max = int(f.attrs["n_max_unforced"])
+        n_dir = f["impulse/samples_by_direction"][()]
+        n_imp, n_ac = f["impulse/samples"][()], f["ac/samples"][()]
     fig, axes = L.figure(3, 1, width=5.0, height=4.2)
     show = sizes >= 2
     for ax, z, y, label, title in (
-            (axes[0, 0], imp, kicks, r"$|\bar F_1|$ (F0 x period)", "(a) impulse on the leader"),
-            (axes[0, 1], ac, amps, r"$\bar a_{AC}$ (F0)", f"(b) AC on the leader at $f_R$ = {f_r:.3f} f")):
+            (axes[0, 0], imp, kicks, r"$|\bar F_1|$ (F0 x period)",
+             f"(a) impulse on the leader ({n_imp.min()} cases a cell)"),
+            (axes[0, 1], ac, amps, r"$\bar a_{AC}$ (F0)",
+             f"(b) AC on the leader at $f_R$ = {f_r:.3f} f ({n_ac.min()} cases a cell)")):
         yy = np.arange(y.size)
         mesh = ax.pcolormesh(sizes[show], yy, z[:, show], cmap="magma_r", vmin=0, vmax=100, shading="nearest")
         ax.set_yticks(yy)
@@ -182,9 +217,9 @@ def plot(h5_path, png_path):
         fig.colorbar(mesh, ax=ax, label="failure (%)", shrink=0.85)
     ax = axes[0, 2]
     i2 = int(np.nonzero(sizes == 2)[0][0])
-    ax.plot(kicks, by_dir[:, 0, i2], "o-", label="N = 2, backward kick (paper's sign)")
-    ax.plot(kicks, by_dir[:, 1, i2], "s-", label="N = 2, forward kick")
-    ax.plot(kicks, imp[:, i2], "k-", lw=2, label="N = 2, both (the map)")
+    ax.plot(kicks, by_dir[:, 0, i2], "o-", label=f"N = 2, backward kick (paper's sign; {n_dir[:, 0, i2].min()} cases)")
+    ax.plot(kicks, by_dir[:, 1, i2], "s-", label=f"N = 2, forward kick ({n_dir[:, 1, i2].min()} cases)")
+    ax.plot(kicks, imp[:, i2], "k-", lw=2, label=f"N = 2, both (the map; {n_imp[:, i2].min()} cases)")
     ax.axhline(50, color="grey", ls=":", lw=0.8)
     ax.axvline(0.5, color="grey", ls=":", lw=0.8)
     ax.set_xlabel(r"$|\bar F_1|$")

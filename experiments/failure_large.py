@@ -14,7 +14,11 @@ AC map
 
 Same baseline, chain of 8 (all N = 1..8 at once), thresholds, observation
 time (80 periods after the onset) and step as :mod:`experiments.failure`.
-Each cell's failure fraction is given with its Wilson 95 % score interval.
+Each cell's failure fraction is given with its Wilson 95 % score interval
+(``flonon_ti.stats``) and the sample count behind it (``trials``: the valid
+realisations of that cell, 5,000 a kick cell and 8,400 an AC cell at full
+size, not the map's 10^5); invalid realisations (diverged, history_exceeded)
+are left out and counted.
 The realisations run in chunks of ``CHUNK`` formations (history buffers of
 ~60 kB per formation); a fixed seed makes the file reproducible.
 
@@ -43,14 +47,17 @@ SEED = 20240615
 
 
 def _in_chunks(n, make_forcing):
-    """Run ``n`` realisations chunk by chunk; returns n_alive, status, event_flyer."""
-    alive, status, flyer = [], [], []
+    """Run ``n`` realisations chunk by chunk.
+
+    Returns n_alive, status, event_flyer (E,) and the groups' failed, invalid
+    (E, len(SIZES)) (:func:`experiments._large_common.group_outcomes`).
+    """
+    out = [[] for _ in range(5)]
     for sl in L.chunked(n, CHUNK):
         res = simulate_chain(make_forcing(sl), t_end=ONSET_RANGE[1] + OBSERVE)
-        alive.append(res.n_alive)
-        status.append(res.status)
-        flyer.append(res.event_flyer)
-    return np.concatenate(alive), np.concatenate(status), np.concatenate(flyer)
+        for part, v in zip(out, (res.n_alive, res.status, res.event_flyer) + L.group_outcomes(res, SIZES)):
+            part.append(v)
+    return tuple(np.concatenate(part) for part in out)
 
 
 def run(path, quick=False):
@@ -89,7 +96,7 @@ def run(path, quick=False):
                        description="Failure maps of Fig. 15 from random realisations (direction, duration, "
                                    "onset, phase), with Wilson 95 % intervals.") as f:
         L.put(f, "sizes", SIZES, "flyers", "group size N", "size")
-        for name, grid, key, (alive, status, flyer), draws, seconds in (
+        for name, grid, key, (alive, status, flyer, failed, invalid), draws, seconds in (
                 ("impulse", kicks, "per_kick", imp,
                  dict(kick=kick, direction=direction, duration=duration, onset=onset), time_imp),
                 ("ac", amps, "per_amplitude", ac, dict(amplitude=amp, phase=phase, onset=ac_onset), time_ac)):
@@ -105,13 +112,20 @@ def run(path, quick=False):
             L.put(g, "n_alive", alive, "flyers", "flyers left", "realisation")
             L.put(g, "first_event", status, "", "kind of the first failure", "realisation")
             L.put(g, "first_event_flyer", flyer, "", "1-based flyer of the first failure", "realisation")
-            fails = L.failed_by_size(alive, SIZES).reshape(grid.size, p[key], SIZES.size).sum(axis=1)
-            frac, lo, hi = L.wilson(fails, p[key])
-            L.put(g, "failures", fails, "realisations", "failing realisations per cell", "cell, size")
-            L.put(g, "trials", np.full(grid.size, p[key]), "realisations", "realisations per cell", "cell")
-            L.put(g, "failure_pct", 100 * frac, "%", "failure percentage", "cell, size")
-            L.put(g, "ci_low_pct", 100 * lo, "%", "Wilson 95 % lower bound", "cell, size")
-            L.put(g, "ci_high_pct", 100 * hi, "%", "Wilson 95 % upper bound", "cell, size")
+            L.put(g, "failed", failed.astype(np.int8), "", "1: the group of the first N flyers failed",
+                  "realisation, size")
+            L.put(g, "invalid", invalid.astype(np.int8), "", "1: no outcome (diverged or history_exceeded first)",
+                  "realisation, size")
+            cells = (grid.size, p[key], SIZES.size)
+            frac = L.failure_fraction(failed.reshape(cells), invalid.reshape(cells), axis=1)
+            L.put(g, "failures", frac["k"], "realisations", "failing realisations per cell", "cell, size")
+            L.put(g, "trials", frac["n"], "realisations",
+                  "valid realisations per cell: the sample count of its interval", "cell, size")
+            L.put(g, "invalid_count", frac["n_invalid"], "realisations", "realisations left out (invalid)",
+                  "cell, size")
+            L.put(g, "failure_pct", 100 * frac["p"], "%", "failure percentage", "cell, size")
+            L.put(g, "ci_low_pct", 100 * frac["lower"], "%", "Wilson 95 % lower bound", "cell, size")
+            L.put(g, "ci_high_pct", 100 * frac["upper"], "%", "Wilson 95 % upper bound", "cell, size")
 
 
 def headline(h5_path):
@@ -128,6 +142,8 @@ def headline(h5_path):
             out[f"failure_pct_{tag}"] = float(g["failure_pct"][i, j])
             out[f"failure_pct_{tag}_ci_low"] = float(g["ci_low_pct"][i, j])
             out[f"failure_pct_{tag}_ci_high"] = float(g["ci_high_pct"][i, j])
+            out[f"samples_{tag}"] = float(g["trials"][i, j])          # the interval's sample count
+            out[f"invalid_{name}"] = float(g["invalid"][()].any(axis=1).sum())
             out[f"realisations_{name}"] = int(g.attrs["realisations"])
             out[f"runtime_{name}_s"] = float(g.attrs["runtime_s"])
             out[f"max_ci_halfwidth_pct_{name}"] = float(np.max(g["ci_high_pct"][()] - g["ci_low_pct"][()]) / 2)
@@ -136,21 +152,31 @@ def headline(h5_path):
         sel = imp["kick"][()] == imp["grid"][i]
         back = sel & (imp["direction"][()] < 0)
         fwd = sel & (imp["direction"][()] > 0)
-        alive = imp["n_alive"][()]
-        out["failure_pct_N2_large_kick_backward"] = float(100 * np.mean(alive[back] < 2))
-        out["failure_pct_N2_large_kick_forward"] = float(100 * np.mean(alive[fwd] < 2))
+        j = sizes.index(2)
+        failed, invalid = imp["failed"][()][:, j].astype(bool), imp["invalid"][()][:, j].astype(bool)
+        for tag, which in (("backward", back), ("forward", fwd)):
+            frac = L.failure_fraction(failed[which], invalid[which])
+            key = f"failure_pct_N2_large_kick_{tag}"
+            out[key] = float(100 * frac["p"])
+            out[key + "_ci_low"] = float(100 * frac["lower"])
+            out[key + "_ci_high"] = float(100 * frac["upper"])
+            out[f"samples_N2_large_kick_{tag}"] = float(frac["n"])
     return out
 
 
 def plot(h5_path, png_path):
     import h5py
 
+    from flonon_ti import stats
+
     with h5py.File(h5_path, "r") as f:
         sizes = f["sizes"][()]
         data = {k: {n: f[f"{k}/{n}"][()] for n in ("grid", "failure_pct", "ci_low_pct", "ci_high_pct")}
                 for k in ("impulse", "ac")}
         counts = {k: int(f[k].attrs["realisations"]) for k in ("impulse", "ac")}
-        imp = {n: f[f"impulse/{n}"][()] for n in ("kick", "direction", "onset", "n_alive")}
+        imp = {n: f[f"impulse/{n}"][()] for n in ("kick", "direction", "onset", "failed", "invalid")}
+        per_cell = {k: int(f[f"{k}/trials"][()].min()) for k in ("impulse", "ac")}
+        j2 = int(np.nonzero(sizes == 2)[0][0])
     fig, axes = L.figure(3, 1, width=5.0, height=4.2)
     for ax, key, label in ((axes[0, 0], "impulse", r"$|\bar F_1|$ (F0 x period)"),
                            (axes[0, 1], "ac", r"$\bar a_{AC}$ (F0)")):
@@ -164,7 +190,8 @@ def plot(h5_path, png_path):
             ax.set_xscale("log")
         ax.set_xlabel(label)
         ax.set_ylabel("failure (%), Wilson 95 % band")
-        ax.set_title(f"({'a' if key == 'impulse' else 'b'}) {key}: {counts[key]:,} realisations", fontsize=10)
+        ax.set_title(f"({'a' if key == 'impulse' else 'b'}) {key}: {counts[key]:,} realisations, "
+                     f"{per_cell[key]:,} a cell", fontsize=10)
         ax.legend(fontsize=6, ncol=2)
     ax = axes[0, 2]
     grid = data["impulse"]["grid"]
@@ -173,13 +200,14 @@ def plot(h5_path, png_path):
     for sign, name in ((-1.0, "backward"), (1.0, "forward")):
         sel = (imp["kick"] == grid[i]) & (imp["direction"] == sign)
         which = np.digitize(imp["onset"][sel], bins) - 1
-        k = np.bincount(which, weights=(imp["n_alive"][sel] < 2).astype(float), minlength=10)[:10]
-        n = np.bincount(which, minlength=10)[:10]
-        p, lo, hi = L.wilson(k, n)
+        valid = ~imp["invalid"][sel][:, j2].astype(bool)
+        k = np.bincount(which, weights=(imp["failed"][sel][:, j2].astype(bool) & valid), minlength=10)[:10]
+        n = np.bincount(which, weights=valid, minlength=10)[:10]
+        p, lo, hi = stats.wilson_interval(k, n)
         centre = 0.5 * (bins[1:] + bins[:-1]) - T_ON
         err = np.nan_to_num(np.clip([100 * (p - lo), 100 * (hi - p)], 0, None))
         ax.errorbar(centre, 100 * p, yerr=err, fmt="o-", ms=3, capsize=2,
-                    label=f"{name} kick")
+                    label=f"{name} kick ({int(n.sum()):,} realisations, ~{int(n.mean()):,} a bin)")
     ax.set_xlabel("flapping phase at the kick (periods)")
     ax.set_ylabel("failure of a pair (%)")
     ax.set_title(f"(c) N = 2, $|\\bar F_1|$ = {grid[i]:g}: by kick phase", fontsize=10)

@@ -13,6 +13,7 @@ import os
 import h5py
 import numpy as np
 import pytest
+import scipy.stats
 
 import flonon_ti as fl
 from flonon_ti.experiments import _large_common as L
@@ -43,18 +44,17 @@ def test_files_written_and_self_describing(name, reproduced, check_experiment_ou
 
 # ---- helpers --------------------------------------------------------------------
 
-def test_wilson_matches_the_score_interval_formula():
-    # Independent closed form: roots in p of (k/n - p)^2 = z^2 p (1 - p) / n.
-    z = 1.959963984540054
-    for k, n in ((0, 10), (3, 10), (50, 100), (4999, 5000), (7, 7)):
-        a = 1 + z**2 / n
-        b = -(2 * k / n + z**2 / n)
-        c = (k / n) ** 2
-        roots = np.sort(np.roots([a, b, c]).real)
-        p, lo, hi = L.wilson(k, n)
-        assert p == pytest.approx(k / n)
-        assert lo == pytest.approx(max(roots[0], 0.0), abs=1e-12)
-        assert hi == pytest.approx(min(roots[1], 1.0), abs=1e-12)
+def test_group_outcomes_split_failed_from_invalid():
+    class Stub:   # a truncate-mode result of three formations of four flyers
+        flyer_failed = np.array([[0, 0, 1, 1], [0, 0, 0, 0], [0, 1, 1, 1]], bool)
+        flyer_invalid = np.zeros((3, 4), bool)
+        invalid = np.array([False, False, True])    # the third diverged after flyer 2 was dropped
+    failed, invalid = L.group_outcomes(Stub, [1, 2, 3, 4])
+    assert failed.tolist() == [[0, 0, 1, 1], [0, 0, 0, 0], [0, 1, 1, 1]]
+    assert invalid.tolist() == [[0, 0, 0, 0], [0, 0, 0, 0], [1, 0, 0, 0]]
+    frac = L.failure_fraction(failed, invalid)
+    assert frac["n"].tolist() == [2, 3, 3, 3] and frac["n_invalid"].tolist() == [1, 0, 0, 0]
+    assert frac["k"].tolist() == [0, 1, 2, 2]
 
 
 def test_kick_unit_is_a_velocity_change():
@@ -244,10 +244,23 @@ def test_failure_large_statistics(reproduced):
             g = f[name]
             p, lo_, hi_ = g["failure_pct"][()], g["ci_low_pct"][()], g["ci_high_pct"][()]
             assert np.all((lo_ <= p + 1e-9) & (p <= hi_ + 1e-9) & (lo_ >= -1e-9) & (hi_ <= 100 + 1e-9))
+            # each interval is SciPy's Wilson interval of its own cell's counts (not the map's)
+            k, n = g["failures"][()], g["trials"][()]
+            assert n.max() < g.attrs["realisations"]
+            for i, j in ((0, 1), (k.shape[0] - 1, 5)):
+                ci = scipy.stats.binomtest(int(k[i, j]), int(n[i, j])).proportion_ci(method="wilson")
+                assert lo_[i, j] == pytest.approx(100 * ci.low, abs=1e-9)
+                assert hi_[i, j] == pytest.approx(100 * ci.high, abs=1e-9)
             # draws stay in their stated ranges
             assert np.all((g["onset"][()] >= 40.0) & (g["onset"][()] < 41.0))
         d = f["impulse/duration"][()]
         assert np.all((d >= 0.2) & (d <= 0.4))
+    # the large-kick cell split by direction: the two halves make up the cell
+    assert (numbers["samples_N2_large_kick_backward"] + numbers["samples_N2_large_kick_forward"]
+            == numbers["samples_N2_large_kick"])
+    both = (numbers["failure_pct_N2_large_kick_backward"] * numbers["samples_N2_large_kick_backward"]
+            + numbers["failure_pct_N2_large_kick_forward"] * numbers["samples_N2_large_kick_forward"])
+    assert both / numbers["samples_N2_large_kick"] == pytest.approx(numbers["failure_pct_N2_large_kick"])
 
 
 # ---- beyond: disorder and vacancies --------------------------------------------------
