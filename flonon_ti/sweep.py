@@ -62,7 +62,7 @@ from .journal import Journal, LockedError, OutputError, check_output
 from .store import EnsembleWriter, code_fingerprint, read_strings
 
 __all__ = ["Plan", "plan_sweep", "run_sweep", "run_chunk", "SweepError", "SweepInterrupted",
-           "default_chunk_size", "close_local_cluster"]
+           "default_chunk_size", "close_local_cluster", "formation_seeds", "SEED_RULE"]
 
 _FORCING_PREFIX = "forcing["
 BOND_KEYS = keys_of("bond")
@@ -109,6 +109,32 @@ def default_chunk_size(n_formations: int, flyer_steps: float = 0.0, result_bytes
 
 
 # ----------------------------------------------------------------- the plan
+
+SEED_RULE = ("formation i's random stream (gusts) is keyed by seed_i = splitmix64(splitmix64(root) + i), "
+             "root = [sweep] seed (0 if none), unless seed is set at the top level, on the grid or drawn")
+
+
+def _splitmix64(x: np.ndarray) -> np.ndarray:
+    """The splitmix64 finaliser on uint64 arrays (wrapping arithmetic): a bijection that mixes every bit."""
+    x = np.asarray(x, dtype=np.uint64)
+    with np.errstate(over="ignore"):
+        x = (x + np.uint64(0x9E3779B97F4A7C15))
+        x = (x ^ (x >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+        x = (x ^ (x >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+        return x ^ (x >> np.uint64(31))
+
+
+def formation_seeds(root, start: int, stop: int) -> np.ndarray:
+    """(stop - start,) uint64 seeds of formations ``start:stop`` of a sweep with root seed ``root``.
+
+    A formation's seed depends only on the root and its index in the plan
+    (:data:`SEED_RULE`), so repeats differ, reruns are equal, and neither the
+    chunking nor the workers change it.
+    """
+    base = _splitmix64(np.uint64(0 if root is None else int(root)))
+    with np.errstate(over="ignore"):
+        return _splitmix64(base + np.arange(start, stop, dtype=np.uint64))
+
 
 def _forcing_key(key):
     """("forcing[2].magnitude") -> (2, "magnitude"), else None."""
@@ -216,6 +242,8 @@ class Plan:
             _set(kwargs, key, self.grid_values(key, start, stop), self.n_flyers)
         for key, values in self.draws.items():
             _set(kwargs, key, values[start:stop], self.n_flyers)
+        if "seed" not in kwargs:
+            kwargs["seed"] = formation_seeds(self.spec.seed, start, stop)
         if not self.axes and not self.draws and stop - start > 1:
             # Repeats only: give the ensemble its size through a formation argument.
             kwargs["c_t"] = np.full(stop - start, np.asarray(kwargs.get("c_t", 1.0), dtype=float).reshape(-1)[0])

@@ -116,8 +116,9 @@ def test_python_resumes_a_killed_sweep_to_the_bytes_of_the_cli(tmp_path):
     proc.wait(timeout=60)
     assert proc.returncode == -signal.SIGKILL, proc.stderr.read()
     assert not os.path.exists(out) and 3 <= _journal_count(out + ".parts") < 12
+    # Finished chunks only: a killed writer's chunk-*.npz.tmp-PID is no finished chunk.
     before = {n: os.path.getmtime(os.path.join(out + ".parts", n)) for n in os.listdir(out + ".parts")
-              if n.startswith("chunk-")}
+              if n.startswith("chunk-") and n.endswith(".npz")}
     res = fl.sweep(out=out, workers=0, resume=True, progress=False, **SWEEP, **KEYWORDS)
     assert res.report["computed"] == 12 - len(before)            # nothing finished was recomputed
     cfg = tmp_path / "sweep.toml"

@@ -168,8 +168,8 @@ def test_experiment_file_has_named_dims_units_and_result_groups(experiment_file)
         assert np.array_equal(ds.U.values, a.U, equal_nan=True)
 
 
-ROOT_LAYOUT = ["U", "X", "event_flyer", "event_time", "flyer_event_time", "flyer_status", "n_alive", "parameters",
-               "stats", "stats/t", "status", "t"]
+ROOT_LAYOUT = ["U", "X", "event_flyer", "event_time", "failed", "flyer_event_time", "flyer_status", "invalid",
+               "n_alive", "parameters", "stats", "stats/t", "status", "t"]
 
 
 def layout(group):
