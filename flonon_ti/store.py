@@ -146,6 +146,9 @@ PARAMETERS = {
     "leader_amplitude": ("leader's peak-to-peak amplitude", "length"),
 }
 _CHUNK_BYTES = 1 << 20          # target size of one HDF5 chunk
+# gzip level 1: after the shuffle filter, trajectories compress as well as at
+# level 4 (3.54 against 3.47 MB for 300 pairs x 10^4 saves) in two thirds of the time.
+GZIP_LEVEL = 1
 _CACHE_BYTES = 64 << 20         # chunk cache: partial HDF5 chunks stay in memory while merging
 _FILL = {"f": np.nan, "i": -1, "u": 0, "S": b""}
 STATUS_DTYPE = "S16"            # the longest kind, "history_exceeded"
@@ -306,7 +309,7 @@ def write_array(group, name, data, units="", long_name="", compress=None):
         kwargs.update({"chunks": True} if big else _small_chunks(data.shape))
         kwargs["fletcher32"] = not text
         if (big and not text) if compress is None else compress:
-            kwargs.update(compression="gzip", compression_opts=4, shuffle=True)
+            kwargs.update(compression="gzip", compression_opts=GZIP_LEVEL, shuffle=True)
     ds = group.create_dataset(name, data=data, **kwargs)
     for key, value in _cf_attrs(long_name, units, ds.dtype if not text else "O").items():
         ds.attrs[key] = value
@@ -382,7 +385,7 @@ class ResultGroupWriter:
             rows = max(1, min(shape[0], self.rows or shape[0], _CHUNK_BYTES // row_bytes))
             kwargs["chunks"] = (rows,) + tuple(shape[1:])
             if self.compress:
-                kwargs.update(compression="gzip", compression_opts=4, shuffle=True)
+                kwargs.update(compression="gzip", compression_opts=GZIP_LEVEL, shuffle=True)
         else:
             kwargs.update(_small_chunks(shape))
         fill = _FILL.get(dtype.kind)
