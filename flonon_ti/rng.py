@@ -3,9 +3,9 @@
 A counter-based generator is a keyed bijection of its counter: the numbers of
 a draw depend only on the key and the counter, never on the order in which
 draws are made, the thread that makes them or what other formations draw.
-The kernels key the stream with the formation's seed and count (step, flyer,
-forcing term, purpose), so a formation's random forces are the same alone or
-in any batch, chunking or thread count.
+The kernels key the stream with the formation's seed and count (step, flyer
+quartet, forcing term, purpose), so a formation's random forces are the same
+alone or in any batch, chunking or thread count.
 
 The generator is Philox4x64-10 (Salmon et al., "Parallel random numbers: as
 easy as 1, 2, 3", SC 2011): a 256-bit counter and a 128-bit key give 256
@@ -17,18 +17,26 @@ generator of ``numpy.random.Philox``, and equal to it bit for bit: block
 (NumPy increments its counter before each block).  Taichi's CPU integers go
 to 64 bits, so the high half of each product is built from 32-bit halves.
 
-Bits to normals (:func:`normal_from_bits`): two words give two uniforms on 53
+Bits to normals (:func:`box_muller`): two words give two uniforms on 53
 bits, ``u1 = (w0 >> 11 + 1) 2**-53`` in (0, 1] and ``u2 = (w1 >> 11) 2**-53``
-in [0, 1), and the normal is Box-Muller's ``sqrt(-2 ln u1) cos(2 pi u2)``;
-words 2 and 3 of a block are not used.
+in [0, 1), and Box-Muller's pair ``sqrt(-2 ln u1) (cos, sin)(2 pi u2)`` two
+independent standard normals.  A block of four words is two pairs, four
+normals: those of flyers 4q .. 4q + 3 (0-based) at one step and term, in that
+order (:func:`gauss`), so a step of a formation costs one block per four
+flyers.  The logarithm, cosine and sine are this module's own
+(:func:`log_unit`, :func:`cos_sin_turn`: a range reduction that is exact,
+then series accurate to a few units of the last place), written once for
+Python and once for Taichi with the same operations in the same order, so
+that the kernels' normals equal the twin's to the bit and vectorise across
+the lockstep kernel's lanes (a library call would not).
 """
 
 import math
 
 from .backend import ti
 
-__all__ = ["PHILOX_M", "PHILOX_W", "ROUNDS", "STREAM_GUST", "philox", "normal_from_bits", "gauss",
-           "ti_philox", "ti_gauss", "ti_normal_from_bits"]
+__all__ = ["PHILOX_M", "PHILOX_W", "ROUNDS", "STREAM_GUST", "philox", "log_unit", "cos_sin_turn", "box_muller",
+           "gauss", "block_normals", "ti_philox", "ti_philox_words", "ti_box_muller", "ti_gauss", "ti_block_normals"]
 
 MASK64 = (1 << 64) - 1
 # Philox4x64's multipliers and Weyl key increments (Random123).
@@ -41,6 +49,16 @@ ROUNDS = 10
 STREAM_GUST = 1
 TWO_POW_M53 = 2.0 ** -53
 TWO_PI = 2.0 * math.pi
+LN2 = math.log(2.0)
+SQRT_HALF = math.sqrt(0.5)
+# 2 atanh(s) / (2 s) = sum z^k / (2k + 1), z = s^2 <= 0.0295: twelve terms (the next is below 1e-18).
+LOG_SERIES = tuple(1.0 / (2 * k + 1) for k in range(12))
+# sin(x) / x and cos(x) in z = x^2 for |x| <= pi / 4: to x^18 and x^20 (the next terms below 1e-20).
+SIN_SERIES = tuple((-1.0) ** k / math.factorial(2 * k + 1) for k in range(10))
+COS_SERIES = tuple((-1.0) ** k / math.factorial(2 * k) for k in range(11))
+MANTISSA = (1 << 52) - 1
+HALF_EXPONENT = 1022 << 52      # the bits of 0.5's exponent
+QUARTER_BITS = 51               # u2 = j 2**-53: j >> 51 counts quarter turns
 
 
 # ----------------------------------------------------------------- plain Python (the twin, the tests)
@@ -57,17 +75,48 @@ def philox(counter, key):
     return c
 
 
-def normal_from_bits(w0, w1):
-    """A standard normal from two 64-bit words (Box-Muller on 53-bit uniforms, the cosine branch)."""
+def _horner(z, coefficients):
+    acc = coefficients[-1]
+    for c in coefficients[-2::-1]:
+        acc = c + z * acc
+    return acc
+
+
+def log_unit(x):
+    """ln x for x in (0, 1], a normal float: x = m 2**e with m in [sqrt(1/2), sqrt(2)), then 2 atanh((m - 1) / (m + 1))."""
+    m, e = math.frexp(x)            # m in [1/2, 1), exactly
+    if m < SQRT_HALF:
+        m, e = m * 2.0, e - 1
+    s = (m - 1.0) / (m + 1.0)
+    return e * LN2 + 2.0 * s * _horner(s * s, LOG_SERIES)
+
+
+def cos_sin_turn(j):
+    """(cos, sin)(2 pi u) for u = j 2**-53, j an integer in [0, 2**53): a quarter turn q and the rest, exactly, then series."""
+    q = (j + (1 << (QUARTER_BITS - 1))) >> QUARTER_BITS       # the nearest quarter turn, 0..4
+    x = TWO_PI * ((j - (q << QUARTER_BITS)) * TWO_POW_M53)    # |x| <= pi / 4
+    z = x * x
+    c, s = _horner(z, COS_SERIES), x * _horner(z, SIN_SERIES)
+    return ((c, s), (-s, c), (-c, -s), (s, -c))[q & 3]
+
+
+def box_muller(w0, w1):
+    """Two independent standard normals from two 64-bit words (Box-Muller on 53-bit uniforms)."""
     u1 = ((w0 >> 11) + 1) * TWO_POW_M53
-    u2 = (w1 >> 11) * TWO_POW_M53
-    return math.sqrt(-2.0 * math.log(u1)) * math.cos(TWO_PI * u2)
+    r = math.sqrt(-2.0 * log_unit(u1))
+    c, s = cos_sin_turn(w1 >> 11)
+    return r * c, r * s
+
+
+def block_normals(seed, step, quartet, term, stream=STREAM_GUST):
+    """The four normals of flyers 4 quartet .. 4 quartet + 3 at (step, term): block (step, quartet, term, stream), key (seed, 0)."""
+    w = philox((step, quartet, term, stream), (seed, 0))
+    return box_muller(w[0], w[1]) + box_muller(w[2], w[3])
 
 
 def gauss(seed, step, flyer, term, stream=STREAM_GUST):
-    """The standard normal of counter (step, flyer, term, stream) under key (seed, 0)."""
-    words = philox((step, flyer, term, stream), (seed, 0))
-    return normal_from_bits(words[0], words[1])
+    """The standard normal of ``flyer`` (0-based) at ``step`` for forcing term ``term``, from ``seed``'s stream."""
+    return block_normals(seed, step, flyer >> 2, term, stream)[flyer & 3]
 
 
 # ----------------------------------------------------------------- Taichi
@@ -91,6 +140,13 @@ def mul_hi_lo(a, b):
 @ti.func
 def ti_philox(c0, c1, c2, c3, k0, k1):
     """Philox4x64-10 of the counter (c0, c1, c2, c3) under the key (k0, k1), all u64: a 4-vector of u64."""
+    x0, x1, x2, x3 = ti_philox_words(c0, c1, c2, c3, k0, k1)
+    return ti.Vector([x0, x1, x2, x3], dt=ti.u64)
+
+
+@ti.func
+def ti_philox_words(c0, c1, c2, c3, k0, k1):
+    """:func:`ti_philox` as four words; each argument a u64 or a vector of them (lanes), elementwise."""
     m0 = ti.u64(PHILOX_M[0])
     m1 = ti.u64(PHILOX_M[1])
     w0 = ti.u64(PHILOX_W[0])
@@ -104,20 +160,89 @@ def ti_philox(c0, c1, c2, c3, k0, k1):
         hi0, lo0 = mul_hi_lo(m0, x0)
         hi1, lo1 = mul_hi_lo(m1, x2)
         x0, x1, x2, x3 = hi1 ^ x1 ^ key0, lo1, hi0 ^ x3 ^ key1, lo0
-    return ti.Vector([x0, x1, x2, x3], dt=ti.u64)
+    return x0, x1, x2, x3
 
 
 @ti.func
-def ti_normal_from_bits(w0, w1):
-    """:func:`normal_from_bits` in Taichi (u64 words)."""
+def ti_horner(z, coefficients: ti.template()):
+    """:func:`_horner` in Taichi (the same order of operations)."""
+    n = ti.static(len(coefficients))
+    acc = coefficients[n - 2] + z * coefficients[n - 1]
+    for i in ti.static(range(n - 3, -1, -1)):
+        acc = coefficients[i] + z * acc
+    return acc
+
+
+@ti.func
+def bits_of(x):
+    """The bits of an f64, or of each lane of a vector of them."""
+    if ti.static(isinstance(x, ti.Matrix)):
+        return ti.Vector([ti.bit_cast(x[m], ti.u64) for m in ti.static(range(x.n))], dt=ti.u64)
+    else:
+        return ti.bit_cast(x, ti.u64)
+
+
+@ti.func
+def float_of(bits):
+    """:func:`bits_of` undone."""
+    if ti.static(isinstance(bits, ti.Matrix)):
+        return ti.Vector([ti.bit_cast(bits[m], ti.f64) for m in ti.static(range(bits.n))], dt=ti.f64)
+    else:
+        return ti.bit_cast(bits, ti.f64)
+
+
+@ti.func
+def ti_log_unit(x):
+    """:func:`log_unit` in Taichi (x a normal f64 in (0, 1], or a vector of them)."""
+    bits = bits_of(x)
+    e = ti.cast(ti.cast((bits >> ti.u64(52)) & ti.u64(0x7FF), ti.i64) - 1022, ti.f64)
+    m = float_of((bits & ti.u64(MANTISSA)) | ti.u64(HALF_EXPONENT))
+    low = m < SQRT_HALF
+    m = ti.select(low, m * 2.0, m)
+    e = ti.select(low, e - 1.0, e)
+    s = (m - 1.0) / (m + 1.0)
+    return e * LN2 + 2.0 * s * ti_horner(s * s, LOG_SERIES)
+
+
+@ti.func
+def ti_cos_sin_turn(j):
+    """:func:`cos_sin_turn` in Taichi (j an i64 in [0, 2**53), or a vector of them)."""
+    q = (j + ti.i64(1 << (QUARTER_BITS - 1))) >> ti.i64(QUARTER_BITS)
+    x = TWO_PI * (ti.cast(j - (q << ti.i64(QUARTER_BITS)), ti.f64) * TWO_POW_M53)
+    z = x * x
+    c = ti_horner(z, COS_SERIES)
+    s = x * ti_horner(z, SIN_SERIES)
+    quadrant = q & ti.i64(3)
+    odd = (quadrant & ti.i64(1)) == 1
+    cos_value = ti.select(odd, s, c)     # before the signs: q 0 (c, s), 1 (s, c), 2 (c, s), 3 (s, c)
+    sin_value = ti.select(odd, c, s)
+    return (ti.select((quadrant == 1) | (quadrant == 2), -cos_value, cos_value),
+            ti.select(quadrant >= 2, -sin_value, sin_value))
+
+
+@ti.func
+def ti_box_muller(w0, w1):
+    """:func:`box_muller` in Taichi (u64 words, or vectors of them)."""
     u1 = ti.cast(ti.cast((w0 >> ti.u64(11)) + ti.u64(1), ti.i64), ti.f64) * TWO_POW_M53
-    u2 = ti.cast(ti.cast(w1 >> ti.u64(11), ti.i64), ti.f64) * TWO_POW_M53
-    return ti.sqrt(-2.0 * ti.log(u1)) * ti.cos(TWO_PI * u2)
+    r = ti.sqrt(-2.0 * ti_log_unit(u1))
+    c, s = ti_cos_sin_turn(ti.cast(w1 >> ti.u64(11), ti.i64))
+    return r * c, r * s
+
+
+@ti.func
+def ti_block_normals(seed, step, quartet, term, stream: ti.template()):
+    """:func:`block_normals` in Taichi: ``seed`` u64 (or a vector of them: lanes); the rest integers."""
+    w0, w1, w2, w3 = ti_philox_words(seed * ti.u64(0) + ti.cast(step, ti.u64), seed * ti.u64(0) + ti.cast(quartet, ti.u64),
+                                     seed * ti.u64(0) + ti.cast(term, ti.u64), seed * ti.u64(0) + ti.u64(stream),
+                                     seed, seed * ti.u64(0))
+    z0, z1 = ti_box_muller(w0, w1)
+    z2, z3 = ti_box_muller(w2, w3)
+    return z0, z1, z2, z3
 
 
 @ti.func
 def ti_gauss(seed, step, flyer, term, stream: ti.template()):
     """:func:`gauss` in Taichi: ``seed`` u64, ``step``, ``flyer``, ``term`` non-negative integers."""
-    words = ti_philox(ti.cast(step, ti.u64), ti.cast(flyer, ti.u64), ti.cast(term, ti.u64), ti.u64(stream),
-                      seed, ti.u64(0))
-    return ti_normal_from_bits(words[0], words[1])
+    z0, z1, z2, z3 = ti_block_normals(seed, step, flyer >> 2, term, stream)
+    which = flyer & 3
+    return ti.select(which == 0, z0, ti.select(which == 1, z1, ti.select(which == 2, z2, z3)))

@@ -64,7 +64,17 @@ def test_normals_in_taichi_equal_the_python_ones_and_are_standard():
     _draw_normals(s, k, out)
     z = out.to_numpy()
     python = [rng.gauss(int(seeds[i]), int(steps[i]), i % 7, i % 3) for i in range(0, m, 97)]
+    # Four flyers share a block: its two Box-Muller pairs, (cos, sin) each.
+    assert rng.gauss(9, 3, 6, 1) == rng.block_normals(9, 3, 1, 1)[2]
     assert np.array_equal(z[::97], python)
+    # The own logarithm and cosine and sine are the library's to a few units of the last place.
+    g = np.random.default_rng(4)
+    for x in list(g.uniform(0, 1, 2000)) + [1.0, 2.0**-53, 0.5, math.sqrt(0.5)]:
+        assert abs(rng.log_unit(x) - math.log(x)) <= 4e-16 * max(abs(math.log(x)), 1.0)
+    for j in [int(v) for v in g.integers(0, 2**53, 2000)] + [0, 2**51, 2**52, 3 * 2**51, 2**53 - 1]:
+        c, s = rng.cos_sin_turn(j)
+        assert abs(c - math.cos(2 * math.pi * j * 2.0**-53)) < 1e-15
+        assert abs(s - math.sin(2 * math.pi * j * 2.0**-53)) < 1e-15
     # Mean 0 and variance 1 within 4 standard errors; the fourth moment 3.
     assert abs(z.mean()) < 4 / math.sqrt(m)
     assert abs(z.var() - 1) < 4 * math.sqrt(2 / m)
