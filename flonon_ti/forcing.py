@@ -18,12 +18,14 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["DC", "AC", "Impulse", "Gust", "FORCING_KINDS", "ALL_FLYERS"]
+__all__ = ["DC", "AC", "Impulse", "Gust", "FORCING_KINDS", "ALL_FLYERS", "FOLLOWERS", "EVERY_FLYER", "EVERY_FOLLOWER"]
 
 # Kind codes used in the kernels' forcing table; 0 marks an empty row.
 KIND_NONE, KIND_DC, KIND_AC, KIND_IMPULSE, KIND_GUST = 0, 1, 2, 3, 4
-# A Gust's ``flyers`` naming every flyer.
-ALL_FLYERS = "all"
+# A Gust's ``flyers`` naming every flyer, or every flyer but the leader; the
+# forcing table's flyer column holds them as these (0-based) numbers.
+ALL_FLYERS, FOLLOWERS = "all", "followers"
+EVERY_FLYER, EVERY_FOLLOWER = -1, -2
 
 
 @dataclass(frozen=True)
@@ -77,7 +79,8 @@ class Impulse:
 class Gust:
     """Random gusts: an Ornstein-Uhlenbeck force on each of ``flyers`` from ``t_on``.
 
-    ``flyers`` is one flyer (1-based, or an (E,) array of them) or ``"all"``;
+    ``flyers`` is one flyer (1-based, or an (E,) array of them), ``"all"`` or
+    ``"followers"`` (every flyer but the leader);
     each named flyer feels its own independent force F(t), stationary,
     Gaussian, of mean 0, standard deviation ``intensity`` (units of F0) and
     autocorrelation ``exp(-|s| / correlation)`` (``correlation`` in the
@@ -111,8 +114,10 @@ FORCING_KINDS = (DC, AC, Impulse, Gust)
 
 
 def forcing_arrays(term) -> dict[str, np.ndarray]:
-    """The term's arguments as float arrays (scalars stay 0-d); a Gust's ``"all"`` flyers are 0."""
+    """The term's arguments as float arrays (scalars stay 0-d); a Gust's named groups as table numbers plus 1."""
+    groups = {ALL_FLYERS: EVERY_FLYER + 1.0, FOLLOWERS: EVERY_FOLLOWER + 1.0}
+
     def value(name):
         v = getattr(term, name)
-        return 0.0 if isinstance(v, str) and v == ALL_FLYERS and name == "flyers" else v
+        return groups[v] if isinstance(v, str) and name == "flyers" and v in groups else v
     return {name: np.asarray(value(name), dtype=float) for name in term.fields}

@@ -22,7 +22,7 @@ from numbers import Integral
 import numpy as np
 from scipy.special import ndtr
 
-from .forcing import ALL_FLYERS, FORCING_KINDS, KIND_AC, KIND_DC, KIND_GUST, KIND_IMPULSE
+from .forcing import ALL_FLYERS, EVERY_FLYER, EVERY_FOLLOWER, FOLLOWERS, FORCING_KINDS, KIND_AC, KIND_DC, KIND_GUST, KIND_IMPULSE
 
 __all__ = ["Problem", "build_problem", "FORMATION_COLUMNS", "FLYER_COLUMNS", "DIMENSIONLESS_ONLY", "CGS_ONLY", "FLYER_ARGS",
            "Parameter", "PARAMETERS", "PARAMETER", "DEFAULTS", "keys_of", "numpydoc_parameters", "readme_table",
@@ -66,7 +66,7 @@ class Problem:
     history_length: int         # knots per flyer in the ring buffer
     form: np.ndarray            # (E, len(FORMATION_COLUMNS))
     flyer: np.ndarray           # (E, N, len(FLYER_COLUMNS))
-    forcing: np.ndarray         # (E, K, 6): kind, flyer (0-based; -1: every flyer), 4 parameters
+    forcing: np.ndarray         # (E, K, 6): kind, flyer (0-based; -1: every flyer, -2: every follower), 4 parameters
     control: np.ndarray         # (E, 4) numbers for a Physics controller
     x0: np.ndarray              # (E, N) initial positions
     u0: np.ndarray              # (E, N) initial speeds
@@ -454,10 +454,12 @@ def _forcing_inputs(forcing, n, dt, shapes) -> tuple:
         gust = term.kind == KIND_GUST
         who = term.fields[0]          # "flyer", or a Gust's "flyers"
         given = getattr(term, who)
-        every = gust and isinstance(given, str) and given == ALL_FLYERS
+        groups = {ALL_FLYERS: EVERY_FLYER + 1.0, FOLLOWERS: EVERY_FOLLOWER + 1.0}   # as 1-based numbers
+        every = gust and isinstance(given, str) and given in groups
+        named = f", {ALL_FLYERS!r} or {FOLLOWERS!r}" if gust else ""
         if isinstance(given, str) and not every:
-            _fail(f"forcing[{i}].{who}", given, f"a flyer 1..{n}" + (f" or {ALL_FLYERS!r}" if gust else ""))
-        args = {name: np.asarray(0.0) if (every and name == who)
+            _fail(f"forcing[{i}].{who}", given, f"a flyer 1..{n}{named}")
+        args = {name: np.asarray(groups[given]) if (every and name == who)
                 else _as_float_array(f"forcing[{i}].{name}", getattr(term, name)) for name in term.fields}
         for name, arr in args.items():
             label = f"forcing[{i}].{name}"
@@ -468,7 +470,7 @@ def _forcing_inputs(forcing, n, dt, shapes) -> tuple:
                 shapes.claim(label, arr.shape[0])
         flyer_idx = args[who]
         if not every and (np.any(flyer_idx != np.round(flyer_idx)) or np.any(flyer_idx < 1) or np.any(flyer_idx > n)):
-            _fail(f"forcing[{i}].{who}", given, f"flyers are numbered 1..{n}" + (f", or {ALL_FLYERS!r}" if gust else ""))
+            _fail(f"forcing[{i}].{who}", given, f"flyers are numbered 1..{n}{named}")
         if gust:
             _check_values(f"forcing[{i}].intensity", args["intensity"], nonnegative=True)
             _check_values(f"forcing[{i}].correlation", args["correlation"], positive=True, allow_inf=True)
@@ -782,7 +784,7 @@ def _bond_period(m_star, re_f, a_star, c_t, c_d, f_tau):
 
 
 def _forcing_table(terms, e, time_scale, dt):
-    """(E, K, 6) rows: kind, flyer (0-based; -1: every flyer), and four kind-specific numbers.
+    """(E, K, 6) rows: kind, flyer (0-based; -1: every flyer, -2: every follower), and four kind-specific numbers.
 
     DC: force, t_on.  AC: amplitude, angular frequency, phase, t_on.
     Impulse: peak coefficient, t0, half duration, 1 / (2 sigma^2).

@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 
-from .forcing import KIND_AC, KIND_DC, KIND_GUST, KIND_IMPULSE
+from .forcing import EVERY_FLYER, EVERY_FOLLOWER, KIND_AC, KIND_DC, KIND_GUST, KIND_IMPULSE
 from .history import COS_SERIES, RESYNC_STEPS, ROTATION_LIMIT, SIN_SERIES
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem
 from .physics import INV_TWO_PI as _INV_TWO_PI
@@ -192,7 +192,7 @@ def _latest_root(x0, u0, x1, u1, h, x):
 
 
 def _acts_on(kind, flyer, n):
-    return int(kind) != 0 and int(flyer) in (n, -1)
+    return int(kind) != 0 and (int(flyer) in (n, EVERY_FLYER) or (int(flyer) == EVERY_FOLLOWER and n >= 1))
 
 
 def _applied_force(table, n, t, held=None):

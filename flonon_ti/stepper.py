@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .backend import ti
-from .forcing import KIND_AC, KIND_DC, KIND_GUST, KIND_IMPULSE
+from .forcing import EVERY_FLYER, EVERY_FOLLOWER, KIND_AC, KIND_DC, KIND_GUST, KIND_IMPULSE
 from .history import (
     PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, RESYNC_STEPS, certified_monotone, cos_sin_near, find_passage,
     Past, flyer_entries, flyer_row, knot, lane_place, phase_offset_at, put_flyer_entries, put_knot, ring_base,
@@ -166,9 +166,10 @@ def gust_row(arrays: ti.template(), e, n, term):
 
 @ti.func
 def acts_on(forcing: ti.template(), e, term, n):
-    """True if forcing term ``term`` of formation e acts on flyer n (flyer -1: a Gust on every flyer)."""
+    """True if forcing term ``term`` of formation e acts on flyer n (a Gust may name every flyer or follower)."""
     who = ti.cast(forcing[e, term, 1], ti.i32)
-    return ti.cast(forcing[e, term, 0], ti.i32) != 0 and (who == n or who == -1)
+    return ti.cast(forcing[e, term, 0], ti.i32) != 0 and (who == n or who == EVERY_FLYER
+                                                          or (who == EVERY_FOLLOWER and n >= 1))
 
 
 @ti.func

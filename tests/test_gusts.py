@@ -133,7 +133,8 @@ def test_lone_flyer_speed_variance_matches_linear_response():
 
 @pytest.mark.parametrize("method", ["ab4", "abm6", "rk4"])
 def test_kernel_agrees_with_twin_under_gusts(method):
-    forcing = (fl.Gust("all", 0.05, 0.5), fl.Gust(2, np.array([0.1, 0.0, 0.2]), 2.0, t_on=1.5), fl.DC(3, 0.05))
+    forcing = (fl.Gust("all", 0.05, 0.5), fl.Gust(2, np.array([0.1, 0.0, 0.2]), 2.0, t_on=1.5), fl.DC(3, 0.05),
+               fl.Gust("followers", 0.02, 0.3, t_on=0.5))
     problem = build_problem(dict(n_flyers=3, t_end=6.0, dt=0.01, save_every=0.25, method=method, spacing=1.2,
                                  seed=np.array([0, 1, 2**64 - 1], dtype=np.uint64), forcing=forcing))
     res = ensemble.run(problem)
@@ -303,3 +304,11 @@ def test_cohesion_survival_from_flyer_events():
     stop = fl.stats.cohesion_survival(res, on_collision="stop")
     # (censored at 4, 2, 10 and 1, the fifth run's end: at 6 two are at risk)
     assert stop[2].n == 5 and stop[2].n_failed == 1 and stop[2](10.0) == pytest.approx(1 / 2)
+
+
+def test_followers_gust_leaves_the_leader_alone():
+    kw = dict(n_flyers=3, t_end=3.0, dt=0.01, save_every=0.1)
+    gusty = fl.simulate(forcing=(fl.Gust("followers", 0.1, 0.5),), seed=4, **kw)
+    calm = fl.simulate(**kw)
+    assert np.array_equal(gusty.U[0, :, 0], calm.U[0, :, 0])
+    assert np.all(np.max(np.abs(gusty.U[0, :, 1:] - calm.U[0, :, 1:]), axis=0) > 1e-3)
