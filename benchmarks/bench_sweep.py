@@ -60,7 +60,7 @@ def single_call(config_path: str) -> None:
     """(Child process) time one simulate() over the whole ensemble, one thread, warm kernels."""
     import flonon_ti as fl
     from flonon_ti.config import load_config
-    from flonon_ti.sweep import plan_sweep
+    from flonon_ti.sweep_engine import plan_sweep
     fl.init("cpu", threads=1)
     plan = plan_sweep(load_config(config_path))
     kwargs = plan.kwargs_for(0, plan.n_formations)

@@ -4,7 +4,7 @@ Layers (each a module): physics (``physics``, ``controllers``, ``params``,
 ``forcing``, ``theory``), stepping (``history``, ``stepper``, ``reference``), running
 (``ensemble``, ``result``, ``store`` for files, ``journal`` for output locks and a
 sweep's journal, ``plugins`` for a config's named Physics, ``config``,
-``sweep``, ``runs``, ``describe`` and ``cli``), and the face (``api``,
+``sweep_engine``, ``runs``, ``describe`` and ``cli``), and the face (``api``,
 ``sweep_api``).  The repository's
 ``continuum/`` and ``experiments/`` are installed as ``flonon_ti.continuum`` and
 ``flonon_ti.experiments``.
@@ -23,7 +23,6 @@ from .backend import init
 from .forcing import AC, DC, Gust, Impulse
 from .physics import Physics
 from .result import Result
-from . import sweep as _sweep_module            # noqa: F401  (bound before fl.sweep, the function, below)
 from .sweep_api import SweepResult, load_sweep, sweep
 
 __all__ = ["simulate", "estimate_memory", "sweep", "load", "load_sweep", "SweepResult", "init", "DC", "AC", "Impulse", "Gust", "Physics", "Result", "theory", "controllers", "stats", "__version__"]

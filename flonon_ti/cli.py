@@ -126,7 +126,7 @@ def main(argv=None) -> int:
 def _main(argv):
     from .config import ConfigError
     from .journal import LockedError, OutputError
-    from .sweep import SweepError, SweepInterrupted
+    from .sweep_engine import SweepError, SweepInterrupted
     try:
         args = _parser().parse_args(argv)
         if args.command is None:
@@ -204,7 +204,7 @@ def _cmd_run(args):
 
 def _cmd_sweep(args):
     from .config import load_config
-    from .sweep import run_sweep
+    from .sweep_engine import run_sweep
     config = load_config(args.config)
     _check_arch(args.arch)
     report = run_sweep(config, args.output, resume=args.resume, force=args.force, workers=args.workers,

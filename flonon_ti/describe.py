@@ -73,7 +73,7 @@ def _sweep_lines(s):
     random = json.loads(s.attrs.get("random", "{}"))
     draws = ", ".join(_draw_text(k, v) for k, v in random.items()) or "none"
     done = s["done"][()]
-    from .sweep import SEED_RULE
+    from .sweep_engine import SEED_RULE
     return [f"  sweep: grid {grid}; repeats {s.attrs['repeats']}; seed {s.attrs['seed']}; random: {draws}",
             f"  seeds: {SEED_RULE}",
             f"  chunks: {int(done.sum())}/{done.size} done, {s.attrs['chunk_size']} formations each"]

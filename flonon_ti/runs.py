@@ -22,7 +22,8 @@ from .journal import LockedError, OutputError, OutputLock, check_output, clean_o
 from .params import build_problem, estimate_memory
 from .result import Result
 from .store import EnsembleWriter
-from .sweep import _physics_attrs, _rss_bytes, _snode_trees, plan_sweep
+from .diagnostics import innermost_frame, physics_attrs, rss_bytes, snode_trees
+from .sweep_engine import plan_sweep
 
 __all__ = ["run_config"]
 
@@ -33,7 +34,7 @@ def run_config(config: Config, out, *, force: bool = False, arch: str = "cpu", t
 
     The file has the sweep layout when the config has a ``[sweep]`` table
     (one chunk holding every formation), so it can be compared with, and
-    plotted like, the output of :func:`flonon_ti.sweep.run_sweep`.
+    plotted like, the output of :func:`flonon_ti.sweep_engine.run_sweep`.
 
     Raises
     ------
@@ -76,7 +77,6 @@ def run_config(config: Config, out, *, force: bool = False, arch: str = "cpu", t
 
 def _simulate(config, kwargs, arch, threads, quiet):
     from .api import simulate
-    from .sweep import _innermost
     if backend.current_arch() is None:
         backend.init(arch, threads)
     started = time.perf_counter()
@@ -86,12 +86,12 @@ def _simulate(config, kwargs, arch, threads, quiet):
         if config.physics is None:
             raise
         raise ConfigError(f"{config.source}: physics: the laws of {config.physics.text!r} do not compile: "
-                          f"{type(exc).__name__}: {_innermost(str(exc))}") from None
+                          f"{type(exc).__name__}: {innermost_frame(str(exc))}") from None
     return result, time.perf_counter() - started
 
 
 def _write(config, plan, result, seconds, out):
-    attrs = {"config_toml": config.text, "config_source": config.source, **_physics_attrs(config)}
+    attrs = {"config_toml": config.text, "config_source": config.source, **physics_attrs(config)}
     if plan:
         attrs.update(kind="sweep", config=config.document_json())
     elif config.physics is not None:
@@ -107,6 +107,6 @@ def _write(config, plan, result, seconds, out):
             group_attrs, arrays = one.sweep_group()
             group_attrs["fingerprint"] = plan.fingerprint
             arrays.update(done=np.ones(1, np.uint8), chunk_pid=np.array([os.getpid()]),
-                          chunk_rss_bytes=np.array([_rss_bytes()]), chunk_snode_trees=np.array([_snode_trees()]),
+                          chunk_rss_bytes=np.array([rss_bytes()]), chunk_snode_trees=np.array([snode_trees()]),
                           chunk_seconds=np.array([seconds]))
             writer.add_group("sweep", group_attrs, arrays)

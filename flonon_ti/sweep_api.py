@@ -3,7 +3,7 @@
 :func:`sweep` writes its arguments as the TOML configuration that ``flonon
 sweep`` would read (stored in the output file as ``config_toml``), parses it
 with the same checker and runs it with the same engine
-(:func:`flonon_ti.sweep.run_sweep`): the same plan, chunk files, journal and
+(:func:`flonon_ti.sweep_engine.run_sweep`): the same plan, chunk files, journal and
 resume, and the same fingerprint, so either face can resume the other's
 interrupted sweep.
 """
@@ -131,7 +131,7 @@ def sweep(*, grid=None, random=None, repeats=1, seed=None, out, chunk_size=None,
         The file's data; ``.to_xarray()`` has the grid keys and ``repeat`` as dimensions.
     """
     from .config import parse_config
-    from .sweep import run_sweep
+    from .sweep_engine import run_sweep
     if not scheduler and workers != 0:
         _require_main_guard()
     text = sweep_toml(grid=grid, random=random, repeats=repeats, seed=seed, chunk_size=chunk_size,
@@ -148,7 +148,7 @@ def sweep(*, grid=None, random=None, repeats=1, seed=None, out, chunk_size=None,
 
 def _close():
     """Close the local cluster that fl.sweep keeps between calls (also done at exit)."""
-    from .sweep import close_local_cluster
+    from .sweep_engine import close_local_cluster
     close_local_cluster()
 
 

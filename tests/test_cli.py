@@ -17,10 +17,9 @@ import pytest
 
 import flonon_ti as fl
 from flonon_ti import cli, params
-import importlib
-sweep_module = importlib.import_module("flonon_ti.sweep")
+import flonon_ti.sweep_engine as sweep_module  # noqa: E402
 from flonon_ti.config import CONFIG_KEYS, NOT_IN_FILES, load_config, parse_config
-from flonon_ti.sweep import plan_sweep
+from flonon_ti.sweep_engine import plan_sweep
 
 FLONON = os.path.join(os.path.dirname(sys.executable), "flonon")
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -19,7 +19,7 @@ import scipy.stats
 
 import flonon_ti as fl
 from flonon_ti import stats
-from flonon_ti.sweep import CHUNK_FLYER_STEPS, default_chunk_size, formation_seeds
+from flonon_ti.sweep_engine import CHUNK_FLYER_STEPS, default_chunk_size, formation_seeds
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FLONON = os.path.join(os.path.dirname(sys.executable), "flonon")

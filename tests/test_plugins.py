@@ -24,7 +24,7 @@ import pytest
 import flonon_ti as fl
 from flonon_ti import cli
 from flonon_ti.config import PhysicsSpec, load_config, parse_config
-from flonon_ti.sweep import plan_sweep
+from flonon_ti.sweep_engine import plan_sweep
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 FLONON = os.path.join(os.path.dirname(sys.executable), "flonon")

@@ -1,6 +1,5 @@
 """simulate()'s explicit signature, its parameter table, the config keys and the README agree."""
 
-import importlib
 import inspect
 import math
 import os
@@ -11,7 +10,7 @@ import pytest
 import flonon_ti as fl
 from flonon_ti import config, params
 
-sweep = importlib.import_module("flonon_ti.sweep")
+import flonon_ti.sweep_engine as sweep  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

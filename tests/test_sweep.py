@@ -22,9 +22,8 @@ import pytest
 import flonon_ti as fl
 from flonon_ti.config import ConfigError, parse_config
 from flonon_ti.params import build_problem
-from flonon_ti.sweep import SweepError, plan_sweep, run_sweep
-import importlib
-sweep_module = importlib.import_module("flonon_ti.sweep")
+from flonon_ti.sweep_engine import SweepError, plan_sweep, run_sweep
+import flonon_ti.sweep_engine as sweep_module  # noqa: E402
 
 FLONON = os.path.join(os.path.dirname(sys.executable), "flonon")
 TWO_PI = 2 * np.pi

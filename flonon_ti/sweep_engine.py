@@ -1,4 +1,4 @@
-"""Sweeps: a configuration's grid, repeats and random draws, cut into chunks, run on Dask.
+"""The sweep engine behind ``flonon sweep`` and ``fl.sweep``: a configuration's grid, repeats and random draws, cut into chunks, run on Dask.
 
 A sweep's ensemble is the full-factorial grid of ``[sweep.grid]`` (first key
 slowest) times ``repeats``: formation ``i`` sits at grid point ``i // repeats``
@@ -59,6 +59,7 @@ from . import backend
 from .config import FLYER_KEYS, FORMATION_KEYS, Config, ConfigError, PhysicsSpec, SweepSpec
 from .params import PARAMETERS, build_problem, keys_of
 from .journal import Journal, LockedError, OutputError, check_output
+from .diagnostics import physics_attrs, rss_bytes, snode_trees
 from .store import EnsembleWriter, code_fingerprint, read_strings
 
 __all__ = ["Plan", "plan_sweep", "run_sweep", "run_chunk", "SweepError", "SweepInterrupted",
@@ -404,23 +405,6 @@ def plan_sweep(config: Config) -> Plan:
 _CHUNK_LOCK = threading.Lock()
 
 
-def _rss_bytes() -> int:
-    try:
-        import psutil
-        return int(psutil.Process().memory_info().rss)
-    except Exception:     # psutil missing or restricted: report nothing rather than fail a chunk
-        return -1
-
-
-def _snode_trees() -> int:
-    """SNode trees of this process's Taichi program (Taichi allows at most 512)."""
-    try:
-        from taichi.lang import impl
-        return int(impl.get_runtime().prog.get_snode_tree_size())
-    except Exception:
-        return -1
-
-
 def run_chunk(kwargs: dict, arch: str = "cpu", version: str | None = None, threads: int | None = 1,
               code: str | None = None):
     """Simulate one chunk; return ``(Result, diagnostics)``.
@@ -453,7 +437,7 @@ def run_chunk(kwargs: dict, arch: str = "cpu", version: str | None = None, threa
         started = time.perf_counter()
         result = simulate(**kwargs)
         seconds = time.perf_counter() - started
-        info = {"pid": os.getpid(), "rss_bytes": _rss_bytes(), "snode_trees": _snode_trees(),
+        info = {"pid": os.getpid(), "rss_bytes": rss_bytes(), "snode_trees": snode_trees(),
                 "seconds": seconds}
     return result, info
 
@@ -671,7 +655,7 @@ def _merge(plan, journal, out, quiet):
     diag = {"pid": np.zeros(n, np.int64), "rss_bytes": np.zeros(n, np.int64),
             "snode_trees": np.zeros(n, np.int64), "seconds": np.zeros(n)}
     attrs = {"kind": "sweep", "config": plan.config.document_json(), "config_toml": plan.config.text,
-             "config_source": plan.config.source, **_physics_attrs(plan.config)}
+             "config_source": plan.config.source, **physics_attrs(plan.config)}
     bar = _bar(n, 0, quiet or n < 20, "merging", "chunk")
     try:
         _write_merged(plan, journal, out, attrs, diag, bar)
@@ -851,17 +835,6 @@ def _resume_hint(plan, journal, what):
                if plan.config.source.endswith(".toml") else "the same fl.sweep(...) call with resume=True")
     kept = f"{n}/{plan.n_chunks} chunks are kept in {journal.folder}" if n else "no chunk had finished"
     return f"{what + ': ' if what else ''}{kept}; finish with: {command}"
-
-
-def _innermost(message: str) -> str:
-    """The last frame of a Taichi compilation message (the user's line), without the carets."""
-    tail = message[message.rfind('File "'):] if 'File "' in message else message
-    return " ".join(line.strip() for line in tail.splitlines() if line.strip().strip("^"))
-
-
-def _physics_attrs(config: Config) -> dict:
-    """Root attributes naming a config's physics: ``physics`` (JSON of its spec), if any."""
-    return {} if config.physics is None else {"physics": config.physics.record()}
 
 
 def _status_counts(path) -> dict:
