@@ -10,7 +10,7 @@ sweep's journal, ``plugins`` for a config's named Physics, ``config``,
 ``flonon_ti.experiments``.
 """
 
-__version__ = "0.1.0"
+from .version import __version__
 
 from . import _source_tree
 

@@ -53,7 +53,7 @@ def _workers(text):
 
 
 def _parser() -> argparse.ArgumentParser:
-    from . import __version__
+    from .version import __version__
     p = _Parser(prog="flonon", description="Flying formations: simulations, sweeps and the paper's figures.")
     p.add_argument("--version", action="version", version=f"flonon_ti {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")

@@ -159,7 +159,7 @@ LAYOUT = (__doc__ or "").split("Crash safety.")[0].split("\n\n", 1)[-1].strip()
 
 
 def _package_version() -> str:
-    from . import __version__
+    from .version import __version__
     return __version__
 
 

@@ -285,7 +285,7 @@ class Plan:
 
     def record(self) -> dict:
         """What ``plan.json`` stores."""
-        from . import __version__
+        from .version import __version__
         return {"format": 1, "fingerprint": self.fingerprint, "version": __version__, "code": code_fingerprint(),
                 "n_formations": self.n_formations, "chunk_size": self.chunk_size,
                 "n_chunks": self.n_chunks, "config_source": self.config.source,
@@ -422,7 +422,7 @@ def run_chunk(kwargs: dict, arch: str = "cpu", version: str | None = None, threa
         (:func:`~flonon_ti.store.code_fingerprint`); a worker with other
         ones refuses, because its results could differ.
     """
-    from . import __version__
+    from .version import __version__
     from .api import simulate
     if version is not None and version != __version__:
         raise RuntimeError(f"this worker has flonon_ti {__version__} but the sweep needs {version}")
@@ -593,7 +593,7 @@ def _compute(plan, pending, journal, *, workers, scheduler, arch, bar, quiet, ke
     A sweep of one chunk, with no scheduler named, runs in this process: a
     local cluster would only add its start-up to a task no worker can share.
     """
-    from . import __version__
+    from .version import __version__
 
     def journal_chunk(index, result, info):
         start, stop = plan.chunk(index)
