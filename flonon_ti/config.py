@@ -94,6 +94,7 @@ from numbers import Integral, Real
 
 import numpy as np
 
+from .errors import ConfigError, kind_of
 from .forcing import AC, DC, Gust, Impulse
 from .params import CGS_ONLY, DIMENSIONLESS_ONLY, PARAMETERS, keys_of
 from .plugins import PhysicsSpec, physics_spec  # noqa: F401  (names of this module too)
@@ -102,10 +103,6 @@ __all__ = [
     "Config", "SweepSpec", "Draw", "PhysicsSpec", "ConfigError", "load_config", "parse_config",
     "GLOBAL_KEYS", "FORMATION_KEYS", "FLYER_KEYS", "SWEEPABLE", "CONFIG_KEYS", "DISTRIBUTIONS",
 ]
-
-
-class ConfigError(ValueError):
-    """A configuration problem; ``str(error)`` is one line naming the key."""
 
 
 # The key lists come from simulate()'s parameter table (params.PARAMETERS).
@@ -270,20 +267,7 @@ def _top_level(key, value, top):
     return _typed(key, value, key)
 
 
-def _kind(value):
-    if isinstance(value, bool):
-        return "a boolean"
-    if isinstance(value, str):
-        return "a string"
-    if isinstance(value, Integral):
-        return "an integer"
-    if isinstance(value, Real):
-        return "a number"
-    if isinstance(value, list):
-        return "a list"
-    if isinstance(value, dict):
-        return "a table"
-    return f"a {type(value).__name__}"
+_kind = kind_of
 
 
 def _is_number(value):

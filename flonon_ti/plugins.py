@@ -28,18 +28,16 @@ import re
 import sys
 from dataclasses import dataclass, field
 
+from .errors import ConfigError, kind_of
+
 __all__ = ["PhysicsSpec", "physics_spec"]
 
 
 def _config_error(message):
-    """A :class:`~flonon_ti.config.ConfigError` (imported when raised: config imports this module)."""
-    from .config import ConfigError
     return ConfigError(message)
 
 
-def _kind(value):
-    from .config import _kind as kind
-    return kind(value)
+_kind = kind_of
 
 
 @dataclass(frozen=True)
