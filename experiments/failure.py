@@ -184,6 +184,12 @@ def headline(h5_path):
         smallest_failing_kick_N6=float(kicks[np.argmax(imp[:, col[6]] > 0)]) if np.any(imp[:, col[6]] > 0) else float("nan"),
         n_max_unforced=n_max,
         invalid_cases=float(n_invalid),
+        # the corners of map (a): smallest kick at N = 2, largest kick at the largest cohesive size
+        failure_pct_impulse_lower_left=float(imp[0, col[2]]),
+        failure_pct_impulse_upper_right=float(imp[-1, col[min(n_max, max(col))]]),
+        # "AC more dangerous than impulse, especially at large N": each map's mean over its grid
+        **{f"failure_pct_map_mean_{name}_N{n}": float(np.mean(z[:, col[n]]))
+           for name, z in (("impulse", imp), ("ac", ac)) for n in (2, 4, 6)},
     )
 
 

@@ -167,10 +167,13 @@ def headline(h5_path):
         out[f"max_phase_spread_zeta_{key}"] = float(np.max((hi - lo) / mean))
         out[f"zeta_theory_{key}"] = float(d[zeta]["zeta_theory"])
         out[f"n_not_ok_zeta_{key}"] = float(np.sum(d[zeta]["status"] != "ok"))
+        # the top of the grid: the paper says G "saturates at 1"; the classical curve falls to 0
+        out[f"G_high_freq_zeta_{key}"] = float(mean[np.argmax(w)])
+        out[f"G_high_freq_classical_zeta_{key}"] = float(fl.theory.gain(np.max(w), zeta))
     low = [mean[np.argmin(w)] for w, mean, _, _ in curves.values()]
     out["G_low_freq"] = float(np.mean(low))
     out["omega_low_freq"] = float(min(np.min(w) for w, _, _, _ in curves.values()))
-    out["G_high_freq_zeta_0p1"] = float(curves[0.1][1][-1]) if 0.1 in curves else float("nan")
+    out["omega_high_freq"] = float(max(np.max(w) for w, _, _, _ in curves.values()))
     import h5py
     with h5py.File(h5_path, "r") as f:
         p = C.read_parameters(f)

@@ -42,7 +42,11 @@ Where the paper is silent (see ``experiments/PAPER.md``)
     model's lambda/c = U*/(f c) = 3.48, not the caption's 3.2.
     M* = 0.16 (the paper's one stated mass), tank C = 400 cm as in ``pair``;
     the (f, A) grid spans f = 2-4 Hz, A = 1-3 cm (the paper's range "relevant
-    to the experiments").
+    to the experiments").  The loaded pairs start at the theoretical S* of
+    their state (``START = "equilibrium"``); ``START = "integer"`` starts them
+    at S = 1, 2, 3 (the paper's "three initial spacings"), so that the
+    follower arrives at S* with momentum -- with M_STAR raised, the protocol
+    study of ``experiments/PAPER.md``.
 """
 
 from __future__ import annotations
@@ -61,6 +65,10 @@ AMPLITUDE = 1.7       # cm
 FREQUENCY = 3.0       # Hz
 LENGTH = 400.0        # cm (as in ``pair``)
 M_STAR = C.M_STAR_VALIDATION
+# Start of the loaded pairs: "equilibrium" (state j at its theoretical S*, the headline)
+# or "integer" (state j at S = j, the paper's three initial spacings 1, 2, 3).
+START = "equilibrium"
+STARTS = ("equilibrium", "integer")
 PROTOCOLS = ("step", "ramp")   # the first is the headline
 LOAD_STEPS = 8        # ramp: the load rises in 8 equal steps ...
 STAIR = 2.0           # ... 2 s apart, then is held
@@ -110,7 +118,15 @@ def _loaded_pairs(state, force, spacing0, protocol):
 
 
 def _intact(status, s_end, drift, s_star):
+    """Settled, "ok" and still in the basin of the state whose theoretical spacing is ``s_star``."""
     return (status == "ok") & (drift < DRIFT_TOLERANCE) & (np.abs(s_end - s_star) < BASIN)
+
+
+def _start_spacing(j):
+    """Start of a pair loaded in state ``j`` (1-based) under :data:`START`."""
+    if START not in STARTS:
+        raise ValueError(f"START={START!r} is not allowed: it must be one of {', '.join(map(repr, STARTS))}")
+    return float(_theory_strengths().spacing[j - 1]) if START == "equilibrium" else float(j)
 
 
 def _protocol_curves(p, b, protocol):
@@ -124,7 +140,8 @@ def _protocol_curves(p, b, protocol):
         forces.append(grid)
         starts.append(np.full(grid.size, b.spacing[j]))
     state, force, start = (np.concatenate(v) for v in (states, forces, starts))
-    curve, s_end, drift = _loaded_pairs(state, force, start, protocol)
+    begin = np.array([_start_spacing(j) for j in state])
+    curve, s_end, drift = _loaded_pairs(state, force, begin, protocol)
     intact = _intact(curve.status, s_end, drift, start)
 
     # Refine each failure threshold: between the last intact and the first broken load.
@@ -149,7 +166,8 @@ def _protocol_curves(p, b, protocol):
     if not r_state:   # every load held (a grid that stops short of the strengths): refine at zero
         r_state, r_force, r_start = [np.array([1])], [np.array([0.0])], [np.array([b.spacing[0]])]
     r_state, r_force, r_start = (np.concatenate(v) for v in (r_state, r_force, r_start))
-    refine, r_s_end, r_drift = _loaded_pairs(r_state, r_force, r_start, protocol)
+    r_begin = np.array([_start_spacing(j) for j in r_state])
+    refine, r_s_end, r_drift = _loaded_pairs(r_state, r_force, r_begin, protocol)
     r_intact = _intact(refine.status, r_s_end, r_drift, r_start)
     return ((curve, state, force, start, s_end, intact), (refine, r_state, r_force, r_start, r_s_end, r_intact))
 
@@ -174,7 +192,7 @@ def run(path, quick=False):
     k_s = np.nanmean(kres.stats["S_mean"][:, -3:, 1], axis=1)
     k_u = np.nanmean(kres.stats["U_mean"][:, -3:, :], axis=(1, 2))
 
-    params = dict(p, amplitude=AMPLITUDE, frequency=FREQUENCY, length=LENGTH, m_star=M_STAR,
+    params = dict(p, amplitude=AMPLITUDE, frequency=FREQUENCY, length=LENGTH, m_star=M_STAR, start=START,
                   re_f=float(C.RHO * AMPLITUDE * FREQUENCY * C.CHORD / C.MU), a_star=AMPLITUDE / C.CHORD,
                   protocols=PROTOCOLS, load_steps=LOAD_STEPS, stair=STAIR, hold=HOLD, window=WINDOW,
                   average_windows=AVERAGE_WINDOWS, drift_tolerance=DRIFT_TOLERANCE, basin=BASIN,
@@ -193,7 +211,8 @@ def run(path, quick=False):
                                          f"f = {FREQUENCY} Hz")
                 C.put(g, "state", st, "", "lattice state j of the start (S* ~ j + 1/6)", "formation")
                 C.put(g, "force", fo, "F0", "final DC load on the follower (> 0: toward the leader)", "formation")
-                C.put(g, "S_star_theory", s0, "wavelengths", "start: theoretical equilibrium", "formation")
+                C.put(g, "S_star_theory", s0, "wavelengths",
+                      "theoretical equilibrium of the state (the start when START is 'equilibrium')", "formation")
                 C.put(g, "S_end", se, "wavelengths", "mean spacing over the last windows", "formation")
                 C.put(g, "intact", ok.astype(np.int8), "", "1: settled, ok, still in its basin", "formation")
         g = f.create_group("stiffness")
@@ -287,7 +306,14 @@ def headline(h5_path):
     for protocol in PROTOCOLS[1:]:
         other = _strengths(_load(h5_path, protocol)[1], b)
         out.update({f"{protocol}_{k}": v for k, v in other.items() if not k.endswith("_theory")})
-    out.update(m_star=M_STAR, re_f=float(C.RHO * AMPLITUDE * FREQUENCY * C.CHORD / C.MU),
+    import h5py
+    with h5py.File(h5_path, "r") as f:
+        stored = C.read_parameters(f)
+    # The paper's "theory overestimates ... by 40 % / 60 %", read as (theory - numerics) / theory.
+    for key in ("tensile_strength_state_1", "tensile_strain_state_1"):
+        out[key.replace("_state_1", "_overestimate")] = 1.0 - out[key] / out[key + "_theory"]
+    out.update(m_star=float(stored["m_star"]), start_at_integer_spacing=float(stored.get("start") == "integer"),
+               re_f=float(C.RHO * AMPLITUDE * FREQUENCY * C.CHORD / C.MU),
                a_star=AMPLITUDE / C.CHORD,
                wavelength_over_chord=float(fl.theory.equilibrium_speed(AMPLITUDE, FREQUENCY, C.RHO, C.MU, C.CHORD,
                                                                       C.C_T, C.C_D) / (FREQUENCY * C.CHORD)))

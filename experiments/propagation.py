@@ -58,6 +58,9 @@ RE_F = 400.0
 A_STAR = 0.25
 N_FLYERS = 3
 ETA = [0.5e-3, 1e-3, 2e-3, 4e-3]     # velocity change of the kick, A f
+# The paper: "stronger impulse forces lead to collisions, so we do not pursue those here";
+# these stronger kicks run beside the others and only their outcome is kept.
+STRONGER_ETA = [8e-3, 32e-3, 128e-3, 512e-3]
 DURATION = 0.2
 DT = 0.01
 PEAK_FRACTION = 0.3
@@ -87,7 +90,7 @@ def _one_mass(m_star):
     chain = fl.theory.linear_chain(m_star, RE_F, A_STAR, L.LATTICE, np.inf, c_t=L.C_T, c_d=L.C_D)
     t0 = float(np.round(20.0 + 4.0 * 2.0 / chain.damping))
     t_end = t0 + float(np.ceil(max(20.0, 8.0 * math.pi / chain.natural_frequency)))
-    kicks = np.concatenate([[0.0], -L.impulse_for_velocity(ETA, m_star, A_STAR)])
+    kicks = np.concatenate([[0.0], -L.impulse_for_velocity(ETA + STRONGER_ETA, m_star, A_STAR)])
     res = fl.simulate(n_flyers=N_FLYERS, t_end=t_end, dt=DT, save_every=DT, m_star=m_star, re_f=RE_F,
                       a_star=A_STAR, spacing=L.LATTICE, forcing=(fl.Impulse(1, kicks, t0, DURATION, DURATION / 4),),
                       **L.EVENTS)
@@ -106,8 +109,10 @@ def _one_mass(m_star):
     rel = np.abs(speed_lab - u_mean) / u_mean
     # Downsample the traces for the figure (every 0.05 periods).
     step = 5
+    n = 1 + len(ETA)
     return dict(rel=rel, times=times - t0, places=places, u_mean=u_mean, t0=t0, t_end=t_end,
-                status=np.asarray(res.status), trace_t=t[::step] - t0, trace_du=du[:, ::step],
+                status=np.asarray(res.status)[:n], stronger_failed=np.asarray(res.failed)[n:],
+                stronger_invalid=np.asarray(res.invalid)[n:], trace_t=t[::step] - t0, trace_du=du[:len(ETA), ::step],
                 zeta=chain.damping_ratio)
 
 
@@ -136,6 +141,11 @@ def run(path, quick=False):
               "m_star")
         L.put(f, "all_ok", np.array([np.all(r["status"] == "ok") for r in rows]), "",
               "no formation failed", "m_star")
+        L.put(f, "stronger_eta", STRONGER_ETA, "A f", "velocity change of the stronger kicks", "stronger")
+        L.put(f, "stronger_failed", np.array([r["stronger_failed"] for r in rows]).astype(np.int8), "",
+              "1: the stronger kick broke the group (Result.failed)", "m_star, stronger")
+        L.put(f, "stronger_invalid", np.array([r["stronger_invalid"] for r in rows]).astype(np.int8), "",
+              "1: no outcome (Result.invalid)", "m_star, stronger")
         L.put(f, "wave_bound", bound, "flight speeds", "group speed of the diodic chain at q lambda = pi/4",
               "m_star")
         f["wave_bound"].attrs["wave_number"] = q
@@ -153,6 +163,8 @@ def headline(h5_path):
     with h5py.File(h5_path, "r") as f:
         m, rel, bound = f["m_star"][()], f["speed_rel"][()], f["wave_bound"][()]
         ok = f["all_ok"][()]
+        strong_eta, strong = f["stronger_eta"][()], f["stronger_failed"][()].astype(bool)
+        strong_invalid = f["stronger_invalid"][()].astype(bool)
     mean = rel.mean(axis=1)
     heavy = m >= LARGE_M
     slope = np.polyfit(np.log(m[heavy]), np.log(mean[heavy]), 1)[0] if heavy.sum() >= 2 else np.nan
@@ -161,7 +173,10 @@ def headline(h5_path):
                 large_m_log_slope=float(slope),
                 kick_spread_max=float(np.max((rel.max(axis=1) - rel.min(axis=1)) / mean)),
                 max_over_bounds=float(np.max(mean / np.minimum(1.0, bound))),
-                all_ok=float(np.all(ok)))
+                all_ok=float(np.all(ok)),
+                stronger_invalid=float(strong_invalid.sum()),
+                **{f"stronger_kick_failed_fraction_eta_{e * 1e3:g}e-3": float(np.mean(strong[~strong_invalid[:, j], j]))
+                   for j, e in enumerate(strong_eta)})
 
 
 def plot(h5_path, png_path):

@@ -79,7 +79,7 @@ EXPERIMENTS: dict[str, Experiment] = {
     "failure_large": _E("flonon_ti.experiments.failure_large",
                         "Fig. 15 at 10^5 realisations per map, with Wilson intervals", 5, 1800),
     "five": _E("flonon_ti.experiments.five",
-               "Figs. 9-10: five flyers in a 92 cm ring and open, DC and AC forcing, resonance", 3, 10),
+               "Figs. 9-10: five flyers in a 92 cm ring and open, DC and AC forcing, resonance", 3, 3),
     "gain": _E("flonon_ti.experiments.gain", "Fig. 11: the bond's gain factor against the classical curve", 3, 7),
     "instability": _E("flonon_ti.experiments.instability",
                       "Fig. 14a: instability time of a long chain over the (M*, Re_f) map", 2, 5),
