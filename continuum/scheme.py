@@ -34,6 +34,8 @@ breaking point (the steady past meets the initial state with a jump in
 
 import math
 
+from flonon_ti.outcomes import KINDS
+
 __all__ = ["ORDER_LABEL", "ORDER_TIME", "SSP_RK3", "STAGE_OUTPUT", "STATUS", "COLLISION",
            "SEPARATION", "STALL", "DIVERGED", "NEWTON_ITERATIONS", "NEWTON_TOL",
            "flux_decay", "flux_slope_weight"]
@@ -45,9 +47,10 @@ SSP_RK3 = ((0.0, 1.0, 0.0), (0.75, 0.25, 1.0), (1.0 / 3.0, 2.0 / 3.0, 0.5))
 # Three state buffers: stage k reads buffer k (buffer 0 holds y_n) and writes
 # buffer STAGE_OUTPUT[k]; after stage 2 buffers 0 and 1 swap, so y_{n+1} is buffer 0.
 STAGE_OUTPUT = (1, 2, 1)
-STATUS = ("ok", "collision", "separation", "stall", "diverged")
-# Event codes (index into STATUS) in the order they are checked.
-COLLISION, SEPARATION, STALL, DIVERGED = 1, 2, 3, 4
+# The outcome kinds the continuum reports, from the package's one declaration;
+# a code is the kind's index here (the same as the chain's kernel code).
+STATUS = tuple(k.name for k in KINDS if k.continuum)
+COLLISION, SEPARATION, STALL, DIVERGED = (STATUS.index(n) for n in ("collision", "separation", "stall", "diverged"))
 NEWTON_ITERATIONS = 30
 NEWTON_TOL = 1e-13
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Outcome", "KINDS", "NAMES", "FAILURES", "INVALID", "COLOURS", "is_failed", "is_invalid"]
+__all__ = ["Outcome", "KINDS", "NAMES", "CODES", "FAILURES", "INVALID", "COLOURS", "is_failed", "is_invalid"]
 
 
 @dataclass(frozen=True)
@@ -28,6 +28,8 @@ class Outcome:
     failure : a physical failure (collision, separation, stall).
     invalid : not an outcome of the physics (diverged, history buffer too short).
     colour : matplotlib colour of the kind in ``flonon plot``.
+    continuum : the density-field solver (``flonon_ti.continuum``) reports it too
+        (it has no history buffer to outgrow).
     """
 
     name: str
@@ -35,6 +37,7 @@ class Outcome:
     failure: bool
     invalid: bool
     colour: str
+    continuum: bool = True
 
 
 KINDS: tuple[Outcome, ...] = (
@@ -44,12 +47,13 @@ KINDS: tuple[Outcome, ...] = (
     Outcome("stall", "a flyer's speed reached zero", True, False, "#8e44ad"),
     Outcome("diverged", "a non-finite or runaway state (numerical, not physical)", False, True, "#555555"),
     Outcome("history_exceeded", "the wake delay outgrew the history buffer (not physical)", False, True,
-            "#d4a017"),
+            "#d4a017", continuum=False),
 )
 NAMES = tuple(k.name for k in KINDS)
 FAILURES = tuple(k.name for k in KINDS if k.failure)
 INVALID = tuple(k.name for k in KINDS if k.invalid)
 COLOURS = {k.name: k.colour for k in KINDS}
+CODES = {k.name: code for code, k in enumerate(KINDS)}     # the kernels' integer for each kind
 
 
 def is_failed(status) -> np.ndarray:
