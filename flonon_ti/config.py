@@ -340,8 +340,11 @@ def _forcing(value):
                 continue
             if name not in cls.fields:
                 raise _unknown(name, list(cls.fields), where=f"{label}.")
+            if name == "flyers" and isinstance(v, str):
+                args[name] = v               # a Gust's "all" or "followers" (checked by simulate)
+                continue
             args[name] = _numbers(f"{label}.{name}", v)
-            if name == "flyer" and isinstance(v, Integral) and not isinstance(v, bool):
+            if name in ("flyer", "flyers") and isinstance(v, Integral) and not isinstance(v, bool):
                 args[name] = int(v)          # flyer numbers stay integers
         required = [f.name for f in dataclasses.fields(cls) if f.default is dataclasses.MISSING]
         for name in required:
