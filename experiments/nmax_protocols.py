@@ -19,6 +19,11 @@ and reports the distribution there:
     protocol, instead of one truncated chain.
 ``long``
     the truncate chain of 16 for 2,000 periods.
+``jitcdde_*``
+    JiTCDDE (``flonon_ti.crosscheck``), one chain per N stopped at its first
+    contact (:func:`jitcdde_per_n`), at ddesd's default tolerances (RelTol
+    1e-3, AbsTol 1e-6: the paper's solver settings) and at tight ones (1e-8,
+    1e-10), on the 16 x 12 map's cells only.
 ``solver_noise_*``
     the error a loose adaptive solver makes, as a random per-step disturbance:
     MATLAB's ``ddesd`` at its defaults (RelTol 1e-3, AbsTol 1e-6) may make an
@@ -74,8 +79,8 @@ def distribution(n_max):
                 min=int(n_max.min()))
 
 
-def truncate_map(m, r, *, t_end=T_END, dt=DT, **extra):
-    return L.nmax_runs(m, r, A_STAR, t_end=t_end, dt=dt, chunk=CHUNK, **extra)["n_max"]
+def truncate_map(m, r, *, t_end=T_END, dt=DT, chunk=CHUNK, **extra):
+    return L.nmax_runs(m, r, A_STAR, t_end=t_end, dt=dt, chunk=chunk, **extra)["n_max"]
 
 
 def per_n_stop(m, r, n_max_chain=L.CHAIN, t_end=T_END):
@@ -102,8 +107,57 @@ def solver_noise(m, r, scale=1.0, seeds=SEEDS):
     intensity = scale * REL_TOL * u_star / (a * SOLVER_STEP)
     mm, rr, ii = (np.repeat(v, seeds) for v in (m, r, intensity))
     seed = np.arange(mm.size, dtype=np.uint64) + 1
-    n = truncate_map(mm, rr, forcing=(fl.Gust("all", ii, SOLVER_STEP),), seed=seed)
+    # one chunk: nmax_runs cuts arrays into chunks, not the arrays inside a forcing term
+    n = truncate_map(mm, rr, forcing=(fl.Gust("all", ii, SOLVER_STEP),), seed=seed, chunk=mm.size)
     return n.reshape(m.size, seeds), intensity
+
+
+def jitcdde_per_n(m, r, rtol, atol, t_end=T_END, save=0.05):
+    """N_max from JiTCDDE (``flonon_ti.crosscheck``) at tolerances ``rtol``, ``atol``, one chain per N.
+
+    Starting from a chain of 16, each run stops at its first contact (JiTCDDE
+    raises there, naming the flyer k); the next run has the k - 1 flyers ahead
+    of it, until a chain lasts ``t_end`` with every spacing (upstream wavelength
+    from the upstream flyer's period-mean speed) above 0.01 and never beyond 2
+    for two periods running.  Returns N_max (cells,) and the sequence of runs.
+    """
+    import re
+
+    from flonon_ti.crosscheck import jitcdde_solve
+
+    times = np.arange(0.0, t_end + 1e-9, save)
+    per = int(round(1.0 / save))
+    out, runs = [], []
+    for mi, ri in zip(m, r):
+        n, history = L.CHAIN, []
+        while n > 1:
+            try:
+                sol = jitcdde_solve(n, times, m_star=float(mi), re_f=float(ri), a_star=A_STAR, spacing=L.LATTICE,
+                                    rtol=rtol, atol=atol)
+            except RuntimeError as exc:          # contact: "flyer k reached its upstream neighbour"
+                k = int(re.search(r"flyer (\d+)", str(exc)).group(1))
+                history.append((n, "collision", k))
+                n = k - 1
+                continue
+            x, u = sol["X"], sol["U"]
+            c = np.cumsum(np.vstack([np.zeros((1, n)), u]), axis=0)
+            ubar = np.full_like(u, np.nan)
+            ubar[per // 2:per // 2 + u.shape[0] - per + 1] = (c[per:] - c[:-per]) / per
+            spacing = (x[:, :-1] - x[:, 1:]) / ubar[:, :-1]
+            far = np.nan_to_num(spacing, nan=0.0) > L.SEPARATION
+            run, longest = np.zeros(n - 1, int), np.zeros(n - 1, int)
+            for row in far:
+                run = np.where(row, run + 1, 0)
+                longest = np.maximum(longest, run)
+            bad = np.nonzero((np.nan_to_num(spacing, nan=1.0) < 0.01).any(axis=0) | (longest >= 2 * per))[0]
+            if bad.size:
+                history.append((n, "spacing", int(bad[0]) + 2))
+                n = int(bad[0]) + 1
+                continue
+            break
+        out.append(n)
+        runs.append(history)
+    return np.array(out), runs
 
 
 def main(out_path=None, grid="16x12"):
@@ -135,6 +189,11 @@ def main(out_path=None, grid="16x12"):
         record(tag, noisy.ravel(), t0, seeds=SEEDS, intensity_min_f0=float(intensity.min()),
                intensity_max_f0=float(intensity.max()),
                cell_median_fraction_above_9=float(np.mean(np.median(noisy, axis=1) > PAPER_NMAX)))
+    if grid == "16x12":        # JiTCDDE costs about a second a cell: the coarse map only
+        for (rtol, atol), tag in (((1e-3, 1e-6), "jitcdde_ddesd_tolerance"), ((1e-8, 1e-10), "jitcdde_tight")):
+            t0 = time.perf_counter()
+            n_max, _ = jitcdde_per_n(m, r, rtol, atol)
+            record(tag, n_max, t0, rtol=rtol, atol=atol)
     if out_path:
         with open(out_path, "w") as f:
             json.dump(dict(report=report, n_max=tables), f, indent=1)

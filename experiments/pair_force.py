@@ -332,6 +332,11 @@ def headline(h5_path):
     out["k_rel_err_max"] = float(np.max(rel))
     out["k_bar_rel_err_max"] = float(np.max(np.abs(rows[:, 4] / rows[:, 5] - 1.0)))
     out["n_k_points"] = float(len(rows))
+    # Fig. 6b: k_bar rising with f (at each A) and falling with A (at each f), as the paper says
+    grid = {(r[0], r[1]): r[4] for r in rows}
+    fs, amps = sorted({r[0] for r in rows}), sorted({r[1] for r in rows})
+    out["k_bar_rises_with_f"] = float(all(np.all(np.diff([grid[(fq, a)] for fq in fs]) > 0) for a in amps))
+    out["k_bar_falls_with_a"] = float(all(np.all(np.diff([grid[(fq, a)] for a in amps]) < 0) for fq in fs))
     # Deviation of every intact point from the steady curve F(S), in units of F0.
     intact = both["intact"]
     resid = both["force"][intact] - fl.theory.force_spacing(both["S_end"][intact], FREQUENCY * C.TAU)

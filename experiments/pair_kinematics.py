@@ -262,6 +262,14 @@ def headline(h5_path):
     # kappa_f = 1 with kappa_A in [0.4, 1.6] should be stable positions (paper Sec. III.D).
     at_one = [p for p in pts if abs(p[0] - 1.0) < 1e-9]
     out["fraction_stable_at_equal_frequency"] = float(np.mean([p[2] == "stable position" for p in at_one]))
+    # At the ends of that range the keep-up bound |kappa_A - 1| <= e^{-S/(f tau)} leaves only
+    # spacings below -f tau ln|kappa_A - 1|: the largest stable spacing found there says which.
+    g = d["diagram"]
+    for ka in (min(g["kappa_a"]), max(g["kappa_a"])):
+        sel = (np.abs(g["kappa_f"] - 1.0) < 1e-9) & (g["kappa_a"] == ka) & (g["outcome"] == "position")
+        key = f"equal_frequency_largest_stable_spacing_kappa_a_{ka:g}".replace(".", "p")
+        out[key] = float(np.max(g["S_final"][sel])) if sel.any() else float("nan")
+        out[key + "_bound"] = float(-ft * np.log(abs(ka - 1.0))) if ka != 1.0 else float("inf")
 
     rows = _positions(d["phase"], ("phase",))
     rows = rows[rows[:, 1] <= PHASE_S_MAX]

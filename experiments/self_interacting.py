@@ -259,13 +259,25 @@ def headline(h5_path):
     out["S_top"] = s_top
     out["S_top_theory"] = float(st[np.argmin(np.abs(st - s_top))]) if st.size else float("nan")
     # Every level of both branches against the nearest theoretical stable branch.
-    devs = []
+    devs, to_unstable = [], []
     for branch in (up, down):
         for fq, s in zip(branch["f"], branch["S"]):
-            st, _ = fl.theory.self_interacting_spacings(float(_noninteracting(fq)), fq * C.TAU, 12.0)
+            st, un = fl.theory.self_interacting_spacings(float(_noninteracting(fq)), fq * C.TAU, 12.0)
             if st.size:
                 devs.append(np.min(np.abs(st - s)))
+            if np.size(un):
+                to_unstable.append(np.min(np.abs(np.asarray(un) - s)))
     out["sweep_median_dev_from_theory"] = float(np.median(devs))
+    # The paper: the unstable branches (S ~ j + 5/6) "are avoided by the system".
+    out["sweep_min_distance_to_unstable_branch"] = float(np.min(to_unstable)) if to_unstable else float("nan")
+    # The paper: "increasingly higher flapping frequencies lead to ... wider hysteresis loops".
+    for i, (a, b) in enumerate(loops[:4], start=1):
+        out[f"loop{i}_width"] = out[f"loop{i}_f_max"] - out[f"loop{i}_f_min"]
+    # Fig. 4b: where the non-interacting flyer's S0(f) lies between the two branches of a loop.
+    s0 = np.array([float(_noninteracting(fq)) for fq in up["f"]])
+    between = differ & (s0 > np.minimum(up["S"], down["S"])) & (s0 < np.maximum(up["S"], down["S"]))
+    out["isolated_between_branches_f_min"] = float(up["f"][between].min()) if between.any() else float("nan")
+    out["isolated_between_branches_f_max"] = float(up["f"][between].max()) if between.any() else float("nan")
 
     states = _states(d["ensemble"])
     counts = {fq: len(v) for fq, v in states.items()}

@@ -162,3 +162,31 @@ def test_registry_runtimes_are_plain_positive_numbers():
         exp = registry.EXPERIMENTS[name]
         for value in (exp.quick_s, exp.full_s, registry.smoke_runtime(name)):
             assert isinstance(value, (int, float)) and math.isfinite(value) and value > 0, name
+
+
+# ---- the paper ledger -------------------------------------------------------------
+
+def _ledger():
+    with open(os.path.join(HERE, "experiments", "PAPER.md"), encoding="utf-8") as f:
+        return f.read()
+
+
+def ledger_label_errors(text):
+    """Rows of the ledger's table whose last column does not start with the header's kinds."""
+    kinds = set(re.findall(r"^- \*\*(.+?)\*\*:", text, flags=re.M))
+    table = next(t for t in _tables(text) if t[0][0] == "fig.")
+    wrong = []
+    for row in table[1:]:
+        last = row[-1]
+        labels = re.findall(r"\*\*(.+?)\*\*", last.split(":")[0])
+        if len(row) != len(table[0]) or not last.startswith("**") or not labels or not set(labels) <= kinds:
+            wrong.append(f"{row[0]} | {row[1][:40]}")
+    return kinds, wrong
+
+
+def test_ledger_labels_are_the_ledger_s_kinds():
+    kinds, wrong = ledger_label_errors(_ledger())
+    assert {"none", "protocol", "model limit", "paper's inconsistency"} <= kinds
+    assert not wrong, wrong
+    bad = "| fig. | a | b | c | d | e |\n|---|---|---|---|---|---|\n| 3 | x | y | z | w | a difference |\n"
+    assert ledger_label_errors("- **none**: agree\n\n" + bad)[1] == ["3 | x"]

@@ -226,8 +226,10 @@ def test_bond_strains_against_paper():
     b = th.bond_strengths(1.5, n_states=1)
     # The theory reproduces the compressive figure: -18.3% at the first bond.
     assert -0.22 < b.compressive_strain[0] < -0.16
-    # The theory's tensile strain is 21.6%, about twice the quoted 10%: consistent with
-    # the paper's remark that the theory overestimates it, not with 10% itself.
+    # The theory's tensile strain is 21.6%.  The paper's numbers agree with each other: a
+    # numerical strength 40% below the theory's 0.4394 F0 (0.264 F0) gives a static strain of
+    # 8.7% ("about 10%"), and (21.6 - 8.7)/21.6 = 60%.  What differs is the model's bond,
+    # which breaks near the theory's strength (experiments/PAPER.md, the Fig. 6 rows).
     assert 0.18 < b.tensile_strain[0] < 0.25
     # Without wake decay the first bond gives -1/7 (~14%) and +2/7 (~29%).
     b_inf = th.bond_strengths(np.inf, n_states=1)
@@ -276,8 +278,11 @@ def test_resonant_frequency_scales_as_inverse_sqrt_mass():
 
 
 def test_five_flyer_resonance_mass():
-    # paper Sec. III.D: f_R = 0.77 Hz for f = 2.5 Hz, A = 3 cm (tau = 0.5 s); the mass
-    # is not stated, so invert the formula and check the round trip.
+    # paper Sec. III.D: f_R = 0.77 Hz for f = 2.5 Hz (tau = 0.5 s); the mass is not
+    # stated, so invert the formula and check the round trip.  A = 3 cm, c = 3.8 cm is
+    # only a test case of the inversion (it gives M* = 0.267): the experiments model
+    # Fig. 9 with the baseline foil (A = 1.5 cm, c = 4.0 cm, M* = 0.16, f_R = 0.762 Hz;
+    # experiments/PAPER.md).
     s = _first_bond(1.25)
     mass = th.mass_for_resonance(0.77, 3.0, 2.5, s, 1.25, **CGS)
     assert th.resonant_frequency(mass, 3.0, 2.5, s, 1.25, **CGS) == pytest.approx(0.77, rel=1e-12)
