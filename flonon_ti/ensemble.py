@@ -9,7 +9,8 @@ Memory per formation (device): N x (48 L + 176) bytes for state, history and
 bookkeeping (48 more for ABM6's accelerations), L knots per flyer
 (``Problem.history_length``; 8 L more when a Physics law varies the
 amplitude), as ``Problem.memory_bytes`` counts, plus the saved trajectories,
-E x nt x N x 16 bytes, and window statistics, E x nw x N x 64 bytes.  (The
+E x nt x N x 16 bytes, and window statistics, E x nw x N x 64 bytes; with a
+Gust, 8 K bytes a flyer more (the held force of each of K forcing terms).  (The
 lockstep kernel's layout rounds E up to a multiple of 8 for the per-flyer
 arrays, at most 7 formations' worth more, and keeps 8 accelerations a flyer,
 64 bytes, for AB4's 24 or ABM6's 48.)
@@ -24,6 +25,7 @@ import numpy as np
 
 from . import backend
 from .backend import ti
+from .forcing import KIND_GUST
 from .history import KNOT_SIZE, LANES, Past, in_lanes, lane_f64, lane_i32, put_knot
 from .lockstep import advance_lockstep, start_of
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem, config_text
@@ -120,8 +122,13 @@ def _device_arrays(problem: Problem, physics: Physics, alloc: _Allocation, knot_
     form = alloc.filled(ti.f64, problem.form)
     forcing = alloc.filled(ti.f64, problem.forcing)
     seed = alloc.filled(ti.u64, np.ascontiguousarray(problem.seed, dtype=np.uint64))
-    # A Gust's held force per flyer and forcing term, 0 until its t_on (stepper.gust_row); a placeholder otherwise.
-    gusts = alloc.filled(ti.f64, np.zeros(e * n * problem.forcing.shape[1] if problem.gusty else 1))
+    # A Gust's held force per flyer and forcing term, 0 until its t_on (stepper.held_gust), in the
+    # knots' layout; a placeholder without a Gust.
+    held = np.zeros((e, n * problem.forcing.shape[1]) if problem.gusty else (1, 1))
+    if knot_lanes == 1:
+        gusts = alloc.filled(ti.f64, held.reshape(-1))
+    else:
+        gusts = alloc.filled(lane_f64, in_lanes(held), LANES)
     control = alloc.filled(ti.f64, problem.control)
     if knot_lanes == 1:
         hist = alloc.empty(vec6, (e * n * length,))   # flat: see history.Past
@@ -187,10 +194,13 @@ LOCKSTEP = True
 
 
 def lockstep_applies(problem: Problem, physics: Physics) -> bool:
-    """True when the lockstep kernel covers the run: the paper's laws, AB4 or ABM6, an open chain, no forcing or decay."""
+    """True when the lockstep kernel covers the run: the paper's laws, AB4 or ABM6, an open chain, no decay,
+    and no forcing but one Gust term."""
+    kinds = problem.forcing[..., 0]
+    forcing_covered = not np.any(kinds != 0) or (kinds.shape[1] == 1 and np.all(kinds == KIND_GUST))
     return bool(LOCKSTEP and backend.current_arch() == "cpu" and type(physics) is Physics
                 and problem.method in ("ab4", "abm6") and problem.geometry == "open" and not problem.stats_stride
-                and problem.n_formations >= LANES and not np.any(problem.forcing[..., 0] != 0)
+                and problem.n_formations >= LANES and forcing_covered
                 and not np.any(problem.form[:, FORMATION_COLUMNS["inv_tau"]] != 0.0))
 
 

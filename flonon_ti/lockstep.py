@@ -15,7 +15,10 @@ knots and accelerations are vector loads.  Only the upstream knots at each
 lane's own delay root, and the flyer table, are read lane by lane.
 
 It covers the common path only: the default :class:`~flonon_ti.physics.Physics`,
-an open chain, no forcing, no wake decay, AB4 or ABM6 past its start (see
+an open chain, no forcing but one Gust term (its force held over the step, as
+:func:`~flonon_ti.stepper.update_gusts` has it, with the block of normals of
+every four flyers drawn for the group's eight lanes at once), no wake decay,
+AB4 or ABM6 past its start (see
 :func:`start_of`), no window statistics (``ensemble.lockstep_applies``; the
 scalar kernel otherwise).  Within
 it, a flyer-step stays on the path when the delay root's walk moves at most a
@@ -41,7 +44,9 @@ from .history import (
     LANES, NEWTON_ITERATIONS, RESYNC_STEPS, ROTATION_LIMIT, halley_step, lane_f64, lane_i32, lane_row,
     newton_after_halley, ring_base, rotation_series, turn_by_step,
 )
+from .forcing import EVERY_FLYER, EVERY_FOLLOWER, KIND_GUST
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS
+from .rng import STREAM_GUST, ti_block_normals
 from .schemes import AB4, ABM6
 from .stepper import (
     COL_ALIVE, COL_FROZEN, METHOD_AB4, METHOD_ABM6, ND_F64_1, ND_F64_2, ND_F64_3, ND_F64_4, ND_FLYERS, ND_I32_1, ND_I32_2,
@@ -176,6 +181,18 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
     separation_factor = per_lane(arrays.form, e, "separation_spacing") * TWO_PI
     stall_speed = per_lane(arrays.form, e, "stall_speed")
     w = h / SCHEME[method].denominator
+    # A Gust (the one forcing term this kernel covers): its numbers per lane (stepper.update_gusts).
+    gusty = ti.cast(arrays.forcing[e[0], 0, 0], ti.i32) == KIND_GUST
+    gust_who = lane_i32([ti.cast(arrays.forcing[e[m], 0, 1], ti.i32) for m in ti.static(range(LANES))])
+    gust_rho = lane_f64([arrays.forcing[e[m], 0, 2] for m in ti.static(range(LANES))])
+    gust_kick = lane_f64([arrays.forcing[e[m], 0, 3] for m in ti.static(range(LANES))])
+    gust_sigma = lane_f64([arrays.forcing[e[m], 0, 4] for m in ti.static(range(LANES))])
+    gust_on = lane_f64([arrays.forcing[e[m], 0, 5] for m in ti.static(range(LANES))])
+    seeds = ti.Vector([arrays.seed[e[m]] for m in ti.static(range(LANES))], dt=ti.u64)
+    z0 = lane_f64(0.0)       # the normals of flyers 4q .. 4q + 3 (rng.block_normals), drawn at flyer 4q
+    z1 = lane_f64(0.0)
+    z2 = lane_f64(0.0)
+    z3 = lane_f64(0.0)
     # A lane steps here while its formation is whole and running; left_step and
     # left_flyer say where the scalar code takes over.
     active = lane_i32([ti.select((arrays.status[e[m], COL_FROZEN] == 0) & (arrays.status[e[m], COL_ALIVE] == n_flyers)
@@ -246,9 +263,31 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
                 cos_up = ti.select(offset == 0.0, c0, rotated)
                 # (Physics.wake with no decay is the heave itself.)
                 wake = physics.heave_speed(gather(arrays.flyer, up, P_AMP), rate0, cos_up)
-            # stepper.flyer_rates with Physics' laws and no force, then the scheme's sums.
+            # The Gust's force held over the step (stepper.update_gusts, applied_force).
+            force = lane_f64(0.0)
+            gust_row = g * n_flyers + n
+            held = lane_f64(0.0)
+            if gusty:
+                if (n & 3) == 0:
+                    z0, z1, z2, z3 = ti_block_normals(seeds, k, n >> 2, 0, STREAM_GUST)
+                which = n & 3
+                xi = z3
+                if which == 0:
+                    xi = z0
+                elif which == 1:
+                    xi = z1
+                elif which == 2:
+                    xi = z2
+                acts = (gust_who == n) | (gust_who == EVERY_FLYER) | ((gust_who == EVERY_FOLLOWER) & (n >= 1))
+                t_k = ti.cast(k, ti.f64) * h
+                going = ti.cast(k - 1, ti.f64) * h >= gust_on
+                old = arrays.gusts[gust_row]
+                drawn = ti.select(going, gust_rho * old + gust_kick * xi, gust_sigma * xi)
+                held = ti.select(acts & (t_k >= gust_on), drawn, old)
+                force = (0.0 + ti.select(acts, held, 0.0)) + 0.0
+            # stepper.flyer_rates with Physics' laws, then the scheme's sums.
             own_heave = physics.heave_speed(amp, omega, cos_eval)
-            accel = physics.acceleration(a, b, own_heave - wake, u_eval, lane_f64(0.0), inv_mass)
+            accel = physics.acceleration(a, b, own_heave - wake, u_eval, force, inv_mass)
             x_new, u_new = x, u
             if ti.static(method == METHOD_AB4):
                 c = AB4.predictor
@@ -278,6 +317,8 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
             new_knot = ti.static([(0, x_new), (1, u_new), (2, theta_new), (4, cos_new), (5, sin_new)])
             for c, value in ti.static(new_knot):
                 knots[new_row + c] = ti.select(ok, value, knots[new_row + c])
+            if gusty:
+                arrays.gusts[gust_row] = ti.select(ok, held, arrays.gusts[gust_row])
             new_slope = slopes_row + ((k + 1) & (SLOPE_RING - 1))
             arrays.slopes[new_slope] = ti.select(ok, accel, arrays.slopes[new_slope])
             if n > 0:
@@ -308,7 +349,7 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
 @ti.kernel
 def advance_lockstep(state: ND_VEC3, hist: ND_LANES_F64, amp_hist: ND_F64_3, root_interval: ND_LANES_I32,
                      last_uncertified: ND_LANES_I32, slopes: ND_LANES_F64, form: ND_F64_2,
-                     flyer: ND_FLYERS, forcing: ND_F64_3, seed: ND_U64_1, gusts: ND_F64_1, status: ND_I32_2,
+                     flyer: ND_FLYERS, forcing: ND_F64_3, seed: ND_U64_1, gusts: ND_LANES_F64, status: ND_I32_2,
                      event_time: ND_F64_1,
                      flyer_kind: ND_I32_2, flyer_time: ND_F64_2, sep_since: ND_F64_2, control: ND_F64_2,
                      saves: ND_F64_4, stats_acc: ND_F64_3, stats_out: ND_F64_4, next_formation: ND_I32_1,

@@ -134,7 +134,8 @@ def mul_hi_lo(a, b):
     # The middle column, with its carry out of 64 bits kept in the high word.
     middle = (ll >> ti.u64(32)) + (lh & lo_mask) + (hl & lo_mask)
     hi = hh + (lh >> ti.u64(32)) + (hl >> ti.u64(32)) + (middle >> ti.u64(32))
-    return hi, a * b
+    # The low word from the same halves: four 32 x 32-bit products in all, which vectorise.
+    return hi, (ll & lo_mask) | (middle << ti.u64(32))
 
 
 @ti.func
@@ -230,11 +231,16 @@ def ti_box_muller(w0, w1):
 
 
 @ti.func
+def like(seed, value):
+    """``value`` as a u64, or as a vector of them shaped as ``seed`` (lanes)."""
+    return (seed & ti.u64(0)) + ti.cast(value, ti.u64)
+
+
+@ti.func
 def ti_block_normals(seed, step, quartet, term, stream: ti.template()):
     """:func:`block_normals` in Taichi: ``seed`` u64 (or a vector of them: lanes); the rest integers."""
-    w0, w1, w2, w3 = ti_philox_words(seed * ti.u64(0) + ti.cast(step, ti.u64), seed * ti.u64(0) + ti.cast(quartet, ti.u64),
-                                     seed * ti.u64(0) + ti.cast(term, ti.u64), seed * ti.u64(0) + ti.u64(stream),
-                                     seed, seed * ti.u64(0))
+    w0, w1, w2, w3 = ti_philox_words(like(seed, step), like(seed, quartet), like(seed, term), like(seed, stream), seed,
+                                     like(seed, 0))
     z0, z1 = ti_box_muller(w0, w1)
     z2, z3 = ti_box_muller(w2, w3)
     return z0, z1, z2, z3

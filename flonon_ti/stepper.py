@@ -160,8 +160,30 @@ def is_bad(x):
 
 @ti.func
 def gust_row(arrays: ti.template(), e, n, term):
-    """Row of flyer (e, n)'s held force of forcing term ``term`` in the flat ``gusts`` array."""
+    """Row of flyer (e, n)'s held force of forcing term ``term`` in the flat ``gusts`` array (layout 1)."""
     return (e * arrays.hist.flyers + n) * arrays.forcing.shape[1] + term
+
+
+@ti.func
+def held_gust(arrays: ti.template(), e, n, term):
+    """Flyer (e, n)'s held force of forcing term ``term``: by row, or in lanes as the knots (history.Past)."""
+    value = 0.0
+    if ti.static(arrays.hist.lanes == 1):
+        value = arrays.gusts[gust_row(arrays, e, n, term)]
+    else:
+        row, lane = lane_place(arrays.hist, e, n, arrays.forcing.shape[1])
+        value = arrays.gusts[row + term][lane]
+    return value
+
+
+@ti.func
+def put_held_gust(arrays: ti.template(), e, n, term, value):
+    """Store :func:`held_gust`."""
+    if ti.static(arrays.hist.lanes == 1):
+        arrays.gusts[gust_row(arrays, e, n, term)] = value
+    else:
+        row, lane = lane_place(arrays.hist, e, n, arrays.forcing.shape[1])
+        arrays.gusts[row + term][lane] = value
 
 
 @ti.func
@@ -188,11 +210,10 @@ def update_gusts(arrays: ti.template(), consts, e, n, k):
             t_on = arrays.forcing[e, term, 5]
             if t >= t_on:
                 xi = ti_gauss(arrays.seed[e], k, n, term, STREAM_GUST)
-                row = gust_row(arrays, e, n, term)
                 held = arrays.forcing[e, term, 4] * xi
                 if k > 0 and (k - 1) * h >= t_on:
-                    held = arrays.forcing[e, term, 2] * arrays.gusts[row] + arrays.forcing[e, term, 3] * xi
-                arrays.gusts[row] = held
+                    held = arrays.forcing[e, term, 2] * held_gust(arrays, e, n, term) + arrays.forcing[e, term, 3] * xi
+                put_held_gust(arrays, e, n, term, held)
 
 
 @ti.func
@@ -209,7 +230,7 @@ def applied_force(arrays: ti.template(), terms, e, n, t):
             p0 = forcing[e, k, 2]
             p1 = forcing[e, k, 3]
             if kind == KIND_GUST:
-                total += arrays.gusts[gust_row(arrays, e, n, k)]
+                total += held_gust(arrays, e, n, k)
             elif kind == KIND_DC:
                 if t >= p1:
                     total += p0

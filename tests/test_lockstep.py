@@ -65,6 +65,24 @@ def test_failing_chains_hand_over_and_equal_the_scalar_kernel(monkeypatch, metho
 
 
 @pytest.mark.parametrize("method", ["ab4", "abm6"])
+@pytest.mark.parametrize("flyers", ["followers", "all", 3])
+def test_gusty_chains_equal_the_scalar_kernel_bit_for_bit(monkeypatch, method, flyers):
+    # A Gust per formation (its flyers, intensities and t_on differ by lane; gusts strong enough
+    # in some lanes to break the chain and hand it over), in short chunks, with 6 flyers (two blocks).
+    monkeypatch.setattr(ensemble, "FLYER_STEPS_PER_LAUNCH", 30_000)
+    e = 2 * LANES + 3
+    g = np.random.default_rng(8)
+    who = flyers if isinstance(flyers, str) else g.integers(1, 7, e)
+    gust = fl.Gust(who, g.choice([0.0, 0.02, 0.3], e), g.uniform(0.3, 2.0, e), t_on=g.choice([0.0, 0.05, 4.0], e))
+    scalar, lockstep = both_kernels(monkeypatch, method=method, n_flyers=6, t_end=20.0, dt=0.01, save_every=0.5,
+                                    spacing=spread(e, 2, 0.01), seed=g.integers(0, 2**64, e, dtype=np.uint64),
+                                    forcing=(gust,))
+    if flyers == "followers":
+        assert "ok" in set(scalar.status) and len(set(scalar.status)) > 1      # some chains broke
+    assert_same(scalar, lockstep)
+
+
+@pytest.mark.parametrize("method", ["ab4", "abm6"])
 def test_a_lane_agrees_with_the_numpy_twin(method):
     kw = dict(method=method, n_flyers=3, t_end=6.0, dt=0.01, save_every=0.25)
     problem = build_problem(dict(kw, spacing=np.full((LANES, 1), 1.25)))
