@@ -209,6 +209,8 @@ def output_file(path, *, experiment, figure, quick, parameters, description, uni
                 f.attrs["runtime_s"] = float(runtime_s)
             yield f
             _attach_scales(f, _PENDING[key])
+            store.seal(f)                  # every group's attributes under their digest
+        store.fsync(tmp)
         os.replace(tmp, path)
     finally:
         _PENDING.pop(key, None)
@@ -290,6 +292,9 @@ def put_result(group, res, *, trajectories=True, description=""):
 def get(group, name):
     """A dataset as a NumPy array (strings as ``str``: a str array, or a str for a scalar)."""
     ds = group[name]
+    if "flag_meanings" in ds.attrs and ds.name.rpartition("/")[2] in ("status", "flyer_status"):
+        from flonon_ti.store import decode_kinds
+        return decode_kinds(ds[()])           # outcome codes as their names
     if h5py.check_string_dtype(ds.dtype) is not None:
         data = ds.asstr()[()]
         return data if isinstance(data, str) else np.asarray(data, dtype=str)

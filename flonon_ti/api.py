@@ -8,7 +8,7 @@ from .ensemble import DEFAULT_PHYSICS, run
 from .params import DEFAULT_COLLISION_SPACING, DEFAULT_SEPARATION_SPACING, build_problem, numpydoc_parameters
 from .physics import check_physics
 from .result import Result
-from .store import load
+from .result import load
 
 __all__ = ["simulate", "load"]
 

@@ -254,13 +254,18 @@ def _cmd_reproduce(args):
 def _cmd_info(args):
     from .describe import describe
     try:
-        print(describe(args.path))
+        text = describe(args.path)
     except FileNotFoundError:
         raise UsageError(f"file {args.path!r} does not exist") from None
-    except ValueError as exc:                  # names the file and the dataset
+    except ValueError as exc:                  # names the file and the dataset (what fl.load refuses)
         raise UsageError(str(exc)) from None
-    except (OSError, KeyError) as exc:
-        raise UsageError(f"{args.path!r} is not a flonon_ti HDF5 file ({exc})") from None
+    except (OSError, RuntimeError, KeyError, TypeError) as exc:
+        raise UsageError(f"{args.path!r} is not a readable flonon_ti HDF5 file ({_one_line(exc)})") from None
+    print(text)
+
+
+def _one_line(exc) -> str:
+    return " ".join(str(exc).split()) or type(exc).__name__
 
 
 def _cmd_plot(args):
@@ -271,8 +276,10 @@ def _cmd_plot(args):
         written = plot_file(args.path, out, formation=args.formation, group=args.group)
     except (FormationError, GroupError) as exc:
         raise UsageError(str(exc)) from None
-    except (OSError, KeyError, ValueError) as exc:
-        raise UsageError(f"{args.path!r} is not a flonon_ti HDF5 file ({exc})") from None
+    except ValueError as exc:                  # what fl.load refuses, in its words
+        raise UsageError(str(exc)) from None
+    except (OSError, RuntimeError, KeyError, TypeError) as exc:
+        raise UsageError(f"{args.path!r}: cannot be plotted ({_one_line(exc)})") from None
     print(written)
 
 
@@ -298,50 +305,45 @@ def plot_file(path, out, formation=None, group=None) -> str:
     X_n and S_n against t.  In an experiment file the Result group
     ``group`` is drawn (needed when the file holds several).
     """
-    import json
-
     import h5py
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     import numpy as np
 
-    from .store import pick_result_group
-    with h5py.File(path, "r") as root:
-        if root.attrs.get("package") != "flonon_ti":
-            raise ValueError("not a flonon_ti file")
-        if root.attrs.get("kind") == "experiment":
+    from . import store
+    with store.open_flonon_file(path) as root:
+        kind = root.attrs.get("kind")
+        if kind == "experiment":
             try:
-                name = pick_result_group(root, path, group)
+                group = store.pick_result_group(root, path, group)
             except ValueError as exc:
                 raise GroupError(f"plot: {exc}" + ("; pass --group NAME" if group is None else "")) from None
-            f = root[name]
         elif group is not None:
-            raise GroupError(f"plot: {path} is a {root.attrs.get('kind', 'result')} file, which has no "
+            raise GroupError(f"plot: {path} is a {kind or 'result'} file, which has no "
                              f"Result groups; drop --group {group}")
-        else:
-            f = root
-        keys = json.loads(f["sweep"].attrs["grid_keys"]) if "sweep" in f else []
-        scalar_axes = keys and all(f[f"sweep/axes/{k}"].ndim == 1 for k in keys)
-        if formation is None and "sweep" in f and 1 <= len(keys) <= 2 and scalar_axes:
-            fig = _status_map(f, keys, plt, np)
-        else:
-            i = _pick_formation(f, formation, path, np)
-            note = f" (formations 0..{i - 1} ended at once)" if i > 0 and formation is None else ""
-            fig = _trajectories(f, i, plt, np, note)
+    # The reader of fl.load: what it refuses is refused here, in the same line.
+    from .result import validate
+    _, result, sweep = validate(path, group)
+    keys = sweep["keys"] if sweep else []
+    scalar_axes = keys and all(np.ndim(sweep["axes"][k]) == 1 for k in keys)
+    if formation is None and sweep and 1 <= len(keys) <= 2 and scalar_axes:
+        with h5py.File(path, "r") as f:
+            units = {k: str(f[f"sweep/axes/{k}"].attrs.get("units", "")) for k in keys}
+        fig = _status_map(result, sweep, units, plt, np)
+    else:
+        i = _pick_formation(result, formation, path, np)
+        note = f" (formations 0..{i - 1} ended at once)" if i > 0 and formation is None else ""
+        fig = _trajectories(result, i, plt, np, note)
     fig.savefig(out, dpi=120)
     plt.close(fig)
     return out
 
 
-def _status_map(f, keys, plt, np):
-    import json
-
-    from .store import read_strings
-    shape = json.loads(f["sweep"].attrs["grid_shape"])
-    repeats = int(f["sweep"].attrs["repeats"])
-    status = read_strings(f["status"])
-    point = f["sweep/point"][()]
+def _status_map(result, sweep, units, plt, np):
+    keys, shape, repeats = sweep["keys"], sweep["shape"], sweep["repeats"]
+    status = result.status
+    point = sweep["point"]
     # The one definition of failure; invalid formations are no outcome and leave the fraction.
     cells = int(np.prod(shape))
     failures, valid = np.zeros(cells), np.zeros(cells)
@@ -351,8 +353,8 @@ def _status_map(f, keys, plt, np):
         failed = (failures / valid).reshape(shape)
     n_invalid = int(np.sum(is_invalid(status)))
     invalid_note = f"; {n_invalid} invalid formation(s) excluded" if n_invalid else ""
-    axes = [f[f"sweep/axes/{k}"][()] for k in keys]
-    labels = [_axis_label(k, f[f"sweep/axes/{k}"].attrs.get("units", "")) for k in keys]
+    axes = [sweep["axes"][k] for k in keys]
+    labels = [_axis_label(k, units[k]) for k in keys]
     fig, ax = plt.subplots(figsize=(6, 4.5), constrained_layout=True)
     if repeats == 1:
         first = np.empty(int(np.prod(shape)), dtype=object)
@@ -402,15 +404,15 @@ def _log_spaced(values, np):
     return bool(np.ptp(np.log(ratios)) < 0.05 * np.mean(np.log(ratios)))
 
 
-def _pick_formation(f, formation, path, np):
+def _pick_formation(result, formation, path, np):
     """The formation to draw: the one asked for (checked), else the first with more than one save."""
-    e = f["X"].shape[0]
+    e = result.n_formations
     if formation is not None:
         if not 0 <= formation < e:
             raise FormationError(f"plot: --formation {formation} is out of range: {path} has formations "
                                  f"0..{e - 1}")
         return formation
-    saved = np.sum(np.isfinite(f["X"][:, :, 0]), axis=1)      # saves before each formation's event
+    saved = np.sum(np.isfinite(result.X[:, :, 0]), axis=1)      # saves before each formation's event
     with_data = np.nonzero(saved > 1)[0]
     if with_data.size == 0:
         raise FormationError(f"plot: no formation of {path} has trajectory data to draw "
@@ -418,24 +420,20 @@ def _pick_formation(f, formation, path, np):
     return int(with_data[0])
 
 
-def _trajectories(f, i, plt, np, note=""):
-    from .store import read_strings
-    t, x, u = f["t"][()], f["X"][i], f["U"][i]
-    kf = f["parameters/frequency_ratio"][i] * f["parameters/leader_frequency"][i]
-    s = np.full_like(x, np.nan)
-    s[:, 1:] = (x[:, :-1] - x[:, 1:]) * kf[:-1] / u[:, :-1]
-    if f.attrs.get("geometry") == "cyclic":
-        s[:, 0] = (x[:, -1] + f["parameters/length"][i] - x[:, 0]) * kf[-1] / u[:, -1]
+def _trajectories(result, i, plt, np, note=""):
+    from .store import UNIT_NAMES
+    t, x = result.t, result.X[i]
+    s = result.spacing[i] if {"frequency_ratio", "leader_frequency"} <= set(result.parameters) \
+        else np.full_like(x, np.nan)
     fig, (a1, a2) = plt.subplots(2, 1, sharex=True, figsize=(6.5, 5.5), constrained_layout=True)
     for n in range(x.shape[1]):
         a1.plot(t, x[:, n], label=f"flyer {n + 1}")
         if not np.all(np.isnan(s[:, n])):
             a2.plot(t, s[:, n], label=f"S{n + 1}")
-    a1.set_ylabel(f"X [{f.attrs.get('length_unit', '')}]")
+    a1.set_ylabel(f"X [{UNIT_NAMES[result.units]['length']}]")
     a2.set_ylabel("S [upstream wavelengths]")
-    a2.set_xlabel(f"t [{f.attrs.get('time_unit', '')}]")
-    status = read_strings(f["status"], i)
-    a1.set_title(f"formation {i}: {status}" + note)
+    a2.set_xlabel(f"t [{UNIT_NAMES[result.units]['time']}]")
+    a1.set_title(f"formation {i}: {result.status[i] or 'not computed'}" + note)
     if x.shape[1] <= 8:
         a1.legend(fontsize="small")
     return fig

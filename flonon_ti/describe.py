@@ -1,8 +1,10 @@
 """``flonon info``: a readable summary of a flonon_ti file, or of a sweep in progress.
 
-Used by the command line only.  Every dataset listed is read (its Fletcher-32
-checksum verified) and the shapes are checked, so a file reported on is a file
-that reads; a malformed one is a ``ValueError`` naming the file and dataset.
+Used by the command line only.  The file goes through the reader of
+``fl.load`` (:func:`flonon_ti.store.validate`: every dataset read with its
+Fletcher-32 checksum, every outcome code, shape and attribute digest checked),
+so a file reported on is a file that ``fl.load`` reads, and a file that
+``fl.load`` refuses is refused here with the same one line.
 """
 
 from __future__ import annotations
@@ -14,7 +16,9 @@ import h5py
 import numpy as np
 
 from .journal import Journal
-from .store import NOT_A_VARIABLE, check_layout, open_flonon_file, read_strings, result_groups, verify_datasets
+from .result import validate
+from .store import NOT_A_VARIABLE, OlderFormatWarning, file_format, older_format_note, open_flonon_file, \
+    result_groups
 
 __all__ = ["describe"]
 
@@ -66,9 +70,8 @@ def _in_progress(path, journal):
             f"  finish it with: flonon sweep CONFIG.toml -o {path} --resume")
 
 
-def _sweep_lines(s):
-    keys = json.loads(s.attrs["grid_keys"])
-    shape = json.loads(s.attrs["grid_shape"])
+def _sweep_lines(s, checked):
+    keys, shape = checked["keys"], checked["shape"]
     grid = " x ".join(f"{k}[{m}]" for k, m in zip(keys, shape)) or "none"
     random = json.loads(s.attrs.get("random", "{}"))
     draws = ", ".join(_draw_text(k, v) for k, v in random.items()) or "none"
@@ -79,16 +82,14 @@ def _sweep_lines(s):
             f"  chunks: {int(done.sum())}/{done.size} done, {s.attrs['chunk_size']} formations each"]
 
 
-def _status_text(g) -> str:
-    kinds, counts = np.unique(read_strings(g["status"]), return_counts=True)
+def _status_text(status) -> str:
+    kinds, counts = np.unique(status, return_counts=True)
     return ", ".join(f"{k or 'not computed'} {c}" for k, c in zip(kinds, counts)) or "no formations"
 
 
-def _failure_line(path) -> str:
-    """Failures among valid formations with their interval, read through the checked reader."""
+def _failure_line(result) -> str:
+    """Failures among valid formations with their interval."""
     from .stats import failure_counts, wilson_interval
-    from .store import load
-    result = load(path)                  # refuses in one line whatever fl.load refuses
     k, n, n_invalid = failure_counts(result.failed, result.invalid)
     p, lower, upper = wilson_interval(k, n)
     share = f"{float(p):.4g}, 95 % Wilson interval [{float(lower):.4g}, {float(upper):.4g}]" if n else "no valid formation"
@@ -98,11 +99,10 @@ def _failure_line(path) -> str:
 
 def _experiment_lines(f, path):
     """``flonon info`` of an experiment file: what made it, its parameters, each Result group."""
+    from .result import load
     a = f.attrs
     groups = result_groups(f)
-    for name in groups:
-        check_layout(f[name], path)
-    verify_datasets(f, path)
+    results = {name: load(path, group=name) for name in groups}     # each checked as fl.load checks it
     runtime = f", {float(a['runtime_s']):.1f} s" if "runtime_s" in a else ""
     out = [f"{path}: flonon_ti {a.get('version', '?')} experiment file (format {a.get('format_version', 1)}), "
            f"created {a.get('created', '?')}",
@@ -118,11 +118,9 @@ def _experiment_lines(f, path):
         raise ValueError(f"{path}: attribute 'parameters': not JSON") from None
     out.extend(f"    {key} = {json.dumps(value)}" for key, value in params.items())
     out.append(f"  results ({len(groups)}; read one with fl.load(path, group=NAME)):")
-    for name in groups:
-        g = f[name]
-        e, nt, n = g["X"].shape
-        out.append(f"    /{name}: formations: {e}, flyers: {n}, saves: {nt}, units: {g.attrs['units']}; "
-                   f"status: {_status_text(g)}")
+    for name, r in results.items():
+        out.append(f"    /{name}: formations: {r.n_formations}, flyers: {r.n_flyers}, saves: {r.t.size}, "
+                   f"units: {r.units}; status: {_status_text(r.status)}")
     out.append("  datasets:")
     out.extend(_dataset_lines(f))
     return out
@@ -144,16 +142,18 @@ def describe(path) -> str:
         if journal.exists():
             return _in_progress(path, journal)
         raise FileNotFoundError(path)
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", OlderFormatWarning)      # said below, as one line of the summary
+        _, result, sweep = validate(path)                         # refuses what fl.load refuses
     with open_flonon_file(path) as f:
         a = f.attrs
+        note = [f"  note: {older_format_note(path)}"] if file_format(f, path) < 4 else []
         if a.get("kind") == "experiment":
-            return "\n".join(_experiment_lines(f, path))
-        check_layout(f, path)
-        verify_datasets(f, path)
+            return "\n".join(_experiment_lines(f, path) + note)
         units = str(a.get("units", "?"))
-        e, nt, n = f["X"].shape
-        t = f["t"][()]
-        kinds, counts = np.unique(read_strings(f["status"]), return_counts=True)
+        e, nt, n = result.X.shape
+        t = result.t
         out = [
             f"{path}: flonon_ti {a.get('version', '?')} {a.get('kind', 'result')} file "
             f"(format {a.get('format_version', 1)}), created {a.get('created', '?')}",
@@ -163,12 +163,12 @@ def describe(path) -> str:
             physics_line(a),
             f"  formations: {e}, flyers: {n}, saves: {nt}"
             + (f" (t = {t[0]:g} .. {t[-1]:g})" if t.size else "")
-            + f", statistics windows: {f['stats']['t'].shape[0]}",
-            "  status: " + ", ".join(f"{k or 'not computed'} {c}" for k, c in zip(kinds, counts)),
-            _failure_line(path),
-        ]
-        if "sweep" in f:
-            out.extend(_sweep_lines(f["sweep"]))
+            + f", statistics windows: {result.t_stats.size}",
+            "  status: " + _status_text(result.status),
+            _failure_line(result),
+        ] + note
+        if sweep is not None:
+            out.extend(_sweep_lines(f["sweep"], sweep))
             out.append("  as xarray with repeat and the grid keys as dimensions: "
                        f"fl.load_sweep({path!r}).to_xarray(); failure map with intervals: "
                        f"fl.load_sweep({path!r}).failure_fraction()")

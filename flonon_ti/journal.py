@@ -1,11 +1,9 @@
-"""Who may write an output, and the journal of a sweep in progress.
+"""The journal of a sweep in progress.
 
-:class:`OutputLock` is the one lock of an output file ``OUT.h5``: every writer
-(``flonon run``, ``flonon sweep``, ``flonon reproduce``, ``Result.to_hdf5``
-with ``overwrite=False``) holds it, with ``flock`` on ``OUT.h5.lock``, for its
-whole life; the kernel drops it when the holder dies, even by SIGKILL, so a
-stale lock file never blocks anyone.  A second writer is refused with
-:class:`LockedError`.
+The output's lock (:class:`~flonon_ti.files.OutputLock`,
+:class:`~flonon_ti.files.LockedError`), :func:`~flonon_ti.files.check_output`,
+:class:`~flonon_ti.files.OutputError` and :func:`~flonon_ti.files.write_failure`
+live in :mod:`flonon_ti.files` and are importable from here as before.
 
 :class:`Journal` is the sidecar folder ``OUT.h5.parts/`` of a sweep: its
 ``plan.json`` (the sweep's fingerprint, version and code fingerprint) and one
@@ -13,9 +11,6 @@ file per finished chunk.  Every file appears atomically (temporary name,
 fsync, rename), so the set of chunk files is exactly the set of finished
 chunks.  See :mod:`flonon_ti.store` for why no HDF5 file is modified in place.
 
-:func:`check_output` says, before any compute, whether an output can be
-created at all (its folder exists and is writable, it is not a folder, the
-disk has room for it); :class:`OutputError` is what a failed write becomes.
 """
 
 from __future__ import annotations
@@ -28,102 +23,12 @@ import shutil
 
 import numpy as np
 
+from .files import (LockedError, OutputError, OutputLock, atomic_text, check_output,  # noqa: F401 (the
+                    clean_output_temporaries, write_failure)                # names' old home)
 from .result import Result
-from .store import EnsembleWriter, atomic_text
+from .store import EnsembleWriter, decode_kinds
 
 __all__ = ["OutputLock", "LockedError", "OutputError", "Journal", "check_output", "write_failure"]
-
-
-class LockedError(RuntimeError):
-    """Another process is writing the same output."""
-
-
-class OutputError(RuntimeError):
-    """An output cannot be created or written (missing folder, no permission, disk full)."""
-
-
-class OutputLock:
-    """``flock`` on ``OUT.h5.lock``, held by whoever writes ``OUT.h5``.
-
-    The lock file is removed on release; a writer that opened a file another
-    one has just removed notices (its inode is no longer the path's) and
-    tries again, so two writers never hold locks on different files.
-    """
-
-    def __init__(self, out_path):
-        self.out_path = os.fspath(out_path)
-        self.path = self.out_path + ".lock"
-        self._fd = None
-
-    def acquire(self) -> "OutputLock":
-        import fcntl
-        for _ in range(100):
-            fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except OSError:
-                os.close(fd)
-                raise LockedError(f"another process is writing {self.out_path!r} (it holds {self.path!r}); "
-                                  "wait for it to finish or write another output") from None
-            try:
-                same = os.stat(self.path).st_ino == os.fstat(fd).st_ino
-            except FileNotFoundError:
-                same = False
-            if same:
-                self._fd = fd
-                os.ftruncate(fd, 0)
-                os.write(fd, f"{os.getpid()}\n".encode())
-                return self
-            os.close(fd)                # removed by its last holder meanwhile: take the new one
-        raise LockedError(f"cannot take the lock {self.path!r}")
-
-    @property
-    def held(self) -> bool:
-        return self._fd is not None
-
-    def release(self) -> None:
-        if self._fd is not None:
-            with contextlib.suppress(FileNotFoundError):
-                os.remove(self.path)
-            os.close(self._fd)
-            self._fd = None
-
-    def __enter__(self):
-        return self.acquire()
-
-    def __exit__(self, *exc):
-        self.release()
-        return False
-
-
-def check_output(out, n_bytes: int = 0, force: bool = False) -> None:
-    """Refuse an output that cannot be created, before anything is computed.
-
-    Raises
-    ------
-    OutputError
-        The folder is missing or not writable, ``out`` is a folder, or the
-        disk has less free space than ``n_bytes`` (the estimated file).
-    """
-    out = os.fspath(out)
-    folder = os.path.dirname(os.path.abspath(out))
-    if os.path.isdir(out):
-        raise OutputError(f"output {out!r} is a folder, not a file" + (" (--force does not remove folders)"
-                                                                      if force else ""))
-    if not os.path.isdir(folder):
-        raise OutputError(f"output folder {folder!r} does not exist")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise OutputError(f"output folder {folder!r} is not writable")
-    free = shutil.disk_usage(folder).free
-    if n_bytes > free:
-        raise OutputError(f"output {out!r} needs about {n_bytes / 2**20:.1f} MiB but {folder!r} has "
-                          f"{free / 2**20:.1f} MiB free: free some space or write elsewhere")
-
-
-def write_failure(out, exc: OSError, kept: str = "") -> OutputError:
-    """An :class:`OutputError` for a failed write (the temporary file is already gone)."""
-    text = f"{exc.strerror or exc}" if isinstance(exc, OSError) else str(exc)
-    return OutputError(f"writing {out!r} failed: {text}; nothing partial was left" + (f"; {kept}" if kept else ""))
 
 
 class Journal:
@@ -162,8 +67,12 @@ class Journal:
             return None
 
     def write_plan(self, plan: dict) -> None:
-        self.create()
-        atomic_text(self.plan_path, json.dumps(plan, indent=1))
+        """Store the plan atomically; a failed write (disk full) is one :class:`OutputError` line."""
+        try:
+            self.create()
+            atomic_text(self.plan_path, json.dumps(plan, indent=1))
+        except OSError as exc:
+            raise write_failure(self.plan_path, exc) from None
 
     def chunk_path(self, index: int) -> str:
         return os.path.join(self.folder, f"chunk-{index:07d}.npz")
@@ -205,9 +114,9 @@ class Journal:
         meta = json.loads(str(a.pop("meta")))
         stats = {k[6:]: v for k, v in a.items() if k.startswith("stats/") and k != "stats/t"}
         params = {k[11:]: v for k, v in a.items() if k.startswith("parameters/")}
-        result = Result(t=a["t"], X=a["X"], U=a["U"], status=np.char.decode(a["status"], "ascii").astype(str),
+        result = Result(t=a["t"], X=a["X"], U=a["U"], status=decode_kinds(a["status"]),
                         event_time=a["event_time"], event_flyer=a["event_flyer"], n_alive=a["n_alive"],
-                        flyer_status=np.char.decode(a["flyer_status"], "ascii").astype(str),
+                        flyer_status=decode_kinds(a["flyer_status"]),
                         flyer_event_time=a["flyer_event_time"], units=meta["units"], geometry=meta["geometry"],
                         stats=stats, t_stats=a["stats/t"],
                         parameters=params, config=meta["config"])
@@ -237,13 +146,3 @@ class Journal:
         """Delete the folder (after a successful merge, or for --force); the lock stays held."""
         shutil.rmtree(self.folder, ignore_errors=True)
 
-
-def clean_output_temporaries(out) -> None:
-    """Remove ``OUT.h5.tmp-*`` left by a killed writer (call only while holding the output's lock)."""
-    out = os.fspath(out)
-    folder = os.path.dirname(os.path.abspath(out))
-    prefix = os.path.basename(out) + ".tmp-"
-    for name in os.listdir(folder):
-        if name.startswith(prefix):
-            with contextlib.suppress(FileNotFoundError):
-                os.remove(os.path.join(folder, name))

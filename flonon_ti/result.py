@@ -1,4 +1,9 @@
-"""The outcome of a run: trajectories, events, window statistics, parameters."""
+"""The outcome of a run: trajectories, events, window statistics, parameters; and reading it back.
+
+:func:`load` reads a file the package wrote back into a :class:`Result`
+through the file layer's validated reader (:func:`flonon_ti.store.read`);
+the imports run one way, this module above :mod:`flonon_ti.store`.
+"""
 
 from __future__ import annotations
 
@@ -8,7 +13,7 @@ import numpy as np
 
 from .outcomes import is_failed, is_invalid
 
-__all__ = ["Result"]
+__all__ = ["Result", "load", "validate"]
 
 
 @dataclass
@@ -123,9 +128,9 @@ class Result:
 
         The output's lock is held while writing, so another writer of the
         same file (``flonon run``, ``flonon sweep``) is refused, or refuses this
-        one (:class:`flonon_ti.journal.LockedError`); with ``overwrite=False``
+        one (:class:`flonon_ti.files.LockedError`); with ``overwrite=False``
         an existing ``path`` is a ``FileExistsError``.  A missing folder or a
-        failed write (disk full) is one :class:`flonon_ti.journal.OutputError`
+        failed write (disk full) is one :class:`flonon_ti.files.OutputError`
         line, and nothing partial is left.
         """
         from .store import write_result
@@ -172,3 +177,41 @@ class Result:
         counts = {k: int(np.sum(self.status == k)) for k in np.unique(self.status)}
         return (f"Result(formations={self.n_formations}, flyers={self.n_flyers}, saves={self.t.size}, "
                 f"units={self.units!r}, status={counts})")
+
+
+def load(path, group: str | None = None) -> Result:
+    """Read a result, sweep or experiment file back into a :class:`Result` (all formations).
+
+    An experiment file (``flonon reproduce``) holds named Results as groups:
+    with one, it is returned; with several, name it with ``group`` (e.g.
+    ``"ensemble"`` or ``"dc/result"``).  Every dataset read is checked
+    (Fletcher-32), every outcome code against the known kinds, the shapes
+    against each other (``parameters/*`` and a sweep's ``/sweep/*`` too) and
+    every group's attributes against their digest (``attrs_sha256``);
+    external storage is refused.  A format-3 file (written before the
+    digest) is read with a one-line :class:`flonon_ti.store.OlderFormatWarning`.
+
+    Raises
+    ------
+    ValueError
+        One line naming the file and the dataset, attribute or group, for
+        any malformed, corrupted or foreign file, or naming the Result groups
+        when ``group`` is missing or unknown.
+    FileNotFoundError
+        If ``path`` does not exist.
+    """
+    from .store import read
+    return Result(**read(path, group)[1])
+
+
+def validate(path, group: str | None = None):
+    """:func:`load`'s checks plus every other dataset of the file read: ``(group, Result, sweep)``.
+
+    The reader of ``flonon info`` and ``flonon plot``; ``sweep`` is the checked
+    ``/sweep`` summary (``flonon_ti.store.check_sweep``) or None.  An
+    experiment file with several Results and no ``group`` is checked group by
+    group and gives ``(None, None, None)``.
+    """
+    from .store import read
+    name, fields, sweep = read(path, group, every_dataset=True)
+    return name, (Result(**fields) if fields is not None else None), sweep

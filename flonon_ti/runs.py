@@ -1,10 +1,13 @@
 """``flonon run``: one configuration as one ``simulate`` call, written to one file.
 
-The writer holds the output's lock (:class:`~flonon_ti.journal.OutputLock`) from
+The writer holds the output's lock (:class:`~flonon_ti.files.OutputLock`) from
 before the first check to after the rename, so a ``flonon run`` and a
 ``flonon sweep`` (or a second run) never write the same output; an existing
 file is replaced only with ``force``.  The output's folder, permissions and
-free space are checked before anything is computed.
+free space are checked before anything is computed; a write that fails all
+the same (the disk filled meanwhile: ``OSError``, or h5py's ``RuntimeError``
+at flush or close) is one :class:`~flonon_ti.files.OutputError` line and
+leaves no partial file.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import numpy as np
 
 from . import backend
 from .config import Config, ConfigError
-from .journal import LockedError, OutputError, OutputLock, check_output, clean_output_temporaries
+from .files import WRITE_ERRORS, LockedError, OutputLock, check_output, clean_output_temporaries, write_failure
 from .params import build_problem, estimate_memory
 from .result import Result
 from .store import EnsembleWriter
@@ -67,9 +70,8 @@ def run_config(config: Config, out, *, force: bool = False, arch: str = "cpu", t
         result, seconds = _simulate(config, kwargs, arch, threads, quiet)
         try:
             _write(config, plan, result, seconds, out)
-        except OSError as exc:
-            raise OutputError(f"writing {out!r} failed: {exc.strerror or ' '.join(str(exc).split())}; "
-                              "the partial file was removed") from None
+        except WRITE_ERRORS as exc:       # the writer removed its temporary file
+            raise write_failure(out, exc, "run it again once there is room") from None
     finally:
         lock.release()
     return result

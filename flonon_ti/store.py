@@ -16,14 +16,17 @@ each group with attrs kind "result", units, geometry, n_flyers, config)::
                           wrote it), layout (this text)
     /t                    (nt,) save times
     /X, /U                (E, nt, N) positions and speeds
-    /status               (E,) first event (ASCII: ok, collision, separation,
-                          stall, diverged, history_exceeded; empty for a
-                          formation not computed)
+    /status               (E,) first event, as the code of its kind (uint8:
+                          the index in flonon_ti.outcomes.NAMES: 0 ok,
+                          1 collision, 2 separation, 3 stall, 4 diverged,
+                          5 history_exceeded; 255 not computed), named by
+                          the CF attributes flag_values and flag_meanings
     /failed, /invalid     (E,) 1 where status is a physical failure (collision,
                           separation, stall), 1 where it is invalid (diverged,
                           history_exceeded: never an outcome); else 0
     /event_time, /event_flyer, /n_alive   (E,)
-    /flyer_status, /flyer_event_time      (E, N) what ended each flyer, and when
+    /flyer_status, /flyer_event_time      (E, N) what ended each flyer (codes as
+                          status), and when
     /stats/t              (nw,) end time of each statistics window
     /stats/<name>         (E, nw, N) window statistics (S_mean ... U_max)
     /parameters/<name>    per-formation inputs after broadcasting, (E,) or (E, N)
@@ -45,11 +48,12 @@ names in every group: formation, time, flyer, bond, window; in /sweep chunk
 and chunk_boundary; in /sweep/axes each grid key, whose values are its
 coordinate variable); ``t`` and ``stats/t`` are named as coordinates of the
 data (``coordinates`` attribute), so xarray (``engine="h5netcdf"``) and netCDF
-tools read the file as it is.  Strings are variable-length UTF-8.  Every
-other dataset is Fletcher-32 checksummed (HDF5 cannot checksum variable-length
-data); per-formation datasets are chunked along
-the formation axis and compressed (gzip + shuffle); floats missing for any
-reason are NaN.
+tools read the file as it is.  Every dataset but a scalar is Fletcher-32
+checksummed; per-formation datasets are chunked along the formation axis and
+compressed (gzip + shuffle); floats missing for any reason are NaN.  Every
+group (the root included) carries attrs_sha256, the SHA-256 of a canonical
+form of its attributes, its datasets' attributes and the names of its
+members, so that no attribute, dataset or group changes unnoticed.
 
 Crash safety.  HDF5 without SWMR is not safe against SIGKILL: the library
 caches metadata (chunk indices, heaps, the superblock's end-of-file) and may
@@ -72,9 +76,13 @@ lock ``OUT.h5.lock`` (``flock``, released by the kernel when its holder
 dies, even by SIGKILL): two writers never share an output.  The journal and
 the lock live in :mod:`flonon_ti.journal`.
 
-Reading (:func:`load`) verifies every dataset it returns (Fletcher-32), checks
-the shapes against each other and refuses external or virtual storage; any
-malformed file is one ``ValueError`` naming the file and the dataset.  Every
+Reading (:func:`read`, behind ``fl.load``, ``flonon info`` and ``flonon plot``) verifies every dataset it returns (Fletcher-32), every
+group's attribute digest, every outcome code against the known kinds, and
+the shapes against each other (``parameters/*`` and ``/sweep/*`` included),
+and refuses external or virtual storage; any malformed file is one
+``ValueError`` naming the file and the dataset, attribute or group.  Files
+of format 3 (flonon_ti before the digest) are read with a one-line
+:class:`OlderFormatWarning`; other formats are refused, naming the format.  Every
 file records ``code_sha256`` (:func:`code_fingerprint`), the package code
 that wrote it.
 """
@@ -94,14 +102,30 @@ import shutil
 import h5py
 import numpy as np
 
-from .result import Result
+from . import outcomes
+from .files import WRITE_ERRORS, atomic_text, fsync  # noqa: F401 (atomic_text: its old home)
 
-__all__ = ["write_result", "load", "UNIT_NAMES", "EnsembleWriter", "open_flonon_file", "FORMAT_VERSION",
+__all__ = ["write_result", "UNIT_NAMES", "EnsembleWriter", "open_flonon_file", "FORMAT_VERSION",
            "read_strings", "variable_attrs", "code_fingerprint", "verify_datasets", "atomic_text",
            "attach_dimension_scales", "ResultGroupWriter", "write_result_group", "root_attrs",
-           "result_groups", "write_array"]
+           "result_groups", "write_array", "read_kinds", "encode_kinds", "decode_kinds", "seal", "read",
+           "OlderFormatWarning", "check_sweep", "NOT_COMPUTED", "discard_file"]
 
-FORMAT_VERSION = 3          # 3: dimension scales, CF units and long_name, UTF-8 strings, Fletcher-32
+# 3: dimension scales, CF units and long_name, UTF-8 strings, Fletcher-32;
+# 4: outcome kinds as checksummed codes, every group's attributes under a digest.
+FORMAT_VERSION = 4
+READABLE_FORMATS = (3, 4)
+DIGEST_ATTR = "attrs_sha256"
+# The categorical datasets: code = index in outcomes.NAMES; NOT_COMPUTED for a sweep's missing formation.
+CATEGORICAL = ("status", "flyer_status")
+NOT_COMPUTED = 255
+KIND_CODES = np.arange(len(outcomes.NAMES), dtype=np.uint8)
+_FLAGS = {
+    "status": (np.append(KIND_CODES, np.uint8(NOT_COMPUTED)), " ".join(outcomes.NAMES + ("not_computed",))),
+    "failed": (np.array([0, 1], np.uint8), "not_failed failed"),
+    "invalid": (np.array([0, 1], np.uint8), "valid invalid"),
+}
+_FLAGS["flyer_status"] = _FLAGS["status"]
 UNIT_NAMES = {
     "dimensionless": {"time": "leader flapping periods", "length": "leader amplitudes A",
                       "speed": "A f", "frequency": "leader frequencies f"},
@@ -114,10 +138,10 @@ DESCRIPTIONS = {
     "X": ("positions X_n (flyer 1 leads); NaN after a formation's event or a flyer's drop", "length",
           "formation, time, flyer"),
     "U": ("speeds U_n", "speed", "formation, time, flyer"),
-    "status": ("first event: ok, collision, separation, stall, diverged, history_exceeded "
-               "(empty: not computed)", "", "formation"),
-    "flyer_status": ("what ended each flyer: ok (flying at the end) or the event's kind", "",
-                     "formation, flyer"),
+    "status": ("first event (flag_meanings name the codes; not_computed: a formation not computed)", "",
+               "formation"),
+    "flyer_status": ("what ended each flyer: ok (flying at the end) or the event's kind (codes as status)",
+                     "", "formation, flyer"),
     "flyer_event_time": ("time of the event that ended each flyer, NaN if none", "time", "formation, flyer"),
     "failed": ("1 where the formation ended by a physical failure (collision, separation, stall)", "",
                "formation"),
@@ -151,7 +175,35 @@ _CHUNK_BYTES = 1 << 20          # target size of one HDF5 chunk
 GZIP_LEVEL = 1
 _CACHE_BYTES = 64 << 20         # chunk cache: partial HDF5 chunks stay in memory while merging
 _FILL = {"f": np.nan, "i": -1, "u": 0, "S": b""}
-STATUS_DTYPE = "S16"            # the longest kind, "history_exceeded"
+STATUS_DTYPE = "S16"            # the longest kind, "history_exceeded" (format 3 stored strings)
+
+
+class OlderFormatWarning(UserWarning):
+    """A file of an older format that carries no attribute digest (read all the same)."""
+
+
+def encode_kinds(names) -> np.ndarray:
+    """Outcome names (str array, "" for not computed) as uint8 codes (the index in ``outcomes.NAMES``)."""
+    names = np.asarray(names).astype(str)
+    codes = np.full(names.shape, NOT_COMPUTED, np.uint8)
+    for code, name in enumerate(outcomes.NAMES):
+        codes[names == name] = code
+    unknown = ~np.isin(names, outcomes.NAMES + ("",))
+    if unknown.any():
+        raise ValueError(f"status {names[unknown].flat[0]!r} is not one of the outcome kinds "
+                         f"{', '.join(outcomes.NAMES)}")
+    return codes
+
+
+def decode_kinds(codes) -> np.ndarray:
+    """uint8 codes as outcome names (str array; "" for not computed).  Unknown codes: ValueError."""
+    codes = np.asarray(codes)
+    table = np.array(outcomes.NAMES + ("",) * (NOT_COMPUTED + 1 - len(outcomes.NAMES)), dtype="<U16")
+    known = np.isin(codes, _FLAGS["status"][0])
+    if not known.all():
+        raise ValueError(f"holds code {int(codes[~known].flat[0])}, not one of the known kinds "
+                         f"({', '.join(f'{v} {m}' for v, m in zip(_FLAGS['status'][0], _FLAGS['status'][1].split()))})")
+    return table[codes.astype(np.intp)]
 
 
 # The layout block of this docstring, stored in every file so that it describes itself.
@@ -207,21 +259,102 @@ def _describe(name, units):
     return text, _unit(unit, units), dims
 
 
-def _fsync(path):
-    fd = os.open(path, os.O_RDONLY)
+_fsync = fsync
+
+
+# ----------------------------------------------------------------- the attribute digest
+
+# Attributes HDF5's dimension scales keep (object references, rewritten by
+# attach_scale); the digest covers what they mean through the members' names.
+_SCALE_ATTRS = ("DIMENSION_LIST", "REFERENCE_LIST", "CLASS", "NAME", "_Netcdf4Dimid", "_Netcdf4Coordinates")
+
+
+def _canonical_value(value) -> bytes:
+    if isinstance(value, bytes):
+        return b"t" + value
+    if isinstance(value, str):
+        return b"t" + value.encode("utf-8", "surrogatepass")
+    arr = np.asarray(value)
+    if arr.dtype.kind in "OSU":
+        items = [v.decode("utf-8", "replace") if isinstance(v, bytes) else str(v) for v in arr.ravel().tolist()]
+        return b"T" + json.dumps([list(arr.shape), items]).encode()
+    return b"n" + arr.dtype.str.encode() + json.dumps(list(arr.shape)).encode() + arr.tobytes()
+
+
+def _attrs_items(obj):
+    for key in sorted(obj.attrs):
+        if key in _SCALE_ATTRS or key == DIGEST_ATTR:
+            continue
+        yield key, obj.attrs[key]
+
+
+def attrs_digest(group) -> str:
+    """SHA-256 of group ``group``'s canonical attributes, its datasets' attributes and its members' names."""
+    digest = hashlib.sha256()
+
+    def put(*parts):
+        for part in parts:
+            part = part if isinstance(part, bytes) else str(part).encode("utf-8", "surrogatepass")
+            digest.update(len(part).to_bytes(8, "little") + part)
+
+    for key, value in _attrs_items(group):
+        put("attr", key, _canonical_value(value))
+    for name in sorted(group):
+        obj = group.get(name, getlink=True)
+        if not isinstance(obj, h5py.HardLink):
+            put("link", name, type(obj).__name__)
+            continue
+        obj = group[name]
+        put("member", name, "dataset" if isinstance(obj, h5py.Dataset) else "group")
+        if isinstance(obj, h5py.Dataset):
+            put("dtype", obj.dtype.str, "shape", json.dumps(list(obj.shape)))
+            for key, value in _attrs_items(obj):
+                put("attr", key, _canonical_value(value))
+    return digest.hexdigest()
+
+
+def seal(f) -> None:
+    """Store every group's ``attrs_digest`` (the root included) as its ``attrs_sha256``.
+
+    Called by every writer as the last step before closing a file; a file
+    edited on purpose (with h5py) reads again only after ``seal`` of it.
+    """
+    groups = [f]
+    f.visititems(lambda name, obj: groups.append(obj) if isinstance(obj, h5py.Group) else None)
+    for g in groups:
+        g.attrs[DIGEST_ATTR] = attrs_digest(g)
+
+
+def check_digests(f, path) -> None:
+    """Every group's stored digest matches its attributes (format 4); one ValueError naming the group."""
+    groups = [f]
+    f.visititems(lambda name, obj: groups.append(obj) if isinstance(obj, h5py.Group) else None)
+    for g in groups:
+        where = "root attributes" if g.name == "/" else f"group {g.name}"
+        stored = g.attrs.get(DIGEST_ATTR)
+        if stored is None:
+            raise _bad(path, where, f"no {DIGEST_ATTR} (every group of a format-{FORMAT_VERSION} file has one: "
+                                    "a damaged or edited file)")
+        if str(stored) != attrs_digest(g):
+            raise _bad(path, where, f"the attributes, datasets or members do not match the stored {DIGEST_ATTR} "
+                                    "(a damaged or edited file)")
+
+
+def file_format(f, path) -> int:
+    """The file's ``format_version`` if this package reads it; else one ValueError naming the version that does."""
+    raw = f.attrs.get("format_version")
     try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def atomic_text(path, text):
-    tmp = f"{path}.tmp-{os.getpid()}"
-    with open(tmp, "w") as f:
-        f.write(text)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+        version = int(raw)
+    except (TypeError, ValueError):
+        raise _bad(path, "attribute 'format_version'", f"{raw!r} is not a format number") from None
+    if version in READABLE_FORMATS:
+        return version
+    if version > FORMAT_VERSION:
+        raise _bad(path, "attribute 'format_version'", f"format {version} is newer than this flonon_ti "
+                   f"({_package_version()}) reads (formats {READABLE_FORMATS[0]}-{FORMAT_VERSION}): upgrade flonon_ti")
+    raise _bad(path, "attribute 'format_version'", f"format {version} is older than this flonon_ti "
+               f"({_package_version()}) reads (formats {READABLE_FORMATS[0]}-{FORMAT_VERSION}); read it with "
+               f"the flonon_ti that wrote it ({f.attrs.get('version', 'unknown version')})")
 
 
 
@@ -291,6 +424,11 @@ def _as_stored(value):
 def read_strings(ds, rows=slice(None)) -> np.ndarray:
     """A string dataset (UTF-8 or, in older files, ASCII) as a numpy str array."""
     return np.asarray(ds.asstr()[rows], dtype=str)
+
+
+def read_kinds(ds, rows=slice(None)) -> np.ndarray:
+    """A ``status`` or ``flyer_status`` dataset as outcome names (str array; "" for not computed)."""
+    return _read_kinds(ds, ds.file.filename, rows)
 
 
 def write_array(group, name, data, units="", long_name="", compress=None):
@@ -389,6 +527,9 @@ class ResultGroupWriter:
         else:
             kwargs.update(_small_chunks(shape))
         fill = _FILL.get(dtype.kind)
+        leaf = name.rpartition("/")[2]
+        if leaf in CATEGORICAL and per_formation:
+            fill = NOT_COMPUTED                     # rows no chunk wrote: not computed
         if dtype.kind in "SU":
             # Variable-length UTF-8; HDF5 cannot checksum variable-length data.
             dtype, fill = h5py.string_dtype("utf-8"), None
@@ -403,9 +544,11 @@ class ResultGroupWriter:
         self._dims[name] = _dims_of(name, shape, dims, self._n_flyers)
         for key, value in _cf_attrs(text, unit, dtype).items():
             ds.attrs[key] = value
+        if leaf in _FLAGS and per_formation:
+            ds.attrs["flag_values"], ds.attrs["flag_meanings"] = _FLAGS[leaf]
         return ds
 
-    def _create(self, result: Result):
+    def _create(self, result):
         e = self.n_formations
         self._units = result.units
         a = self.root.attrs
@@ -425,25 +568,26 @@ class ResultGroupWriter:
         self.root.require_group("parameters")
 
     @staticmethod
-    def _rows(result: Result):
+    def _rows(result):
         """(dataset name, (E_slice, ...) array) of everything stored per formation."""
         yield "X", np.asarray(result.X, dtype="f8")
         yield "U", np.asarray(result.U, dtype="f8")
-        yield "status", np.asarray(result.status).astype(STATUS_DTYPE)
+        yield "status", encode_kinds(result.status)
         yield "failed", np.asarray(result.failed, dtype="u1")
         yield "invalid", np.asarray(result.invalid, dtype="u1")
         yield "event_time", np.asarray(result.event_time, dtype="f8")
         yield "event_flyer", np.asarray(result.event_flyer, dtype="i8")
         yield "n_alive", np.asarray(result.n_alive, dtype="i8")
-        yield "flyer_status", np.asarray(result.flyer_status).astype(STATUS_DTYPE)
+        yield "flyer_status", encode_kinds(result.flyer_status)
         yield "flyer_event_time", np.asarray(result.flyer_event_time, dtype="f8")
         for name, value in result.stats.items():
             yield f"stats/{name}", np.asarray(value, dtype="f8")
         for name, value in result.parameters.items():
             value = np.asarray(value)
-            yield f"parameters/{name}", value.astype("f8") if value.dtype.kind in "fiub" else value
+            # Integers (seeds: 64 bits) keep their type; a float64 would round them.
+            yield f"parameters/{name}", value.astype("f8") if value.dtype.kind in "fb" else value
 
-    def write(self, start: int, result: Result) -> None:
+    def write(self, start: int, result) -> None:
         """Store ``result`` (a slice of E_slice formations) in rows ``start:start + E_slice``."""
         if self._units is None:
             self._create(result)
@@ -498,6 +642,7 @@ class EnsembleWriter(ResultGroupWriter):
         self.tmp = f"{self.path}.tmp-{os.getpid()}"
         try:
             self.file = h5py.File(self.tmp, "w", rdcc_nbytes=_CACHE_BYTES, rdcc_w0=1.0)
+            self._fd = self.file.id.get_vfd_handle()        # for discard_file after a failed write
         except BaseException:
             with contextlib.suppress(FileNotFoundError):
                 os.remove(self.tmp)
@@ -509,16 +654,20 @@ class EnsembleWriter(ResultGroupWriter):
             self.file.attrs[key] = value
 
     def commit(self) -> None:
-        """Attach the dimension scales; close, fsync and rename the temporary file to ``path``."""
+        """Attach the dimension scales, seal the attributes; close, fsync and rename to ``path``."""
+        # Flush while the datasets are open: a full disk is an exception here,
+        # not an error that releasing a dataset would print and swallow.
+        self.file.flush()
         self.attach()
+        seal(self.file)
+        self.file.flush()           # a full disk shows here, where the file can still be closed cleanly
         self.file.close()
-        _fsync(self.tmp)
+        fsync(self.tmp)
         os.replace(self.tmp, self.path)
 
     def abort(self) -> None:
-        """Close and delete the temporary file."""
-        with contextlib.suppress(Exception):
-            self.file.close()
+        """Close and delete the temporary file (quietly: HDF5 cannot flush to a full disk)."""
+        discard_file(self.file, self._fd, self._handles)
         with contextlib.suppress(FileNotFoundError):
             os.remove(self.tmp)
 
@@ -537,6 +686,54 @@ class EnsembleWriter(ResultGroupWriter):
         return False
 
 
+def discard_file(f, fd=None, handles=None) -> None:
+    """Close h5py file ``f`` whose writes fail (disk full) for good, without a word from HDF5.
+
+    Closing flushes HDF5's caches; on a full disk that fails, and the library
+    tries again whenever an object of the file is released (printing its
+    error stack each time, and on some paths crashing the process).  So the
+    file's descriptor ``fd`` (:meth:`h5py.h5f.FileID.get_vfd_handle`, taken
+    when the file was opened) is first pointed at ``/dev/null``: the last
+    writes succeed into nothing, every object closes, and the caller removes
+    the temporary file.  ``handles`` (a dict of open datasets) is emptied
+    only then, since releasing a dataset flushes its chunk cache.
+    """
+    try:
+        if not f.id.valid:
+            return
+        if fd is None:
+            fd = f.id.get_vfd_handle()
+    except Exception:
+        return
+    null = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(null, int(fd))
+    except OSError:
+        pass
+    finally:
+        os.close(null)
+    with _hdf5_errors_silenced():
+        if handles is not None:
+            handles.clear()
+        with contextlib.suppress(Exception):
+            f.close()
+
+
+@contextlib.contextmanager
+def _hdf5_errors_silenced():
+    from h5py import _errors
+    silenced = getattr(_errors, "silence_errors", None)
+    unsilence = getattr(_errors, "unsilence_errors", None)
+    if silenced is None or unsilence is None:
+        yield
+        return
+    silenced()
+    try:
+        yield
+    finally:
+        unsilence()
+
+
 def root_attrs(f, kind: str) -> None:
     """The self-description every file the package writes starts with (kind: result, sweep, experiment)."""
     a = f.attrs
@@ -548,7 +745,7 @@ def root_attrs(f, kind: str) -> None:
     a["kind"] = kind
 
 
-def write_result_group(group, result: Result, *, trajectories: bool = True, attrs: dict | None = None) -> None:
+def write_result_group(group, result, *, trajectories: bool = True, attrs: dict | None = None) -> None:
     """Store ``result`` in an open h5py ``group`` in the layout a result file has at its root.
 
     ``trajectories=False`` keeps events, statistics and parameters and stores
@@ -566,7 +763,7 @@ def write_result_group(group, result: Result, *, trajectories: bool = True, attr
     writer.attach()
 
 
-def write_result(result: Result, path, attrs: dict | None = None, overwrite: bool = True) -> None:
+def write_result(result, path, attrs: dict | None = None, overwrite: bool = True) -> None:
     """Write ``result`` to ``path`` atomically (temporary file, fsync, rename).
 
     The output's lock is held while writing (see :mod:`flonon_ti.journal`):
@@ -575,7 +772,7 @@ def write_result(result: Result, path, attrs: dict | None = None, overwrite: boo
     ``FileExistsError``.  A missing folder, or a write that fails (disk full),
     is one :class:`~flonon_ti.journal.OutputError` line; nothing partial is left.
     """
-    from .journal import OutputLock, check_output, clean_output_temporaries, write_failure
+    from .files import OutputLock, check_output, clean_output_temporaries, write_failure
     path = os.fspath(path)
     check_output(path)                     # one line for a missing or unwritable folder
     with OutputLock(path):                 # never replaced under a sweep or run writing the same path
@@ -585,7 +782,7 @@ def write_result(result: Result, path, attrs: dict | None = None, overwrite: boo
         try:
             with EnsembleWriter(path, result.n_formations, attrs=attrs) as writer:
                 writer.write(0, result)
-        except (OSError, RuntimeError) as exc:
+        except WRITE_ERRORS as exc:
             # h5py reports a full disk at flush or close as RuntimeError; the writer removed its file.
             raise write_failure(path, exc) from None
 
@@ -593,9 +790,18 @@ def write_result(result: Result, path, attrs: dict | None = None, overwrite: boo
 # ----------------------------------------------------------------- reading (every byte checked)
 
 _REQUIRED_ATTRS = ("units", "geometry")
+# Format 4: what every root (and, first five, every Result group) must carry.
+_GROUP_ATTRS = ("units", "geometry", "n_formations", "n_flyers", "config")
+_ROOT_ATTRS = _GROUP_ATTRS + ("package", "version", "code_sha256", "format_version", "created", "kind",
+                              "time_unit", "length_unit", "speed_unit", "layout")
+_KINDS_OF_FILE = ("result", "sweep", "experiment")
+_GEOMETRIES = ("open", "cyclic")
 _PER_FORMATION = ("status", "event_time", "event_flyer", "n_alive")
 _PER_FLYER = ("flyer_status", "flyer_event_time")
 _STRINGS = ("status", "flyer_status")
+# parameters/<name>: (E, N) for flyer arguments, (E, N - 1) for bonds, (E,) for the rest.
+_FLYER_PARAMETERS = ("amplitude_ratio", "frequency_ratio", "mass_ratio", "phase", "mass", "amplitude", "frequency")
+_BOND_PARAMETERS = ("spacing",)
 
 
 def _bad(path, where, why):
@@ -615,6 +821,29 @@ def _where(g, name):
     return f"{g.name.rstrip('/')}/{name}"
 
 
+def _format_of(g) -> int:
+    try:
+        return int(g.file.attrs.get("format_version", FORMAT_VERSION))
+    except (TypeError, ValueError):
+        return FORMAT_VERSION
+
+
+def _read_kinds(ds, path, rows):
+    """A categorical dataset as outcome names: uint8 codes (format 4) or strings (format 3)."""
+    if _format_of(ds) >= 4:
+        if ds.dtype != np.uint8:
+            raise _bad(path, ds.name, f"expected outcome codes (uint8), found {ds.dtype}")
+        try:
+            return decode_kinds(ds[rows])
+        except ValueError as exc:
+            if str(exc).startswith("holds code"):
+                raise _bad(path, ds.name, f"{exc} (a damaged file)") from None
+            raise
+    if h5py.check_string_dtype(ds.dtype) is None and ds.dtype.kind != "S":
+        raise _bad(path, ds.name, f"expected strings, found {ds.dtype}")
+    return read_strings(ds, rows)
+
+
 def _read(f, name, path, rows=slice(None)):
     """Dataset ``name`` read in full (every Fletcher-32 checksum verified), or one ValueError naming it."""
     if name not in f or not isinstance(f[name], h5py.Dataset):
@@ -622,10 +851,8 @@ def _read(f, name, path, rows=slice(None)):
     ds = f[name]
     _storage_check(ds, path)
     try:
-        if name.rpartition("/")[2] in _STRINGS:
-            if h5py.check_string_dtype(ds.dtype) is None and ds.dtype.kind != "S":
-                raise _bad(path, ds.name, f"expected strings, found {ds.dtype}")
-            return read_strings(ds, rows)
+        if name.rpartition("/")[2] in _STRINGS and name.count("/") == 0:
+            return _read_kinds(ds, path, rows)
         if ds.dtype.kind not in "fiub":
             raise _bad(path, ds.name, f"expected numbers, found {ds.dtype}")
         return ds[rows] if ds.ndim else ds[()]
@@ -663,6 +890,52 @@ def _expect(path, name, shape, wanted, against):
         raise _bad(path, name, f"shape {tuple(shape)} does not fit {against} (expected {tuple(wanted)})")
 
 
+def _attr_where(g, key):
+    return f"attribute {key!r}" + ("" if g.name == "/" else f" of {g.name}")
+
+
+def _check_attrs(g, path, e, n) -> None:
+    """The attributes a reader relies on: present, of known values, agreeing with the data's shapes."""
+    fmt = _format_of(g)
+    required = (_ROOT_ATTRS if g.name == "/" else _GROUP_ATTRS) if fmt >= 4 else _REQUIRED_ATTRS
+    for key in required:
+        if key not in g.attrs:
+            raise _bad(path, _attr_where(g, key), "missing")
+    units = str(g.attrs["units"])
+    if units not in UNIT_NAMES:
+        raise _bad(path, _attr_where(g, "units"), f"{g.attrs['units']!r} is not one of {sorted(UNIT_NAMES)}")
+    geometry = str(g.attrs["geometry"])
+    if geometry not in _GEOMETRIES:
+        raise _bad(path, _attr_where(g, "geometry"), f"{geometry!r} is not one of {', '.join(_GEOMETRIES)}")
+    if fmt < 4:
+        return
+    for key, size in (("n_formations", e), ("n_flyers", n)):
+        value = g.attrs[key]
+        if np.ndim(value) or np.asarray(value).dtype.kind not in "iu" or int(value) != size:
+            raise _bad(path, _attr_where(g, key), f"{value!r} does not fit X's shape (expected {size})")
+    for key in ("config",):
+        try:
+            json.loads(str(g.attrs[key]))
+        except ValueError:
+            raise _bad(path, _attr_where(g, key), "not JSON") from None
+    if g.name == "/":
+        kind = str(g.attrs["kind"])
+        if kind not in _KINDS_OF_FILE:
+            raise _bad(path, _attr_where(g, "kind"), f"{kind!r} is not one of {', '.join(_KINDS_OF_FILE)}")
+        for key in ("time", "length", "speed"):
+            if str(g.attrs[f"{key}_unit"]) != UNIT_NAMES[units][key]:
+                raise _bad(path, _attr_where(g, f"{key}_unit"),
+                           f"{str(g.attrs[f'{key}_unit'])!r} is not the {units} unit {UNIT_NAMES[units][key]!r}")
+
+
+def _parameter_shape(name, e, n):
+    if name in _FLYER_PARAMETERS:
+        return ((e, n),)
+    if name in _BOND_PARAMETERS:
+        return ((e, max(n - 1, 0)),)
+    return ((e,), (e, n), (e, max(n - 1, 0)))
+
+
 def check_layout(g, path) -> None:
     """The Result layout of file or group ``g``: attributes and shapes agree (no data read)."""
     w = functools.partial(_where, g)
@@ -670,19 +943,21 @@ def check_layout(g, path) -> None:
         raise _bad(path, "attribute 'package'", "missing")
     for key in _REQUIRED_ATTRS:
         if key not in g.attrs:
-            raise _bad(path, f"attribute {key!r}" + ("" if g.name == "/" else f" of {g.name}"), "missing")
-    if str(g.attrs["units"]) not in UNIT_NAMES:
-        raise _bad(path, f"attribute 'units' of {g.name}", f"{g.attrs['units']!r} is not one of {sorted(UNIT_NAMES)}")
-    for name in ("t", "X", "U", "stats/t") + _PER_FORMATION + _PER_FLYER:
+            raise _bad(path, _attr_where(g, key), "missing")
+    names = ("t", "X", "U", "stats/t") + _PER_FORMATION + _PER_FLYER
+    if _format_of(g) >= 4:
+        names += ("failed", "invalid")
+    for name in names:
         if name not in g or not isinstance(g[name], h5py.Dataset):
             raise _bad(path, w(name), "missing")
     x = g["X"].shape
     if len(x) != 3:
         raise _bad(path, w("X"), f"shape {x}: expected (formations, saves, flyers)")
     e, nt, n = x
+    _check_attrs(g, path, e, n)
     _expect(path, w("t"), g["t"].shape, (nt,), "X's saves")
     _expect(path, w("U"), g["U"].shape, x, "X")
-    for name in _PER_FORMATION:
+    for name in _PER_FORMATION + tuple(k for k in ("failed", "invalid") if k in g):
         _expect(path, w(name), g[name].shape, (e,), "X's formations")
     for name in _PER_FLYER:
         _expect(path, w(name), g[name].shape, (e, n), "X's formations and flyers")
@@ -693,33 +968,125 @@ def check_layout(g, path) -> None:
             _expect(path, w(f"stats/{name}"), g["stats"][name].shape, (e, nw, n), "X and stats/t")
     for name in g.get("parameters", {}):
         shape = g["parameters"][name].shape
-        if not shape or shape[0] != e:
-            raise _bad(path, w(f"parameters/{name}"), f"shape {shape} does not have X's {e} formations first")
+        allowed = _parameter_shape(name, e, n)
+        if tuple(shape) not in allowed:
+            raise _bad(path, w(f"parameters/{name}"), f"shape {shape} does not fit X's {e} formations and "
+                                                     f"{n} flyers (expected {' or '.join(map(str, allowed))})")
 
 
-def _check_outcomes(g, path, result, rows) -> None:
+def _json_attr(g, key, path):
+    if key not in g.attrs:
+        raise _bad(path, _attr_where(g, key), "missing")
+    try:
+        return json.loads(str(g.attrs[key]))
+    except ValueError:
+        raise _bad(path, _attr_where(g, key), "not JSON") from None
+
+
+def _int_attr(g, key, path, low):
+    value = g.attrs.get(key)
+    if value is None:
+        raise _bad(path, _attr_where(g, key), "missing")
+    if np.ndim(value) or np.asarray(value).dtype.kind not in "iu" or int(value) < low:
+        raise _bad(path, _attr_where(g, key), f"{value!r} is not an integer >= {low}")
+    return int(value)
+
+
+def check_sweep(f, path, e, n) -> dict:
+    """The ``/sweep`` group of a file of ``e`` formations and ``n`` flyers: attributes, shapes, values.
+
+    Every dataset of the group is read (checksums verified).  Returns the
+    grid keys, grid shape, repeats and axes for the reader.
+    """
+    s = f["sweep"]
+    where = functools.partial(_where, s)
+    keys, shape = _json_attr(s, "grid_keys", path), _json_attr(s, "grid_shape", path)
+    if not (isinstance(keys, list) and all(isinstance(k, str) for k in keys)):
+        raise _bad(path, _attr_where(s, "grid_keys"), f"{keys!r} is not a list of names")
+    if not (isinstance(shape, list) and len(shape) == len(keys)
+            and all(isinstance(m, int) and not isinstance(m, bool) and m >= 1 for m in shape)):
+        raise _bad(path, _attr_where(s, "grid_shape"), f"{shape!r} does not give a length >= 1 for each of "
+                                                       f"the {len(keys)} grid keys")
+    random = _json_attr(s, "random", path)
+    if not isinstance(random, dict):
+        raise _bad(path, _attr_where(s, "random"), "not a JSON object of draws")
+    repeats = _int_attr(s, "repeats", path, 1)
+    n_chunks = _int_attr(s, "n_chunks", path, 1)
+    chunk_size = _int_attr(s, "chunk_size", path, 1)
+    if "seed" not in s.attrs:
+        raise _bad(path, _attr_where(s, "seed"), "missing")
+    points = int(np.prod(shape, dtype=np.int64)) if keys else 1
+    if points * repeats != e:
+        raise _bad(path, _attr_where(s, "grid_shape"), f"{shape} x {repeats} repeats is not the file's {e} formations")
+    axes = {}
+    for key, m in zip(keys, shape):
+        name = f"axes/{key}"
+        if name not in s:
+            raise _bad(path, where(name), "missing")
+        if s[name].ndim not in (1, 2) or s[name].shape[0] != m:
+            raise _bad(path, where(name), f"shape {s[name].shape} does not fit grid_shape's {m} values")
+        axes[key] = _read(s, name, path)
+        if f"grid/{key}" in s and s[f"grid/{key}"].shape != (e,) + s[name].shape[1:]:
+            _expect(path, where(f"grid/{key}"), s[f"grid/{key}"].shape, (e,) + s[name].shape[1:],
+                    f"{e} formations and axes/{key}")
+    for name in s.get("axes", {}):
+        if name not in keys and not s["axes"][name].is_scale:
+            raise _bad(path, where(f"axes/{name}"), "not one of the grid keys")
+    for name in s.get("grid", {}):
+        if name not in keys:
+            raise _bad(path, where(f"grid/{name}"), "not one of the grid keys")
+    for name in s.get("random", {}):
+        if name not in random:
+            raise _bad(path, where(f"random/{name}"), "not one of the draws of attribute 'random'")
+        allowed = _parameter_shape(name, e, n) if "[" not in name else ((e,),)
+        if tuple(s["random"][name].shape) not in allowed + ((e,),):
+            raise _bad(path, where(f"random/{name}"), f"shape {s['random'][name].shape} does not fit "
+                                                      f"{e} formations (expected {' or '.join(map(str, allowed))})")
+    for name, wanted in (("point", (e,)), ("repeat", (e,)), ("chunk_start", (n_chunks + 1,)),
+                         ("done", (n_chunks,)), ("chunk_pid", (n_chunks,)), ("chunk_rss_bytes", (n_chunks,)),
+                         ("chunk_snode_trees", (n_chunks,)), ("chunk_seconds", (n_chunks,))):
+        if name not in s:
+            raise _bad(path, where(name), "missing")
+        _expect(path, where(name), s[name].shape, wanted, f"the sweep's {e} formations in {n_chunks} chunks")
+    point, repeat = _read(s, "point", path), _read(s, "repeat", path)
+    index = np.arange(e)
+    if not (np.array_equal(point, index // repeats) and np.array_equal(repeat, index % repeats)):
+        raise _bad(path, where("point"), "point and repeat are not formation // repeats and % repeats")
+    start = _read(s, "chunk_start", path)
+    if start[0] != 0 or start[-1] != e or np.any(np.diff(start) <= 0) or np.any(np.diff(start) > chunk_size):
+        raise _bad(path, where("chunk_start"), f"not increasing chunk boundaries from 0 to {e} "
+                                               f"(chunks of at most {chunk_size})")
+    done = _read(s, "done", path)
+    if not np.isin(done, (0, 1)).all():
+        raise _bad(path, where("done"), "holds values other than 0 and 1")
+    verify_datasets(s, path)
+    return {"keys": keys, "shape": shape, "repeats": repeats, "axes": axes, "point": point}
+
+
+def _check_outcomes(g, path, fields, rows) -> None:
     """Every status is a known kind; stored ``failed``/``invalid`` must be what ``status`` says."""
-    from .outcomes import NAMES
-    known = set(NAMES) | {""}              # "": a formation not computed (a sweep's missing chunk)
+    known = set(outcomes.NAMES) | {""}      # "": a formation not computed (a sweep's missing chunk)
     for name in ("status", "flyer_status"):
-        unknown = sorted(set(np.unique(getattr(result, name)).tolist()) - known)
+        unknown = sorted(set(np.unique(fields[name]).tolist()) - known)
         if unknown:
             raise _bad(path, _where(g, name), f"holds {unknown[0]!r}, not one of the known kinds "
-                                              f"{', '.join(NAMES)} (a damaged file)")
+                                              f"{', '.join(outcomes.NAMES)} (a damaged file)")
     for name in ("failed", "invalid"):
         if name not in g:
-            continue                  # an older file: derived from status
+            continue                  # a format-3 file: derived from status
         stored = _read(g, name, path, rows)
-        if np.shape(stored) != np.shape(result.status):
+        if np.shape(stored) != np.shape(fields["status"]):
             raise _bad(path, _where(g, name), f"shape {np.shape(stored)} does not fit status")
-        if not np.array_equal(np.asarray(stored) != 0, getattr(result, name)):
+        derived = (outcomes.is_failed if name == "failed" else outcomes.is_invalid)(fields["status"])
+        if not np.array_equal(np.asarray(stored) != 0, derived):
             raise _bad(path, _where(g, name), "disagrees with status (a damaged file)")
 
 
-def _result_from(g, path, rows=slice(None)) -> Result:
+def _fields_from(g, path, rows=slice(None)) -> dict:
+    """The keyword arguments of :class:`~flonon_ti.result.Result` stored in group ``g``, every one checked."""
     check_layout(g, path)
     stats = {name: _read(g, f"stats/{name}", path, rows) for name in g["stats"] if name != "t"}
-    result = Result(
+    fields = dict(
         t=_read(g, "t", path), X=_read(g, "X", path, rows), U=_read(g, "U", path, rows),
         status=_read(g, "status", path, rows),
         event_time=_read(g, "event_time", path, rows), event_flyer=_read(g, "event_flyer", path, rows),
@@ -730,8 +1097,8 @@ def _result_from(g, path, rows=slice(None)) -> Result:
         parameters={name: _read(g, f"parameters/{name}", path, rows) for name in g.get("parameters", {})},
         config=str(g.attrs.get("config", "")),
     )
-    _check_outcomes(g, path, result, rows)
-    return result
+    _check_outcomes(g, path, fields, rows)
+    return fields
 
 
 def result_groups(f) -> list[str]:
@@ -761,7 +1128,8 @@ def open_flonon_file(path) -> h5py.File:
     """Open ``path`` read-only as a file this package wrote, or raise one line saying why not.
 
     Raises FileNotFoundError for a missing path and ValueError for a file that
-    is not HDF5 or has no ``package="flonon_ti"`` attribute.
+    is not HDF5, has no ``package="flonon_ti"`` attribute or has a format
+    this version does not read (the message names the version that does).
     """
     path = os.fspath(path)
     if not os.path.exists(path):
@@ -770,38 +1138,90 @@ def open_flonon_file(path) -> h5py.File:
         f = h5py.File(path, "r")
     except OSError as exc:
         raise ValueError(f"{path}: not an HDF5 file ({' '.join(str(exc).split())})") from None
-    if f.attrs.get("package") != "flonon_ti":
+    try:
+        try:
+            package = f.attrs.get("package")
+        except (OSError, RuntimeError) as exc:
+            raise _bad(path, "root attributes", f"cannot be read ({' '.join(str(exc).split())})") from None
+        if package != "flonon_ti":
+            raise ValueError(f"{path}: not a flonon_ti file (no package='flonon_ti' attribute)")
+        file_format(f, path)
+    except BaseException:
         f.close()
-        raise ValueError(f"{path}: not a flonon_ti file (no package='flonon_ti' attribute)")
+        raise
     return f
 
 
-def load(path, group: str | None = None) -> Result:
-    """Read a result, sweep or experiment file back into a :class:`Result` (all formations).
+def older_format_note(path) -> str:
+    """The one-line note a format-3 file gets (no attribute digest)."""
+    return (f"{path}: format 3 (written before format {FORMAT_VERSION}) carries no attribute digest and stores "
+            "outcomes as strings: its attributes are not verified")
 
-    An experiment file (``flonon reproduce``) holds named Results as groups:
-    with one, it is returned; with several, name it with ``group`` (e.g.
-    ``"ensemble"`` or ``"dc/result"``).  Every dataset read is checked
-    (Fletcher-32 where stored), shapes are checked against each other and
-    external storage is refused.
+
+def check_file(f, path) -> None:
+    """What holds for the whole file: every group's digest (format 4), else the one-line note (a warning)."""
+    if file_format(f, path) >= 4:
+        check_digests(f, path)
+    else:
+        import warnings
+        warnings.warn(older_format_note(path), OlderFormatWarning, stacklevel=3)
+
+
+def _load(f, path, group):
+    kind = f.attrs.get("kind")
+    sweep = None
+    if kind == "experiment":
+        name = pick_result_group(f, path, group)
+        result = _fields_from(f[name], path)
+    else:
+        if group not in (None, "", "/"):
+            raise ValueError(f"{path}: a {kind or 'result'} file holds one Result at its root; "
+                             f"it has no group {group!r}")
+        name, result = "", _fields_from(f, path)
+        if kind == "sweep" or "sweep" in f:
+            if "sweep" not in f or not isinstance(f["sweep"], h5py.Group):
+                raise _bad(path, "/sweep", "missing (the file's kind is sweep)")
+            e, _, n = np.shape(result["X"])
+            sweep = check_sweep(f, path, e, n)
+    try:
+        check_file(f, path)
+    except (OSError, RuntimeError) as exc:
+        raise _bad(path, "attributes", f"cannot be read ({' '.join(str(exc).split())})") from None
+    return name, result, sweep
+
+
+def read(path, group: str | None = None, every_dataset: bool = False):
+    """The one validated reader of the package's files: ``(group name or "", fields, sweep)``.
+
+    ``fields`` are the keyword arguments of :class:`~flonon_ti.result.Result`
+    (:func:`flonon_ti.result.load` makes the Result), every one checked:
+    Fletcher-32, outcome codes against the known kinds, shapes against each
+    other (``parameters/*`` and ``/sweep/*`` too), every group's attribute
+    digest; external storage refused.  ``sweep`` is the checked ``/sweep``
+    summary (``check_sweep``) or None.  ``every_dataset`` reads every
+    other dataset of the file too (``flonon info``, ``flonon plot``).  An
+    experiment file with several Results and no ``group`` is checked group
+    by group and gives ``(None, None, None)``.  A format-3 file (no digest)
+    is read with an :class:`OlderFormatWarning`.
 
     Raises
     ------
     ValueError
-        One line naming the file and the dataset or attribute, for any
-        malformed, corrupted or foreign file, or naming the Result groups
-        when ``group`` is missing or unknown.
+        One line naming the file and the dataset, attribute or group.
     FileNotFoundError
         If ``path`` does not exist.
     """
     path = os.fspath(path)
     with open_flonon_file(path) as f:
-        if f.attrs.get("kind") == "experiment":
-            return _result_from(f[pick_result_group(f, path, group)], path)
-        if group not in (None, "", "/"):
-            raise ValueError(f"{path}: a {f.attrs.get('kind', 'result')} file holds one Result at its root; "
-                             f"it has no group {group!r}")
-        return _result_from(f, path)
+        if every_dataset and f.attrs.get("kind") == "experiment" and group is None and len(result_groups(f)) != 1:
+            for name in result_groups(f):
+                _load(f, path, name)
+            found = (None, None, None)
+        else:
+            found = _load(f, path, group)
+        if every_dataset:
+            verify_datasets(f, path)
+    return found
 
 
 code_fingerprint()      # at import: the fingerprint of the code this process actually loaded

@@ -309,7 +309,7 @@ def load_sweep(path) -> SweepResult:
     """Read a sweep file (from ``flonon sweep`` or :func:`sweep`) into a :class:`SweepResult`."""
     import h5py
 
-    from .store import load
+    from .result import load
     path = os.fspath(path)
     result = load(path)
     with h5py.File(path, "r") as f:

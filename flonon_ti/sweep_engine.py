@@ -58,9 +58,10 @@ import numpy as np
 from . import backend
 from .config import FLYER_KEYS, FORMATION_KEYS, Config, ConfigError, PhysicsSpec, SweepSpec
 from .params import PARAMETERS, build_problem, keys_of
-from .journal import Journal, LockedError, OutputError, check_output
+from .files import WRITE_ERRORS, LockedError, OutputError, check_output, write_failure
+from .journal import Journal
 from .diagnostics import physics_attrs, rss_bytes, snode_trees
-from .store import EnsembleWriter, code_fingerprint, read_strings
+from .store import EnsembleWriter, code_fingerprint, read_kinds
 
 __all__ = ["Plan", "plan_sweep", "run_sweep", "run_chunk", "SweepError", "SweepInterrupted",
            "default_chunk_size", "close_local_cluster", "formation_seeds", "SEED_RULE"]
@@ -659,9 +660,8 @@ def _merge(plan, journal, out, quiet):
     bar = _bar(n, 0, quiet or n < 20, "merging", "chunk")
     try:
         _write_merged(plan, journal, out, attrs, diag, bar)
-    except OSError as exc:       # disk full, I/O error: the writer removed its temporary file
-        raise OutputError(f"writing {out!r} failed: {exc.strerror or ' '.join(str(exc).split())}; "
-                          "the partial file was removed and " + _resume_hint(plan, journal, "")) from None
+    except WRITE_ERRORS as exc:   # disk full (h5py: RuntimeError at flush or close): the writer removed its file
+        raise write_failure(out, exc, _resume_hint(plan, journal, "")) from None
     finally:
         bar.close()
 
@@ -818,8 +818,8 @@ def _run_pending(plan, journal, *, workers, scheduler, arch, quiet, keep_cluster
     except KeyboardInterrupt:
         raise SweepInterrupted(_resume_hint(plan, journal, "interrupted")) from None
     except OSError as exc:
-        raise OutputError(f"writing the journal of {journal.out_path!r} failed: {exc.strerror or exc}; "
-                          + _resume_hint(plan, journal, "")) from None
+        raise OutputError(f"writing the journal of {journal.out_path!r} failed: "
+                          f"{exc.strerror or ' '.join(str(exc).split())}; " + _resume_hint(plan, journal, "")) from None
     except BaseException:
         if not journal.done():
             journal.remove()     # e.g. no scheduler: nothing finished, so nothing blocks the next run
@@ -840,5 +840,5 @@ def _resume_hint(plan, journal, what):
 def _status_counts(path) -> dict:
     import h5py
     with h5py.File(path, "r") as f:
-        kinds, counts = np.unique(read_strings(f["status"]), return_counts=True)
+        kinds, counts = np.unique(read_kinds(f["status"]), return_counts=True)
     return {str(k): int(c) for k, c in zip(kinds, counts)}

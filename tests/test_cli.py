@@ -304,8 +304,7 @@ def test_plot_names_an_out_of_range_formation_and_skips_empty_ones(tmp_path, cap
     res.to_hdf5(path)
     status, out, err = flonon("plot", path, "--formation", 99)
     assert status == 2 and err.strip() == f"flonon: error: plot: --formation 99 is out of range: {path} has formations 0..1"
-    with h5py.File(path, "r") as f:
-        assert cli._pick_formation(f, None, path, np) == 1       # the first formation with data
+    assert cli._pick_formation(fl.load(path), None, path, np) == 1       # the first formation with data
     status, out, err = flonon("plot", path, "-o", tmp_path / "r.png")
     assert status == 0 and os.path.getsize(tmp_path / "r.png") > 0
     import matplotlib.image
@@ -352,7 +351,7 @@ def test_info_load_and_plot_read_a_reproduce_file(tmp_path, capsys, monkeypatch,
     status, text, err = flonon("info", h5)
     assert status == 0 and err == "", err
     lines = text.splitlines()
-    assert lines[0].startswith(f"{h5}: flonon_ti ") and " experiment file (format 3), created " in lines[0]
+    assert lines[0].startswith(f"{h5}: flonon_ti ") and " experiment file (format 4), created " in lines[0]
     assert "  experiment: two (Fig. 0), quick size" in lines
     assert "  parameters:" in lines and "    masses = [0.16, 0.3]" in lines
     assert "    /pairs: formations: 2, flyers: 2, saves: 11, units: dimensionless; status: ok 2" in lines

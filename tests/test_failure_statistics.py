@@ -70,11 +70,8 @@ def test_a_damaged_status_or_failed_flag_is_refused(four, tmp_path):
         fl.load(path)
     four.to_hdf5(path)
     with h5py.File(path, "r+") as f:
-        status = f["status"].asstr()[()].astype(object)
-        status[0] = "nk"                           # a flipped bit that still decodes
-        del f["status"]
-        f.create_dataset("status", data=status, dtype=h5py.string_dtype())
-    with pytest.raises(ValueError, match="'nk', not one of the known kinds"):
+        f["status"][0] = 200                       # a code no kind has, under a valid checksum
+    with pytest.raises(ValueError, match="code 200, not one of the known kinds"):
         fl.load(path)
 
 

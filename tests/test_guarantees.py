@@ -284,7 +284,7 @@ def test_disk_full_keeps_finished_chunks_and_leaves_no_partial_file(tmp_path, ca
         try:
             big = "n_flyers = 8\nt_end = 100.0\ndt = 0.01\nsave_every = 0.01\n"
             one_line_error(run("run", write(tmp_path, big, "big.toml"), "-o", small / "x.h5", "--quiet"),
-                           "MiB free")
+                           "262 KB free")
             assert os.listdir(small) == []
         finally:
             subprocess.run(["umount", str(small)])
@@ -340,4 +340,7 @@ def test_info_names_the_physics_a_file_was_made_with(good_file, tmp_path):
               "args": {"gain": 0.5}, "sha256": "ab" * 32}
     with h5py.File(named, "r+") as f:
         f.attrs["physics"] = json.dumps(record)
+    one_line_error(run("info", named), "attrs_sha256")          # an edited attribute: refused ...
+    with h5py.File(named, "r+") as f:
+        fl.store.seal(f)                                         # ... until the file is sealed again
     assert "physics: laws.py:Damped (class Damped(gain=0.5) from /x/laws.py" in run("info", named).stdout

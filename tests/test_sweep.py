@@ -22,6 +22,7 @@ import pytest
 import flonon_ti as fl
 from flonon_ti.config import ConfigError, parse_config
 from flonon_ti.params import build_problem
+from flonon_ti.store import read_kinds
 from flonon_ti.sweep_engine import SweepError, plan_sweep, run_sweep
 import flonon_ti.sweep_engine as sweep_module  # noqa: E402
 
@@ -105,12 +106,12 @@ def assert_file_equals_result(path, ref):
     with h5py.File(path, "r") as f:
         assert_same(f["t"][()], ref.t, "t")
         for name in RESULT_DATASETS:
-            value = f[name].asstr()[()].astype(str) if name == "status" else f[name][()]
+            value = read_kinds(f[name]) if name == "status" else f[name][()]
             assert_same(np.asarray(value), np.asarray(getattr(ref, name)), name)
         for name, value in ref.stats.items():
             assert_same(f["stats"][name][()], value, f"stats/{name}")
         for name, value in ref.parameters.items():
-            assert_same(f["parameters"][name][()], np.asarray(value, dtype=float), f"parameters/{name}")
+            assert_same(f["parameters"][name][()], np.asarray(value), f"parameters/{name}")  # seeds: exact
 
 
 def reference(text):

@@ -6,6 +6,7 @@ import pytest
 
 import flonon_ti as fl
 from flonon_ti.config import parse_config
+from flonon_ti.outcomes import NAMES
 from flonon_ti.runs import run_config
 
 xr = pytest.importorskip("xarray")
@@ -46,6 +47,12 @@ def sweep_file(tmp_path_factory):
     return path, res
 
 
+def flag_names(var):
+    """A CF flag variable's values as their meanings, read from its own attributes only."""
+    meanings = dict(zip(np.asarray(var.attrs["flag_values"]).tolist(), var.attrs["flag_meanings"].split()))
+    return [meanings[v] for v in np.asarray(var.values).ravel().tolist()]
+
+
 def no_phony(ds):
     assert not [d for d in ds.dims if str(d).startswith("phony_dim")], dict(ds.sizes)
 
@@ -59,7 +66,8 @@ def test_run_file_has_named_dims_units_and_strings(run_file):
         assert ds.U.attrs["units"] == "A f" and ds.event_flyer.attrs["units"] == "1"
         assert "t" in ds.coords and ds.t.dims == ("time",) and ds.t.attrs["units"] == "leader flapping periods"
         np.testing.assert_allclose(ds.t.values, np.arange(11) * 0.1, rtol=0, atol=1e-12)
-        assert ds.status.values.tolist() == ["ok", "ok"]            # str, not bytes
+        assert flag_names(ds.status) == ["ok", "ok"]                # CF flags name the codes
+        assert ds.status.dtype == np.uint8 and ds.flyer_status.dims == ("formation", "flyer")
         assert np.array_equal(ds.X.values, res.X, equal_nan=True)
         assert "long_name" in ds.X.attrs
     tree = xr.open_datatree(path, engine="h5netcdf")
@@ -79,9 +87,10 @@ def test_every_dataset_is_checksummed_and_h5py_reads_it(run_file):
     with h5py.File(path, "r") as f:
         f.visititems(lambda name, obj: plain.append(name)
                      if isinstance(obj, h5py.Dataset) and not obj.fletcher32 else None)
-        assert f["status"].asstr()[()].tolist() == ["ok", "ok"]
+        assert f["status"][()].tolist() == [NAMES.index("ok")] * 2        # codes
+        assert f["status"].attrs["flag_meanings"].split()[:6] == list(NAMES)
         assert f["X"].dims[2].label == "flyer" and f["parameters/spacing"].dims[1].label == "bond"
-    assert plain == ["flyer_status", "status"]          # HDF5 cannot checksum variable-length strings
+    assert plain == []                                  # outcome codes are checksummed like the rest
     back = fl.load(path)
     assert back.status.tolist() == ["ok", "ok"] and np.array_equal(back.X, res.X, equal_nan=True)
 
@@ -98,7 +107,7 @@ def test_sweep_file_has_its_axes_as_coordinates(sweep_file):
     assert tree["sweep/random"].ds.phase.dims == ("formation", "flyer")
     assert tree["sweep/grid"].ds.spacing.values.tolist() == [1.2] * 6 + [1.3] * 6
     root = tree.ds
-    assert root.X.dims == ("formation", "time", "flyer") and root.status.dtype.kind in "OU"
+    assert root.X.dims == ("formation", "time", "flyer") and root.status.dtype == np.uint8
     for node in tree.subtree:
         no_phony(node.ds)
     tree.close()
@@ -148,7 +157,7 @@ def test_experiment_file_has_named_dims_units_and_result_groups(experiment_file)
     runs = tree["runs"].ds
     assert dict(runs.sizes) == {"formation": 3, "time": 6, "flyer": 2}
     assert runs.X.dims == ("formation", "time", "flyer") and runs.X.attrs["units"] == "leader amplitudes A"
-    assert "t" in runs.coords and runs.status.values.tolist() == ["ok"] * 3
+    assert "t" in runs.coords and flag_names(runs.status) == ["ok"] * 3
     assert tree["runs/stats"].ds.S_mean.dims == ("formation", "window", "flyer")
     twin = tree["twin/result"].ds
     assert dict(twin.sizes) == {"formation": 1, "time": 0, "flyer": 3}       # trajectories dropped
@@ -194,8 +203,7 @@ def test_experiment_file_reads_like_the_package_files_in_h5py(experiment_file):
         unchecked = []
         f.visititems(lambda name, obj: unchecked.append(name)
                      if isinstance(obj, h5py.Dataset) and obj.ndim and not obj.fletcher32 else None)
-        assert sorted(unchecked) == ["runs/flyer_status", "runs/status", "summary/label",
-                                     "twin/result/flyer_status", "twin/result/status"]
+        assert sorted(unchecked) == ["summary/label"]          # a variable-length string of the experiment
         for name in ("runs", "twin/result"):           # the same layout a result file has at its root
             assert layout(f[name]) == ROOT_LAYOUT, name
             assert f[name].attrs["kind"] == "result" and f[name].attrs["units"] == "dimensionless"
