@@ -39,8 +39,12 @@ Parameter choices (the paper is silent)
     of those points to 2000 periods change nothing (N_max = 4).  The file keeps
     N_max at 200 periods too; ``nmax_converged_fraction`` is the share of
     points that did not change in the second half.
-    dt = 0.01 periods (AB4; N_max is the same with dt = 0.005 except at a few
-    points with M* < 0.1, where the chain is chaotic and N_max moves by 1-2).
+    dt = 0.01 periods (AB4).  On this map N_max is the same at dt = 0.005 in
+    every cell with M* < 0.12, the sensitive ones (``experiments/nmax_protocols.py``),
+    and the dt/2 run of ``experiments/PAPER.md`` gives every headline key
+    unchanged.  On the finer 64 x 64 map of :mod:`experiments.nmax_fine`,
+    dt = 0.005 changes 14 of its 576 cells with M* < 0.12 (7 up, 7 down, by
+    up to 3): there the chain is chaotic.
 
     python -m flonon_ti.experiments.nmax  (or: flonon reproduce nmax -o out)
 """

@@ -18,7 +18,9 @@ Theory overlay
 
 Small masses
     The map reaches 10-13 at M* < 0.12 at isolated, parameter-sensitive
-    points; the headline gives the distribution there (``small_m_*``) and
+    points (dt = 0.005 changes 14 of those 576 cells, 7 up and 7 down, by up
+    to 3: ``experiments/nmax_protocols.py``, which also runs the other
+    protocols); the headline gives the distribution there (``small_m_*``) and
     the largest value on every sub-grid of stride ``COARSE_STRIDE`` (16 x 13
     points, as coarse as the ``nmax`` map), ``coarse_*``.
 
