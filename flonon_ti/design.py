@@ -43,7 +43,8 @@ from typing import Any, Callable
 
 import numpy as np
 
-__all__ = ["Variable", "Objective", "OBJECTIVES", "Design", "optimise", "load", "evaluate"]
+__all__ = ["Variable", "Objective", "OBJECTIVES", "Design", "optimise", "load", "evaluate", "coordinates",
+           "design_arguments", "group_lifetimes", "mean_interval"]
 
 # Streams drawn from SeedSequence(seed, spawn_key=(PURPOSE, ...)): realisations of a generation,
 # the fresh evaluation, the optimiser's own normals.
@@ -160,7 +161,12 @@ def _per_flyer(value, count, what, var):
     return arr
 
 
-def _coordinates(variables, n_flyers) -> _Coordinates:
+def coordinates(variables, n_flyers) -> _Coordinates:
+    """The D coordinates of ``variables`` in a chain of ``n_flyers``: names, flyers, bounds, initial mean.
+
+    The record's ``to_physical(unit)`` maps (..., D) points of [0, 1]^D to the
+    arguments' units and ``to_unit`` back.  Bad variables raise one-line ValueErrors.
+    """
     if isinstance(variables, Variable):
         variables = [variables]
     variables = list(variables)
@@ -249,7 +255,7 @@ class Objective:
     truncate_only: bool = False
 
 
-def _mean_interval(values, level=0.95):
+def mean_interval(values, level=0.95):
     """Mean, Student-t interval and count of the finite ``values``."""
     from scipy.stats import t as student
 
@@ -286,7 +292,7 @@ def _score_size(result, candidate, n_candidates, level=0.95):
 
 
 def _summary_size(result, level=0.95):
-    return _mean_interval(_cohesive(result), level)
+    return mean_interval(_cohesive(result), level)
 
 
 def _score_fraction(result, candidate, n_candidates, level=0.95):
@@ -588,7 +594,7 @@ def optimise(variables, objective="cohesive_size", *, simulate_kwargs, candidate
                          "from its own seed")
     base.setdefault("save_every", None)
     n_flyers = int(base.get("n_flyers", 2))
-    coords = _coordinates(variables, n_flyers)
+    coords = coordinates(variables, n_flyers)
     ready, objective_name = _objective(objective, base)
     options = dict(objective_options or {})
     if ready is None and options:
@@ -657,7 +663,7 @@ def evaluate(variables, design, objective="cohesive_size", *, simulate_kwargs, r
     base = dict(simulate_kwargs)
     base.setdefault("save_every", None)
     n_flyers = int(base.get("n_flyers", 2))
-    coords = _coordinates(variables, n_flyers)
+    coords = coordinates(variables, n_flyers)
     ready, _ = _objective(objective, base)
     designs = np.atleast_2d(np.asarray(design, float))
     return _evaluate(coords, designs, base, n_flyers, realisations, _seeds(seed, _FRESH, 0, realisations), ready,

@@ -129,3 +129,15 @@ def test_missing_pycma_names_the_extra(monkeypatch):
     monkeypatch.setitem(sys.modules, "cma", None)        # import cma now raises ImportError
     with pytest.raises(ImportError, match=r"flonon_ti\[design\]"):
         design.optimise(design.Variable("phase", 2, 0.0, 1.0), simulate_kwargs=GUSTY, generations=1)
+
+
+def test_median_lifetime_is_the_event_time_of_identical_formations():
+    # No randomness: every realisation of the pair collides at the same time, so the median is that time.
+    pushed = dict(n_flyers=2, t_end=20.0, spacing=7 / 6, forcing=(fl.DC(2, 0.8),))
+    plain = fl.simulate(**pushed, save_every=None)
+    assert plain.status[0] == "collision"
+    scores, summaries = design.evaluate(design.Variable("phase", 2, -0.5, 0.5), [0.0], "median_lifetime",
+                                        simulate_kwargs=pushed, realisations=3)
+    assert scores[0] == pytest.approx(plain.event_time[0], rel=1e-12)
+    value, lower, upper, n = summaries[0]
+    assert n == 3 and lower <= value <= upper
