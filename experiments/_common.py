@@ -190,28 +190,35 @@ def output_file(path, *, experiment, figure, quick, parameters, description, uni
 
     path = os.fspath(path)
     tmp = f"{path}.tmp-{os.getpid()}"
-    key = None
+    key = f = fd = None
     try:
-        with h5py.File(tmp, "w") as f:
-            key = f.filename
-            _PENDING[key] = {}
-            store.root_attrs(f, "experiment")
-            f.attrs["layout"] = EXPERIMENT_LAYOUT + store.LAYOUT
-            f.attrs["experiment"] = experiment
-            f.attrs["figure"] = figure
-            f.attrs["paper"] = "Mavroyiakoumou, Wu, Ristroph: Modeling flying formations as flow-mediated matter"
-            f.attrs["quick"] = bool(quick or smoke)
-            f.attrs["size"] = size_name(quick, smoke)
-            f.attrs["units"] = units
-            f.attrs["parameters"] = json.dumps(_jsonable(parameters), sort_keys=True)
-            f.attrs["description"] = description
-            if runtime_s is not None:
-                f.attrs["runtime_s"] = float(runtime_s)
-            yield f
-            _attach_scales(f, _PENDING[key])
-            store.seal(f)                  # every group's attributes under their digest
+        f = h5py.File(tmp, "w")
+        fd = f.id.get_vfd_handle()              # for store.discard_file after a failed write
+        key = f.filename
+        _PENDING[key] = {}
+        store.root_attrs(f, "experiment")
+        f.attrs["layout"] = EXPERIMENT_LAYOUT + store.LAYOUT
+        f.attrs["experiment"] = experiment
+        f.attrs["figure"] = figure
+        f.attrs["paper"] = "Mavroyiakoumou, Wu, Ristroph: Modeling flying formations as flow-mediated matter"
+        f.attrs["quick"] = bool(quick or smoke)
+        f.attrs["size"] = size_name(quick, smoke)
+        f.attrs["units"] = units
+        f.attrs["parameters"] = json.dumps(_jsonable(parameters), sort_keys=True)
+        f.attrs["description"] = description
+        if runtime_s is not None:
+            f.attrs["runtime_s"] = float(runtime_s)
+        yield f
+        _attach_scales(f, _PENDING[key])
+        store.seal(f)                      # every group's attributes under their digest
+        f.flush()                          # a full disk raises here, while the file can still be discarded
+        f.close()
         store.fsync(tmp)
         os.replace(tmp, path)
+    except BaseException:
+        if f is not None:
+            store.discard_file(f, fd)      # no HDF5 error storm from a file that cannot be flushed
+        raise
     finally:
         _PENDING.pop(key, None)
         if os.path.exists(tmp):

@@ -130,24 +130,36 @@ def _size(quick, size):
     return size
 
 
-def reproduce(name: str, out_dir, quick: bool = False, size: str | None = None) -> dict:
+def reproduce(name: str, out_dir, quick: bool = False, size: str | None = None, reuse: bool = False) -> dict:
     """Run experiment ``name``; write DIR/NAME.{h5,png,json}; return the headline numbers.
 
     ``size`` ("full", "quick" or "smoke") overrides ``quick``; an experiment
-    without a smoke size of its own runs its quick size for "smoke".
+    without a smoke size of its own runs its quick size for "smoke".  With
+    ``reuse``, a NAME.h5 already there (always complete: it is renamed into
+    place) is drawn from instead of recomputed, so a run killed before its
+    figure and JSON completes.  The figure and the JSON appear atomically.
     """
+    from flonon_ti.files import atomic_text
+
     size = _size(quick, size)
     module = load_module(name)
     os.makedirs(out_dir, exist_ok=True)
     h5 = os.path.join(out_dir, f"{name}.h5")
     started = time.perf_counter()
-    if size == "smoke" and EXPERIMENTS[name].smoke_s is not None:
-        module.run(h5, quick=True, smoke=True)
-    else:
-        module.run(h5, quick=size != "full")
-    module.plot(h5, os.path.join(out_dir, f"{name}.png"))
+    if not (reuse and os.path.exists(h5)):
+        if size == "smoke" and EXPERIMENTS[name].smoke_s is not None:
+            module.run(h5, quick=True, smoke=True)
+        else:
+            module.run(h5, quick=size != "full")
+    png = os.path.join(out_dir, f"{name}.png")
+    tmp = f"{png}.tmp-{os.getpid()}.png"          # the extension tells matplotlib the format
+    try:
+        module.plot(h5, tmp)
+        os.replace(tmp, png)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
     numbers = {k: float(v) for k, v in module.headline(h5).items()}
     numbers["runtime_s"] = time.perf_counter() - started
-    with open(os.path.join(out_dir, f"{name}.json"), "w") as f:
-        json.dump(numbers, f, indent=2, sort_keys=True)
+    atomic_text(os.path.join(out_dir, f"{name}.json"), json.dumps(numbers, indent=2, sort_keys=True))
     return numbers

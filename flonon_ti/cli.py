@@ -125,7 +125,7 @@ def main(argv=None) -> int:
 
 def _main(argv):
     from .config import ConfigError
-    from .journal import LockedError, OutputError
+    from .files import LockedError, OutputError
     from .sweep_engine import SweepError, SweepInterrupted
     try:
         args = _parser().parse_args(argv)
@@ -235,20 +235,64 @@ def _cmd_reproduce(args):
         raise UsageError("reproduce: -o DIR is required")
     if os.path.exists(args.output) and not os.path.isdir(args.output):
         raise UsageError(f"reproduce: -o {args.output!r} is a file, not a folder")
-    from .journal import OutputLock, check_output
+    from .files import OutputLock, check_output
     os.makedirs(args.output, exist_ok=True)
     outputs = {name: os.path.join(args.output, f"{name}.h5") for name in args.names}
+    reuse = {}
     for name, path in outputs.items():
         check_output(path)
-        if os.path.exists(path) and not args.force:
+        reuse[name] = os.path.exists(path) and not args.force and _can_complete(name, path, args.quick)
+        if os.path.exists(path) and not (args.force or reuse[name]):
             raise UsageError(f"reproduce: {path!r} exists; pass --force to replace it")
     from . import backend
     backend.ensure_initialized()
     for name, path in outputs.items():
         with OutputLock(path):          # held while the experiment writes NAME.h5, .png and .json
-            numbers = registry.reproduce(name, args.output, quick=args.quick)
-        _say(args, f"{name}: wrote {os.path.join(args.output, name)}.h5/.png/.json "
-                   f"in {numbers.get('runtime_s', float('nan')):.1f} s")
+            _reproduce_one(registry, name, path, args, reuse[name])
+        done = "drew the figure and headline of the existing" if reuse[name] else "wrote"
+        _say(args, f"{name}: {done} {os.path.join(args.output, name)}.h5/.png/.json "
+                   f"in {_numbers_runtime(args.output, name):.1f} s")
+
+
+def _can_complete(name, path, quick) -> bool:
+    """An existing NAME.h5 of this experiment and size whose figure or JSON is missing (a killed run)."""
+    stem = os.path.splitext(path)[0]
+    if os.path.exists(stem + ".png") and os.path.exists(stem + ".json"):
+        return False
+    import h5py
+    try:
+        with h5py.File(path, "r") as f:
+            made_by = f.attrs.get("experiment", name)
+            size = f.attrs.get("size", None)
+    except OSError:
+        return False
+    wanted = ("quick", "smoke") if quick else ("full",)
+    return str(made_by) == name and (size is None or str(size) in wanted)
+
+
+def _reproduce_one(registry, name, path, args, reuse):
+    from .files import WRITE_ERRORS, clean_output_temporaries, write_failure
+    stem = os.path.splitext(path)[0]
+    for leftover in (path, stem + ".png", stem + ".json"):
+        clean_output_temporaries(leftover)           # what a killed writer of this output left
+    try:
+        registry.reproduce(name, args.output, quick=args.quick, reuse=reuse)
+    except WRITE_ERRORS as exc:
+        text = " ".join(str(exc).split())
+        if isinstance(exc, RuntimeError) and not any(w in text for w in ("No space", "errno", "write failed")):
+            raise
+        kept = ("NAME.h5 is kept; run the same command again to draw its figure and JSON"
+                if os.path.exists(path) else "run the same command again once there is room").replace("NAME", name)
+        raise write_failure(path if not os.path.exists(path) else stem + ".png/.json", exc, kept) from None
+
+
+def _numbers_runtime(folder, name) -> float:
+    import json
+    try:
+        with open(os.path.join(folder, f"{name}.json")) as f:
+            return float(json.load(f).get("runtime_s", float("nan")))
+    except (OSError, ValueError):
+        return float("nan")
 
 
 def _cmd_info(args):
