@@ -50,7 +50,7 @@ def main():
     def launch(kernel, on, first, n_steps):
         kernel(**on._asdict(), first_step=first, n_steps=n_steps, save_stride=0, stats_stride=0, truncate=1,
                n_lanes=e, history_length=problem.history_length, method=METHODS[args.method],
-               physics=ensemble.DEFAULT_PHYSICS)
+               physics=ensemble.DEFAULT_PHYSICS, **({"gusty": False} if kernel is advance_lockstep else {}))
 
     launch(advance, arrays, 0, FIRST)
     copied = {name: getattr(arrays, name).to_numpy() for name in COMPARED}
@@ -60,7 +60,8 @@ def main():
     as_ring = {**copied, "slopes": slopes_in_ring(copied["slopes"].reshape(e, problem.n_flyers, depth), FIRST)}
     in_groups = {name: in_lanes(values.reshape(e, -1)) for name, values in as_ring.items()}
     mine = arrays._replace(**{name: ti.ndarray(dtype=lane_i32 if values.dtype == np.int32 else lane_f64,
-                                               shape=values.shape[:1]) for name, values in in_groups.items()})
+                                               shape=values.shape[:1]) for name, values in in_groups.items()},
+                           gusts=ti.ndarray(dtype=lane_f64, shape=(1,)))     # no Gust: a placeholder in lanes
 
     def restore():
         for name, values in in_groups.items():

@@ -221,12 +221,15 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     if backend.current_arch() == "cpu" and limit < backend.core_count() and limit < e:
         n_lanes = limit
 
+    # The lockstep kernel compiles its gust code only for a gusty run.
+    variant = dict(gusty=problem.gusty) if kernel is advance_lockstep else {}
+
     def launch(first, steps):
         arrays.next_formation.fill(n_lanes)
         kernel(**arrays._asdict(), first_step=first, n_steps=steps, save_stride=problem.save_stride,
                stats_stride=problem.stats_stride, truncate=int(problem.truncate), n_lanes=n_lanes,
                history_length=problem.history_length,
-               method=METHODS[problem.method], physics=physics)
+               method=METHODS[problem.method], physics=physics, **variant)
 
     # The first launch is one step: it is the one that may compile, so the
     # notice covers it and the bar's rate and ETA start after it.

@@ -44,7 +44,7 @@ from .history import (
     LANES, NEWTON_ITERATIONS, RESYNC_STEPS, ROTATION_LIMIT, halley_step, lane_f64, lane_i32, lane_row,
     newton_after_halley, ring_base, rotation_series, turn_by_step,
 )
-from .forcing import EVERY_FLYER, EVERY_FOLLOWER, KIND_GUST
+from .forcing import EVERY_FLYER, EVERY_FOLLOWER
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS
 from .rng import STREAM_GUST, ti_block_normals
 from .schemes import AB4, ABM6
@@ -163,7 +163,7 @@ def delay_root(ok, x, x0, v0, x1, v1, h):
 
 @ti.func
 def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, method: ti.template(),
-               physics: ti.template()):
+               physics: ti.template(), gusty: ti.template()):
     """Advance group g's formations by ``n_steps`` steps from ``first_step`` while they stay on the path.
 
     Returns (on the path to the end, the step and flyer where each other
@@ -182,7 +182,6 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
     stall_speed = per_lane(arrays.form, e, "stall_speed")
     w = h / SCHEME[method].denominator
     # A Gust (the one forcing term this kernel covers): its numbers per lane (stepper.update_gusts).
-    gusty = ti.cast(arrays.forcing[e[0], 0, 0], ti.i32) == KIND_GUST
     gust_who = lane_i32([ti.cast(arrays.forcing[e[m], 0, 1], ti.i32) for m in ti.static(range(LANES))])
     gust_rho = lane_f64([arrays.forcing[e[m], 0, 2] for m in ti.static(range(LANES))])
     gust_kick = lane_f64([arrays.forcing[e[m], 0, 3] for m in ti.static(range(LANES))])
@@ -267,7 +266,7 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
             force = lane_f64(0.0)
             gust_row = g * n_flyers + n
             held = lane_f64(0.0)
-            if gusty:
+            if ti.static(gusty):
                 if (n & 3) == 0:
                     z0, z1, z2, z3 = ti_block_normals(seeds, k, n >> 2, 0, STREAM_GUST)
                 which = n & 3
@@ -317,7 +316,7 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
             new_knot = ti.static([(0, x_new), (1, u_new), (2, theta_new), (4, cos_new), (5, sin_new)])
             for c, value in ti.static(new_knot):
                 knots[new_row + c] = ti.select(ok, value, knots[new_row + c])
-            if gusty:
+            if ti.static(gusty):
                 arrays.gusts[gust_row] = ti.select(ok, held, arrays.gusts[gust_row])
             new_slope = slopes_row + ((k + 1) & (SLOPE_RING - 1))
             arrays.slopes[new_slope] = ti.select(ok, accel, arrays.slopes[new_slope])
@@ -355,8 +354,12 @@ def advance_lockstep(state: ND_VEC3, hist: ND_LANES_F64, amp_hist: ND_F64_3, roo
                      saves: ND_F64_4, stats_acc: ND_F64_3, stats_out: ND_F64_4, next_formation: ND_I32_1,
                      first_step: ti.i32, n_steps: ti.i32, save_stride: ti.i32, stats_stride: ti.i32,
                      truncate: ti.i32, n_lanes: ti.i32, history_length: ti.i32, method: ti.template(),
-                     physics: ti.template()):
-    """:func:`flonon_ti.stepper.advance` for the common path: the same arguments, the same results."""
+                     physics: ti.template(), gusty: ti.template()):
+    """:func:`flonon_ti.stepper.advance` for the common path: the same arguments, the same results.
+
+    ``gusty`` (compile time): the run's one forcing term is a Gust; without one
+    the kernel holds no gust code at all (it cost the unforced runs 7 %).
+    """
     arrays = ti.static(kernel_arrays(
         state=state, hist=hist, amp_hist=amp_hist, root_interval=root_interval, last_uncertified=last_uncertified,
         slopes=slopes, form=form, flyer=flyer, forcing=forcing, seed=seed, gusts=gusts, status=status,
@@ -382,7 +385,7 @@ def advance_lockstep(state: ND_VEC3, hist: ND_LANES_F64, amp_hist: ND_F64_3, roo
             elif e % LANES == 0:
                 count = LANES
                 on_path, left_step, left_flyer = step_group(arrays, e // LANES, first_step, n_steps, save_stride,
-                                                            method, physics)
+                                                            method, physics, gusty)
             # One call site of the scalar code, for every formation off the path.
             for m in range(count):
                 if lane_value(on_path, m) != 0:
