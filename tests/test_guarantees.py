@@ -344,3 +344,69 @@ def test_info_names_the_physics_a_file_was_made_with(good_file, tmp_path):
     with h5py.File(named, "r+") as f:
         fl.store.seal(f)                                         # ... until the file is sealed again
     assert "physics: laws.py:Damped (class Damped(gain=0.5) from /x/laws.py" in run("info", named).stdout
+
+
+# ----------------------------------------------------------------- (8) a killed reproduce completes
+
+SLOW_PLOT_EXPERIMENT = '''
+import os, time
+import flonon_ti as fl
+from flonon_ti.experiments import _common as C
+def run(path, quick=False):
+    with C.output_file(path, experiment="slowplot", figure="-", quick=quick, parameters={}, description="x") as f:
+        C.put_result(f.create_group("r"), fl.simulate(n_flyers=2, t_end=0.5, save_every=0.1))
+def plot(h5_path, png_path):
+    while os.path.exists(os.environ["HOLD"]):         # killed here, after NAME.h5 is in place
+        time.sleep(0.05)
+    fl.load(h5_path)
+    open(png_path, "wb").write(b"png")
+def headline(h5_path):
+    return {"n_formations": float(fl.load(h5_path).n_formations)}
+'''
+REPRODUCE = """
+import sys
+sys.path.insert(0, sys.argv[1])
+from flonon_ti.experiments import registry
+registry.EXPERIMENTS = {"slowplot": registry.Experiment("slowplot_experiment", "slow plot", 1, 1)}
+from flonon_ti.cli import main
+sys.exit(main(["reproduce", "slowplot", "--quick", "-o", sys.argv[2], "--quiet"]))
+"""
+
+
+def test_a_reproduce_killed_before_its_figure_completes_on_a_plain_rerun(tmp_path):
+    (tmp_path / "slowplot_experiment.py").write_text(SLOW_PLOT_EXPERIMENT)
+    hold, folder = tmp_path / "hold", tmp_path / "figs"
+    hold.write_text("")
+    env = {**os.environ, "HOLD": str(hold)}
+    argv = [sys.executable, "-c", REPRODUCE, str(tmp_path), str(folder)]
+    proc = subprocess.Popen(argv, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    wait_for(lambda: (folder / "slowplot.h5").exists(), proc)
+    time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    h5 = (folder / "slowplot.h5").read_bytes()
+    assert sorted(os.listdir(folder)) == ["slowplot.h5", "slowplot.h5.lock"]     # no figure, no JSON
+    hold.unlink()
+    again = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert sorted(os.listdir(folder)) == ["slowplot.h5", "slowplot.json", "slowplot.png"]
+    assert (folder / "slowplot.h5").read_bytes() == h5                            # drawn from, not recomputed
+    assert json.loads((folder / "slowplot.json").read_text())["n_formations"] == 1.0
+    refused = subprocess.run(argv, env=env, capture_output=True, text=True, timeout=300)
+    one_line_error(refused, "exists", "--force")                                 # complete: not replaced
+
+
+def test_to_hdf5_during_a_sweep_of_the_same_path_is_refused(tmp_path):
+    out = str(tmp_path / "s.h5")
+    longer = SLOW.replace("t_end = 800.0", "t_end = 100000.0")
+    sweep = subprocess.Popen(FLONON + ["sweep", write(tmp_path, longer, "slow.toml"), "-o", out, "--workers", "0",
+                                       "--quiet"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        wait_for(lambda: os.path.exists(out + ".parts"), sweep)
+        res = fl.simulate(n_flyers=2, t_end=0.1)
+        with pytest.raises(LockedError, match="another process is writing"):
+            res.to_hdf5(out)                                   # the default overwrite=True too
+        assert not os.path.exists(out) and not [n for n in os.listdir(tmp_path) if ".tmp-" in n]
+    finally:
+        sweep.kill()
+        sweep.wait()
