@@ -724,10 +724,22 @@ _LAYOUT = ("flonon_ti.design record: generation/{candidates (G, C, D), candidate
            "evaluated on fresh seeds. Scores: larger is better.")
 
 
+def _units(coords):
+    """Each coordinate's units (the parameter table's), and the one unit of a design vector if they agree."""
+    from .params import PARAMETER
+
+    each = [PARAMETER[n].units if PARAMETER[n].units not in ("-", "") else "1" for n in coords.names]
+    return each, each[0] if len(set(each)) == 1 else "mixed: see variable/units"
+
+
 def _write(path, coords, record, fingerprint, objective_name, best):
     import h5py
 
     from .store import root_attrs, write_array
+
+    each, vector = _units(coords)
+    ready = OBJECTIVES.get(objective_name)
+    score_units = ready.units if ready is not None else ""
 
     path = os.fspath(path)
     tmp = f"{path}.tmp-{os.getpid()}"
@@ -740,17 +752,18 @@ def _write(path, coords, record, fingerprint, objective_name, best):
             f.attrs["objective"] = objective_name
             v = f.create_group("variable")
             write_array(v, "name", np.asarray(coords.names, dtype=object), long_name="simulate argument designed")
+            write_array(v, "units", np.asarray(each, dtype=object), long_name="units of each coordinate")
             write_array(v, "flyer", coords.flyers, units="1", long_name="flyer, 1-based (the bond's follower for spacing)")
-            write_array(v, "lower", coords.lower, long_name="lower bound, in the argument's units")
-            write_array(v, "upper", coords.upper, long_name="upper bound, in the argument's units")
-            write_array(v, "initial", coords.initial, long_name="initial mean of the search")
+            write_array(v, "lower", coords.lower, units=vector, long_name="lower bound, in the argument's units")
+            write_array(v, "upper", coords.upper, units=vector, long_name="upper bound, in the argument's units")
+            write_array(v, "initial", coords.initial, units=vector, long_name="initial mean of the search")
             g = f.create_group("generation")
-            write_array(g, "candidates", coords.to_physical(unit), long_name="candidates, in the arguments' units")
+            write_array(g, "candidates", coords.to_physical(unit), units=vector, long_name="candidates, in the arguments' units")
             write_array(g, "candidates_unit", unit, units="1",
                         long_name="candidates scaled to [0, 1] by the bounds, as the optimiser asked for them")
-            write_array(g, "scores", np.asarray(record["scores"], float), long_name=f"score ({objective_name}), "
+            write_array(g, "scores", np.asarray(record["scores"], float), units=score_units, long_name=f"score ({objective_name}), "
                         "larger is better; NaN: no valid realisation")
-            write_array(g, "mean", coords.to_physical(np.asarray(record["mean"], float)),
+            write_array(g, "mean", coords.to_physical(np.asarray(record["mean"], float)), units=vector,
                         long_name="the optimiser's mean after the generation, in the arguments' units")
             write_array(g, "sigma", np.asarray(record["sigma"], float), units="1",
                         long_name="the optimiser's step size after the generation, as a fraction of each range")
@@ -759,12 +772,12 @@ def _write(path, coords, record, fingerprint, objective_name, best):
             if best is not None:
                 b = f.create_group("best")
                 b.attrs["best_from"] = best["best_from"]
-                write_array(b, "design", best["best"], long_name="best design, in the arguments' units")
+                write_array(b, "design", best["best"], units=vector, long_name="best design, in the arguments' units")
                 for key, text in (("score", "score on fresh seeds"), ("score_lower", "lower end of its interval"),
                                   ("score_upper", "upper end of its interval"),
                                   ("mean_score", "fresh score of the final mean"),
                                   ("candidate_score", "fresh score of the best candidate")):
-                    write_array(b, key, np.float64(best[key]), long_name=text)
+                    write_array(b, key, np.float64(best[key]), units=score_units, long_name=text)
                 write_array(b, "n_fresh", np.int64(best["n_fresh"]), units="1",
                             long_name="fresh realisations behind the score")
         os.replace(tmp, path)
