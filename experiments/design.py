@@ -46,9 +46,14 @@ Explanation
     kappa_{n-1} cos psi_n = 1 (psi_n = 2 pi S_n - dphi_n; the drag at U* is
     the leader's), the stable branch sin psi_n > 0, and the bond's stiffness
     is proportional to kappa_n kappa_{n-1} sin psi_n (for kappa_{n-1} = 1 it
-    is ``fl.theory.spring_constant``'s).  The figure shows the designed
-    phases, their differences, the amplitude ratios and this stiffness
-    relative to the ordered bond.
+    is ``fl.theory.spring_constant``'s).  A stiffer or softer bond rings at
+    sqrt(k_n) times the ordered bond's resonance with damping ratio
+    zeta_0 / sqrt(k_n); ``fl.theory.gain`` of each bond at the ordered
+    resonance, multiplied from the leader down (:func:`cascade_gain`), says
+    how much a detuned chain damps the resonance cascade that limits the
+    ordered one.  The figure shows the designed phases, their differences,
+    the amplitude ratios, the stiffness relative to the ordered bond and
+    that cascade gain; the headline gives the gain to member 16.
 
     python -m flonon_ti.experiments.design  (or: flonon reproduce design -o out)
 """
@@ -134,6 +139,25 @@ def _bond_theory(phase, kappa):
     s_star = s_star + np.round(L.LATTICE - s_star)                      # the site nearest the start
     stiffness = k_n * k_up * np.sin(psi) / math.sin(math.pi / 3)
     return s_star, stiffness
+
+
+def cascade_gain(phase, kappa):
+    """(N - 1,) steady-theory amplification of a disturbance at the ordered chain's bond resonance, leader to member n.
+
+    Bond n's stiffness ratio k_n (:func:`_bond_theory`) moves its natural
+    frequency to sqrt(k_n) times the ordered bond's and its damping ratio to
+    zeta_0 / sqrt(k_n) (same mass and drag); ``fl.theory.gain`` of each bond at
+    the ordered resonance, multiplied down the chain.  NaN past a bond with no
+    equilibrium.
+    """
+    import flonon_ti as fl
+
+    b = L.FAILURE_BASE
+    zeta0 = float(fl.theory.damping_ratio_dimensionless(b["m_star"], b["re_f"], b["a_star"], L.LATTICE, np.inf,
+                                                         c_t=L.C_T, c_d=L.C_D))
+    k = _bond_theory(np.asarray(phase, float), np.asarray(kappa, float))[1]
+    per_bond = fl.theory.gain(1.0 / np.sqrt(k), zeta0 / np.sqrt(k))
+    return np.cumprod(per_bond)
 
 
 def run(path, quick=False, smoke=False, params=None, progress=False):
@@ -269,6 +293,7 @@ def headline(h5_path):
                                      "lifetime_median", "lifetime_lower", "lifetime_upper", "together_fraction",
                                      "together_lower", "together_upper")}
         half = f["half_dt_cohesive"][()]
+        phase, kappa = f["phase"][()], f["amplitude_ratio"][()]
     rows = {"ordered": 0, "best_random": 1, "designed": 2 + chosen}
     out = {}
     for key, k in rows.items():
@@ -290,6 +315,8 @@ def headline(h5_path):
     for seed, value in zip(OPTIMISER_SEEDS, designed):
         out[f"cohesive_designed_seed{seed}"] = float(value)
     out["designed_seed_spread_pct"] = float(100 * (designed.max() - designed.min()) / designed.mean())
+    for key, k in rows.items():
+        out[f"cascade_gain{L.CHAIN}_{key}"] = float(cascade_gain(phase[k], kappa[k])[-1])
     out["designed_over_best_random"] = float(get["cohesive_mean"][rows["designed"]] / get["cohesive_mean"][1])
     assert labels[0] == "ordered"
     return out
@@ -352,17 +379,19 @@ def plot(h5_path, png_path):
     ax = axes[1, 1]
     for k in range(2, len(labels)):
         ax.plot(member, kappa[k], "o-" if k == d else ".-", color=colours[k], ms=4, label=labels[k])
+    ax.plot(member[1:], stiff[d], "s--", color=colours[d], ms=3, mfc="none", label="bond stiffness / ordered")
     ax.axhline(1, color="k", lw=0.6)
     ax.set_xlabel("member n")
-    ax.set_ylabel(r"$\kappa_A = A_n / A_1$")
+    ax.set_ylabel(r"$\kappa_A = A_n / A_1$; stiffness ratio")
     ax.set_title("(e) designed amplitude ratios", fontsize=10)
+    ax.legend(fontsize=7)
 
     ax = axes[1, 2]
     for k in (0, 1, d):
-        ax.plot(member[1:], stiff[k], "o-", color=colours[k], ms=4, label=labels[k])
-    ax.set_xlabel("member n (bond in front of it)")
-    ax.set_ylabel("bond stiffness / ordered (steady theory)")
-    ax.set_title("(f) what the design does to the bonds", fontsize=10)
+        ax.semilogy(member[1:], cascade_gain(phase[k], kappa[k]), "o-", color=colours[k], ms=4, label=labels[k])
+    ax.set_xlabel("member n")
+    ax.set_ylabel("gain at the ordered resonance, leader to n")
+    ax.set_title("(f) the bonds' detuning (steady theory, fl.theory.gain)", fontsize=10)
     ax.legend(fontsize=7)
     L.save_figure(fig, png_path, title="Designing a flock that lasts: CMA-ES over phases and amplitudes")
 
