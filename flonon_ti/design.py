@@ -735,7 +735,7 @@ def _units(coords):
 def _write(path, coords, record, fingerprint, objective_name, best):
     import h5py
 
-    from .store import root_attrs, write_array
+    from .store import root_attrs, seal, write_array
 
     each, vector = _units(coords)
     ready = OBJECTIVES.get(objective_name)
@@ -780,6 +780,7 @@ def _write(path, coords, record, fingerprint, objective_name, best):
                     write_array(b, key, np.float64(best[key]), units=score_units, long_name=text)
                 write_array(b, "n_fresh", np.int64(best["n_fresh"]), units="1",
                             long_name="fresh realisations behind the score")
+            seal(f)                        # every group's attributes under their digest, as every file of the package
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
