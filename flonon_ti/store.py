@@ -846,9 +846,9 @@ def _read_kinds(ds, path, rows):
 
 def _read(f, name, path, rows=slice(None)):
     """Dataset ``name`` read in full (every Fletcher-32 checksum verified), or one ValueError naming it."""
-    if name not in f or not isinstance(f[name], h5py.Dataset):
+    ds = f.get(name)
+    if not isinstance(ds, h5py.Dataset):
         raise _bad(path, _where(f, name), "missing")
-    ds = f[name]
     _storage_check(ds, path)
     try:
         if name.rpartition("/")[2] in _STRINGS and name.count("/") == 0:
@@ -933,6 +933,8 @@ def _parameter_shape(name, e, n):
         return ((e, n),)
     if name in _BOND_PARAMETERS:
         return ((e, max(n - 1, 0)),)
+    if name in PARAMETERS or name == "seed":
+        return ((e,),)                     # a formation argument
     return ((e,), (e, n), (e, max(n - 1, 0)))
 
 
@@ -947,27 +949,36 @@ def check_layout(g, path) -> None:
     names = ("t", "X", "U", "stats/t") + _PER_FORMATION + _PER_FLYER
     if _format_of(g) >= 4:
         names += ("failed", "invalid")
-    for name in names:
-        if name not in g or not isinstance(g[name], h5py.Dataset):
-            raise _bad(path, w(name), "missing")
-    x = g["X"].shape
+    shapes = {}
+    for name in names + tuple(k for k in ("failed", "invalid") if k not in names):
+        ds = g.get(name)
+        if not isinstance(ds, h5py.Dataset):
+            if name in names:
+                raise _bad(path, w(name), "missing")
+            continue
+        shapes[name] = ds.shape
+    x = shapes["X"]
     if len(x) != 3:
         raise _bad(path, w("X"), f"shape {x}: expected (formations, saves, flyers)")
     e, nt, n = x
     _check_attrs(g, path, e, n)
-    _expect(path, w("t"), g["t"].shape, (nt,), "X's saves")
-    _expect(path, w("U"), g["U"].shape, x, "X")
-    for name in _PER_FORMATION + tuple(k for k in ("failed", "invalid") if k in g):
-        _expect(path, w(name), g[name].shape, (e,), "X's formations")
+    _expect(path, w("t"), shapes["t"], (nt,), "X's saves")
+    _expect(path, w("U"), shapes["U"], x, "X")
+    for name in _PER_FORMATION + tuple(k for k in ("failed", "invalid") if k in shapes):
+        _expect(path, w(name), shapes[name], (e,), "X's formations")
     for name in _PER_FLYER:
-        _expect(path, w(name), g[name].shape, (e, n), "X's formations and flyers")
-    nw = g["stats/t"].shape[0] if g["stats/t"].ndim == 1 else -1
-    _expect(path, w("stats/t"), g["stats/t"].shape, (max(nw, 0),), "a list of window times")
-    for name in g["stats"]:
-        if name != "t":
-            _expect(path, w(f"stats/{name}"), g["stats"][name].shape, (e, nw, n), "X and stats/t")
-    for name in g.get("parameters", {}):
-        shape = g["parameters"][name].shape
+        _expect(path, w(name), shapes[name], (e, n), "X's formations and flyers")
+    nw = shapes["stats/t"][0] if len(shapes["stats/t"]) == 1 else -1
+    _expect(path, w("stats/t"), shapes["stats/t"], (max(nw, 0),), "a list of window times")
+    stats = g["stats"]
+    names = [name for name in stats if name != "t" and not stats[name].is_scale]
+    for name in names:
+        _expect(path, w(f"stats/{name}"), stats[name].shape, (e, nw, n), "X and stats/t")
+    if not names and nw > 0:
+        raise _bad(path, w("stats/t"), f"{nw} window times but no window statistics")
+    parameters = g.get("parameters", {})
+    for name in parameters:
+        shape = parameters[name].shape
         allowed = _parameter_shape(name, e, n)
         if tuple(shape) not in allowed:
             raise _bad(path, w(f"parameters/{name}"), f"shape {shape} does not fit X's {e} formations and "
@@ -1071,6 +1082,23 @@ def _check_outcomes(g, path, fields, rows) -> None:
         if unknown:
             raise _bad(path, _where(g, name), f"holds {unknown[0]!r}, not one of the known kinds "
                                               f"{', '.join(outcomes.NAMES)} (a damaged file)")
+    # What the outcomes mean, row by row (formations not computed left out):
+    # n_alive counts the flyers still "ok"; event_flyer is 0 exactly when status is "ok".
+    status, flyers = np.asarray(fields["status"]), np.asarray(fields["flyer_status"])
+    computed = status != ""
+    alive = np.sum(flyers == "ok", axis=1) if flyers.ndim == 2 else np.zeros(status.shape, int)
+    n_alive, event_flyer = np.asarray(fields["n_alive"]), np.asarray(fields["event_flyer"])
+    bad = computed & (n_alive != alive)
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise _bad(path, _where(g, "n_alive"), f"formation {i}: {int(n_alive[i])} does not count the flyers "
+                                               f"flyer_status holds as ok ({int(alive[i])}) (a damaged file)")
+    n = flyers.shape[1] if flyers.ndim == 2 else 0
+    bad = computed & ((event_flyer < 0) | (event_flyer > n) | ((status == "ok") != (event_flyer == 0)))
+    if bad.any():
+        i = int(np.argmax(bad))
+        raise _bad(path, _where(g, "event_flyer"), f"formation {i}: {int(event_flyer[i])} does not fit status "
+                                                   f"{status[i]!r} (0 exactly when ok, else 1..{n}) (a damaged file)")
     for name in ("failed", "invalid"):
         if name not in g:
             continue                  # a format-3 file: derived from status
@@ -1216,6 +1244,7 @@ def read(path, group: str | None = None, every_dataset: bool = False):
         if every_dataset and f.attrs.get("kind") == "experiment" and group is None and len(result_groups(f)) != 1:
             for name in result_groups(f):
                 _load(f, path, name)
+            check_file(f, path)               # the digests, with or without Result groups
             found = (None, None, None)
         else:
             found = _load(f, path, group)
