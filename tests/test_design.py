@@ -98,7 +98,7 @@ def test_resume_continues_bit_for_bit_and_seeds_are_common(tmp_path):
 def test_ready_objective_scores_the_cohesive_size():
     pytest.importorskip("cma", reason="flonon_ti.design needs the optional pycma (the design extra)")
     # A quiet identical chain stays whole: the mean cohesive size is N exactly, for every candidate.
-    quiet = dict(GUSTY, forcing=())
+    quiet = dict(GUSTY, forcing=(fl.Gust("all", 0.0, 0.5),))     # the gusty kernel, gusts of size 0
     d = design.optimise(design.Variable("phase", 3, -0.1, 0.1), "cohesive_size", simulate_kwargs=quiet,
                         candidates=3, realisations=2, generations=1, fresh_realisations=4)
     assert np.all(d.scores == 3.0) and d.score == 3.0 and d.n_fresh == 4
