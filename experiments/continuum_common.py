@@ -179,7 +179,9 @@ def study_headline(analysis, floors=None, include=None):
     study = analysis["resolution"]
     out, worst = {}, 0.0
     chosen = study["chosen"].attrs
-    keys = [k for k in chosen if k not in ("cells_per_member", "dt") and (include is None or include(k))]
+    # the headlines are the numeric attributes (a file's writer may add others, such as a digest)
+    keys = [k for k in chosen if k not in ("cells_per_member", "dt") and isinstance(chosen[k], (float, np.floating))
+            and (include is None or include(k))]
     for suffix, _, _ in RESOLUTIONS:
         attrs = study[suffix.lstrip("_") or "chosen"].attrs
         for k in keys:

@@ -37,7 +37,7 @@ NAME = "continuum_dispersion"
 
 # ------------------------------------------------------------------ parameter block
 THEORY_REGIMES = ("stable", "baseline")
-N_Q = (40, 8, 8)                    # theory grid points in (0, pi], full / quick / smoke
+N_Q = (40, 8, 3)                    # theory grid points in (0, pi], full / quick / smoke
 Q_MAX_CONTINUUM = 3.0 * np.pi       # the continuum's q has no Brillouin zone
 PDE_RINGS = {"stable": ((8, 16, 32, 64), (32,), (8,)), "baseline": ((8, 16), (8,), (8,))}
 # Resolution (the study: /analysis/resolution, JSON _2x_cells/_2x_steps): smooth m = 1
@@ -47,9 +47,10 @@ PDE_DT = 0.02
 RESOLUTION_REASON = "smooth m = 1 ring modes: 8 cells per member or dt 0.01 move the rates < 0.01 %"
 PDE_EPS = {"stable": 1e-6, "baseline": 1e-9}
 PDE_WINDOW = {"stable": (20.0, 45.0), "baseline": (15.0, 40.0)}   # fit window [t0, t_end]
+PDE_WINDOW_SMOKE = {"stable": (8.0, 16.0), "baseline": (6.0, 14.0)}  # the smoke size's (CI: runs, not rates)
 DISCRETE_RINGS = ((16, 32), (16,), (8,))
 DISCRETE_EPS = 1e-3
-DISCRETE_WINDOW = ((30.0, 120.0), (30.0, 70.0), (20.0, 45.0))
+DISCRETE_WINDOW = ((30.0, 120.0), (30.0, 70.0), (10.0, 25.0))
 DISCRETE_DT = 0.01
 
 
@@ -94,7 +95,7 @@ def run(path, quick=False, smoke=False):
     k = C.size_index(quick, smoke)
     params = dict(regimes={r: CC.REGIMES[r] for r in THEORY_REGIMES}, n_q=N_Q[k],
                   pde_rings={r: v[k] for r, v in PDE_RINGS.items()}, pde_cells_per_member=PDE_CELLS_PER_MEMBER,
-                  pde_dt=PDE_DT, resolution_reason=RESOLUTION_REASON, pde_eps=PDE_EPS, pde_window=PDE_WINDOW, discrete_rings=DISCRETE_RINGS[k],
+                  pde_dt=PDE_DT, resolution_reason=RESOLUTION_REASON, pde_eps=PDE_EPS, pde_window=PDE_WINDOW_SMOKE if smoke else PDE_WINDOW, discrete_rings=DISCRETE_RINGS[k],
                   discrete_eps=DISCRETE_EPS, discrete_window=DISCRETE_WINDOW[k], discrete_dt=DISCRETE_DT)
     with CC.output_file(path, experiment=NAME, quick=quick, smoke=smoke, parameters=params,
                         description="Bloch-mode rates: chain theory, continuum theory and both simulated") as f:
@@ -107,7 +108,7 @@ def run(path, quick=False, smoke=False):
             for n in PDE_RINGS[regime][k]:
                 q = 2 * np.pi / n
                 eps = PDE_EPS[regime]
-                t0, t1 = PDE_WINDOW[regime]
+                t0, t1 = (PDE_WINDOW_SMOKE if smoke else PDE_WINDOW)[regime]
                 rates = {}
                 for suffix, cpm, dt in CC.resolutions(PDE_CELLS_PER_MEMBER, PDE_DT):
                     res = solve(model, Grid(n, "cyclic", cpm), t1, dt, save_every=0.1,

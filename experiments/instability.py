@@ -135,7 +135,7 @@ def run(path, quick=False):
     resonance = fl.theory.resonant_frequency_dimensionless(m_e, re_e, a_e, L.LATTICE, np.inf, c_t=L.C_T, c_d=L.C_D)
     fits = {name: tuple(np.full(e, np.nan) for _ in range(4)) for name in ("paper", "mean")}
     for i in range(e):
-        if res.status[i] in ("collision", "separation"):
+        if res.failed[i]:                       # collision or separation (stall is off: L.EVENTS)
             for name, value in (("paper", instability_time(u_inst[i], u_star[i], res.event_time[i], resonance[i],
                                                            window=SAVE_EVERY)),
                                 ("mean", instability_time(speed_n[i], speed_1[i], res.event_time[i],
