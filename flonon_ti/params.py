@@ -163,6 +163,9 @@ def _not_real(value):
 
 
 def _as_float_array(name, value):
+    if isinstance(value, np.ma.MaskedArray):
+        # np.asarray would drop the mask and use the masked values.
+        _fail(name, np.ma.getdata(value).tolist(), "a masked array is not allowed: pass value.filled(x) or only the valid values")
     why = _not_real(value)
     if why:
         _fail(name, value, why)
@@ -174,6 +177,8 @@ def _as_float_array(name, value):
         arr = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
         _fail(name, value, "it must be a number or an array of numbers (of one shape)")
+    if arr.size == 0:
+        _fail(name, value, f"an empty array (shape {arr.shape}) is not allowed: give at least one value")
     return arr
 
 
@@ -387,6 +392,8 @@ def _single_number(name, value, **checks):
 
 def _timing(take) -> Timing:
     n = take("n_flyers")
+    if isinstance(n, np.ndarray) and n.ndim == 0 and n.dtype.kind in "iu":
+        n = n.item()                      # a 0-d integer array counts, as in NumPy
     if isinstance(n, (bool, np.bool_)) or not isinstance(n, Integral) or n < 1:
         _fail("n_flyers", n, "it must be an integer >= 1")
     n = int(n)
@@ -567,7 +574,9 @@ def _inputs(take, kw, choices, timing) -> Inputs:
     v["reaction_delay"] = _formation_arg("reaction_delay", take("reaction_delay"), shapes, nonnegative=True)
     history_arg = take("history")
     v["history"] = None if history_arg is None else _single_number("history", history_arg, positive=True)
-    take("progress")
+    progress = take("progress")
+    if not isinstance(progress, (bool, np.bool_)):
+        _fail("progress", progress, "it must be True or False")
     physics = take("physics")
     if kw:
         name = sorted(kw)[0]
@@ -733,13 +742,14 @@ def build_problem(kw: dict, check_memory: bool = True) -> Problem:
     choices, timing, inputs = _stages(kw)
     e, n = inputs.e, timing.n
     if check_memory:
-        _refuse_memory(_memory_parts(inputs, timing, choices, _history_lower_bound(inputs, timing, choices)))
+        _refuse_memory(_memory_parts(inputs, timing, choices, _history_lower_bound(inputs, timing, choices)),
+                       inputs, timing)
     groups = _unit_groups(inputs, choices.units, e, n)
     lattice = _initial_lattice(inputs, groups, choices.geometry, e, n)
     form, flyer, sep_e, coll_e, dwell_e = _event_table(inputs, groups, lattice, timing, choices, e, n)
     history_length = _history_length(inputs, groups, lattice, form, sep_e, choices.geometry, n)
     if check_memory:
-        _refuse_memory(_memory_parts(inputs, timing, choices, history_length))
+        _refuse_memory(_memory_parts(inputs, timing, choices, history_length), inputs, timing, history_length)
     control = np.zeros((e, 4))
     for i, c in enumerate(inputs.controls):
         control[:, i] = _to_ensemble(c, e)
@@ -897,14 +907,47 @@ _ADVICE = {
 }
 
 
-def _refuse_memory(parts) -> None:
-    have = machine_memory()
-    if have is None or parts["total"] <= _MEMORY_FRACTION * have:
+def _refuse_memory(parts, inputs=None, timing=None, history_length=None) -> None:
+    from .resources import memory_limit
+    limit = memory_limit()       # available now, the cgroup's and the batch job's limit: the smallest
+    if limit is None or parts["total"] <= _MEMORY_FRACTION * limit.bytes:
         return
     biggest = max((k for k in parts if k not in ("total", "file")), key=parts.get)
     advice = _ADVICE.get(biggest, "split the ensemble (fewer formations per call)")
+    culprit = _culprit(biggest, inputs, timing, history_length)
+    if "reaction_delay=" in culprit:
+        advice = "lower reaction_delay (the history covers it), or split the ensemble"
+    elif inputs is not None and timing is not None and timing.n > max(inputs.e, timing.n_saves, 10_000):
+        advice = f"lower n_flyers (={timing.n}), or {advice}"
     raise ValueError(f"this call needs about {_gib(parts['total'])} of memory ({biggest} "
-                     f"{_gib(parts[biggest])}) but this machine has {_gib(have)}: {advice}")
+                     f"{_gib(parts[biggest])}{': ' + culprit if culprit else ''}) but this machine has "
+                     f"{_gib(limit.bytes)} {limit.source}: {advice}")
+
+
+def _culprit(part, inputs, timing, history_length) -> str:
+    """The arguments that make ``part`` big, with their values (for the refusal's message)."""
+    if inputs is None or timing is None:
+        return ""
+    e, n = inputs.e, timing.n
+    ensemble = next((name for name, value in inputs.values.items()
+                     if value is not None and np.ndim(value) and np.shape(value)[0] == e), None) if e > 1 else None
+    factors = [f"{e} formations" + (f" (the ensemble axis of {ensemble})" if ensemble else ""),
+               f"n_flyers={n}"]
+    if part == "saves":
+        factors.append(f"{timing.n_saves} saves (t_end / save_every)")
+    elif part == "statistics":
+        factors.append(f"{timing.n_windows} windows (t_end / stats_every)")
+    elif part == "history":
+        v = inputs.values
+        delay = float(np.max(v["reaction_delay"])) if v.get("reaction_delay") is not None else 0.0
+        knots = f"{history_length} knots a flyer" if history_length else "knots a flyer"
+        if delay / timing.dt > 0.5 * (history_length or 0):
+            factors.append(f"{knots} (reaction_delay={delay:g} / dt={timing.dt:g})")
+        elif v.get("history") is not None:
+            factors.append(f"{knots} (history={float(np.max(v['history'])):g} / dt={timing.dt:g})")
+        else:
+            factors.append(f"{knots} (the widest spacing or separation_spacing over f dt)")
+    return " x ".join(factors)
 
 
 def _gib(n) -> str:

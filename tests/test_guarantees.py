@@ -410,3 +410,69 @@ def test_to_hdf5_during_a_sweep_of_the_same_path_is_refused(tmp_path):
     finally:
         sweep.kill()
         sweep.wait()
+
+
+# ----------------------------------------------------------------- (9) what the process may really use
+
+def test_the_memory_limit_is_the_smallest_of_available_cgroup_and_batch_job(tmp_path):
+    from flonon_ti.resources import memory_limit
+    proc, cgroup = tmp_path / "proc", tmp_path / "cgroup"
+    (proc / "self").mkdir(parents=True)
+    (proc / "meminfo").write_text("MemTotal:       16000000 kB\nMemAvailable:    8000000 kB\n")
+    (proc / "self" / "cgroup").write_text("0::/job/42\n")
+    (cgroup / "job" / "42").mkdir(parents=True)
+    (cgroup / "job" / "42" / "memory.max").write_text("max\n")                 # no limit
+    assert memory_limit({}, str(cgroup), str(proc)) == (8000000 * 1024, "available now (MemAvailable in /proc/meminfo)")
+    (cgroup / "job" / "42" / "memory.max").write_text(f"{6 * 2**30}\n")
+    (cgroup / "job" / "42" / "memory.current").write_text(f"{2 * 2**30}\n")
+    got = memory_limit({}, str(cgroup), str(proc))
+    assert got.bytes == 4 * 2**30 and "cgroup" in got.source and "job/42/memory.max" in got.source
+    got = memory_limit({"SLURM_MEM_PER_CPU": "1024", "SLURM_CPUS_ON_NODE": "2"}, str(cgroup), str(proc))
+    assert got.bytes == 2 * 2**30 and "SLURM_MEM_PER_CPU" in got.source
+    assert memory_limit({"SLURM_MEM_PER_NODE": "512"}, str(cgroup), str(proc)).bytes == 512 * 2**20
+    v1 = tmp_path / "v1"
+    (proc / "self" / "cgroup").write_text("4:memory:/batch\n0::/\n")
+    (v1 / "memory" / "batch").mkdir(parents=True)
+    (v1 / "memory" / "batch" / "memory.limit_in_bytes").write_text(f"{3 * 2**30}\n")
+    (v1 / "memory" / "batch" / "memory.usage_in_bytes").write_text(f"{2**30}\n")
+    got = memory_limit({}, str(v1), str(proc))
+    assert got.bytes == 2 * 2**30 and "memory.limit_in_bytes" in got.source
+
+
+def test_a_call_over_the_limit_that_binds_is_refused_naming_it_and_the_argument(monkeypatch):
+    from flonon_ti import resources
+    est = fl.estimate_memory(n_flyers=2, m_star=np.full(2000, 0.16))["total"]
+    monkeypatch.setattr(resources, "memory_limit", lambda: resources.MemoryLimit(
+        est, "left under its cgroup's limit (/sys/fs/cgroup/job/memory.max)"))
+    with pytest.raises(ValueError) as info:
+        fl.simulate(n_flyers=2, m_star=np.full(2000, 0.16))               # over 80 % of what is left
+    message = str(info.value)
+    assert "\n" not in message and "cgroup's limit (/sys/fs/cgroup/job/memory.max)" in message
+    assert "2000 formations (the ensemble axis of m_star)" in message
+    monkeypatch.undo()
+    for kw, words in ((dict(n_flyers=10**9), "n_flyers=1000000000"), (dict(n_flyers=2**70), f"n_flyers={2**70}"),
+                      (dict(reaction_delay=1e9), "reaction_delay=1e+09")):
+        with pytest.raises(ValueError) as info:
+            fl.simulate(**kw)
+        assert words in str(info.value) and "available now" in str(info.value), str(info.value)
+
+
+@pytest.mark.parametrize("kw,words", [
+    (dict(m_star=[]), "m_star=[] is not allowed: an empty array"),
+    (dict(phase=np.zeros((0, 2))), "phase=[] is not allowed: an empty array (shape (0, 2))"),
+    (dict(spacing=np.zeros((3, 0))), "spacing=[] is not allowed: an empty array"),
+    (dict(m_star=np.ma.masked_array([0.16, 0.2], [False, True])), "m_star=[0.16, 0.2] is not allowed: a masked array"),
+    (dict(progress="yes"), "progress='yes' is not allowed: it must be True or False"),
+    (dict(progress=1), "progress=1 is not allowed"),
+])
+def test_the_last_inputs_are_refused_by_name(kw, words):
+    with pytest.raises(ValueError) as info:
+        fl.simulate(n_flyers=2, t_end=0.1, **kw)
+    assert str(info.value).startswith(words) and "\n" not in str(info.value), str(info.value)
+
+
+def test_a_0d_integer_array_counts_flyers():
+    assert fl.simulate(n_flyers=np.array(3), t_end=0.1).n_flyers == 3
+    assert fl.simulate(n_flyers=np.int64(2), t_end=0.1).n_flyers == 2
+    with pytest.raises(ValueError, match="n_flyers=2. is not allowed: it must be an integer"):
+        fl.simulate(n_flyers=np.array(2.0), t_end=0.1)
