@@ -499,10 +499,19 @@ def _start_local_cluster(workers):
     with dask.config.set({"distributed.worker.multiprocessing-method": "spawn",
                           "distributed.nanny.pre-spawn-environ": environ,
                           "distributed.worker.preload": preload}):
-        # ":0": no fixed dashboard port, so no "port 8787 is already in use" warning.
+        # No dashboard unless asked for (FLONON_DASK_DASHBOARD=ADDRESS): Dask's HTTP server (health
+        # routes) still starts, on a free port of this machine only, so no "port 8787 is in use".
+        dashboard = os.environ.get("FLONON_DASK_DASHBOARD")
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=":0", silence_logs=logging.CRITICAL)
+                               dashboard_address=dashboard or "127.0.0.1:0",
+                               scheduler_kwargs={"dashboard": bool(dashboard)},
+                               silence_logs=False if _dask_logs_asked() else logging.CRITICAL)
     return cluster, Client(cluster)
+
+
+def _dask_logs_asked() -> bool:
+    """FLONON_DASK_LOGS=1 keeps Dask's own log lines (for debugging a cluster); else they are silenced."""
+    return os.environ.get("FLONON_DASK_LOGS", "") not in ("", "0")
 
 
 @contextlib.contextmanager
@@ -533,7 +542,15 @@ def _client(workers, scheduler, quiet, keep=False, arch="cpu"):
         cluster, client = _KEPT.pop(key)
     else:
         close_local_cluster()         # one kept cluster at a time (another size, or a lost worker)
-        cluster, client = _start_local_cluster(workers)
+        try:
+            cluster, client = _start_local_cluster(workers)
+        except Exception as exc:      # e.g. "Nanny failed to start": a worker process died while starting
+            _silence_dask()
+            cause = exc.__cause__ or exc.__context__
+            detail = f"{type(exc).__name__}: {exc}" + (f" ({type(cause).__name__}: {cause})" if cause else "")
+            raise SweepError(f"the local cluster of {workers} worker process(es) could not start "
+                             f"({' '.join(detail.split())}): a worker died while starting (out of memory, "
+                             "a broken environment?)") from None
     ok = False
     try:
         with _quiet_interrupt():
@@ -555,6 +572,8 @@ def _client(workers, scheduler, quiet, keep=False, arch="cpu"):
 def _silence_dask() -> None:
     """Quieten Dask's loggers and their children (Dask's config sets some children, e.g. tornado.application)."""
     import logging
+    if _dask_logs_asked():
+        return
     prefixes = ("distributed", "tornado", "asyncio")
     names = [n for n in logging.root.manager.loggerDict if n.split(".")[0] in prefixes]
     for name in (*prefixes, *names):
@@ -638,11 +657,14 @@ def _compute(plan, pending, journal, *, workers, scheduler, arch, bar, quiet, ke
             index = keys.pop(future.key)
             if future.status != "finished":
                 exc = future.exception() if future.status == "error" else future.status
+                _silence_dask()           # cancelling the rest: no log lines of Dask's after this one
                 for other in list(queue.futures):
                     other.cancel()
                 start, stop = plan.chunk(index)
+                lost = type(exc).__name__ == "KilledWorker"
                 raise SweepError(f"chunk {index} (formations {start}..{stop - 1}) failed: "
-                                 f"{type(exc).__name__}: {exc}")
+                                 + ("every worker that ran it died (KilledWorker: out of memory, killed by the "
+                                    "batch system?)" if lost else f"{type(exc).__name__}: {' '.join(str(exc).split())}"))
             result, info = future.result()
             future.release()
             journal_chunk(index, result, info)
@@ -817,6 +839,10 @@ def _run_pending(plan, journal, *, workers, scheduler, arch, quiet, keep_cluster
                      bar=bar, quiet=quiet, keep_cluster=keep_cluster)
     except KeyboardInterrupt:
         raise SweepInterrupted(_resume_hint(plan, journal, "interrupted")) from None
+    except SweepError as exc:
+        if not journal.done():
+            journal.remove()     # nothing finished, so nothing blocks the next run
+        raise SweepError(f"{exc}; {_resume_hint(plan, journal, '')}") from None
     except OSError as exc:
         raise OutputError(f"writing the journal of {journal.out_path!r} failed: "
                           f"{exc.strerror or ' '.join(str(exc).split())}; " + _resume_hint(plan, journal, "")) from None

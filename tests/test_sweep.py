@@ -397,3 +397,57 @@ def test_a_sweep_being_written_by_another_process_is_left_alone(tmp_path):
     finally:
         other.unlock()
     assert run_sweep(parse_config(TINY), out, resume=True, workers=0, quiet=True)["computed"] == 3
+
+
+# ----------------------------------------------------------------- cluster faults in one line
+
+DIE_AT_START = "import os\nos._exit(3)\n"
+DIE_AT_EACH_TASK = '''
+import os
+from distributed.diagnostics.plugin import WorkerPlugin
+
+
+class Die(WorkerPlugin):
+    def transition(self, key, start, finish, **kwargs):
+        if finish == "executing" and "flonon-chunk" in str(key):
+            os._exit(9)                  # the worker process dies with its chunk, every time
+
+
+async def dask_setup(worker):
+    await worker.plugin_add(Die(), name="die")
+'''
+FOUR_CHUNKS = "n_flyers = 2\nt_end = 1.0\n[sweep]\nchunk_size = 1\n[sweep.grid]\nspacing = [1.0, 1.1, 1.2, 1.3]\n"
+
+
+@pytest.mark.parametrize("preload,words", [
+    (DIE_AT_START, "the local cluster of 2 worker process(es) could not start"),
+    (DIE_AT_EACH_TASK, "every worker that ran it died (KilledWorker"),
+])
+def test_lost_workers_are_one_line_with_the_resume_command(tmp_path, preload, words):
+    (tmp_path / "preload.py").write_text(preload)
+    cfg, out = tmp_path / "s.toml", tmp_path / "s.h5"
+    cfg.write_text(FOUR_CHUNKS)
+    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__PRELOAD": json.dumps([str(tmp_path / "preload.py")]),
+           "DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "0"}
+    proc = subprocess.run([FLONON, "sweep", str(cfg), "-o", str(out), "--workers", "2", "--quiet"],
+                          capture_output=True, text=True, env=env, timeout=300)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 1 and len(lines) == 1, proc.stderr[-3000:]
+    assert words in lines[0] and f"finish with: flonon sweep {cfg} -o {out} --resume" in lines[0], lines[0]
+    assert "Traceback" not in proc.stderr and "distributed." not in proc.stderr
+    assert not out.exists() and not os.path.exists(str(out) + ".parts")      # nothing finished, nothing kept
+
+
+def test_the_local_cluster_serves_no_dashboard():
+    import urllib.error
+    import urllib.request
+    cluster, client = sweep_module._start_local_cluster(1)
+    try:
+        link = cluster.dashboard_link
+        assert link.startswith("http://127.0.0.1:")                           # this machine only, a free port
+        with pytest.raises(urllib.error.HTTPError) as info:
+            urllib.request.urlopen(link, timeout=10)
+        assert info.value.code == 404
+    finally:
+        client.close()
+        cluster.close()
