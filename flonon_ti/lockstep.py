@@ -17,7 +17,7 @@ lane's own delay root, and the flyer table, are read lane by lane.
 It covers the common path only: the default :class:`~flonon_ti.physics.Physics`,
 an open chain, no forcing but one Gust term (its force held over the step, as
 :func:`~flonon_ti.stepper.update_gusts` has it, with the block of normals of
-every four flyers drawn for the group's eight lanes at once), no wake decay,
+every four flyers drawn once for the group, lane by lane), no wake decay,
 AB4 or ABM6 past its start (see
 :func:`start_of`), no window statistics (``ensemble.lockstep_applies``; the
 scalar kernel otherwise).  Within
@@ -268,7 +268,9 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
             held = lane_f64(0.0)
             if ti.static(gusty):
                 if (n & 3) == 0:
-                    z0, z1, z2, z3 = ti_block_normals(seeds, k, n >> 2, 0, STREAM_GUST)
+                    # Lane by lane: as lane vectors Philox's 64-bit products ran 2x slower here.
+                    for m in ti.static(range(LANES)):
+                        z0[m], z1[m], z2[m], z3[m] = ti_block_normals(seeds[m], k, n >> 2, 0, STREAM_GUST)
                 which = n & 3
                 xi = z3
                 if which == 0:
