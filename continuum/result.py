@@ -96,11 +96,19 @@ class ContinuumResult:
         return out
 
     def to_hdf5(self, group) -> None:
-        """Write into an open h5py group (arrays plus model and grid as attributes)."""
+        """Write into an open h5py group (arrays plus model and grid as attributes).
+
+        Every array is Fletcher-32 checksummed, as in the package's files.  The
+        file itself is the caller's: open it through
+        ``flonon_ti.experiments._common.output_file`` (or write it under a
+        temporary name and rename it), so that a full disk or a kill leaves no
+        partial file under the final name.
+        """
         for name in ("t", "labels", "gap", "speed", "position", "wake_age", "upstream_speed",
-                     "leader_position", "leader_speed"):
-            group.create_dataset(name, data=getattr(self, name), compression="gzip", shuffle=True)
-        group["spacing"] = self.spacing
+                     "leader_position", "leader_speed", "spacing"):
+            data = np.asarray(getattr(self, name))
+            group.create_dataset(name, data=data, compression="gzip", shuffle=True, fletcher32=True,
+                                 chunks=True if data.size else None)
         self.write_attributes(group)
         group.attrs["units"] = "dimensionless: time 1/f, length A, speed A f"
 

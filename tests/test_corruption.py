@@ -273,3 +273,14 @@ def test_a_format_3_file_reads_with_a_one_line_note_and_other_formats_are_refuse
         with pytest.raises(ValueError, match=r"format_version'.*" + words.replace("(", r"\(").replace(")", r"\)")):
             fl.load(path)
         assert cli.main(["info", path]) == 2 and words in capsys.readouterr().err
+
+
+def test_continuum_results_are_checksummed_like_the_package_files(tmp_path):
+    from flonon_ti import continuum
+    res = continuum.solve(continuum.Model(), continuum.Grid(n_members=20, cells_per_member=2), t_end=1.0,
+                          dt=0.02, backend="numpy")
+    with h5py.File(tmp_path / "c.h5", "w") as f:
+        res.to_hdf5(f)
+    with h5py.File(tmp_path / "c.h5", "r") as f:
+        unchecked = [name for name in f if not f[name].fletcher32]
+    assert unchecked == []

@@ -476,3 +476,37 @@ def test_a_0d_integer_array_counts_flyers():
     assert fl.simulate(n_flyers=np.int64(2), t_end=0.1).n_flyers == 2
     with pytest.raises(ValueError, match="n_flyers=2. is not allowed: it must be an integer"):
         fl.simulate(n_flyers=np.array(2.0), t_end=0.1)
+
+
+def test_the_next_writer_removes_what_a_killed_writer_left(tmp_path, capsys, monkeypatch):
+    from flonon_ti.experiments import registry
+    out = tmp_path / "r.h5"
+    stale = [tmp_path / "r.h5.tmp-999999", tmp_path / "r.png.tmp-999999.png", tmp_path / "r.json.tmp-999999"]
+
+    def leave():
+        for path in stale:
+            path.write_bytes(b"x" * 1000)              # as a writer killed mid-write leaves them
+
+    leave()
+    fl.simulate(n_flyers=2, t_end=0.1).to_hdf5(out)
+    assert not stale[0].exists()
+    leave()
+    cfg = write(tmp_path, PAIR)
+    assert cli.main(["run", cfg, "-o", str(out), "--force", "--quiet"]) == 0
+    assert not stale[0].exists()
+    leave()
+    (tmp_path / "r_experiment.py").write_text('''
+def run(path, quick=False):
+    import flonon_ti as fl
+    from flonon_ti.experiments import _common as C
+    with C.output_file(path, experiment="r", figure="-", quick=quick, parameters={}, description="r") as f:
+        C.put_result(f.create_group("r"), fl.simulate(n_flyers=2, t_end=0.1))
+def plot(h5_path, png_path):
+    open(png_path, "wb").write(b"png")
+def headline(h5_path):
+    return {"n": 1.0}
+''')
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(registry, "EXPERIMENTS", {"r": registry.Experiment("r_experiment", "r", 1, 1)})
+    assert cli.main(["reproduce", "r", "--quick", "-o", str(tmp_path), "--force", "--quiet"]) == 0
+    assert not [p for p in stale if p.exists()] and not [n for n in os.listdir(tmp_path) if ".tmp-" in n]
