@@ -17,6 +17,7 @@ import os
 import re
 
 import h5py
+import numpy as np
 import pytest
 
 import flonon_ti as fl
@@ -190,3 +191,32 @@ def test_ledger_labels_are_the_ledger_s_kinds():
     assert not wrong, wrong
     bad = "| fig. | a | b | c | d | e |\n|---|---|---|---|---|---|\n| 3 | x | y | z | w | a difference |\n"
     assert ledger_label_errors("- **none**: agree\n\n" + bad)[1] == ["3 | x"]
+
+
+# ---- the demo ---------------------------------------------------------------------
+
+def test_demo_running_mean_matches_the_discrete_closed_form():
+    from flonon_ti.experiments.demo import running_mean
+    dt, period = 0.05, 2.12                   # the bond's period, in flaps
+    t = np.arange(0.0, 20.0, dt)
+    omega = 2 * np.pi / period
+    x = np.sin(omega * t)[:, None]
+    got = running_mean(t, x)[:, 0]
+    w = int(round(1.0 / dt))
+    # mean of sin(omega t_j) over the w samples j = i - w/2 ... i + w/2 - 1
+    expected = (np.sin(omega * (t - dt / 2)) * np.sin(omega * w * dt / 2) / (w * np.sin(omega * dt / 2)))
+    inner = np.isfinite(got)
+    assert inner.sum() == t.size - w + 1
+    np.testing.assert_allclose(got[inner], expected[inner], atol=1e-12)
+
+
+def test_demo_runs_without_warnings(tmp_path):
+    import warnings
+
+    from flonon_ti.experiments import demo
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RuntimeWarning)
+        demo.run(str(tmp_path / "demo.h5"))
+        demo.plot(str(tmp_path / "demo.h5"), str(tmp_path / "demo.png"))
+    assert os.path.getsize(tmp_path / "demo.png") > 0
+    assert "flonon" in demo.__doc__.splitlines()[0].lower() and "longitudinal wave" in demo.__doc__
