@@ -21,6 +21,17 @@ Reported
     exponentially in N).  Refinement: every run again at dt / 2 (other random
     numbers, the same law: the medians must agree within their intervals).
 
+The five-flyer ring of Fig. 9 under a weak gust
+    The ring of :mod:`experiments.five` (C = 92 cm, cgs baseline, tau = 0.5 s,
+    four bonds at 7/6 wavelengths and the remainder in the closing bond), with
+    ``fl.Gust("all", RING_INTENSITY, RING_CORRELATION)`` on ``RING_REALISATIONS``
+    seeds and without it: sigma(S_n) of each bond over the paper's window
+    [70, 100] s (up to a breakup), from trajectories saved every 0.05 s, S_n as
+    five.py computes it.  The paper says fluctuations grow down the ring in
+    bursts; the unforced model ring is quiet once its start has decayed
+    (PAPER.md, row 9).  Reported: sigma(S_5) / sigma(S_2), gusty (the mean of
+    sigma over realisations, at dt and dt / 2) and unforced.
+
 Parameter choices (the paper is silent)
     CORRELATION = 1 period (gusts about as long as a flap; the bond mode's
     period is about 2).  Intensities 0.01 ... 0.2 F0 span "no group of two
@@ -29,8 +40,8 @@ Parameter choices (the paper is silent)
     it is kept as the reference column.  dt = 0.01 periods (0.02 in the quick
     size), dt / 2 for the refinement.
 
-    Not done here: the five-flyer ring of Fig. 9 under a weak gust (sigma(S_n)
-    down the ring in the paper's window); see the issue.
+    The ring's gust: 0.01 F0 (weak: a tenth of the AC force five.py resonates
+    the open chain with), correlation one flap, 0.4 s; 16 realisations (4 quick).
 
     python -m flonon_ti.experiments.gusts  (or: flonon reproduce gusts -o out)
 """
@@ -56,6 +67,35 @@ SIZES = np.arange(2, N_CHAIN + 1)
 CORRELATION = 1.0           # periods
 CURVE_POINTS = 201          # the survival curves are stored on this many times in [0, t_end]
 LEVEL = 0.95
+RING_INTENSITY = 0.01       # F0
+RING_CORRELATION = 0.4      # s: one flap at 2.5 Hz
+RING_REALISATIONS = {"full": 16, "quick": 4, "smoke": 2}
+
+
+def ring_sigmas(realisations, intensity, dt_factor=1.0):
+    """sigma(S_n) of the Fig. 9 ring over the paper's window, (realisations, 5), and each ring's breakup time (inf: none)."""
+    import flonon_ti as fl
+
+    from . import five
+
+    th = five._theory()
+    kw = five._kw(th)
+    kw["dt"] = kw["dt"] * dt_factor
+    forcing = (fl.Gust("all", intensity, RING_CORRELATION),) if intensity > 0 else ()
+    res = fl.simulate(**kw, geometry="cyclic", length=five.RING_LENGTH, speed=th["u_star"],
+                      spacing=np.full((realisations, five.N_FLYERS - 1), five.RING_BOND), t_end=five.RING_WINDOW[1],
+                      save_every=0.05, forcing=forcing, seed=np.arange(realisations))
+    x, u = res.X, res.U
+    s = np.empty_like(x)
+    s[..., 1:] = (x[..., :-1] - x[..., 1:]) * five.FREQUENCY / u[..., :-1]
+    s[..., 0] = (x[..., -1] + five.RING_LENGTH - x[..., 0]) * five.FREQUENCY / u[..., -1]
+    breakup = np.where(np.isfinite(res.event_time), res.event_time, np.inf)
+    sigmas = np.full((realisations, five.N_FLYERS), np.nan)
+    for r in range(realisations):
+        window = (res.t >= five.RING_WINDOW[0]) & (res.t <= min(five.RING_WINDOW[1], breakup[r]))
+        if window.sum() > 1:
+            sigmas[r] = np.std(s[r, window], axis=0)
+    return sigmas, breakup
 
 
 def lifetimes(intensity, realisations, t_end, dt):
@@ -92,6 +132,10 @@ def run(path, quick=False, smoke=False):
                                     ("hazard_lower", s.hazard_lower), ("hazard_upper", s.hazard_upper),
                                     ("failed", s.n_failed), ("valid", s.n)):
                     numbers[name][d, i, j] = value
+    size = "smoke" if smoke else "quick" if quick else "full"
+    ring = {"calm": ring_sigmas(1, 0.0)}
+    for label, factor in (("gusty", 1.0), ("gusty_dt_half", 0.5)):
+        ring[label] = ring_sigmas(RING_REALISATIONS[size], RING_INTENSITY, factor)
     runtime = clock.elapsed
     params = dict(p, base=L.FAILURE_BASE, n_chain=N_CHAIN, correlation=CORRELATION, flyers="all",
                   spacing=L.LATTICE, refinement_dt=steps[1], seeds="0 .. realisations - 1", level=LEVEL,
@@ -106,6 +150,14 @@ def run(path, quick=False, smoke=False):
         L.put(f, "intensities", intensities, "F0", "gust intensity (stationary standard deviation)", "intensity")
         L.put(f, "sizes", SIZES, "flyers", "group size N", "size")
         L.put(f, "t", times, "periods", "times of the stored survival curves", "time")
+        g = f.create_group("ring")
+        g.attrs["intensity"] = RING_INTENSITY
+        g.attrs["correlation_s"] = RING_CORRELATION
+        for label, (sigmas, breakup) in ring.items():
+            L.put(g, f"sigma_S_{label}", sigmas, "wavelengths",
+                  f"sigma(S_n) over [70, 100] s, bond of flyer n (1: the closing bond), {label}", "realisation, flyer")
+            L.put(g, f"breakup_{label}", breakup, "s", f"time of the ring's first event (inf: none), {label}",
+                  "realisation")
         L.put(f, "survival", curves["survival"], "", "Kaplan-Meier S(t): share of groups still whole",
               dims + ", time")
         L.put(f, "survival_lower", curves["lower"], "", f"lower bound of S's {LEVEL:.0%} log-log band",
@@ -140,7 +192,19 @@ def headline(h5_path):
         median, hazard, failed, valid = f["median"][()], f["hazard"][()], f["failed"][()], f["valid"][()]
         lo, hi = f["median_lower"][()], f["median_upper"][()]
         t_end = float(L.read_parameters(f)["t_end"])
+        ring = {label: f[f"ring/sigma_S_{label}"][()] for label in ("calm", "gusty", "gusty_dt_half")}
+        intact = f["ring/breakup_gusty"][()] >= 100.0
     out = {f"intensity_I{k}": float(v) for k, v in enumerate(intensities)}
+    with np.errstate(invalid="ignore"):
+        for label, sigmas in ring.items():
+            mean = np.nanmean(sigmas, axis=0) if np.any(np.isfinite(sigmas)) else np.full(sigmas.shape[1], np.nan)
+            suffix = "" if label == "calm" else "_" + label
+            out[f"ring_sigma_ratio_last_to_second{suffix or '_calm'}"] = float(mean[4] / mean[1])
+            for n in range(1, 6):
+                out[f"ring_sigma_S{n}_{label}"] = float(mean[n - 1])
+    out["ring_intact_fraction_gusty"] = float(np.mean(intact))
+    out["ring_intensity"] = RING_INTENSITY
+    out["ring_correlation_s"] = RING_CORRELATION
     out["t_end"] = t_end
     for k in range(intensities.size):
         for j, n in enumerate(sizes):
@@ -160,7 +224,8 @@ def plot(h5_path, png_path):
     with h5py.File(h5_path, "r") as f:
         intensities, sizes, t = f["intensities"][()], f["sizes"][()], f["t"][()]
         s, lo, hi, median = f["survival"][()], f["survival_lower"][()], f["survival_upper"][()], f["median"][()]
-    fig, axes = L.figure(intensities.size + 1, 1, width=3.6, height=3.4)
+        ring = {label: f[f"ring/sigma_S_{label}"][()] for label in ("calm", "gusty", "gusty_dt_half")}
+    fig, axes = L.figure(intensities.size + 2, 1, width=3.6, height=3.4)
     colours = [f"C{j}" for j in range(sizes.size)]
     for k, intensity in enumerate(intensities):
         ax = axes[0, k]
@@ -173,6 +238,15 @@ def plot(h5_path, png_path):
     axes[0, 0].set_ylabel("groups still whole S(t)")
     axes[0, 0].legend(fontsize=7)
     ax = axes[0, -1]
+    with np.errstate(invalid="ignore"):
+        for label, marker in (("calm", "s-"), ("gusty", "o-"), ("gusty_dt_half", "x")):
+            if np.any(np.isfinite(ring[label])):
+                ax.semilogy(np.arange(1, 6), np.nanmean(ring[label], axis=0), marker, label=label.replace("_", " "))
+    ax.set_xlabel("flyer n (1: the closing bond)")
+    ax.set_ylabel("sigma(S_n) over [70, 100] s")
+    ax.set_title(f"Fig. 9 ring, gust {RING_INTENSITY:g} F0", fontsize=10)
+    ax.legend(fontsize=7)
+    ax = axes[0, -2]
     for k, intensity in enumerate(intensities):
         finite = np.isfinite(median[0, k])
         ax.semilogy(sizes[finite], median[0, k, finite], "o-", label=f"{intensity:g} F0")
