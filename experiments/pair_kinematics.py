@@ -4,7 +4,9 @@ The leader flaps with A1 = 4 cm, f1 = 3 Hz (the paper's Fig. 8 values); the
 follower with A2 = kappa_A A1, f2 = kappa_f f1 and phase lag phi.  Open
 geometry: the leader's motion is its own (the paper characterises the states
 by the follower's motion relative to a leader "independent of the
-follower").  Three ensembles, each one ``fl.simulate`` call:
+follower").  Four ensembles, each one ``fl.simulate`` call (the fourth, Fig. 7
+(a)-(c) at their captions' own kinematics, ``PANELS``, over the diagram's
+starts: ``panel_*`` keys):
 
 Phase diagram (Fig. 7e)
     A grid of (kappa_f, kappa_A), phi = 0, each point from several initial
@@ -69,6 +71,12 @@ POSITION_RANGE = 0.05     # window means of a stable position vary less than thi
 DRIFT_LIMIT = 0.5         # |trend| over the tail marking an unresolved drift
 PHASE_S_MAX = 4.0         # the paper shows stable positions for S <~ 4 (interactions weaken beyond)
 STEPS_PER_PERIOD = 64     # at the fastest follower
+# Fig. 7 (a)-(c) at their captions' kinematics: (a) A = 6 cm, f = 2 Hz for both; (b) f2/f1 = 0.9,
+# A2 f2/(A1 f1) = 1.1 with f2 = 2 Hz, A2 = 8 cm; (c) f2/f1 = 1.1, A2 f2/(A1 f1) = 0.8 with
+# f2 = 3.5 Hz, A2 = 2 cm (so A1 = A2 kappa_f / (A2 f2/(A1 f1)), f1 = f2 / kappa_f).
+PANELS = {"a": dict(a1=6.0, f1=2.0, kappa_f=1.0, kappa_a=1.0),
+          "b": dict(a1=8.0 * 0.9 / 1.1, f1=2.0 / 0.9, kappa_f=0.9, kappa_a=1.1 / 0.9),
+          "c": dict(a1=2.0 * 1.1 / 0.8, f1=3.5 / 1.1, kappa_f=1.1, kappa_a=0.8 / 1.1)}
 STATES = ("separation", "stable position", "stable cycle", "unstable position", "collision")
 STATE_COLORS = {"separation": "tab:blue", "stable position": "gold", "stable cycle": "tab:green",
                 "unstable position": "tab:purple", "collision": "tab:red"}
@@ -90,13 +98,14 @@ QUICK = dict(
 )
 
 
-def _pairs(kappa_f, kappa_a, phase, s0, t_end):
-    """One ensemble of open pairs; returns the Result."""
+def _pairs(kappa_f, kappa_a, phase, s0, t_end, a1=A1, f1=F1):
+    """One ensemble of open pairs (leader amplitude ``a1`` cm, frequency ``f1`` Hz, (E,) arrays or scalars)."""
     import flonon_ti as fl
 
     e = len(s0)
-    amplitude = np.stack([np.full(e, A1), A1 * np.asarray(kappa_a, float)], axis=1)
-    frequency = np.stack([np.full(e, F1), F1 * np.asarray(kappa_f, float)], axis=1)
+    a1, f1 = np.broadcast_to(np.asarray(a1, float), (e,)), np.broadcast_to(np.asarray(f1, float), (e,))
+    amplitude = np.stack([a1, a1 * np.asarray(kappa_a, float)], axis=1)
+    frequency = np.stack([f1, f1 * np.asarray(kappa_f, float)], axis=1)
     phase = np.stack([np.zeros(e), np.asarray(phase, float)], axis=1)
     dt = 1.0 / (STEPS_PER_PERIOD * np.ceil(frequency.max()))   # divides the 1 s window
     return fl.simulate(n_flyers=2, geometry="open", **C.CGS, mass=C.mass_from_m_star(M_STAR),
@@ -121,6 +130,14 @@ def run(path, quick=False):
                                                      np.asarray(p["kappa_s0"], float), indexing="ij"))
     kappa_res = _pairs(np.ones_like(kka), kka, kph, ks0, p["kappa_t_end"])
 
+    # Fig. 7 (a)-(c) at the caption's own kinematics, over the diagram's starts
+    names = list(PANELS)
+    pan, ps = (a.ravel() for a in np.meshgrid(np.arange(len(names)), np.asarray(p["diagram_s0"], float),
+                                              indexing="ij"))
+    spec = {k: np.array([PANELS[names[i]][k] for i in pan]) for k in ("a1", "f1", "kappa_f", "kappa_a")}
+    panels_res = _pairs(spec["kappa_f"], spec["kappa_a"], np.zeros(pan.size), ps, p["diagram_t_end"],
+                        a1=spec["a1"], f1=spec["f1"])
+
     params = dict(p, a1=A1, f1=F1, m_star=M_STAR, separation_spacing=SEPARATION_SPACING, window=WINDOW,
                   tail=TAIL, position_range=POSITION_RANGE, drift_limit=DRIFT_LIMIT, **C.CGS)
     with C.output_file(path, experiment=NAME, figure=FIGURE, quick=quick, parameters=params,
@@ -129,7 +146,9 @@ def run(path, quick=False):
         for name, res, arrays in (
                 ("diagram", diagram, dict(kappa_f=kf, kappa_a=ka, phase=np.zeros_like(kf), S0=s0)),
                 ("phase", phase_res, dict(kappa_f=np.ones_like(ph), kappa_a=np.ones_like(ph), phase=ph, S0=ps0)),
-                ("kappa", kappa_res, dict(kappa_f=np.ones_like(kka), kappa_a=kka, phase=kph, S0=ks0))):
+                ("kappa", kappa_res, dict(kappa_f=np.ones_like(kka), kappa_a=kka, phase=kph, S0=ks0)),
+                ("panels", panels_res, dict(kappa_f=spec["kappa_f"], kappa_a=spec["kappa_a"], phase=np.zeros(pan.size),
+                                            S0=ps))):
             g = f.create_group(name)
             C.put_result(g.create_group("result"), res, trajectories=False,
                          description=f"open pairs ({name}); S stats of flyer 2 are the follower's spacing")
@@ -137,6 +156,10 @@ def run(path, quick=False):
             C.put(g, "kappa_a", arrays["kappa_a"], "", "amplitude ratio A2/A1", "formation")
             C.put(g, "phase", arrays["phase"], "rad", "follower phase lag phi", "formation")
             C.put(g, "S0", arrays["S0"], "leader wavelengths", "initial spacing", "formation")
+        g = f["panels"]
+        C.put(g, "panel", np.array(names)[pan], "", "Fig. 7 panel", "formation")
+        C.put(g, "a1", spec["a1"], "cm", "leader amplitude", "formation")
+        C.put(g, "f1", spec["f1"], "Hz", "leader frequency", "formation")
 
 
 # ---- analysis (reads only the file) ----------------------------------------------
@@ -171,7 +194,7 @@ def _load(h5_path):
     import h5py
     out = {}
     with h5py.File(h5_path, "r") as f:
-        for name in ("diagram", "phase", "kappa"):
+        for name in ("diagram", "phase", "kappa", "panels"):
             g = C.read_group(f[name])
             g["status"] = C.get(f[name]["result"], "status")
             g["S_windows"] = f[name]["result/stats/S_mean"][()][:, :, 1]
@@ -262,6 +285,14 @@ def headline(h5_path):
     # kappa_f = 1 with kappa_A in [0.4, 1.6] should be stable positions (paper Sec. III.D).
     at_one = [p for p in pts if abs(p[0] - 1.0) < 1e-9]
     out["fraction_stable_at_equal_frequency"] = float(np.mean([p[2] == "stable position" for p in at_one]))
+    # Fig. 7 (a)-(c): the outcomes over the starts at each caption's kinematics
+    pg = d["panels"]
+    for name in PANELS:
+        sel = pg["panel"] == name
+        for outcome in ("position", "cycle", "collision", "separation"):
+            out[f"panel_{name}_fraction_{outcome}"] = float(np.mean(pg["outcome"][sel] == outcome))
+        pos = sel & (pg["outcome"] == "position")
+        out[f"panel_{name}_n_stable_positions"] = float(len(C.cluster(pg["S_final"][pos], 0.05)))
     # At the ends of that range the keep-up bound |kappa_A - 1| <= e^{-S/(f tau)} leaves only
     # spacings below -f tau ln|kappa_A - 1|: the largest stable spacing found there says which.
     g = d["diagram"]
