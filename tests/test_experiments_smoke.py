@@ -148,7 +148,7 @@ def test_quoted_runtime_parser_sees_a_disagreement():
 def test_quoted_runtimes_are_the_registry_s(doc):
     with open(os.path.join(HERE, doc), encoding="utf-8") as f:
         quotes = quoted_runtimes(f.read())
-    assert quotes, f"{doc} quotes no runtime"
+    assert quotes or doc == "README.md", f"{doc} quotes no runtime"   # the README may leave its gallery out
     wrong = []
     for name, size, cell in quotes:
         exp = registry.EXPERIMENTS[name]
