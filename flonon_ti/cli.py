@@ -271,12 +271,15 @@ def _can_complete(name, path, quick) -> bool:
 
 
 def _reproduce_one(registry, name, path, args, reuse):
-    from .files import WRITE_ERRORS, clean_output_temporaries, write_failure
+    from .files import WRITE_ERRORS, LockedError, OutputError, clean_output_temporaries, write_failure
+    from .sweep_engine import SweepError
     stem = os.path.splitext(path)[0]
     for leftover in (path, stem + ".png", stem + ".json"):
         clean_output_temporaries(leftover)           # what a killed writer of this output left
     try:
         registry.reproduce(name, args.output, quick=args.quick, reuse=reuse)
+    except (LockedError, OutputError, SweepError):
+        raise                     # the package's own errors (RuntimeError too): already one line
     except WRITE_ERRORS as exc:
         text = " ".join(str(exc).split())
         if isinstance(exc, RuntimeError) and not any(w in text for w in ("No space", "errno", "write failed")):

@@ -92,7 +92,8 @@ def _failure_line(result) -> str:
     from .stats import failure_counts, wilson_interval
     k, n, n_invalid = failure_counts(result.failed, result.invalid)
     p, lower, upper = wilson_interval(k, n)
-    share = f"{float(p):.4g}, 95 % Wilson interval [{float(lower):.4g}, {float(upper):.4g}]" if n else "no valid formation"
+    share = (f"{float(p):.4g}, 95 % Wilson interval [{float(lower):.4g}, {float(upper):.4g}]" if n
+             else "no valid formation")
     return (f"  failed (collision, separation or stall): {int(k)} of {int(n)} valid formations ({share}); "
             f"invalid (diverged, history_exceeded; excluded): {int(n_invalid)}")
 

@@ -21,7 +21,8 @@ import numpy as np
 
 from . import backend
 from .config import Config, ConfigError
-from .files import WRITE_ERRORS, LockedError, OutputLock, check_output, clean_output_temporaries, write_failure
+from .files import (WRITE_ERRORS, LockedError, OutputError, OutputLock, check_output, clean_output_temporaries,
+                    write_failure)
 from .params import build_problem, estimate_memory
 from .result import Result
 from .store import EnsembleWriter
@@ -70,6 +71,8 @@ def run_config(config: Config, out, *, force: bool = False, arch: str = "cpu", t
         result, seconds = _simulate(config, kwargs, arch, threads, quiet)
         try:
             _write(config, plan, result, seconds, out)
+        except (LockedError, OutputError):
+            raise
         except WRITE_ERRORS as exc:       # the writer removed its temporary file
             raise write_failure(out, exc, "run it again once there is room") from None
     finally:

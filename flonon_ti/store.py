@@ -76,14 +76,14 @@ lock ``OUT.h5.lock`` (``flock``, released by the kernel when its holder
 dies, even by SIGKILL): two writers never share an output.  The journal and
 the lock live in :mod:`flonon_ti.journal`.
 
-Reading (:func:`read`, behind ``fl.load``, ``flonon info`` and ``flonon plot``) verifies every dataset it returns (Fletcher-32), every
-group's attribute digest, every outcome code against the known kinds, and
-the shapes against each other (``parameters/*`` and ``/sweep/*`` included),
-and refuses external or virtual storage; any malformed file is one
-``ValueError`` naming the file and the dataset, attribute or group.  Files
-of format 3 (flonon_ti before the digest) are read with a one-line
-:class:`OlderFormatWarning`; other formats are refused, naming the format.  Every
-file records ``code_sha256`` (:func:`code_fingerprint`), the package code
+Reading (:func:`read`, behind ``fl.load``, ``flonon info`` and ``flonon
+plot``) verifies every dataset it returns (Fletcher-32), every group's
+attribute digest, every outcome code against the known kinds, and the shapes
+against each other (``parameters/*`` and ``/sweep/*`` included), and refuses
+external or virtual storage; any malformed file is one ``ValueError`` naming
+the file and the dataset, attribute or group.  Files of format 3 (flonon_ti
+before the digest) are read with a one-line :class:`OlderFormatWarning`;
+other formats are refused, naming the format.  Every file records ``code_sha256`` (:func:`code_fingerprint`), the package code
 that wrote it.
 """
 
@@ -103,7 +103,7 @@ import h5py
 import numpy as np
 
 from . import outcomes
-from .files import WRITE_ERRORS, atomic_text, fsync  # noqa: F401 (atomic_text: its old home)
+from .files import WRITE_ERRORS, LockedError, OutputError, atomic_text, fsync  # noqa: F401 (atomic_text)
 
 __all__ = ["write_result", "UNIT_NAMES", "EnsembleWriter", "open_flonon_file", "FORMAT_VERSION",
            "read_strings", "variable_attrs", "code_fingerprint", "verify_datasets", "atomic_text",
@@ -782,6 +782,8 @@ def write_result(result, path, attrs: dict | None = None, overwrite: bool = True
         try:
             with EnsembleWriter(path, result.n_formations, attrs=attrs) as writer:
                 writer.write(0, result)
+        except (OutputError, LockedError):
+            raise
         except WRITE_ERRORS as exc:
             # h5py reports a full disk at flush or close as RuntimeError; the writer removed its file.
             raise write_failure(path, exc) from None

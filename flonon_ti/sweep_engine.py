@@ -682,6 +682,8 @@ def _merge(plan, journal, out, quiet):
     bar = _bar(n, 0, quiet or n < 20, "merging", "chunk")
     try:
         _write_merged(plan, journal, out, attrs, diag, bar)
+    except (SweepError, OutputError, LockedError):
+        raise                     # the package's own errors (RuntimeError too): already one line
     except WRITE_ERRORS as exc:   # disk full (h5py: RuntimeError at flush or close): the writer removed its file
         raise write_failure(out, exc, _resume_hint(plan, journal, "")) from None
     finally:

@@ -241,7 +241,8 @@ def _as_format_3(path):
     with h5py.File(path, "r+") as f:
         for name in store.CATEGORICAL:
             names = store.decode_kinds(f[name][()]).astype(object)
-            attrs = {k: v for k, v in f[name].attrs.items() if k not in SCALE_ATTRS + ("flag_values", "flag_meanings", "units")}
+            dropped = SCALE_ATTRS + ("flag_values", "flag_meanings", "units")
+            attrs = {k: v for k, v in f[name].attrs.items() if k not in dropped}
             del f[name]
             ds = f.create_dataset(name, data=names, dtype=h5py.string_dtype("utf-8"))
             for k, v in attrs.items():
