@@ -13,7 +13,7 @@ import pytest
 
 import flonon_ti as fl
 from flonon_ti.config import parse_config
-from flonon_ti.sweep import plan_sweep
+from flonon_ti.sweep_engine import plan_sweep
 from flonon_ti.sweep_api import sweep_toml
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
