@@ -85,7 +85,7 @@ EXPERIMENTS: dict[str, Experiment] = {
                "Figs. 9-10: five flyers in a 92 cm ring and open, DC and AC forcing, resonance", 3, 3),
     "gain": _E("flonon_ti.experiments.gain", "Fig. 11: the bond's gain factor against the classical curve", 3, 7),
     "gusts": _E("flonon_ti.experiments.gusts",
-                "beyond the paper: lifetimes of open groups N = 2..8 under random gusts (Kaplan-Meier)", 22, 640,
+                "beyond the paper: lifetimes of open groups N = 2..8 under random gusts (Kaplan-Meier)", 13, 280,
                 smoke_s=4),
     "instability": _E("flonon_ti.experiments.instability",
                       "Fig. 14a: instability time of a long chain over the (M*, Re_f) map", 2, 5),
