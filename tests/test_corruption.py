@@ -285,3 +285,21 @@ def test_continuum_results_are_checksummed_like_the_package_files(tmp_path):
     with h5py.File(tmp_path / "c.h5", "r") as f:
         unchecked = [name for name in f if not f[name].fletcher32]
     assert unchecked == []
+
+
+@pytest.mark.parametrize("name,data,words", [
+    ("status", np.zeros(2, np.int64), "expected outcome codes (uint8), found int64"),
+    ("flyer_status", np.array([[b"ok", b"\xff\xfe", b"ok"]] * 2), "expected outcome codes (uint8)"),
+])
+def test_info_and_plot_refuse_what_load_refuses(files, tmp_path, capsys, name, data, words):
+    path = str(tmp_path / "bad.h5")
+    shutil.copy(files["run"], path)
+    with h5py.File(path, "r+") as f:
+        del f[name]
+        f.create_dataset(name, data=data)
+    with pytest.raises(ValueError, match=words.replace("(", r"\(").replace(")", r"\)")):
+        fl.load(path)
+    for command in (["info", path], ["plot", path]):
+        assert cli.main(command) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and words in err and f"/{name}" in err, err
