@@ -55,6 +55,24 @@ Explanation
     the amplitude ratios, the stiffness relative to the ordered bond and
     that cascade gain; the headline gives the gain to member 16.
 
+Measured (MEDIUM, 2026-12-24; 95 % intervals, 2,000 fresh realisations each)
+    Cohesive size at the end: ordered 5.998 [5.987, 6.009]; best of 250
+    random flocks 7.889 [7.875, 7.903]; designed (seed 2) 11.854 [11.839,
+    11.869], 1.50 times the best random flock.  At dt / 2 (1,000 other
+    realisations): ordered 5.996 [5.980, 6.012], designed 11.851 [11.829,
+    11.873].  The first 8 stay together to the end in 0 % [0, 0.19] of the
+    ordered flocks (median lifetime 17.6 [17.5, 17.8] periods), 88.9 % [87.4,
+    90.2] of the best random ones and 100 % [99.8, 100] of the designed ones
+    (both medians beyond the run).  The three seeds' designs keep 10.79,
+    11.85 and 10.14 (15.7 % apart): at 40 generations the searches are still
+    climbing and their step size has not shrunk (sigma 0.074-0.077 of the
+    range).  All three lower the amplitude of two or three of members 5-8
+    to kappa_A 0.5-0.6: soft bonds (seed 2: 0.24-0.63 of the ordered
+    stiffness) that are detuned from the ordered resonance, and the steady
+    theory's cascade gain to member 16 falls from 6.7e5 (ordered) to 342; it
+    falls to 82 for the best random flock too, which keeps fewer, so the
+    stiffness detuning alone does not rank the flocks.
+
     python -m flonon_ti.experiments.design  (or: flonon reproduce design -o out)
 """
 
@@ -86,6 +104,10 @@ FULL = dict(candidates=14, realisations=32, generations=60, random_flocks=1000, 
             fresh=10_000, design_fresh=64, refine=2000, t_end=T_END)
 QUICK = dict(candidates=6, realisations=3, generations=2, random_flocks=8, random_realisations=3,
              fresh=20, design_fresh=3, refine=6, t_end=T_END)
+# The size behind the figures quoted below (a quarter of FULL's search, 250 random flocks, 2,000 fresh):
+# run(path, params=MEDIUM), 25 min on 2 busy cores.
+MEDIUM = dict(candidates=14, realisations=16, generations=40, random_flocks=250, random_realisations=16,
+              fresh=2000, design_fresh=32, refine=1000, t_end=T_END)
 SMOKE = dict(candidates=4, realisations=2, generations=2, random_flocks=4, random_realisations=2,
              fresh=6, design_fresh=2, refine=2, t_end=20.0)
 
