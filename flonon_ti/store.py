@@ -774,7 +774,8 @@ def write_result(result, path, attrs: dict | None = None, overwrite: bool = True
     """
     from .files import OutputLock, check_output, clean_output_temporaries, write_failure
     path = os.fspath(path)
-    check_output(path)                     # one line for a missing or unwritable folder
+    data = sum(np.asarray(v).nbytes for v in (result.X, result.U, *result.stats.values(), *result.parameters.values()))
+    check_output(path, data)               # one line for a missing or unwritable folder, or too little room
     with OutputLock(path):                 # never replaced under a sweep or run writing the same path
         if not overwrite and os.path.exists(path):
             raise FileExistsError(f"{path!r} exists; pass overwrite=True to replace it")

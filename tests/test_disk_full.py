@@ -147,11 +147,16 @@ def test_a_sweep_whose_disk_fills_keeps_its_chunks_and_resumes(small_disk, tmp_p
     assert fl.load(out).n_formations == 4 and not parts.exists()
 
 
-def test_to_hdf5_on_a_full_disk_is_one_line_and_leaves_nothing(small_disk, capfd):
-    disk = small_disk("256k")
+def test_to_hdf5_on_a_full_disk_is_one_line_and_leaves_nothing(small_disk, capfd, monkeypatch):
+    from flonon_ti import files
+    disk = small_disk("512k")
     res = fl.simulate(n_flyers=2, t_end=200.0, save_every=0.01)          # ~640 KB of saves
+    with pytest.raises(OutputError, match="needs about 9.+ KB but .* has 524 KB free"):
+        res.to_hdf5(disk / "r.h5")                                      # refused before writing
+    monkeypatch.setattr(files, "check_output", lambda *a, **k: None)     # the disk fills after the check
     with pytest.raises(OutputError) as info:
         res.to_hdf5(disk / "r.h5")
+    monkeypatch.undo()
     message = str(info.value)
     assert "\n" not in message and "No space left on device" in message and "nothing partial" in message
     assert os.listdir(disk) == []
