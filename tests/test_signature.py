@@ -67,7 +67,8 @@ def test_config_keys_come_from_the_table():
 
 
 def test_readme_table_is_the_table():
-    with open(os.path.join(ROOT, "README.md")) as f:
+    # The table lives in docs/parameters.md (the README links it), between its markers.
+    with open(os.path.join(ROOT, "docs", "parameters.md")) as f:
         text = f.read()
     block = text.split("<!-- simulate-parameters:start -->\n", 1)[1].split("\n<!-- simulate-parameters:end -->")[0]
     assert block == params.readme_table()
