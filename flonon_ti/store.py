@@ -916,11 +916,12 @@ def _check_attrs(g, path, e, n) -> None:
         value = g.attrs[key]
         if np.ndim(value) or np.asarray(value).dtype.kind not in "iu" or int(value) != size:
             raise _bad(path, _attr_where(g, key), f"{value!r} does not fit X's shape (expected {size})")
-    for key in ("config",):
+    text = str(g.attrs["config"])
+    if text:                                  # "": a Result made by hand records no call
         try:
-            json.loads(str(g.attrs[key]))
+            json.loads(text)
         except ValueError:
-            raise _bad(path, _attr_where(g, key), "not JSON") from None
+            raise _bad(path, _attr_where(g, "config"), "not JSON") from None
     if g.name == "/":
         kind = str(g.attrs["kind"])
         if kind not in _KINDS_OF_FILE:
