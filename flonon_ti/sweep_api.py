@@ -305,6 +305,42 @@ class SweepResult:
         return out
 
 
+    def survival(self, level: float = 0.95, method: str = "log-log"):
+        """Kaplan-Meier lifetimes on the grid: one curve per grid point, pooled over its repeats.
+
+        Returns
+        -------
+        xarray.Dataset
+            On the grid keys: ``median_lifetime``, ``median_lower``, ``median_upper``
+            (periods, or s in cgs; inf where the curve stays above 1/2),
+            ``hazard_rate`` with ``hazard_lower``/``hazard_upper``, ``n`` (valid
+            formations), ``n_failed`` and ``n_invalid``; the curves themselves
+            (:class:`flonon_ti.stats.Survival`) in ``.attrs["curves"]``, keyed by
+            the grid point's flat index.
+        """
+        import xarray as xr
+
+        from .stats import survival
+        n_points = int(np.prod(self.grid_shape)) if self.axes else 1
+        point = np.arange(self.result.n_formations) // self.repeats
+        curves = survival(self.result, level=level, method=method, groups=point)
+        names = ("median", "median_lower", "median_upper", "hazard_rate", "hazard_lower", "hazard_upper",
+                 "n", "n_failed", "n_invalid")
+        shape = self.grid_shape
+        dims = tuple(k if np.ndim(v) == 1 else f"{k}_index" for k, v in self.axes.items())
+        data = {}
+        for name in names:
+            values = np.array([getattr(curves[i], name) if i in curves else np.nan for i in range(n_points)])
+            # "median" would hide Dataset.median(): the variable is median_lifetime
+            data["median_lifetime" if name == "median" else name] = (dims, values.reshape(shape))
+        coords = {k: (d, np.asarray(v)) if np.ndim(v) == 1 else ((d, "bond" if k == "spacing" else "flyer"), v)
+                  for (k, v), d in zip(self.axes.items(), dims)}
+        out = xr.Dataset(data, coords=coords)
+        out.attrs["level"] = level
+        out.attrs["curves"] = curves
+        return out
+
+
 def load_sweep(path) -> SweepResult:
     """Read a sweep file (from ``flonon sweep`` or :func:`sweep`) into a :class:`SweepResult`."""
     import h5py

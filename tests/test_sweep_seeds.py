@@ -8,6 +8,7 @@ repeats differ.
 """
 
 import numpy as np
+import pytest
 
 import flonon_ti as fl
 from flonon_ti.sweep_engine import formation_seeds
@@ -30,3 +31,22 @@ def test_gusty_sweep_equals_one_call_with_the_documented_seeds(tmp_path):
     assert not np.array_equal(direct.X[0], direct.X[1])
     other = fl.simulate(spacing=np.repeat(grid["spacing"], 3)[:, None], seed=formation_seeds(10, 0, 6), **KEYWORDS)
     assert not np.array_equal(other.X, direct.X)
+
+
+def test_sweep_survival_gives_one_curve_per_grid_point(tmp_path):
+    import scipy.stats
+    from flonon_ti import stats
+    kw = dict(n_flyers=2, t_end=40.0, save_every=None,
+              forcing=(fl.Impulse(1, 0.0, 20.0, 2.0, 0.5),))
+    res = fl.sweep(grid={"forcing[0].magnitude": [-1.6, 0.0]}, random={"forcing[0].t0": {"uniform": [5.0, 30.0]}},
+                   repeats=6, seed=2, workers=0, out=tmp_path / "life.h5", progress=False, **kw)
+    life = res.survival()
+    assert list(life.n.values) == [6, 6] and list(life.n_failed.values) == [6, 0]
+    # The kicked cell: every formation fails; the median is the middle of its lifetimes,
+    # as SciPy's own Kaplan-Meier (no censoring) gives it.
+    times = np.sort(res.result.event_time[:6])
+    km = scipy.stats.ecdf(times).sf
+    assert life.median_lifetime.values[0] == pytest.approx(times[2])
+    assert km.evaluate(times[2]) == pytest.approx(0.5)
+    assert np.isinf(life.median_lifetime.values[1])           # the calm cell never reaches 1/2
+    assert isinstance(life.attrs["curves"][0], stats.Survival)
