@@ -23,6 +23,7 @@ from .backend import init
 from .forcing import AC, DC, Gust, Impulse
 from .physics import Physics
 from .result import Result
+from .state import State, load_state
 from .sweep_api import SweepResult, load_sweep, sweep
 
-__all__ = ["simulate", "estimate_memory", "sweep", "load", "load_sweep", "SweepResult", "init", "DC", "AC", "Impulse", "Gust", "Physics", "Result", "theory", "controllers", "stats", "__version__"]
+__all__ = ["simulate", "estimate_memory", "sweep", "load", "load_sweep", "SweepResult", "init", "DC", "AC", "Impulse", "Gust", "Physics", "Result", "State", "load_state", "theory", "controllers", "stats", "__version__"]

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from .ensemble import DEFAULT_PHYSICS, run
 from .params import DEFAULT_COLLISION_SPACING, DEFAULT_SEPARATION_SPACING, build_problem, numpydoc_parameters
 from .physics import check_physics
 from .result import Result
 from .result import load
+from .state import State
 
 __all__ = ["simulate", "load"]
 
@@ -25,15 +28,26 @@ def simulate(
     collision_spacing=DEFAULT_COLLISION_SPACING, separation_spacing=DEFAULT_SEPARATION_SPACING,
     separation_dwell=None, stall_speed=0.0, on_collision="stop",
     method="ab4", history=None, physics=None, control=(), reaction_delay=0.0,
-    progress=False,
+    progress=False, keep_state=False, start=None,
 ) -> Result:
     # The docstring is written from the parameter table (params.PARAMETERS), below.
     given = {name: value for name, value in locals().items() if value is not _DEFAULTS[name]}
     if physics is None:
         physics = DEFAULT_PHYSICS
     check_physics(physics)
-    problem = build_problem(given)
-    return run(problem, physics, progress=bool(progress))
+    if start is not None and "seed" in given:
+        raise ValueError(f"seed={given['seed']!r} is not allowed with start=: a state keeps its formations' "
+                         "seeds; give new ones with state.reseed(seeds)")
+    # Checked here, and kept out of the result's config: a continuation's config is its physical arguments.
+    if not isinstance(keep_state, (bool, np.bool_)):
+        raise ValueError(f"keep_state={keep_state!r} is not allowed: it must be True or False")
+    if start is not None and not isinstance(start, State):
+        raise ValueError(f"start={type(start).__name__} is not allowed: a fl.State (res.state of a run with "
+                         "keep_state=True) or None")
+    problem = build_problem({k: v for k, v in given.items() if k not in ("keep_state", "start")})
+    if start is not None:
+        start.check_continues(problem, physics)
+    return run(problem, physics, progress=bool(progress), start=start, keep_state=bool(keep_state))
 
 
 # A keyword left at its default is not passed on: the call's config records what

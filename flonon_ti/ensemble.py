@@ -18,6 +18,7 @@ arrays, at most 7 formations' worth more, and keeps 8 accelerations a flyer,
 
 
 import contextlib
+import dataclasses
 import sys
 import threading
 
@@ -26,15 +27,16 @@ import numpy as np
 from . import backend
 from .backend import ti
 from .forcing import KIND_GUST
-from .history import KNOT_SIZE, LANES, Past, in_lanes, lane_f64, lane_i32, put_knot
+from .history import KNOT_SIZE, LANES, Past, by_formation, in_lanes, lane_f64, lane_i32, put_knot
 from .lockstep import advance_lockstep, start_of
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem, config_text
 from .physics import Physics
 from .result import Result
 from .stepper import (
     METHODS, N_ACC, NOT_PENDING, SLOPES_KEPT, STATS_NAMES, STATUS_COLUMNS, STATUS_NAMES, STATUS_OK, KernelArrays, advance,
-    flyer_vec, slopes_in_ring, vec3, vec6,
+    flyer_vec, slopes_from_ring, slopes_in_ring, vec3, vec6,
 )
+from .state import FINGERPRINT, State, _physics_name
 
 __all__ = ["run", "DEFAULT_PHYSICS", "FLYER_STEPS_PER_LAUNCH"]
 
@@ -204,14 +206,27 @@ def lockstep_applies(problem: Problem, physics: Physics) -> bool:
                 and not np.any(problem.form[:, FORMATION_COLUMNS["inv_tau"]] != 0.0))
 
 
-def run(problem: Problem, physics: "Physics | None" = None, progress: bool = False) -> Result:
-    """Advance ``problem`` to its end and return the :class:`Result`."""
+def run(problem: Problem, physics: "Physics | None" = None, progress: bool = False,
+        start: "State | None" = None, keep_state: bool = False) -> Result:
+    """Advance ``problem`` to its end and return the :class:`Result`.
+
+    ``start``: a :class:`~flonon_ti.state.State` of this problem (checked by the
+    caller) to continue from its step; the result then covers the saves after
+    it.  ``keep_state``: the result carries the final State as ``state``.
+    """
     backend.ensure_initialized()
     physics = DEFAULT_PHYSICS if physics is None else physics
+    if start is not None and problem.n_formations != start.n_formations:
+        problem = _repeat_rows(problem, start.n_formations)
     e = problem.n_formations
     alloc = _Allocation()
     kernel = advance_lockstep if lockstep_applies(problem, physics) else advance
-    arrays = _device_arrays(problem, physics, alloc, LANES if kernel is advance_lockstep else 1)
+    lanes = LANES if kernel is advance_lockstep else 1
+    arrays = _device_arrays(problem, physics, alloc, lanes)
+    first_step = 0
+    if start is not None:
+        first_step = start.step
+        _restore(arrays, start, problem, lanes)
     # One lane per formation uses the whole pool.  Fewer lanes cap the threads
     # (Taichi's CPU loop does not split a range of a few iterations, so a
     # handful of lanes runs on at most that many threads): only for a limit
@@ -233,15 +248,19 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
 
     # The first launch is one step: it is the one that may compile, so the
     # notice covers it and the bar's rate and ETA start after it.
-    with _compile_notice(progress, (problem.method, id(physics), kernel)):
-        launch(0, min(1, problem.n_steps))
+    second = min(first_step + 1, problem.n_steps)
+    if second > first_step:
+        with _compile_notice(progress, (problem.method, id(physics), kernel)):
+            launch(first_step, 1)
     chunk = max(1, min(problem.n_steps, FLYER_STEPS_PER_LAUNCH // max(1, e * problem.n_flyers)))
     bar = _progress_bar(problem, progress)
-    starts = list(range(min(1, problem.n_steps), problem.n_steps, chunk))
+    starts = list(range(second, problem.n_steps, chunk))
     lockstep_start = start_of(METHODS[problem.method])
     if kernel is advance_lockstep and problem.n_steps > lockstep_start:
         # The start is scalar code: a launch of its own, so the next one runs in lockstep.
-        starts = sorted({first for first in starts if first > lockstep_start} | {min(1, problem.n_steps), lockstep_start})
+        starts = sorted({first for first in starts if first > lockstep_start}
+                        | {second} | ({lockstep_start} if lockstep_start > second else set()))
+    starts = [first for first in starts if first < problem.n_steps]
     for first, end in zip(starts, starts[1:] + [problem.n_steps]):
         steps = end - first
         launch(first, steps)
@@ -250,9 +269,86 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     if bar is not None:
         bar.close()
     n_windows = problem.n_steps // problem.stats_stride if problem.stats_stride else 0
-    result = _gather(problem, *(getattr(arrays, name).to_numpy() for name in GATHERED), n_windows)
+    result = _gather(problem, *(getattr(arrays, name).to_numpy() for name in GATHERED), n_windows, first_step)
+    if keep_state:
+        result.state = _capture(arrays, problem, physics, lanes)
     alloc.give_back()
     return result
+
+
+def _repeat_rows(problem: Problem, e: int) -> Problem:
+    """A one-formation ``problem`` made ``e`` formations (a continuation's scalar arguments)."""
+    rows = np.zeros(e, dtype=np.intp)
+    take = lambda a: a[rows] if isinstance(a, np.ndarray) and a.ndim and a.shape[0] == 1 else a  # noqa: E731
+    fields = {name: take(getattr(problem, name)) for name in (
+        "form", "flyer", "forcing", "control", "x0", "u0", "theta0", "time_scale", "length_scale", "seed")}
+    return dataclasses.replace(problem, n_formations=e, per_formation={k: take(v) for k, v in problem.per_formation.items()},
+                               **fields)
+
+
+def _restore(arrays: KernelArrays, state: State, problem: Problem, lanes: int) -> None:
+    """Overwrite the fresh arrays with ``state``'s, in the kernel's layout (history.in_lanes for lanes)."""
+    e, n = problem.n_formations, problem.n_flyers
+    a = state.arrays
+
+    def put(device, values, flat_shape):
+        if lanes == 1:
+            device.from_numpy(np.ascontiguousarray(values.reshape(flat_shape)))
+        else:
+            device.from_numpy(in_lanes(values))
+
+    put(arrays.hist, a["hist"], (-1, KNOT_SIZE))
+    put(arrays.root_interval, a["root_interval"].astype(np.int32), (-1,))
+    put(arrays.last_uncertified, a["last_uncertified"].astype(np.int32), (-1,))
+    if lanes == 1:
+        arrays.slopes.from_numpy(np.ascontiguousarray(a["slopes"].reshape(e * n, -1)))
+    else:
+        arrays.slopes.from_numpy(in_lanes(slopes_in_ring(a["slopes"], state.step)))
+    if "gusts" in a:
+        put(arrays.gusts, a["gusts"], (-1,))
+    if "amp_hist" in a:
+        arrays.amp_hist.from_numpy(np.ascontiguousarray(a["amp_hist"]))
+    for name in ("state", "status", "event_time", "flyer_kind", "flyer_time", "sep_since", "stats_acc", "seed"):
+        getattr(arrays, name).from_numpy(np.ascontiguousarray(a[name]))
+    if problem.save_stride and state.step % problem.save_stride == 0:
+        # The save at the state's step, as the run that reached it wrote it: live flyers of running formations.
+        saves = arrays.saves.to_numpy()
+        saves[:, 0] = np.nan
+        slot = state.step // problem.save_stride
+        saves[:, slot] = np.nan
+        live = (a["status"][:, 3] == 0)[:, None] & (np.arange(n)[None, :] < a["status"][:, 2][:, None])
+        for c in range(2):
+            saves[:, slot, :, c] = np.where(live, a["state"][..., c], np.nan)
+        arrays.saves.from_numpy(saves)
+
+
+def _capture(arrays: KernelArrays, problem: Problem, physics: Physics, lanes: int) -> State:
+    """The arrays after the last launch as a :class:`State` (per-formation layout)."""
+    e, n, length = problem.n_formations, problem.n_flyers, problem.history_length
+
+    def get(device, shape):
+        values = device.to_numpy()
+        return (values if lanes == 1 else by_formation(values, e)).reshape(shape)
+
+    depth = SLOPES_KEPT[METHODS[problem.method]]
+    out = {"hist": get(arrays.hist, (e, n, length, KNOT_SIZE)),
+           "root_interval": get(arrays.root_interval, (e, n)),
+           "last_uncertified": get(arrays.last_uncertified, (e, n))}
+    if lanes == 1:
+        out["slopes"] = arrays.slopes.to_numpy().reshape(e, n, depth)
+    else:
+        out["slopes"] = slopes_from_ring(get(arrays.slopes, (e, n, -1)), problem.n_steps, depth)
+    if problem.gusty:
+        out["gusts"] = get(arrays.gusts, (e, -1))
+    if physics.varies_amplitude:
+        out["amp_hist"] = arrays.amp_hist.to_numpy()
+    for name in ("state", "status", "event_time", "flyer_kind", "flyer_time", "sep_since", "stats_acc", "seed"):
+        out[name] = getattr(arrays, name).to_numpy()
+    settings = dict(n_flyers=n, history_length=length, method=problem.method, geometry=problem.geometry,
+                    truncate=bool(problem.truncate), units=problem.units, dt=float(problem.dt),
+                    physics=_physics_name(physics))
+    tables = {name: np.array(getattr(problem, name), copy=True) for name in FINGERPRINT}
+    return State(step=problem.n_steps, arrays=out, problem=tables, settings=settings)
 
 
 COMPILE_NOTICE = "compiling the kernel (first run of this configuration; cached for later runs)"
@@ -293,13 +389,20 @@ def _progress_bar(problem, progress):
                 desc=f"{problem.n_formations} formations", unit_scale=True, leave=False)
 
 
-def _gather(problem, state, status, event_time, flyer_kind, flyer_time, saves, stats_out, n_windows) -> Result:
-    """Convert device outputs to the call's units."""
+def _gather(problem, state, status, event_time, flyer_kind, flyer_time, saves, stats_out, n_windows,
+            first_step=0) -> Result:
+    """Convert device outputs to the call's units (saves and windows after ``first_step``, a continuation's start)."""
     e, n = problem.n_formations, problem.n_flyers
+    if problem.save_stride and first_step:
+        first_slot = -(-first_step // problem.save_stride)
+        saves = saves[:, first_slot:]
+    else:
+        first_slot = 0
+    first_window = first_step // problem.stats_stride if problem.stats_stride else 0
     length_scale = problem.length_scale[:, None, None]
     speed_scale = problem.speed_scale[:, None, None]
     if problem.save_stride:
-        t = np.arange(saves.shape[1]) * problem.save_stride * problem.dt
+        t = (first_slot + np.arange(saves.shape[1])) * problem.save_stride * problem.dt
         x, u = saves[..., 0], saves[..., 1]
     else:
         # Only the last state reached (the state at the event for frozen formations).
@@ -310,10 +413,10 @@ def _gather(problem, state, status, event_time, flyer_kind, flyer_time, saves, s
         u[dropped[:, None, :]] = np.nan
     stats, t_stats = {}, np.zeros(0)
     if n_windows:
-        t_stats = np.arange(1, n_windows + 1) * problem.stats_stride * problem.dt
+        t_stats = np.arange(first_window + 1, n_windows + 1) * problem.stats_stride * problem.dt
         for i, name in enumerate(STATS_NAMES):
             scale = speed_scale if name.startswith("U") else 1.0
-            stats[name] = stats_out[..., i] * scale
+            stats[name] = stats_out[:, first_window:, :, i] * scale
     params = dict(problem.per_formation)
     params["leader_frequency"] = 1.0 / problem.time_scale
     params["leader_amplitude"] = problem.length_scale.copy()

@@ -578,11 +578,17 @@ def _inputs(take, kw, choices, timing) -> Inputs:
     if not isinstance(progress, (bool, np.bool_)):
         _fail("progress", progress, "it must be True or False")
     physics = take("physics")
+    keep_state = take("keep_state")
+    if not isinstance(keep_state, (bool, np.bool_)):
+        _fail("keep_state", keep_state, "it must be True or False")
+    start = take("start")
+    if start is not None and type(start).__name__ != "State":
+        _fail("start", start, "a fl.State (res.state of a run with keep_state=True) or None")
     if kw:
         name = sorted(kw)[0]
         allowed = sorted(set(_KNOWN) - set(choices.foreign))
         raise ValueError(f"{name}={_show(kw[name])} is not a parameter of simulate(); "
-                         f"known names: {', '.join(allowed)}")
+                         f"known names: {' '.join(allowed)}")
     return Inputs(e=shapes.size, values=v, gap_in_chords=gap_in_chords, forcing=forcing, controls=controls,
                   sensing_window=float(getattr(physics, "sensing_window", 0.0) or 0.0),
                   varies_amplitude=bool(getattr(physics, "varies_amplitude", False)))
@@ -983,7 +989,7 @@ def estimate_memory(**simulate_keywords) -> dict:
 #
 # The one list of simulate()'s keywords: its signature (checked by the tests),
 # its docstring, the config checker's key lists, the sweep's flyer defaults
-# and the README's table are all read from here.
+# and the table in docs/parameters.md are all read from here.
 
 _TIME = "leader periods (dimensionless) or s (cgs)"
 _SPEED = "A f (dimensionless) or cm/s (cgs)"
@@ -1112,6 +1118,13 @@ PARAMETERS = (
        "how long before each step a controller senses, a multiple of dt", "numerics"),
     _P("progress", False, "option", "bool", "-", "show a progress bar", "numerics",
        not_in_config="progress bars are the command line's business (--quiet turns them off)"),
+    _P("keep_state", False, "option", "bool", "-",
+       "return the final state of every formation as res.state (fl.State), to continue with start=",
+       "restart", not_in_config="a state lives in memory or its own HDF5 file (State.to_hdf5)"),
+    _P("start", None, "option", "fl.State or None", "-",
+       "continue these formations from their state (res.state of a run with keep_state=True) with the "
+       "same physical arguments and their own seeds; t_end stays absolute; None: start at t = 0",
+       "restart", none_ok=True, not_in_config="a state is an object, not a config value"),
 )
 del _P
 PARAMETER = {p.name: p for p in PARAMETERS}
@@ -1144,7 +1157,7 @@ def numpydoc_parameters() -> str:
 
 
 def readme_table() -> str:
-    """The README's table of ``simulate`` keywords (between its markers)."""
+    """The table of ``simulate`` keywords in ``docs/parameters.md`` (between its markers)."""
     rows = ["| group | keyword | default | units | shape | meaning |", "|---|---|---|---|---|---|"]
     for p in PARAMETERS:
         doc = p.doc.replace("|", "/")

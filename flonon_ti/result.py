@@ -46,6 +46,8 @@ class Result:
         within a window S_n = g_n f_{n-1} / <U_{n-1}>, the gap over the window's
         mean upstream wavelength (NaN for the open leader).
     t_stats : (nw,) end time of each statistics window.
+    state : the final :class:`flonon_ti.State` with ``keep_state=True`` (else None): continue it with
+        ``simulate(..., start=res.state)``.
     parameters : per-formation inputs after broadcasting ((E,) or (E, N) arrays).
     """
 
@@ -64,6 +66,7 @@ class Result:
     config: str = ""
     flyer_status: np.ndarray | None = None
     flyer_event_time: np.ndarray | None = None
+    state: object = None        # the final flonon_ti.State with simulate(keep_state=True), else None
 
     @property
     def n_formations(self) -> int:

@@ -24,7 +24,7 @@ EXPECTED_DEFAULTS = {
     "collision_spacing": 0.01, "separation_spacing": 4.0, "separation_dwell": None, "stall_speed": 0.0,
     "on_collision": "stop",
     "method": "ab4", "history": None, "physics": None, "control": (), "reaction_delay": 0.0,
-    "progress": False,
+    "progress": False, "keep_state": False, "start": None,
 }
 
 
@@ -51,13 +51,13 @@ def test_docstring_documents_every_parameter():
 def test_config_keys_come_from_the_table():
     names = {p.name for p in params.PARAMETERS}
     assert set(config.CONFIG_KEYS) | set(config.NOT_IN_FILES) == names
-    assert set(config.NOT_IN_FILES) == {"progress"}
+    assert set(config.NOT_IN_FILES) == {"progress", "keep_state", "start"}
     assert set(config.GLOBAL_KEYS) == {"n_flyers", "t_end", "dt", "save_every", "stats_every", "units",
                                        "geometry", "on_collision", "method", "history"}
     assert set(config.FLYER_KEYS) == {"amplitude", "frequency", "phase", "mass", "amplitude_ratio",
                                       "frequency_ratio", "mass_ratio"}
     assert set(config.SWEEPABLE) == names - set(config.GLOBAL_KEYS) - {
-        "forcing", "control", "physics", "progress", "units"}
+        "forcing", "control", "physics", "progress", "units", "keep_state", "start"}
     assert set(params._KNOWN) == names
     assert sweep._FLYER_DEFAULTS == {"phase": 0.0, "amplitude_ratio": 1.0, "frequency_ratio": 1.0,
                                      "mass_ratio": 1.0}

@@ -1,0 +1,142 @@
+"""Restart: 0 -> T in one call equals 0 -> T/2 then start= -> T, bit for bit; selection, reseeding, files."""
+
+import numpy as np
+import pytest
+
+import flonon_ti as fl
+from flonon_ti import ensemble
+
+T = 20.0
+E = 9          # one lockstep group of 8 and a left-over formation
+CASES = {
+    "open-stop": dict(geometry="open", on_collision="stop"),
+    "open-truncate": dict(geometry="open", on_collision="truncate"),
+    "cyclic-stop-stats": dict(geometry="cyclic", length=26.8, stats_every=1.0),
+}
+
+
+def _kw(method, case, intensity=0.2):
+    return dict(n_flyers=3, dt=0.02, save_every=0.1, spacing=1.25, method=method,
+                forcing=(fl.Gust("all", intensity, 1.0),), **CASES[case])
+
+
+def _same(a, b):
+    a, b = np.asarray(a), np.asarray(b)
+    return np.array_equal(a, b, equal_nan=a.dtype.kind == "f")
+
+
+@pytest.mark.parametrize("method", ["ab4", "abm6", "rk4"])
+@pytest.mark.parametrize("case", list(CASES))
+def test_half_then_start_is_bitwise_the_whole_run(method, case):
+    kw = _kw(method, case)
+    seeds = np.arange(E) + 100
+    whole = fl.simulate(t_end=T, seed=seeds, **kw)
+    half = fl.simulate(t_end=T / 2, seed=seeds, keep_state=True, **kw)
+    assert isinstance(half.state, fl.State) and half.state.n_formations == E
+    assert np.all(half.state.t == T / 2)
+    rest = fl.simulate(t_end=T, start=half.state, **kw)
+    # The formations include some that failed before T/2 and some that failed after it.
+    assert np.any(whole.event_time < T / 2) and np.any(whole.event_time > T / 2)
+    first = np.searchsorted(whole.t, T / 2 - 1e-9)
+    assert rest.t[0] == T / 2 and rest.t[-1] == T and _same(rest.t, whole.t[first:])
+    for name in ("X", "U"):
+        assert _same(getattr(rest, name), getattr(whole, name)[:, first:]), name
+    for name in ("status", "event_time", "event_flyer", "n_alive", "flyer_status", "flyer_event_time"):
+        assert _same(getattr(rest, name), getattr(whole, name)), name
+    for name, values in whole.stats.items():
+        assert _same(rest.stats[name], values[:, len(whole.t_stats) - len(rest.t_stats):]), name
+    assert _same(rest.t_stats, whole.t_stats[len(whole.t_stats) - len(rest.t_stats):])
+
+
+def test_the_scalar_kernel_continues_a_lockstep_state_and_back(monkeypatch):
+    kw = _kw("ab4", "open-stop")
+    seeds = np.arange(E)
+    whole = fl.simulate(t_end=T, seed=seeds, **kw)
+    half = fl.simulate(t_end=T / 2, seed=seeds, keep_state=True, **kw)      # lockstep
+    monkeypatch.setattr(ensemble, "LOCKSTEP", False)
+    rest = fl.simulate(t_end=T, start=half.state, **kw)                      # scalar
+    assert _same(rest.X, whole.X[:, np.searchsorted(whole.t, T / 2 - 1e-9):])
+    scalar_half = fl.simulate(t_end=T / 2, seed=seeds, keep_state=True, **kw)
+    running = half.state.arrays["status"][:, 3] == 0
+    assert 0 < running.sum() < E
+    for name, values in half.state.arrays.items():
+        # A frozen formation's past accelerations are never read again (the lanes keep them in a ring).
+        rows = running if name == "slopes" else slice(None)
+        assert _same(values[rows], scalar_half.state.arrays[name][rows]), name
+
+
+def test_selection_repeats_formations_and_reseed_changes_the_continuation():
+    kw = _kw("ab4", "open-stop", intensity=0.05)
+    seeds = np.arange(4) + 7
+    whole = fl.simulate(t_end=T, seed=seeds, **kw)
+    half = fl.simulate(t_end=T / 2, seed=seeds, keep_state=True, **kw)
+    idx = np.array([2, 2, 0, 3, 2, 1, 1, 0, 3, 2])
+    picked = half.state[idx]
+    assert picked.n_formations == 10 and np.array_equal(picked.seed, seeds[idx].astype(np.uint64))
+    rest = fl.simulate(t_end=T, start=picked, **kw)
+    first = np.searchsorted(whole.t, T / 2 - 1e-9)
+    assert _same(rest.X, whole.X[idx, first:]) and _same(rest.status, whole.status[idx])
+    # New streams: the copies of formation 2 part ways after T/2, and none follows its parent.
+    fresh = fl.simulate(t_end=T, start=half.state[[2, 2, 2]].reseed(np.array([11, 12, 13])), **kw)
+    assert np.array_equal(fresh.X[:, 0], whole.X[[2, 2, 2], first])                  # the same start
+    ends = fresh.X[:, -1, -1]
+    assert len(set(ends.tolist())) == 3 and whole.X[2, -1, -1] not in ends.tolist()
+    # Reseeding with the formation's own seed gives its own continuation back.
+    same = fl.simulate(t_end=T, start=half.state[[2]].reseed(np.array([seeds[2]])), **kw)
+    assert _same(same.X[0], whole.X[2, first:])
+    mask = fl.simulate(t_end=T, start=half.state[np.array([True, False, True, False])], **kw)
+    assert _same(mask.X, whole.X[[0, 2], first:])
+
+
+def test_hdf5_round_trip_and_a_state_from_other_code_is_refused(tmp_path, monkeypatch):
+    kw = _kw("abm6", "open-stop")
+    seeds = np.arange(E)
+    whole = fl.simulate(t_end=T, seed=seeds, **kw)
+    half = fl.simulate(t_end=T / 2, seed=seeds, keep_state=True, **kw)
+    path = tmp_path / "state.h5"
+    half.state.to_hdf5(path)
+    back = fl.State.load(path)
+    assert back.step == half.state.step and back.settings == half.state.settings
+    rest = fl.simulate(t_end=T, start=back, **kw)
+    assert _same(rest.X, whole.X[:, np.searchsorted(whole.t, T / 2 - 1e-9):])
+    import flonon_ti.store as store
+    monkeypatch.setattr(store, "code_fingerprint", lambda: "0" * 64)
+    with pytest.raises(ValueError, match=r"^path=.*written by other code[^\n]*$"):
+        fl.load_state(path)
+
+
+@pytest.mark.parametrize("change,pattern", [
+    (dict(m_star=0.17), r"^start: the state was made with other physical arguments \(its form table"),
+    (dict(forcing=(fl.Gust("all", 0.3, 1.0),)), r"^start: .*its forcing table"),
+    (dict(method="rk4"), r"^start: the state was made with method='ab4', not 'rk4'"),
+    (dict(dt=0.01), r"^start: the state was made with (history_length|dt)"),
+    (dict(n_flyers=4, spacing=1.25), r"^start: the state was made with n_flyers=3, not 4"),
+    (dict(t_end=5.0), r"^t_end=5.0 is not allowed: the state is at t=10.0"),
+    (dict(seed=3), r"^seed=3 is not allowed with start="),
+    (dict(m_star=np.full(3, 0.16)), r"^start has 4 formations but the arguments give 3"),
+])
+def test_a_continuation_with_other_arguments_is_a_one_line_value_error(change, pattern):
+    kw = _kw("ab4", "open-stop")
+    half = fl.simulate(t_end=T / 2, seed=np.arange(4), keep_state=True, **kw)
+    with pytest.raises(ValueError, match=pattern) as info:
+        fl.simulate(**{"t_end": T, **kw, **change, "start": half.state})
+    assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("kw,pattern", [
+    (dict(keep_state=1), r"^keep_state=1 is not allowed"),
+    (dict(start="state.h5"), r"^start=str is not allowed"),
+])
+def test_bad_restart_keywords_are_refused(kw, pattern):
+    with pytest.raises(ValueError, match=pattern):
+        fl.simulate(t_end=1.0, **kw)
+
+
+def test_bad_selection_and_seeds_are_refused():
+    half = fl.simulate(t_end=1.0, seed=np.arange(3), keep_state=True, n_flyers=2)
+    with pytest.raises(ValueError, match=r"^idx=.*indices must lie in \[-3, 3\)"):
+        half.state[[0, 3]]
+    with pytest.raises(ValueError, match=r"^seeds of shape \(2,\).*an \(3,\) array"):
+        half.state.reseed(np.array([1, 2]))
+    with pytest.raises(ValueError, match=r"^seeds .*integers in \[0, 2\*\*64\)"):
+        half.state.reseed(np.array([1, -2, 3]))
