@@ -58,7 +58,9 @@ Explanation
 Measured (MEDIUM, 2026-12-24; 95 % intervals, 2,000 fresh realisations each)
     Cohesive size at the end: ordered 5.998 [5.987, 6.009]; best of 250
     random flocks 7.889 [7.875, 7.903]; designed (seed 2) 11.854 [11.839,
-    11.869], 1.50 times the best random flock.  At dt / 2 (1,000 other
+    11.869], 1.50 times the best random flock; the best of FULL's 1,000
+    random draws (the same protocol, its first 250 the draws above) keeps
+    7.913 [7.897, 7.929] on the same realisations, a ratio of 1.498.  At dt / 2 (1,000 other
     realisations): ordered 5.996 [5.980, 6.012], designed 11.851 [11.829,
     11.873].  The first 8 stay together to the end in 0 % [0, 0.19] of the
     ordered flocks (median lifetime 17.6 [17.5, 17.8] periods), 88.9 % [87.4,
