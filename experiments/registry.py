@@ -74,7 +74,7 @@ EXPERIMENTS: dict[str, Experiment] = {
                   "beyond the paper: amplitude feedback (GapDamper) keeps 100+ flyers together", 4, 33),
     "design": _E("flonon_ti.experiments.design",
                  "beyond the paper: CMA-ES designs phases and amplitudes of 16 flyers for cohesion under gusts",
-                 20, 5500, smoke_s=8),
+                 12, 5500, smoke_s=7),
     "disorder": _E("flonon_ti.experiments.disorder",
                    "beyond the paper: N_max and failure with mass, amplitude, frequency disorder", 4, 175),
     "failure": _E("flonon_ti.experiments.failure",
