@@ -28,7 +28,7 @@ def simulate(
     collision_spacing=DEFAULT_COLLISION_SPACING, separation_spacing=DEFAULT_SEPARATION_SPACING,
     separation_dwell=None, stall_speed=0.0, on_collision="stop",
     method="ab4", history=None, physics=None, control=(), reaction_delay=0.0,
-    progress=False, keep_state=False, start=None,
+    progress=False, stop_at_score=None, keep_state=False, start=None,
 ) -> Result:
     # The docstring is written from the parameter table (params.PARAMETERS), below.
     given = {name: value for name, value in locals().items() if value is not _DEFAULTS[name]}

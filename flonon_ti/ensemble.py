@@ -34,7 +34,8 @@ from .physics import Physics
 from .result import Result
 from .stepper import (
     METHODS, N_ACC, NOT_PENDING, SLOPES_KEPT, STATS_NAMES, STATUS_COLUMNS, STATUS_NAMES, STATUS_OK, KernelArrays, advance,
-    flyer_vec, slopes_from_ring, slopes_in_ring, vec3, vec6,
+    SC_LEVEL, SC_MAX, SC_RESUME, SC_STABLE, SCORE_COLUMNS, STATUS_STOPPED, flyer_vec, slopes_from_ring, slopes_in_ring,
+    vec3, vec6,
 )
 from .state import FINGERPRINT, State, _physics_name
 
@@ -182,12 +183,18 @@ def _device_arrays(problem: Problem, physics: Physics, alloc: _Allocation, knot_
     stats_acc = alloc.filled(ti.f64, np.zeros((e, n, N_ACC)))
     stats_out = alloc.filled(ti.f64, np.full((e, max(n_windows, 1), n, len(STATS_NAMES)), np.nan))
 
+    score_np = np.zeros((e, len(SCORE_COLUMNS)))
+    score_np[:, SC_MAX] = -np.inf
+    score_np[:, SC_LEVEL] = problem.score[:, 0]
+    score_np[:, SC_STABLE] = problem.score[:, 1]
+    score = alloc.filled(ti.f64, score_np)
+
     return KernelArrays(
         state=state, hist=hist, amp_hist=amp_hist, root_interval=root_interval, last_uncertified=last_uncertified,
         slopes=slopes, form=form, flyer=flyer, forcing=forcing, seed=seed, gusts=gusts, status=status,
         event_time=event_time,
         flyer_kind=flyer_kind, flyer_time=flyer_time, sep_since=sep_since, control=control, saves=saves,
-        stats_acc=stats_acc, stats_out=stats_out, next_formation=alloc.empty(ti.i32, (1,)))
+        stats_acc=stats_acc, stats_out=stats_out, score=score, next_formation=alloc.empty(ti.i32, (1,)))
 
 
 # The lockstep kernel serves the runs it covers (flonon_ti.lockstep); False
@@ -220,12 +227,15 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
         problem = _repeat_rows(problem, start.n_formations)
     e = problem.n_formations
     alloc = _Allocation()
-    kernel = advance_lockstep if lockstep_applies(problem, physics) else advance
+    # The score (stop_at_score) and formations resuming at steps of their own are the scalar kernel's.
+    together = start is None or np.all(start.steps == start.steps[0])
+    plain = together and bool(np.all(np.isnan(problem.score[:, 0])))
+    kernel = advance_lockstep if plain and lockstep_applies(problem, physics) else advance
     lanes = LANES if kernel is advance_lockstep else 1
     arrays = _device_arrays(problem, physics, alloc, lanes)
     first_step = 0
     if start is not None:
-        first_step = start.step
+        first_step = int(start.steps.min())
         _restore(arrays, start, problem, lanes)
     # One lane per formation uses the whole pool.  Fewer lanes cap the threads
     # (Taichi's CPU loop does not split a range of a few iterations, so a
@@ -270,6 +280,8 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
         bar.close()
     n_windows = problem.n_steps // problem.stats_stride if problem.stats_stride else 0
     result = _gather(problem, *(getattr(arrays, name).to_numpy() for name in GATHERED), n_windows, first_step)
+    tracked = ~np.isnan(problem.score[:, 0])
+    result.max_score = np.where(tracked, arrays.score.to_numpy()[:, SC_MAX], np.nan)
     if keep_state:
         result.state = _capture(arrays, problem, physics, lanes)
     alloc.give_back()
@@ -281,7 +293,7 @@ def _repeat_rows(problem: Problem, e: int) -> Problem:
     rows = np.zeros(e, dtype=np.intp)
     take = lambda a: a[rows] if isinstance(a, np.ndarray) and a.ndim and a.shape[0] == 1 else a  # noqa: E731
     fields = {name: take(getattr(problem, name)) for name in (
-        "form", "flyer", "forcing", "control", "x0", "u0", "theta0", "time_scale", "length_scale", "seed")}
+        "form", "flyer", "forcing", "control", "x0", "u0", "theta0", "time_scale", "length_scale", "seed", "score")}
     return dataclasses.replace(problem, n_formations=e, per_formation={k: take(v) for k, v in problem.per_formation.items()},
                                **fields)
 
@@ -308,17 +320,29 @@ def _restore(arrays: KernelArrays, state: State, problem: Problem, lanes: int) -
         put(arrays.gusts, a["gusts"], (-1,))
     if "amp_hist" in a:
         arrays.amp_hist.from_numpy(np.ascontiguousarray(a["amp_hist"]))
-    for name in ("state", "status", "event_time", "flyer_kind", "flyer_time", "sep_since", "stats_acc", "seed"):
+    status, event_time = a["status"].copy(), a["event_time"].copy()
+    # A formation stopped at a level goes on from it: running again, no event.
+    stopped = status[:, 0] == STATUS_STOPPED
+    status[stopped, 0] = STATUS_OK
+    status[stopped, 3] = 0
+    event_time[stopped] = np.nan
+    arrays.status.from_numpy(status)
+    arrays.event_time.from_numpy(event_time)
+    for name in ("state", "flyer_kind", "flyer_time", "sep_since", "stats_acc", "seed"):
         getattr(arrays, name).from_numpy(np.ascontiguousarray(a[name]))
-    if problem.save_stride and state.step % problem.save_stride == 0:
-        # The save at the state's step, as the run that reached it wrote it: live flyers of running formations.
+    score = arrays.score.to_numpy()
+    score[:, SC_MAX] = a["score"][:, SC_MAX]
+    score[:, SC_RESUME] = a["score"][:, SC_RESUME]
+    arrays.score.from_numpy(score)
+    if problem.save_stride:
+        # The save at each formation's own step, as the run that reached it wrote it: live flyers of running
+        # formations.
         saves = arrays.saves.to_numpy()
         saves[:, 0] = np.nan
-        slot = state.step // problem.save_stride
-        saves[:, slot] = np.nan
-        live = (a["status"][:, 3] == 0)[:, None] & (np.arange(n)[None, :] < a["status"][:, 2][:, None])
-        for c in range(2):
-            saves[:, slot, :, c] = np.where(live, a["state"][..., c], np.nan)
+        live = (status[:, 3] == 0)[:, None] & (np.arange(n)[None, :] < status[:, 2][:, None])
+        for f, step in enumerate(state.steps):
+            if step % problem.save_stride == 0:
+                saves[f, step // problem.save_stride] = np.where(live[f, :, None], a["state"][f, :, :2], np.nan)
         arrays.saves.from_numpy(saves)
 
 
@@ -342,8 +366,11 @@ def _capture(arrays: KernelArrays, problem: Problem, physics: Physics, lanes: in
         out["gusts"] = get(arrays.gusts, (e, -1))
     if physics.varies_amplitude:
         out["amp_hist"] = arrays.amp_hist.to_numpy()
-    for name in ("state", "status", "event_time", "flyer_kind", "flyer_time", "sep_since", "stats_acc", "seed"):
+    for name in ("state", "status", "event_time", "flyer_kind", "flyer_time", "sep_since", "stats_acc", "seed",
+                 "score"):
         out[name] = getattr(arrays, name).to_numpy()
+    # Every formation not stopped at a level is at the launches' end.
+    out["score"][out["status"][:, 0] != STATUS_STOPPED, SC_RESUME] = problem.n_steps
     settings = dict(n_flyers=n, history_length=length, method=problem.method, geometry=problem.geometry,
                     truncate=bool(problem.truncate), units=problem.units, dt=float(problem.dt),
                     physics=_physics_name(physics))

@@ -353,7 +353,8 @@ def advance_lockstep(state: ND_VEC3, hist: ND_LANES_F64, amp_hist: ND_F64_3, roo
                      flyer: ND_FLYERS, forcing: ND_F64_3, seed: ND_U64_1, gusts: ND_LANES_F64, status: ND_I32_2,
                      event_time: ND_F64_1,
                      flyer_kind: ND_I32_2, flyer_time: ND_F64_2, sep_since: ND_F64_2, control: ND_F64_2,
-                     saves: ND_F64_4, stats_acc: ND_F64_3, stats_out: ND_F64_4, next_formation: ND_I32_1,
+                     saves: ND_F64_4, stats_acc: ND_F64_3, stats_out: ND_F64_4, score: ND_F64_2,
+                     next_formation: ND_I32_1,
                      first_step: ti.i32, n_steps: ti.i32, save_stride: ti.i32, stats_stride: ti.i32,
                      truncate: ti.i32, n_lanes: ti.i32, history_length: ti.i32, method: ti.template(),
                      physics: ti.template(), gusty: ti.template()):
@@ -367,8 +368,8 @@ def advance_lockstep(state: ND_VEC3, hist: ND_LANES_F64, amp_hist: ND_F64_3, roo
         slopes=slopes, form=form, flyer=flyer, forcing=forcing, seed=seed, gusts=gusts, status=status,
         event_time=event_time,
         flyer_kind=flyer_kind, flyer_time=flyer_time, sep_since=sep_since, control=control, saves=saves,
-        stats_acc=stats_acc, stats_out=stats_out, next_formation=next_formation, history_length=history_length,
-        knot_lanes=LANES))
+        stats_acc=stats_acc, stats_out=stats_out, score=score, next_formation=next_formation,
+        history_length=history_length, knot_lanes=LANES))
     # Over formations, as advance: a group is the item of its first formation
     # (Taichi's CPU loop hands a thread a block of consecutive iterations, so
     # the groups spread over the threads as advance's formations do).

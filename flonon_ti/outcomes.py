@@ -48,6 +48,9 @@ KINDS: tuple[Outcome, ...] = (
     Outcome("diverged", "a non-finite or runaway state (numerical, not physical)", False, True, "#555555"),
     Outcome("history_exceeded", "the wake delay outgrew the history buffer (not physical)", False, True,
             "#d4a017", continuum=False),
+    # Last, so the codes of the kinds before it stay what files hold.
+    Outcome("stopped", "its score reached stop_at_score (a splitting level: neither a failure nor invalid)", False,
+            False, "#95a5a6", continuum=False),
 )
 NAMES = tuple(k.name for k in KINDS)
 FAILURES = tuple(k.name for k in KINDS if k.failure)

@@ -81,10 +81,13 @@ class Problem:
     config: dict = field(default_factory=dict)          # the call's keywords
     per_formation: dict = field(default_factory=dict)   # broadcast inputs, for storage
     seed: np.ndarray = None     # (E,) uint64: each formation's key of its random stream (flonon_ti.rng)
+    score: np.ndarray = None    # (E, 2): the level stop_at_score (NaN: the score is not tracked) and S*
 
     def __post_init__(self):
         if self.seed is None:
             self.seed = np.zeros(self.n_formations, dtype=np.uint64)
+        if self.score is None:
+            self.score = np.full((self.n_formations, 2), np.nan)
 
     @property
     def gusty(self) -> bool:
@@ -584,6 +587,12 @@ def _inputs(take, kw, choices, timing) -> Inputs:
     start = take("start")
     if start is not None and type(start).__name__ != "State":
         _fail("start", start, "a fl.State (res.state of a run with keep_state=True) or None")
+    level = take("stop_at_score")
+    if level is not None:
+        level = _formation_arg("stop_at_score", level, shapes, allow_inf=True)
+        if choices.on_collision != "stop":
+            _fail("stop_at_score", level, "it needs on_collision='stop' (a stopped formation is continued whole)")
+    v["stop_at_score"] = level
     if kw:
         name = sorted(kw)[0]
         allowed = sorted(set(_KNOWN) - set(choices.foreign))
@@ -768,6 +777,10 @@ def build_problem(kw: dict, check_memory: bool = True) -> Problem:
         "collision_spacing": coll_e, "separation_spacing": sep_e, "separation_dwell": dwell_e * g.time_scale,
         "seed": np.broadcast_to(v["seed"], (e,)).copy(),
     }
+    score = np.full((e, 2), np.nan)     # the stopping level (NaN: not tracked) and S*
+    if v["stop_at_score"] is not None:
+        score[:, 0] = _to_ensemble(v["stop_at_score"], e)
+        score[:, 1] = _stable_spacing(g.tau, lattice.gaps_s)
     return Problem(
         n_formations=e, n_flyers=n, n_steps=timing.n_steps, save_stride=timing.save_stride,
         stats_stride=timing.stats_stride, history_length=history_length, form=form, flyer=flyer,
@@ -775,8 +788,21 @@ def build_problem(kw: dict, check_memory: bool = True) -> Problem:
         u0=np.broadcast_to(g.u0[:, None], (e, n)).copy(), theta0=-lattice.phi,
         time_scale=g.time_scale, length_scale=g.length_scale, dt=timing.dt, units=choices.units,
         geometry=choices.geometry, truncate=(choices.on_collision == "truncate"), method=choices.method,
-        config=dict(kw), per_formation=per_formation, seed=per_formation["seed"],
+        config=dict(kw), per_formation=per_formation, seed=per_formation["seed"], score=score,
     )
+
+
+def _stable_spacing(f_tau, spacings):
+    """(E,) the score's S*: the stable equilibrium spacing of identical flyers (fl.theory, each formation's
+    f tau) nearest the formation's mean initial spacing, the state it starts in (7/6 where there is none)."""
+    from . import theory
+    start = np.mean(spacings, axis=1) if spacings.size else np.full(np.shape(f_tau), 7.0 / 6.0)
+    out = np.full(np.shape(f_tau), 7.0 / 6.0)
+    for value, s0 in set(zip(np.asarray(f_tau).tolist(), start.tolist())):
+        stable, _ = theory.equilibrium_spacings(value, max(3.0, s0 + 2.0))
+        if stable.size:
+            out[(f_tau == value) & (start == s0)] = stable[np.argmin(np.abs(stable - s0))]
+    return out
 
 
 def _bond_period(m_star, re_f, a_star, c_t, c_d, f_tau):
@@ -1118,6 +1144,11 @@ PARAMETERS = (
        "how long before each step a controller senses, a multiple of dt", "numerics"),
     _P("progress", False, "option", "bool", "-", "show a progress bar", "numerics",
        not_in_config="progress bars are the command line's business (--quiet turns them off)"),
+    _P("stop_at_score", None, "formation", "float or None", "-",
+       "stop a formation (status 'stopped', not a failure, its state kept) the first time its score, the "
+       "largest over bonds of its progress from the stable spacing S* to a failure threshold (1 at collision "
+       "or separation spacing), reaches this; None: no score is tracked; needs on_collision='stop'",
+       "restart", none_ok=True, not_in_config="a splitting level: flonon_ti.rare sets it"),
     _P("keep_state", False, "option", "bool", "-",
        "return the final state of every formation as res.state (fl.State), to continue with start=",
        "restart", not_in_config="a state lives in memory or its own HDF5 file (State.to_hdf5)"),

@@ -263,6 +263,9 @@ class Twin:
         self.seed = int(problem.seed[e])
         self.gusts = [[0.0] * len(self.forcing) for _ in range(n)]   # held force by flyer and term
         self.frozen = False
+        # The score (stepper.score_after_step): stopping level (NaN: not tracked), S*, running maximum.
+        self.level, self.stable = float(problem.score[e, 0]), float(problem.score[e, 1])
+        self.max_score = -math.inf
 
     def column(self, name):
         """The formation table's entry ``name``."""
@@ -518,6 +521,27 @@ class Twin:
         if not self.frozen:
             self.check_events(k)
 
+    def score_after_step(self, k):
+        """The score after the step from t_k (as the kernel's score_after_step); stop at the level."""
+        j_new = k + self.j0 + 1
+        wavelength_rate = 2 * math.pi * self.column("reference_speed")
+        to_collision = self.stable - self.column("collision_spacing")
+        to_separation = self.column("separation_spacing") - self.stable
+        worst = -1e300
+        for i in range(self.alive):
+            up = self.upstream_of(i)
+            if up >= 0 and up != i:
+                now, ku = self.past[i].get(j_new), self.past[up].get(j_new)
+                gap = ku[0] - now[0]
+                if i == 0:
+                    gap += self.length
+                spacing = (gap * ku[3]) / wavelength_rate
+                worst = max(worst, max((self.stable - spacing) / to_collision, (spacing - self.stable) / to_separation))
+        self.max_score = max(self.max_score, worst)
+        if self.max_score >= self.level and self.status == "ok":
+            self.status, self.event_time, self.event_flyer = "stopped", (k + 1) * self.h, 0
+            self.frozen = True
+
     def save(self, k):
         if not self.frozen and self.stride and (k + 1) % self.stride == 0:
             slot = (k + 1) // self.stride
@@ -529,12 +553,15 @@ class Twin:
             if self.frozen:
                 break
             self.step_formation(k)
+            if not math.isnan(self.level) and not self.frozen:
+                self.score_after_step(k)
             self.save(k)
         if not self.stride:
             self.xs[0, :self.alive], self.us[0, :self.alive] = self.x[:self.alive], self.u[:self.alive]
         return {"X": self.xs, "U": self.us, "status": self.status, "event_time": self.event_time,
                 "event_flyer": self.event_flyer, "n_alive": self.flyer_status.count("ok"),
-                "flyer_status": self.flyer_status, "flyer_event_time": self.flyer_event_time}
+                "flyer_status": self.flyer_status, "flyer_event_time": self.flyer_event_time,
+                "max_score": self.max_score if not math.isnan(self.level) else math.nan}
 
 
 def reference_run(problem: Problem, formation: int = 0) -> dict:
@@ -542,6 +569,7 @@ def reference_run(problem: Problem, formation: int = 0) -> dict:
 
     Returns a dict with "X", "U" (n_saves, N) at the problem's save times
     (NaN after an event), "status" (str), "event_time", "event_flyer", "n_alive",
-    "flyer_status" (list of str), "flyer_event_time" (list).
+    "flyer_status" (list of str), "flyer_event_time" (list), "max_score" (NaN unless
+    stop_at_score is set).
     """
     return Twin(problem, formation).run()

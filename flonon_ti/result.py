@@ -48,6 +48,8 @@ class Result:
     t_stats : (nw,) end time of each statistics window.
     state : the final :class:`flonon_ti.State` with ``keep_state=True`` (else None): continue it with
         ``simulate(..., start=res.state)``.
+    max_score : (E,) the largest score each formation reached (NaN where ``stop_at_score`` is None; over
+        the continuation and the run it continues); see ``simulate``'s ``stop_at_score``.
     parameters : per-formation inputs after broadcasting ((E,) or (E, N) arrays).
     """
 
@@ -67,6 +69,7 @@ class Result:
     flyer_status: np.ndarray | None = None
     flyer_event_time: np.ndarray | None = None
     state: object = None        # the final flonon_ti.State with simulate(keep_state=True), else None
+    max_score: np.ndarray | None = None   # (E,) running maximum score with stop_at_score, else NaN
 
     @property
     def n_formations(self) -> int:

@@ -32,6 +32,7 @@ ARRAYS = {
     "sep_since": "(E, N) when a pending separation crossed its threshold",
     "stats_acc": "(E, N, A) running window sums",
     "seed": "(E,) uint64 key of each formation's random stream",
+    "score": "(E, 4) the score's running maximum, level, S*, and the step each formation is at",
 }
 # The problem the state belongs to, per formation: a continuation's arguments must give these again.
 FINGERPRINT = ("form", "flyer", "forcing", "control", "time_scale", "length_scale")
@@ -43,14 +44,15 @@ SETTINGS = ("n_flyers", "history_length", "method", "geometry", "truncate", "uni
 class State:
     """Everything E formations need to go on, at step ``step`` (time ``t``).
 
-    ``arrays`` holds the stepping's arrays (see :data:`ARRAYS`), ``problem``
-    the per-formation tables of the problem (:data:`FINGERPRINT`), ``settings``
-    the run's settings (:data:`SETTINGS`).  Make one with
+    ``arrays`` holds the stepping's arrays (``flonon_ti.state.ARRAYS`` names
+    them with their shapes), ``problem`` the per-formation tables of the
+    problem (``FINGERPRINT``: form, flyer, forcing, control and the unit
+    scales), ``settings`` the run's settings (``SETTINGS``).  Make one with
     ``simulate(..., keep_state=True).state``; continue it with
     ``simulate(..., start=state)`` and the same physical arguments.
     """
 
-    step: int
+    step: int            # the last launch's end: the latest step of any formation
     arrays: dict
     problem: dict
     settings: dict
@@ -63,9 +65,14 @@ class State:
         return self.n_formations
 
     @property
+    def steps(self) -> np.ndarray:
+        """(E,) int: the step each formation is at (a formation stopped at a level is behind ``step``)."""
+        return self.arrays["score"][:, 3].astype(np.int64)
+
+    @property
     def t(self) -> np.ndarray:
-        """(E,) the state's time in the call's units."""
-        return self.step * self.settings["dt"] * np.ones(self.n_formations)
+        """(E,) each formation's time in the call's units."""
+        return self.steps * self.settings["dt"]
 
     @property
     def seed(self) -> np.ndarray:

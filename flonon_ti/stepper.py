@@ -27,6 +27,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from . import outcomes
 from .backend import ti
 from .forcing import EVERY_FLYER, EVERY_FOLLOWER, KIND_AC, KIND_DC, KIND_GUST, KIND_IMPULSE
 from .history import (
@@ -105,8 +106,17 @@ def rk4_steps_first(method):
 
 # The physical kinds, then one that is not physical: the wake delay outgrew the
 # history buffer (only a bond below the separation threshold can meet it).
-STATUS_NAMES = ("ok", "collision", "separation", "stall", "diverged", "history_exceeded")
-STATUS_OK, STATUS_COLLISION, STATUS_SEPARATION, STATUS_STALL, STATUS_DIVERGED, STATUS_HISTORY = range(6)
+# The kinds and their codes are declared once, in flonon_ti.outcomes; "stopped" is
+# no event of the physics: stop_at_score froze the formation at a splitting level.
+STATUS_NAMES = outcomes.NAMES
+STATUS_OK, STATUS_COLLISION, STATUS_SEPARATION, STATUS_STALL, STATUS_DIVERGED, STATUS_HISTORY, STATUS_STOPPED = (
+    outcomes.CODES[name] for name in ("ok", "collision", "separation", "stall", "diverged", "history_exceeded",
+                                      "stopped"))
+# The score table per formation (f64): the running maximum of the score, the level that stops the
+# formation (NaN: the score is not tracked), the stable spacing S* it is measured from, and the step
+# the formation resumes at (a formation stopped at a level is behind the others: it waits for it).
+SCORE_COLUMNS = ("max", "level", "stable_spacing", "resume_step")
+SC_MAX, SC_LEVEL, SC_STABLE, SC_RESUME = range(len(SCORE_COLUMNS))
 # A non-finite (or blown-up) position to find the wake at: worse than every
 # passage code, so that the worst stage code of a step names it.
 CODE_NONFINITE = 3
@@ -900,12 +910,63 @@ def close_window(arrays: ti.template(), consts, e, w):
 
 
 @ti.func
-def advance_formation(given: ti.template(), e, first_step, first_flyer, n_steps, save_stride, stats_stride, truncate,
-                      method: ti.template(), physics: ti.template()):
-    """Advance formation e from step ``first_step`` by ``n_steps`` steps (one thread).
+def score_after_step(arrays: ti.template(), consts, e, k, base):
+    """The formation's score after the step from t_k, its running maximum updated; True if that froze it.
+
+    A bond's score is its progress from the stable spacing S* towards a
+    failure threshold, on the event spacing s = g f_up / U0 (the collision's
+    measure): (S* - s) / (S* - collision_spacing) towards collision and
+    (s - S*) / (separation_spacing - S*) towards separation, whichever is
+    larger; the formation's is the largest over its live bonds, 1 at a
+    threshold (a separation also needs its dwell).  Reaching the level
+    ``score[e, SC_LEVEL]`` stops the formation ("stopped", not a failure)
+    with its state kept, to be continued from this step.
+    """
+    length = arrays.hist.length
+    n_flyers = arrays.hist.flyers
+    j_new = k + length
+    cyclic = consts[F_CYCLIC] > 0.5
+    stable = arrays.score[e, SC_STABLE]
+    wavelength_rate = TWO_PI * consts[F_REFERENCE_SPEED]
+    to_collision = stable - consts[F_COLLISION_SPACING]
+    to_separation = consts[F_SEPARATION_SPACING] - stable
+    worst = -BIG
+    for n in range(arrays.status[e, COL_ALIVE]):
+        up = upstream_of(n, n_flyers, cyclic)
+        if up >= 0 and up != n:
+            now = knot(arrays.hist, e, n, j_new, length, base)
+            ku = knot(arrays.hist, e, up, j_new, length, base)
+            gap = ku[0] - now[0]
+            if n == 0:
+                gap += consts[F_LENGTH]
+            spacing = (gap * ku[3]) / wavelength_rate
+            worst = ti.max(worst, ti.max((stable - spacing) / to_collision, (spacing - stable) / to_separation))
+    best = ti.max(arrays.score[e, SC_MAX], worst)
+    arrays.score[e, SC_MAX] = best
+    stopped = False
+    if best >= arrays.score[e, SC_LEVEL] and arrays.status[e, COL_KIND] == STATUS_OK:
+        arrays.status[e, COL_KIND] = STATUS_STOPPED
+        arrays.status[e, COL_FLYER] = 0
+        arrays.status[e, COL_FROZEN] = 1
+        arrays.event_time[e] = (k + 1) * consts[F_DT]
+        arrays.score[e, SC_RESUME] = ti.cast(k + 1, ti.f64)
+        write_state(arrays, e, n_flyers, j_new - 1, length, base)
+        stopped = True
+    return stopped
+
+
+@ti.func
+def advance_formation(given: ti.template(), e, launch_step, first_flyer, launch_steps, save_stride, stats_stride,
+                      truncate, method: ti.template(), physics: ti.template()):
+    """Advance formation e from step ``launch_step`` by ``launch_steps`` steps (one thread).
 
     In the first step, flyers before ``first_flyer`` have taken it already.
+    A formation that resumes later (``score[e, SC_RESUME]``) starts there and
+    ends with the others.
     """
+    resume = ti.cast(given.score[e, SC_RESUME], ti.i32)
+    first_step = ti.max(launch_step, resume)
+    n_steps = launch_step + launch_steps - first_step
     # The formation's constants, read once into registers: the ndarrays
     # may alias as far as the compiler knows, so reads after stores repeat.
     # So would the history's sizes (a kernel argument, an array's shape): they
@@ -918,8 +979,10 @@ def advance_formation(given: ti.template(), e, first_step, first_flyer, n_steps,
                        if method != METHOD_ABM6 else given)
     consts = ti.Vector([arrays.form[e, c] for c in ti.static(range(N_FORMATION_COLUMNS))])
     ctrl = ti.Vector([arrays.control[e, c] for c in ti.static(range(4))])
-    running = arrays.status[e, COL_FROZEN] == 0
+    running = arrays.status[e, COL_FROZEN] == 0 and n_steps > 0
     frozen = not running
+    # The score is tracked where a level is set (NaN: not tracked).
+    tracking = arrays.score[e, SC_LEVEL] == arrays.score[e, SC_LEVEL]
     # The ring's base moves a lap every `length` steps: kept here, not divided out each step.
     base = ring_base(first_step + length, length)
     i = 0
@@ -929,6 +992,8 @@ def advance_formation(given: ti.template(), e, first_step, first_flyer, n_steps,
             base += length
         frozen = step_formation(arrays, consts, ctrl, physics, e, k, truncate, base, first_flyer if i == 0 else 0,
                                 method)
+        if tracking and not frozen:
+            frozen = score_after_step(arrays, consts, e, k, base)
         if not frozen:
             if save_stride > 0 and ti.raw_mod(k + 1, save_stride) == 0:   # (k >= 0: C's remainder)
                 slot = ti.raw_div(k + 1, save_stride)
@@ -974,6 +1039,7 @@ class KernelArrays(NamedTuple):
     saves: object             # (E, S, N, 2): X, U
     stats_acc: object         # (E, N, N_ACC): running window sums
     stats_out: object         # (E, W, N, STATS_NAMES)
+    score: object             # (E, SCORE_COLUMNS): running maximum score, stopping level, S*, resume step
     next_formation: object    # (1,) i32: the next formation a free lane takes
 
 
@@ -991,7 +1057,7 @@ def advance(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_interval: N
             slopes: ti.types.ndarray(ndim=1), form: ND_F64_2, flyer: ND_FLYERS,
             forcing: ND_F64_3, seed: ND_U64_1, gusts: ND_F64_1, status: ND_I32_2, event_time: ND_F64_1,
             flyer_kind: ND_I32_2, flyer_time: ND_F64_2, sep_since: ND_F64_2, control: ND_F64_2, saves: ND_F64_4,
-            stats_acc: ND_F64_3, stats_out: ND_F64_4, next_formation: ND_I32_1,
+            stats_acc: ND_F64_3, stats_out: ND_F64_4, score: ND_F64_2, next_formation: ND_I32_1,
             first_step: ti.i32, n_steps: ti.i32, save_stride: ti.i32, stats_stride: ti.i32,
             truncate: ti.i32, n_lanes: ti.i32, history_length: ti.i32, method: ti.template(),
             physics: ti.template()):
@@ -1007,7 +1073,8 @@ def advance(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_interval: N
         state=state, hist=hist, amp_hist=amp_hist, root_interval=root_interval, last_uncertified=last_uncertified,
         slopes=slopes, form=form, flyer=flyer, forcing=forcing, seed=seed, gusts=gusts, status=status, event_time=event_time,
         flyer_kind=flyer_kind, flyer_time=flyer_time, sep_since=sep_since, control=control, saves=saves,
-        stats_acc=stats_acc, stats_out=stats_out, next_formation=next_formation, history_length=history_length))
+        stats_acc=stats_acc, stats_out=stats_out, score=score, next_formation=next_formation,
+        history_length=history_length))
     for lane in range(n_lanes):
         e = lane
         while e < state.shape[0]:

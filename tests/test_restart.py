@@ -140,3 +140,67 @@ def test_bad_selection_and_seeds_are_refused():
         half.state.reseed(np.array([1, 2]))
     with pytest.raises(ValueError, match=r"^seeds .*integers in \[0, 2\*\*64\)"):
         half.state.reseed(np.array([1, -2, 3]))
+
+
+# ----------------------------------------------------------------- the score and stop_at_score
+
+def _score_from_saves(res, stable=7.0 / 6.0, collision=0.01, separation=4.0):
+    """The score after every step, from positions saved every step: s = gap f_up / U0 (f = 1 here)."""
+    s = (res.X[:, :, :-1] - res.X[:, :, 1:]) / res.parameters["speed"][:, None, None]
+    bond = np.maximum((stable - s) / (stable - collision), (s - stable) / (separation - stable))
+    return np.max(bond, axis=-1)         # (E, nt); NaN after an event
+
+
+_SCORED = dict(n_flyers=3, dt=0.02, save_every=0.02, spacing=1.25, forcing=(fl.Gust("all", 0.2, 1.0),))
+
+
+def test_max_score_is_the_largest_bond_progress_and_the_level_stops_there():
+    seeds = np.arange(E)
+    free = fl.simulate(t_end=T, seed=seeds, stop_at_score=np.inf, **_SCORED)
+    by_hand = _score_from_saves(free)[:, 1:]          # S* = 7/6: the closed form for identical flyers, f tau = inf
+    assert np.all(np.isnan(fl.simulate(t_end=1.0, **_SCORED).max_score))        # not tracked by default
+    # Up to the rounding of the gap's division (the kernel multiplies by the rate 2 pi, then divides).
+    assert np.allclose(free.max_score, np.nanmax(by_hand, axis=1), rtol=0, atol=1e-12)
+    assert np.all(free.status != "stopped")
+    z = 0.5
+    stopped = fl.simulate(t_end=T, seed=seeds, stop_at_score=z, keep_state=True, **_SCORED)
+    reached = np.nanmax(by_hand, axis=1) >= z
+    assert 0 < reached.sum() < E
+    assert np.array_equal(stopped.status == "stopped", reached)
+    assert not np.any(stopped.failed | stopped.invalid)
+    first = np.array([free.t[1:][np.argmax(row >= z)] for row in by_hand[reached]])
+    assert np.allclose(stopped.event_time[reached], first, rtol=0, atol=1e-9)
+    assert np.all(stopped.max_score[reached] >= z) and np.all(stopped.max_score[~reached] < z)
+    # Each formation continues from its own stop, bit for bit the run that never stopped.
+    rest = fl.simulate(t_end=T, start=stopped.state, **_SCORED)
+    whole = fl.simulate(t_end=T, seed=seeds, **_SCORED)
+    assert np.allclose(rest.t[0], first.min())
+    for name in ("status", "event_time", "flyer_status", "flyer_event_time"):
+        assert _same(getattr(rest, name), getattr(whole, name)), name
+    for f in range(E):
+        own = whole.t >= stopped.state.t[f] - 1e-9
+        assert _same(rest.X[f, -own.sum():], whole.X[f, own]), f
+
+
+def test_the_twin_scores_and_stops_as_the_kernel():
+    from flonon_ti.params import build_problem
+    from flonon_ti.reference import reference_run
+    problem = build_problem(dict(t_end=12.0, seed=np.arange(4), stop_at_score=np.array([0.45, 0.5, np.inf, 0.6]),
+                                 method="abm6", **_SCORED))
+    res = ensemble.run(problem)
+    assert "stopped" in res.status
+    for f in range(4):
+        twin = reference_run(problem, f)
+        assert twin["status"] == res.status[f] and _same(twin["event_time"], res.event_time[f])
+        assert abs(twin["max_score"] - res.max_score[f]) <= 1e-13
+        assert np.max(np.abs(res.X[f] - twin["X"]), initial=0.0, where=~np.isnan(twin["X"])) <= 1e-11
+
+
+@pytest.mark.parametrize("kw,pattern", [
+    (dict(stop_at_score=np.nan), r"^stop_at_score=nan is not allowed: NaN"),
+    (dict(stop_at_score=0.5, on_collision="truncate"), r"^stop_at_score=0.5 is not allowed: it needs on_collision"),
+    (dict(stop_at_score=np.ones((2, 2))), r"^stop_at_score=.* is not allowed: a formation argument"),
+])
+def test_bad_levels_are_refused(kw, pattern):
+    with pytest.raises(ValueError, match=pattern):
+        fl.simulate(t_end=1.0, **kw)

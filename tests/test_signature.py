@@ -24,7 +24,7 @@ EXPECTED_DEFAULTS = {
     "collision_spacing": 0.01, "separation_spacing": 4.0, "separation_dwell": None, "stall_speed": 0.0,
     "on_collision": "stop",
     "method": "ab4", "history": None, "physics": None, "control": (), "reaction_delay": 0.0,
-    "progress": False, "keep_state": False, "start": None,
+    "progress": False, "stop_at_score": None, "keep_state": False, "start": None,
 }
 
 
@@ -51,7 +51,7 @@ def test_docstring_documents_every_parameter():
 def test_config_keys_come_from_the_table():
     names = {p.name for p in params.PARAMETERS}
     assert set(config.CONFIG_KEYS) | set(config.NOT_IN_FILES) == names
-    assert set(config.NOT_IN_FILES) == {"progress", "keep_state", "start"}
+    assert set(config.NOT_IN_FILES) == {"progress", "stop_at_score", "keep_state", "start"}
     assert set(config.GLOBAL_KEYS) == {"n_flyers", "t_end", "dt", "save_every", "stats_every", "units",
                                        "geometry", "on_collision", "method", "history"}
     assert set(config.FLYER_KEYS) == {"amplitude", "frequency", "phase", "mass", "amplitude_ratio",
