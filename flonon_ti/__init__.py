@@ -16,7 +16,7 @@ from . import _source_tree
 
 _source_tree.install(__name__, __file__)   # a checkout serves continuum/ and experiments/ as installed
 
-from . import controllers, stats, theory
+from . import controllers, rare, stats, theory
 from .api import load, simulate
 from .params import estimate_memory
 from .backend import init
@@ -26,4 +26,4 @@ from .result import Result
 from .state import State, load_state
 from .sweep_api import SweepResult, load_sweep, sweep
 
-__all__ = ["simulate", "estimate_memory", "sweep", "load", "load_sweep", "SweepResult", "init", "DC", "AC", "Impulse", "Gust", "Physics", "Result", "State", "load_state", "theory", "controllers", "stats", "__version__"]
+__all__ = ["simulate", "estimate_memory", "sweep", "load", "load_sweep", "SweepResult", "init", "DC", "AC", "Impulse", "Gust", "Physics", "Result", "State", "load_state", "theory", "controllers", "stats", "rare", "__version__"]
