@@ -39,7 +39,7 @@ from .stepper import (
 )
 from .state import FINGERPRINT, State, _physics_name
 
-__all__ = ["run", "DEFAULT_PHYSICS", "FLYER_STEPS_PER_LAUNCH"]
+__all__ = ["run", "initial_state", "DEFAULT_PHYSICS", "FLYER_STEPS_PER_LAUNCH"]
 
 DEFAULT_PHYSICS = Physics()
 # Work per kernel launch: long enough to hide the launch, short enough for a
@@ -346,8 +346,19 @@ def _restore(arrays: KernelArrays, state: State, problem: Problem, lanes: int) -
         arrays.saves.from_numpy(saves)
 
 
-def _capture(arrays: KernelArrays, problem: Problem, physics: Physics, lanes: int) -> State:
-    """The arrays after the last launch as a :class:`State` (per-formation layout)."""
+def initial_state(problem: Problem, physics: "Physics | None" = None) -> State:
+    """The formations of ``problem`` at t = 0 (steady past), as a :class:`State`, without a launch."""
+    backend.ensure_initialized()
+    physics = DEFAULT_PHYSICS if physics is None else physics
+    alloc = _Allocation()
+    state = _capture(_device_arrays(problem, physics, alloc, 1), problem, physics, 1, step=0)
+    alloc.give_back()
+    return state
+
+
+def _capture(arrays: KernelArrays, problem: Problem, physics: Physics, lanes: int, step=None) -> State:
+    """The arrays after the last launch (at ``step``, default the problem's end) as a :class:`State`."""
+    step = problem.n_steps if step is None else step
     e, n, length = problem.n_formations, problem.n_flyers, problem.history_length
 
     def get(device, shape):
@@ -361,7 +372,7 @@ def _capture(arrays: KernelArrays, problem: Problem, physics: Physics, lanes: in
     if lanes == 1:
         out["slopes"] = arrays.slopes.to_numpy().reshape(e, n, depth)
     else:
-        out["slopes"] = slopes_from_ring(get(arrays.slopes, (e, n, -1)), problem.n_steps, depth)
+        out["slopes"] = slopes_from_ring(get(arrays.slopes, (e, n, -1)), step, depth)
     if problem.gusty:
         out["gusts"] = get(arrays.gusts, (e, -1))
     if physics.varies_amplitude:
@@ -370,12 +381,12 @@ def _capture(arrays: KernelArrays, problem: Problem, physics: Physics, lanes: in
                  "score"):
         out[name] = getattr(arrays, name).to_numpy()
     # Every formation not stopped at a level is at the launches' end.
-    out["score"][out["status"][:, 0] != STATUS_STOPPED, SC_RESUME] = problem.n_steps
+    out["score"][out["status"][:, 0] != STATUS_STOPPED, SC_RESUME] = step
     settings = dict(n_flyers=n, history_length=length, method=problem.method, geometry=problem.geometry,
                     truncate=bool(problem.truncate), units=problem.units, dt=float(problem.dt),
                     physics=_physics_name(physics))
     tables = {name: np.array(getattr(problem, name), copy=True) for name in FINGERPRINT}
-    return State(step=problem.n_steps, arrays=out, problem=tables, settings=settings)
+    return State(step=step, arrays=out, problem=tables, settings=settings)
 
 
 COMPILE_NOTICE = "compiling the kernel (first run of this configuration; cached for later runs)"

@@ -8,21 +8,22 @@ one; ``simulate``'s ``stop_at_score``), a formation's complete state
 (``keep_state=True``, ``start=``) and fresh random streams for copies
 (``State.reseed``).
 
-The method (fixed-effort adaptive splitting, with independent groups for the
-error).  Each of ``groups`` independent groups holds ``n`` trajectories.  At
-each stage, every trajectory of a group runs from its state to ``t_end`` with
-the score tracked (one launch over all groups together); the stage's level is
-the score that a fraction ``keep`` of them reached (a failure counts as
-reaching every level).  If at least that many failed, or the level is at or
-above 1, the group ends: its estimate is the product of the stage fractions
-times the fraction that failed.  Otherwise the trajectories that reached the
-level are run again from the same states with the same streams, now stopped at
-the level (a second launch): their states there are resampled, ``n`` with
-replacement, and each copy gets a stream of its own.  The estimate is the mean of
-the groups' estimates and its standard error their standard deviation over
-sqrt(groups): the groups are independent, so this is the method's own variance
-estimator, with no assumption that the stages are independent.  Levels chosen
-from the sample bias each group by O(1/n).
+The method: adaptive multilevel splitting (the generalised form of Brehier,
+Lelievre and Rousset, which stays unbiased with ties and many kills a level),
+in ``groups`` independent groups of ``n`` trajectories.  Every trajectory is
+run from its birth (t = 0 at first) to ``t_end`` with its score tracked; its
+value is its score's maximum (a failure counts as above every level).  At each
+level, a group kills every trajectory at or below its level, the value all but
+about ``keep n`` of them reach, and replaces each with a copy of a surviving
+one, chosen uniformly, from the point where that one's score first exceeded
+the level, with a stream of its own.  The branch points come from one launch
+(the parents again from their births, with their own streams, stopped just
+above the level: ``stop_at_score``), the copies' futures from another.  A group
+ends when its level reaches 1 (the failures): its estimate is the product of
+its surviving fractions times the fraction that failed.  The estimate is the
+mean of the groups' estimates and its standard error their standard deviation
+over sqrt(groups): the groups are independent, so this is the method's own
+variance estimator, whatever the score.
 
 Cost is counted in flyer-steps (each formation's steps actually taken, times N)
 and in formation-runs of the whole horizon (flyer-steps / (N t_end / dt)).
@@ -104,6 +105,8 @@ def splitting(*, t_end, n=200, groups=10, keep=0.2, seed=0, max_stages=60, **kwa
     SplittingResult
     """
     from .api import simulate
+    from .ensemble import initial_state
+    from .params import build_problem
     for name in ("save_every", "stop_at_score", "keep_state", "start"):
         if name in kwargs:
             raise ValueError(f"{name}={kwargs[name]!r} is not allowed: splitting sets it")
@@ -132,91 +135,86 @@ def splitting(*, t_end, n=200, groups=10, keep=0.2, seed=0, max_stages=60, **kwa
         ends = np.where(np.isnan(res.event_time), horizon_steps, np.round(res.event_time / dt))
         return int(np.sum(ends - start_steps)) * n_flyers
 
-    # Each group's particles: the first ones a State (None at the first stage: they start at t = 0 from
-    # their seeds), the rest failed already (a failure is absorbing: a copy of a failed particle is failed).
-    seeds0 = fresh(n * groups).reshape(groups, n)
-    states = [None] * groups
-    n_absorbed = np.zeros(groups, dtype=int)
+    # Every particle has a birth state (t = 0 at first, later the branch point it was copied from, with
+    # a stream of its own) and its outcome to t_end: its score's maximum and whether it failed.  A copy
+    # made from a trajectory that failed without crossing the level first is failed for good
+    # ("absorbed": there is no state to continue).
+    total = n * groups
+    params = {k: v for k, v in run.items() if k != "physics"}
+    problem = build_problem(dict(params, seed=fresh(total)))
+    births = initial_state(problem, kwargs.get("physics"))
+    absorbed = np.zeros(total, dtype=bool)
+
+    def forward(rows):
+        """Run the particles ``rows`` from their births to t_end, the score tracked (one launch)."""
+        nonlocal cost
+        start = births[rows]
+        res = simulate(**run, start=start, stop_at_score=math.inf)
+        cost += steps_taken(res, start.steps)
+        return res
+
+    res = forward(np.arange(total))
+    score, failed = res.max_score.copy(), res.failed.copy()
+    n_invalid += int(res.invalid.sum())
     product = np.ones(groups)
     estimates = np.full(groups, np.nan)
     levels = [[] for _ in range(groups)]
     fractions = [[] for _ in range(groups)]
     m = max(1, int(math.ceil(keep * n)))
-
-    def launch(groups_here, level_of=None, picks=None):
-        """One launch over the groups' particles (``picks[g]``: which; default those with a state)."""
-        nonlocal cost
-        level = math.inf if level_of is None else None
-        chosen = {g: (picks[g] if picks is not None else np.arange(n - n_absorbed[g])) for g in groups_here}
-        chosen = {g: idx for g, idx in chosen.items() if idx.size}
-        if not chosen:
-            return {}, None
-        levels_here = (np.concatenate([np.full(idx.size, level_of[g]) for g, idx in chosen.items()])
-                       if level is None else level)
-        if states[next(iter(chosen))] is None:        # the first stage: every group from t = 0
-            seeds = np.concatenate([seeds0[g][idx] for g, idx in chosen.items()])
-            res = simulate(**run, seed=seeds, stop_at_score=levels_here, keep_state=True)
-            begun = np.zeros(seeds.size)
-        else:
-            start = _concat([states[g][idx] for g, idx in chosen.items()])
-            res = simulate(**run, start=start, stop_at_score=levels_here, keep_state=True)
-            begun = start.steps
-        cost += steps_taken(res, begun)
-        out, offset = {}, 0
-        for g, idx in chosen.items():
-            out[g] = slice(offset, offset + idx.size)
-            offset += idx.size
-        return out, res
-
     going = list(range(groups))
     for stage in range(1, max_stages + 2):
-        # Every particle with a state runs to t_end, the score tracked: one launch for all groups.
-        where, res = launch(going)
-        levels_at, reruns = {}, {}
+        parents, children, level_of = [], [], []
         for g in list(going):
-            live = n - n_absorbed[g]
-            score = np.full(n, np.inf)
-            failed = np.ones(n, dtype=bool)
-            if g in where:
-                score[:live] = res.max_score[where[g]]
-                failed[:live] = res.failed[where[g]]
-                n_invalid += int(np.sum(res.invalid[where[g]]))
-            phi = np.where(failed, np.inf, score)
-            level = np.sort(phi)[::-1][m - 1]
-            if level >= 1.0 or stage > max_stages:
-                estimates[g] = product[g] * (np.mean(failed) if stage <= max_stages else 0.0)
+            rows = np.arange(g * n, (g + 1) * n)
+            phi = np.where(failed[rows], np.inf, score[rows])
+            # The level: all but about m particles are at or below it (ties killed with it).
+            level = np.sort(phi)[n - m - 1]
+            alive = phi > level
+            if level >= 1.0 or not alive.any() or stage > max_stages:
+                # Done: the level reached the failures (a group still going after max_stages counts 0).
+                estimates[g] = product[g] * (np.mean(failed[rows]) if level >= 1.0 else 0.0)
                 going.remove(g)
                 continue
-            reached = phi >= level
             levels[g].append(float(level))
-            fractions[g].append(float(np.mean(reached)))
-            product[g] *= np.mean(reached)
-            # Those whose score crossed the level are run to it again; the others that reached it failed
-            # on the way (a failure jumps past every level) or had failed already.
-            crossed = np.flatnonzero(reached & (score >= level) & (np.arange(n) < live))
-            reruns[g] = (crossed, int(np.sum(reached)) - crossed.size)
-            levels_at[g] = level
+            fractions[g].append(float(np.mean(alive)))
+            product[g] *= np.mean(alive)
+            killed = rows[~alive]
+            parents.append(rng.choice(rows[alive], size=killed.size))
+            children.append(killed)
+            level_of.append(np.full(killed.size, np.nextafter(level, np.inf)))
         if not going:
             break
-        # The crossing ones again, from the same states and streams, stopped at their group's level.
-        where, res = launch(going, levels_at, {g: reruns[g][0] for g in going})
-        for g in going:
-            pool_states = np.zeros(0, dtype=int)
-            n_failed_pool = reruns[g][1]
-            if g in where:
-                rows = np.arange(where[g].start, where[g].stop)
-                stopped = res.status[where[g]] == "stopped"
-                pool_states = rows[stopped]
-                n_failed_pool += int(np.sum(~stopped))
-            # n copies, uniformly from the pool; each copy of a state gets a stream of its own.
-            choice = rng.integers(0, pool_states.size + n_failed_pool, size=n)
-            picked = np.sort(choice[choice < pool_states.size])
-            n_absorbed[g] = n - picked.size
-            if picked.size:
-                copies = res.state[pool_states[picked]].reseed(fresh(picked.size))
-                states[g] = _pad(copies, n)
+        parents, children, level_of = np.concatenate(parents), np.concatenate(children), np.concatenate(level_of)
+        # Each parent once, from its birth with its own stream, stopped where its score first exceeded the
+        # level: the branch point of its copies (one launch).
+        real = ~absorbed[parents]
+        unique, first = np.unique(parents[real], return_index=True)
+        branch_of = {}
+        if unique.size:
+            start = births[unique]
+            again = simulate(**run, start=start, stop_at_score=level_of[real][first], keep_state=True)
+            cost += steps_taken(again, start.steps)
+            branches = again.state
+            for j, parent in enumerate(unique):
+                branch_of[int(parent)] = (j, again.status[j] == "stopped")
+        # The copies: a branch state with a fresh stream each, or absorbed.
+        take, into = [], []
+        for parent, child in zip(parents, children):
+            j, stopped = branch_of.get(int(parent), (-1, False))
+            if stopped:
+                take.append(j)
+                into.append(child)
+                absorbed[child] = False
             else:
-                states[g] = _pad(None, n, like=states, seeds=None)
+                absorbed[child] = True
+                score[child], failed[child] = np.inf, True
+        if take:
+            take, into = np.array(take), np.array(into)
+            copies = branches[take].reseed(fresh(take.size))
+            births = _assign(births, into, copies)
+            res = forward(into)
+            score[into], failed[into] = res.max_score, res.failed
+            n_invalid += int(res.invalid.sum())
     estimate = float(np.mean(estimates))
     se = float(np.std(estimates, ddof=1) / math.sqrt(groups))
     return SplittingResult(probability=estimate, standard_error=se, group_estimates=estimates,
@@ -225,17 +223,14 @@ def splitting(*, t_end, n=200, groups=10, keep=0.2, seed=0, max_stages=60, **kwa
                            n_trajectories=n, n_invalid=n_invalid)
 
 
-def _pad(state, n, like=None, seeds=None):
-    """``state``'s formations then, up to n, repeats of its first (the failed particles' rows, never run)."""
-    if state is None:
-        return _Empty()
-    if state.n_formations == n:
-        return state
-    return state[np.concatenate([np.arange(state.n_formations), np.zeros(n - state.n_formations, int)])]
-
-
-class _Empty:
-    """A group whose particles have all failed: nothing to run."""
+def _assign(births, rows, copies):
+    """``births`` with its formations ``rows`` replaced by ``copies`` (a State of len(rows))."""
+    from .state import State
+    arrays = {k: v.copy() for k, v in births.arrays.items()}
+    for k in arrays:
+        arrays[k][rows] = copies.arrays[k]
+    return State(step=max(births.step, copies.step), arrays=arrays, problem=births.problem,
+                 settings=births.settings)
 
 
 def _concat(states):
