@@ -19,7 +19,8 @@ one, chosen uniformly, from the point where that one's score first exceeded
 the level, with a stream of its own.  The branch points come from one launch
 (the parents again from their births, with their own streams, stopped just
 above the level: ``stop_at_score``), the copies' futures from another.  A group
-ends when its level reaches 1 (the failures): its estimate is the product of
+ends when its level reaches the failures (a score can pass 1 without one: a
+bond beyond separation_spacing that comes back within the dwell): its estimate is the product of
 its surviving fractions times the fraction that failed.  The estimate is the
 mean of the groups' estimates and its standard error their standard deviation
 over sqrt(groups): the groups are independent, so this is the method's own
@@ -48,7 +49,8 @@ class SplittingResult:
     probability : the estimate of P(failure before t_end).
     standard_error : its standard error (spread of the group estimates over sqrt(groups)).
     group_estimates : (groups,) each group's estimate.
-    levels : list of (stages,) arrays, each group's levels (scores in [0, 1)).
+    levels : list of (stages,) arrays, each group's levels (scores; above 1 only where a score passed
+        a threshold without a failure).
     fractions : list of (stages,) arrays, the fraction of each group reaching each level.
     cost_flyer_steps : flyer-steps taken by every launch.
     cost_formation_runs : the same in runs of one formation over the whole horizon.
@@ -170,9 +172,11 @@ def splitting(*, t_end, n=200, groups=10, keep=0.2, seed=0, max_stages=60, **kwa
             # The level: all but about m particles are at or below it (ties killed with it).
             level = np.sort(phi)[n - m - 1]
             alive = phi > level
-            if level >= 1.0 or not alive.any() or stage > max_stages:
+            # A score can pass 1 without a failure (a bond beyond separation_spacing that comes back
+            # within the dwell): only the failures themselves (+inf) are the target.
+            if np.isinf(level) or not alive.any() or stage > max_stages:
                 # Done: the level reached the failures (a group still going after max_stages counts 0).
-                estimates[g] = product[g] * (np.mean(failed[rows]) if level >= 1.0 else 0.0)
+                estimates[g] = product[g] * (np.mean(failed[rows]) if np.isinf(level) else 0.0)
                 going.remove(g)
                 continue
             levels[g].append(float(level))

@@ -31,7 +31,7 @@ def test_splitting_agrees_with_brute_force_and_its_error_with_the_repeats():
     assert 1 / 1.5 < spread / math.sqrt(np.mean(errors**2)) < 1.5
     for r in runs:
         assert 0 < r.cost_formation_runs and r.cost_flyer_steps == pytest.approx(r.cost_formation_runs * 2 * T / 0.02)
-        assert all(np.all(np.diff(levels) > 0) and np.all(levels < 1) for levels in r.levels)
+        assert all(np.all(np.diff(levels) > 0) and np.all(np.isfinite(levels)) for levels in r.levels)
 
 
 def test_splitting_is_reproducible_from_its_seed():
