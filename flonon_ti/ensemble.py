@@ -324,6 +324,7 @@ def _restore(arrays: KernelArrays, state: State, problem: Problem, lanes: int) -
     # A formation stopped at a level goes on from it: running again, no event.
     stopped = status[:, 0] == STATUS_STOPPED
     status[stopped, 0] = STATUS_OK
+    status[stopped, 1] = 0
     status[stopped, 3] = 0
     event_time[stopped] = np.nan
     arrays.status.from_numpy(status)

@@ -527,7 +527,7 @@ class Twin:
         wavelength_rate = 2 * math.pi * self.column("reference_speed")
         to_collision = self.stable - self.column("collision_spacing")
         to_separation = self.column("separation_spacing") - self.stable
-        worst = -1e300
+        worst, who = -1e300, 0
         for i in range(self.alive):
             up = self.upstream_of(i)
             if up >= 0 and up != i:
@@ -536,10 +536,12 @@ class Twin:
                 if i == 0:
                     gap += self.length
                 spacing = (gap * ku[3]) / wavelength_rate
-                worst = max(worst, max((self.stable - spacing) / to_collision, (spacing - self.stable) / to_separation))
+                bond_score = max((self.stable - spacing) / to_collision, (spacing - self.stable) / to_separation)
+                if bond_score > worst:
+                    worst, who = bond_score, i
         self.max_score = max(self.max_score, worst)
         if self.max_score >= self.level and self.status == "ok":
-            self.status, self.event_time, self.event_flyer = "stopped", (k + 1) * self.h, 0
+            self.status, self.event_time, self.event_flyer = "stopped", (k + 1) * self.h, who + 1
             self.frozen = True
 
     def save(self, k):

@@ -919,8 +919,9 @@ def score_after_step(arrays: ti.template(), consts, e, k, base):
     (s - S*) / (separation_spacing - S*) towards separation, whichever is
     larger; the formation's is the largest over its live bonds, 1 at a
     threshold (a separation also needs its dwell).  Reaching the level
-    ``score[e, SC_LEVEL]`` stops the formation ("stopped", not a failure)
-    with its state kept, to be continued from this step.
+    ``score[e, SC_LEVEL]`` stops the formation ("stopped", not a failure;
+    its event flyer the follower of the bond that scores highest now) with
+    its state kept, to be continued from this step.
     """
     length = arrays.hist.length
     n_flyers = arrays.hist.flyers
@@ -931,6 +932,7 @@ def score_after_step(arrays: ti.template(), consts, e, k, base):
     to_collision = stable - consts[F_COLLISION_SPACING]
     to_separation = consts[F_SEPARATION_SPACING] - stable
     worst = -BIG
+    who = 0
     for n in range(arrays.status[e, COL_ALIVE]):
         up = upstream_of(n, n_flyers, cyclic)
         if up >= 0 and up != n:
@@ -940,13 +942,17 @@ def score_after_step(arrays: ti.template(), consts, e, k, base):
             if n == 0:
                 gap += consts[F_LENGTH]
             spacing = (gap * ku[3]) / wavelength_rate
-            worst = ti.max(worst, ti.max((stable - spacing) / to_collision, (spacing - stable) / to_separation))
+            bond_score = ti.max((stable - spacing) / to_collision, (spacing - stable) / to_separation)
+            if bond_score > worst:
+                worst = bond_score
+                who = n
     best = ti.max(arrays.score[e, SC_MAX], worst)
     arrays.score[e, SC_MAX] = best
     stopped = False
     if best >= arrays.score[e, SC_LEVEL] and arrays.status[e, COL_KIND] == STATUS_OK:
+        # The event flyer: the follower of the bond that scores highest now.
         arrays.status[e, COL_KIND] = STATUS_STOPPED
-        arrays.status[e, COL_FLYER] = 0
+        arrays.status[e, COL_FLYER] = who + 1
         arrays.status[e, COL_FROZEN] = 1
         arrays.event_time[e] = (k + 1) * consts[F_DT]
         arrays.score[e, SC_RESUME] = ti.cast(k + 1, ti.f64)

@@ -19,7 +19,8 @@ each group with attrs kind "result", units, geometry, n_flyers, config)::
     /status               (E,) first event, as the code of its kind (uint8:
                           the index in flonon_ti.outcomes.NAMES: 0 ok,
                           1 collision, 2 separation, 3 stall, 4 diverged,
-                          5 history_exceeded; 255 not computed), named by
+                          5 history_exceeded, 6 stopped (stop_at_score);
+                          255 not computed), named by
                           the CF attributes flag_values and flag_meanings
     /failed, /invalid     (E,) 1 where status is a physical failure (collision,
                           separation, stall), 1 where it is invalid (diverged,

@@ -154,7 +154,7 @@ def _score_from_saves(res, stable=7.0 / 6.0, collision=0.01, separation=4.0):
 _SCORED = dict(n_flyers=3, dt=0.02, save_every=0.02, spacing=1.25, forcing=(fl.Gust("all", 0.2, 1.0),))
 
 
-def test_max_score_is_the_largest_bond_progress_and_the_level_stops_there():
+def test_max_score_is_the_largest_bond_progress_and_the_level_stops_there(tmp_path):
     seeds = np.arange(E)
     free = fl.simulate(t_end=T, seed=seeds, stop_at_score=np.inf, **_SCORED)
     by_hand = _score_from_saves(free)[:, 1:]          # S* = 7/6: the closed form for identical flyers, f tau = inf
@@ -171,11 +171,19 @@ def test_max_score_is_the_largest_bond_progress_and_the_level_stops_there():
     first = np.array([free.t[1:][np.argmax(row >= z)] for row in by_hand[reached]])
     assert np.allclose(stopped.event_time[reached], first, rtol=0, atol=1e-9)
     assert np.all(stopped.max_score[reached] >= z) and np.all(stopped.max_score[~reached] < z)
+    # The event flyer is the follower of the bond that scores highest at the stop; the file keeps it all.
+    at = np.searchsorted(free.t, stopped.event_time[reached] - 1e-9)
+    bonds = (free.X[reached, at, :-1] - free.X[reached, at, 1:]) / free.parameters["speed"][reached, None]
+    best = np.argmax(np.maximum((7 / 6 - bonds) / (7 / 6 - 0.01), (bonds - 7 / 6) / (4.0 - 7 / 6)), axis=1)
+    assert np.array_equal(stopped.event_flyer[reached], best + 2)
+    path = tmp_path / "stopped.h5"
+    stopped.to_hdf5(path)
+    assert np.array_equal(fl.load(path).status, stopped.status)
     # Each formation continues from its own stop, bit for bit the run that never stopped.
     rest = fl.simulate(t_end=T, start=stopped.state, **_SCORED)
     whole = fl.simulate(t_end=T, seed=seeds, **_SCORED)
     assert np.allclose(rest.t[0], first.min())
-    for name in ("status", "event_time", "flyer_status", "flyer_event_time"):
+    for name in ("status", "event_time", "event_flyer", "flyer_status", "flyer_event_time"):
         assert _same(getattr(rest, name), getattr(whole, name)), name
     for f in range(E):
         own = whole.t >= stopped.state.t[f] - 1e-9
@@ -192,6 +200,7 @@ def test_the_twin_scores_and_stops_as_the_kernel():
     for f in range(4):
         twin = reference_run(problem, f)
         assert twin["status"] == res.status[f] and _same(twin["event_time"], res.event_time[f])
+        assert twin["event_flyer"] == res.event_flyer[f]
         assert abs(twin["max_score"] - res.max_score[f]) <= 1e-13
         assert np.max(np.abs(res.X[f] - twin["X"]), initial=0.0, where=~np.isnan(twin["X"])) <= 1e-11
 
