@@ -235,13 +235,3 @@ def _assign(births, rows, copies):
         arrays[k][rows] = copies.arrays[k]
     return State(step=max(births.step, copies.step), arrays=arrays, problem=births.problem,
                  settings=births.settings)
-
-
-def _concat(states):
-    """Several States of one problem as one (formations in order)."""
-    from .state import State
-    first = states[0]
-    return State(step=max(s.step for s in states),
-                 arrays={k: np.concatenate([s.arrays[k] for s in states]) for k in first.arrays},
-                 problem={k: np.concatenate([s.problem[k] for s in states]) for k in first.problem},
-                 settings=dict(first.settings))
