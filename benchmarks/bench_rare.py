@@ -5,7 +5,7 @@ lattice site S* = 7/6, separation at S = 2, no stall, a Gust on both flyers
 (``--intensity`` F0, correlation 1 period), ``--t-end`` periods at dt = 0.02.
 Brute force: ``--brute`` formations, P with its Wilson interval.  Splitting:
 ``--repeats`` independent ``fl.rare.splitting`` estimates (``--n`` trajectories
-a group, ``--groups`` groups, keep 0.2); it prints their mean, their spread,
+a group, ``--groups`` groups, ``--keep`` kept a level); it prints their mean, their spread,
 the mean reported standard error, whether the mean agrees with brute force
 within 2 combined standard errors, the spread over the reported error (within
 1.5 of 1 passes), and the cost in formation-runs with the speed-up over brute
@@ -13,13 +13,19 @@ force at the same relative error.
 
     python benchmarks/bench_rare.py [--intensity 0.11] [--repeats 20]
 
-Latest figures (2026-12-24, 2 busy cores, defaults: intensity 0.11 F0, 20 periods):
-brute force 244 of 10^5 failed, P = 2.44e-3 (95 % 2.15e-3 - 2.77e-3), 41 s;
-20 splitting repeats (n = 100 x 10 groups, 58 s): mean 1.83e-3, spread 1.11e-3,
-mean reported SE 0.97e-3 (spread / SE 1.14: passes); the mean is 2.08 combined
-standard errors below brute force (6.1e-4 against 5.9e-4: fails the 2-SE test,
-narrowly); one estimate costs 3,779 formation-runs at relative error 0.61,
-0.39x brute force's cost at that error: at 10^-3 this score buys nothing yet.
+Latest figures (2026-12-24, 2 busy cores, defaults: intensity 0.11 F0, 20 periods,
+keep 0.5, 20 repeats of n = 100 x 10 groups, about 75 s each):
+
+  --seed 0: brute force 244 of 10^5 (P = 2.44e-3, 95 % 2.15e-3 - 2.77e-3); splitting
+            mean 1.92e-3, spread 0.86e-3, reported SE 1.03e-3 (ratio 0.83); 2.09
+            combined SE low (fails the 2-SE test narrowly).
+  --seed 7: brute force 207 of 10^5 (P = 2.07e-3, 1.81e-3 - 2.37e-3); splitting
+            mean 2.31e-3, spread 1.06e-3, reported SE 1.17e-3 (ratio 0.91); 1.0
+            combined SE high (agrees).
+  Pooled: brute force 451 of 2 x 10^5 = 2.26e-3, splitting 2.12e-3.  One estimate
+  costs about 5,000 formation-runs at relative error 0.45, 0.43-0.49x brute
+  force's cost at that error: at 10^-3 this score buys nothing yet.
+  (keep 0.2, --seed 0: mean 1.83e-3, ratio 1.14, 2.08 SE low.)
 """
 
 import argparse
@@ -40,11 +46,14 @@ def main():
     ap.add_argument("--repeats", type=int, default=20)
     ap.add_argument("--n", type=int, default=100)
     ap.add_argument("--groups", type=int, default=10)
+    ap.add_argument("--keep", type=float, default=0.5)
+    ap.add_argument("--seed", type=int, default=0, help="offset of every seed (brute force's and the repeats')")
     args = ap.parse_args()
     case = dict(n_flyers=2, dt=0.02, spacing=1.0 + 1.0 / 6.0, separation_spacing=2.0, stall_speed=-math.inf,
                 m_star=0.16, re_f=1500.0, a_star=0.375, forcing=(fl.Gust("all", args.intensity, 1.0),))
     t0 = time.perf_counter()
-    brute = fl.simulate(t_end=args.t_end, seed=np.arange(10**7, 10**7 + args.brute), save_every=None, **case)
+    seeds = np.arange(10**7, 10**7 + args.brute) + args.seed * 10**6
+    brute = fl.simulate(t_end=args.t_end, seed=seeds, save_every=None, **case)
     k = int(brute.failed.sum())
     p = k / args.brute
     _, low, high = fl.stats.wilson_interval(k, args.brute)
@@ -52,8 +61,8 @@ def main():
     print(f"brute force: {k} of {args.brute} failed: P = {p:.3e} (95 % {low:.3e} - {high:.3e}), "
           f"SE {p_se:.2e}, {time.perf_counter() - t0:.1f} s")
     t0 = time.perf_counter()
-    runs = [rare.splitting(t_end=args.t_end, n=args.n, groups=args.groups, keep=0.2, seed=1000 + r, **case)
-            for r in range(args.repeats)]
+    runs = [rare.splitting(t_end=args.t_end, n=args.n, groups=args.groups, keep=args.keep,
+                           seed=1000 + r + 100 * args.seed, **case) for r in range(args.repeats)]
     est = np.array([r.probability for r in runs])
     se = np.array([r.standard_error for r in runs])
     cost = np.mean([r.cost_formation_runs for r in runs])

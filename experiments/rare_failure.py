@@ -43,7 +43,7 @@ FULL = dict(sizes=(2, 4, 6), levels=(0, 1, 2), repeats=10, n=100, groups=10, t_e
 QUICK = dict(sizes=(2, 4), levels=(1, 2), repeats=3, n=50, groups=4, t_end=20.0, dt=0.02)
 SMOKE = dict(sizes=(2,), levels=(2,), repeats=2, n=20, groups=2, t_end=10.0, dt=0.02)
 CORRELATION = 1.0      # periods
-KEEP = 0.2             # the fraction kept at each level
+KEEP = 0.5             # the fraction kept at each level (0.2 read low against brute force: flonon_ti.rare)
 
 
 def estimate(n_flyers, intensity, p, seed):

@@ -80,7 +80,7 @@ def _check(name, value, kind, low):
                          f">= {low}")
 
 
-def splitting(*, t_end, n=200, groups=10, keep=0.2, seed=0, max_stages=60, **kwargs) -> SplittingResult:
+def splitting(*, t_end, n=200, groups=10, keep=0.5, seed=0, max_stages=100, **kwargs) -> SplittingResult:
     """Estimate the probability that a formation fails before ``t_end`` under the given random forcing.
 
     Parameters
@@ -92,7 +92,8 @@ def splitting(*, t_end, n=200, groups=10, keep=0.2, seed=0, max_stages=60, **kwa
     groups : int
         Independent groups (>= 2); the standard error comes from their spread.
     keep : float
-        Fraction of a group kept at each level, in (0, 1).
+        Fraction of a group kept at each level, in (0, 1).  At P ~ 2e-2 (30 repeats against 2 x 10^5
+        brute-force formations) keep 0.5 agreed (+0.2 combined SE) and 0.2 read low (-1.7 SE).
     seed : int
         Seed of the whole estimate (its streams and resampling): the same seed gives the same result.
     max_stages : int

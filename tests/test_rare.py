@@ -16,7 +16,7 @@ REPEATS = 12
 
 
 def test_splitting_agrees_with_brute_force_and_its_error_with_the_repeats():
-    runs = [rare.splitting(t_end=T, n=100, groups=8, keep=0.25, seed=100 + r, **CASE) for r in range(REPEATS)]
+    runs = [rare.splitting(t_end=T, n=100, groups=8, keep=0.5, seed=100 + r, **CASE) for r in range(REPEATS)]
     estimates = np.array([r.probability for r in runs])
     errors = np.array([r.standard_error for r in runs])
     n_brute = 30_000
