@@ -225,6 +225,10 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     physics = DEFAULT_PHYSICS if physics is None else physics
     if start is not None and problem.n_formations != start.n_formations:
         problem = _repeat_rows(problem, start.n_formations)
+    if start is not None:
+        # The streams are the state's: the result records its seeds.
+        seeds = np.array(start.arrays["seed"], dtype=np.uint64)
+        problem = dataclasses.replace(problem, seed=seeds, per_formation={**problem.per_formation, "seed": seeds})
     e = problem.n_formations
     alloc = _Allocation()
     # The score (stop_at_score) and formations resuming at steps of their own are the scalar kernel's.

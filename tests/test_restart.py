@@ -74,6 +74,7 @@ def test_selection_repeats_formations_and_reseed_changes_the_continuation():
     picked = half.state[idx]
     assert picked.n_formations == 10 and np.array_equal(picked.seed, seeds[idx].astype(np.uint64))
     rest = fl.simulate(t_end=T, start=picked, **kw)
+    assert np.array_equal(rest.parameters["seed"], seeds[idx])
     first = np.searchsorted(whole.t, T / 2 - 1e-9)
     assert _same(rest.X, whole.X[idx, first:]) and _same(rest.status, whole.status[idx])
     # New streams: the copies of formation 2 part ways after T/2, and none follows its parent.

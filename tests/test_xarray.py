@@ -88,7 +88,7 @@ def test_every_dataset_is_checksummed_and_h5py_reads_it(run_file):
         f.visititems(lambda name, obj: plain.append(name)
                      if isinstance(obj, h5py.Dataset) and not obj.fletcher32 else None)
         assert f["status"][()].tolist() == [NAMES.index("ok")] * 2        # codes
-        assert f["status"].attrs["flag_meanings"].split()[:6] == list(NAMES)
+        assert f["status"].attrs["flag_meanings"].split()[:len(NAMES)] == list(NAMES)
         assert f["X"].dims[2].label == "flyer" and f["parameters/spacing"].dims[1].label == "bond"
     assert plain == []                                  # outcome codes are checksummed like the rest
     back = fl.load(path)
