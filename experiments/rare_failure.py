@@ -16,10 +16,12 @@ Reported
     the same relative error, (1 - P) / (P rel^2) formation-runs.
 
 Where the paper is silent
-    The horizon (T_END periods) and the intensities are ours: chosen so that P
-    spans brute force's reach (10^-2) down to what it cannot reach.  The full size's
-    intensities for N = 4 and 6 come from brute-force probes at 4,000 formations
-    (N = 4: 7.5e-4 at 0.045 F0, 2e-2 at 0.06; N = 6: 0.23 at 0.02), not yet from a full run.
+    The horizon (t_end periods) and the intensities are ours, from brute-force
+    probes at 4,000 formations (N = 2: 2.5e-4 at 0.1 F0, 1.6e-2 at 0.13; N = 4:
+    7.5e-4 at 0.045, 2e-2 at 0.06; N = 6: 0.23 at 0.02) and single splitting
+    estimates (N = 6 at 0.012: 4e-2 and 6.5e-2).  They do not reach 10^-6: on
+    this score the splitting degrades below about 10^-5 (see INTENSITIES).  The
+    full size has not been run yet.
 """
 
 from __future__ import annotations
@@ -38,7 +40,10 @@ FIGURE = "beyond the paper (rare failures under gusts, by splitting)"
 
 # Parameter block.  The intensities (F0) of each size: longer groups break at much weaker gusts
 # (N = 6 fails in a fifth of 20-period runs at 0.02 F0, a pair in one of 4,000 at 0.1 F0).
-INTENSITIES = {2: (0.08, 0.1, 0.12), 4: (0.03, 0.04, 0.05), 6: (0.008, 0.012, 0.016)}
+# Below P ~ 1e-5 the splitting on this score degrades: a pair at 0.1 F0 (brute force 2.5e-4) takes
+# 50-75 levels and two estimates read 1.3e-4 +- 0.7e-4 and 2.3e-4 +- 2.2e-4; at 0.08 F0 three estimates
+# went extinct twice (0) and once read 6e-18, so the table stops at 0.1 F0 for a pair.
+INTENSITIES = {2: (0.1, 0.11, 0.12), 4: (0.04, 0.045, 0.05), 6: (0.008, 0.012, 0.016)}
 FULL = dict(sizes=(2, 4, 6), levels=(0, 1, 2), repeats=10, n=100, groups=10, t_end=20.0, dt=0.02)
 QUICK = dict(sizes=(2, 4), levels=(1, 2), repeats=3, n=50, groups=4, t_end=20.0, dt=0.02)
 SMOKE = dict(sizes=(2,), levels=(2,), repeats=2, n=20, groups=2, t_end=10.0, dt=0.02)
