@@ -26,7 +26,7 @@ import errno
 import os
 import shutil
 
-__all__ = ["OutputLock", "LockedError", "OutputError", "atomic_text", "atomic_bytes", "fsync",
+__all__ = ["OutputLock", "LockedError", "OutputError", "atomic_file", "atomic_text", "atomic_bytes", "fsync",
            "clean_output_temporaries", "check_output", "write_failure", "size_text", "WRITE_ERRORS",
            "HDF5_OVERHEAD_BYTES"]
 
@@ -67,19 +67,30 @@ def fsync(path) -> None:
         os.close(fd)
 
 
-def atomic_bytes(path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically (temporary name, fsync, rename); no temporary file is left."""
+@contextlib.contextmanager
+def atomic_file(path):
+    """An open binary file that appears under ``path`` only when the block ends without error.
+
+    Written under a temporary name in the same folder, flushed, fsync'ed and
+    renamed (atomic); on any error the temporary file is removed.
+    """
     path = os.fspath(path)
     tmp = f"{path}.tmp-{os.getpid()}"
     try:
         with open(tmp, "wb") as f:
-            f.write(data)
+            yield f
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
     finally:
         with contextlib.suppress(FileNotFoundError):
             os.remove(tmp)
+
+
+def atomic_bytes(path, data: bytes) -> None:
+    """Write ``data`` to ``path`` atomically (:func:`atomic_file`)."""
+    with atomic_file(path) as f:
+        f.write(data)
 
 
 def atomic_text(path, text: str) -> None:

@@ -23,7 +23,7 @@ import shutil
 
 import numpy as np
 
-from .files import (LockedError, OutputError, OutputLock, atomic_text, check_output,  # noqa: F401 (the
+from .files import (LockedError, OutputError, OutputLock, atomic_file, atomic_text, check_output,  # noqa: F401 (the
                     clean_output_temporaries, write_failure)                # names' old home)
 from .result import Result
 from .store import EnsembleWriter, decode_kinds
@@ -92,20 +92,11 @@ class Journal:
         (it writes in ~1 ms what HDF5 writes in ~10).  A failed write leaves
         no temporary file behind.
         """
-        path = self.chunk_path(index)
-        tmp = f"{path}.tmp-{os.getpid()}"
         meta = {"units": result.units, "geometry": result.geometry, "config": result.config, **attrs}
         arrays = {"t": result.t, "stats/t": result.t_stats, "meta": np.array(json.dumps(meta, default=float))}
         arrays.update(EnsembleWriter._rows(result))
-        try:
-            with open(tmp, "wb") as f:
-                np.savez(f, **arrays)
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        finally:
-            with contextlib.suppress(FileNotFoundError):
-                os.remove(tmp)
+        with atomic_file(self.chunk_path(index)) as f:
+            np.savez(f, **arrays)
 
     def read_chunk(self, index: int) -> tuple[Result, dict]:
         """The chunk's result and its attributes (``start``, ``stop``, ``worker_*`` ...)."""

@@ -722,17 +722,16 @@ def discard_file(f, fd=None, handles=None) -> None:
 
 @contextlib.contextmanager
 def _hdf5_errors_silenced():
+    """HDF5's own error printing off in this thread (h5py's default, which h5py turns into exceptions).
+
+    It is left off afterwards: turning it on again would make every later
+    HDF5 error in the process print its stack besides raising.
+    """
     from h5py import _errors
-    silenced = getattr(_errors, "silence_errors", None)
-    unsilence = getattr(_errors, "unsilence_errors", None)
-    if silenced is None or unsilence is None:
-        yield
-        return
-    silenced()
-    try:
-        yield
-    finally:
-        unsilence()
+    silence = getattr(_errors, "silence_errors", None)
+    if silence is not None:
+        silence()
+    yield
 
 
 def root_attrs(f, kind: str) -> None:
