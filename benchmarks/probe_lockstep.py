@@ -48,9 +48,12 @@ def main():
     arrays = ensemble._device_arrays(problem, ensemble.DEFAULT_PHYSICS, ensemble._Allocation())
 
     def launch(kernel, on, first, n_steps):
+        # One worker: one thread (fl.init above), taking the items one by one.
+        on.next_item.fill(1)
         kernel(**on._asdict(), first_step=first, n_steps=n_steps, save_stride=0, stats_stride=0, truncate=1,
-               n_lanes=e, history_length=problem.history_length, method=METHODS[args.method],
-               physics=ensemble.DEFAULT_PHYSICS, **({"gusty": False} if kernel is advance_lockstep else {}))
+               n_workers=1, history_length=problem.history_length, method=METHODS[args.method],
+               physics=ensemble.DEFAULT_PHYSICS, worker_block=1,
+               **({"gusty": False} if kernel is advance_lockstep else {}))
 
     launch(advance, arrays, 0, FIRST)
     copied = {name: getattr(arrays, name).to_numpy() for name in COMPARED}

@@ -85,6 +85,13 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
         # the kernels a full-machine run compiled.  The pool is always the
         # machine's; thread_limit() caps the threads a launch uses.
         kwargs["cpu_max_num_threads"] = core_count()
+        # The stepping kernels map their work to threads themselves (one loop
+        # iteration a worker, stepper.advance); Taichi's own pass would hand
+        # each thread a block of at least 512 iterations, so that a loop over
+        # two workers ran on one thread.  (Taichi's offline cache key leaves
+        # this option out: a kernel cached with the pass on still runs
+        # correctly, with the old mapping.)
+        kwargs["make_cpu_multithreading_loop"] = False
     # Taichi prints "[Taichi] Starting on arch=..." to stdout, which a library
     # (and a CLI whose stdout is data) must not.
     with contextlib.redirect_stdout(io.StringIO()):

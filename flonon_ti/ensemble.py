@@ -28,7 +28,7 @@ from . import backend
 from .backend import ti
 from .forcing import KIND_GUST
 from .history import KNOT_SIZE, LANES, Past, by_formation, in_lanes, lane_f64, lane_i32, put_knot
-from .lockstep import advance_lockstep, start_of
+from .lockstep import advance_lockstep, items_of, start_of
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem, config_text
 from .physics import Physics
 from .result import Result
@@ -194,7 +194,7 @@ def _device_arrays(problem: Problem, physics: Physics, alloc: _Allocation, knot_
         slopes=slopes, form=form, flyer=flyer, forcing=forcing, seed=seed, gusts=gusts, status=status,
         event_time=event_time,
         flyer_kind=flyer_kind, flyer_time=flyer_time, sep_since=sep_since, control=control, saves=saves,
-        stats_acc=stats_acc, stats_out=stats_out, score=score, next_formation=alloc.empty(ti.i32, (1,)))
+        stats_acc=stats_acc, stats_out=stats_out, score=score, next_item=alloc.empty(ti.i32, (1,)))
 
 
 # The lockstep kernel serves the runs it covers (flonon_ti.lockstep); False
@@ -241,24 +241,23 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     if start is not None:
         first_step = int(start.steps.min())
         _restore(arrays, start, problem, lanes)
-    # One lane per formation uses the whole pool.  Fewer lanes cap the threads
-    # (Taichi's CPU loop does not split a range of a few iterations, so a
-    # handful of lanes runs on at most that many threads): only for a limit
-    # below the machine's cores, e.g. one thread per sweep worker.
-    n_lanes = e
-    limit = backend.thread_limit()
-    if backend.current_arch() == "cpu" and limit < backend.core_count() and limit < e:
-        n_lanes = limit
+    # Workers (stepper.advance): on the CPU one a thread, each taking items
+    # (formations, or the lockstep kernel's groups) from a shared counter, so
+    # every thread works while items remain; on a GPU one an item.
+    n_items = items_of(e) if kernel is advance_lockstep else e
+    on_cpu = backend.current_arch() == "cpu"
+    n_workers = max(1, min(backend.thread_limit(), n_items)) if on_cpu else n_items
+    worker_block = 1 if on_cpu else 0
 
     # The lockstep kernel compiles its gust code only for a gusty run.
     variant = dict(gusty=problem.gusty) if kernel is advance_lockstep else {}
 
     def launch(first, steps):
-        arrays.next_formation.fill(n_lanes)
+        arrays.next_item.fill(n_workers)
         kernel(**arrays._asdict(), first_step=first, n_steps=steps, save_stride=problem.save_stride,
-               stats_stride=problem.stats_stride, truncate=int(problem.truncate), n_lanes=n_lanes,
+               stats_stride=problem.stats_stride, truncate=int(problem.truncate), n_workers=n_workers,
                history_length=problem.history_length,
-               method=METHODS[problem.method], physics=physics, **variant)
+               method=METHODS[problem.method], physics=physics, worker_block=worker_block, **variant)
 
     # The first launch is one step: it is the one that may compile, so the
     # notice covers it and the bar's rate and ETA start after it.

@@ -54,7 +54,7 @@ from .stepper import (
     SLOPE_RING, SLOPES_KEPT, rk4_steps_first, write_state,
 )
 
-__all__ = ["LANES", "advance_lockstep"]
+__all__ = ["LANES", "advance_lockstep", "items_of"]
 
 ND_LANES_F64 = ti.types.ndarray(dtype=lane_f64, ndim=1)
 ND_LANES_I32 = ti.types.ndarray(dtype=lane_i32, ndim=1)
@@ -83,6 +83,28 @@ def gather(array: ti.template(), rows, column: ti.template()):
 def knot_gather(knots: ti.template(), rows, column: ti.template()):
     """The lanes' entry ``column`` of knots at their own rows (history.lane_row): the lanes' knots differ."""
     return lane_f64([knots[rows[m] + column][m] for m in ti.static(range(LANES))])
+
+
+@ti.func
+def all_same(values):
+    """True if every lane holds lane 0's value."""
+    same = 1
+    for m in ti.static(range(1, LANES)):
+        same &= ti.select(values[m] == values[0], 1, 0)
+    return same != 0
+
+
+@ti.func
+def knot_entries(knots: ti.template(), rows, shared, columns: ti.template()):
+    """The lanes' entries ``columns`` of knots at their own rows: where the rows are ``shared``, one vector load each."""
+    values = [lane_f64(0.0) for _ in ti.static(columns)]
+    if shared:
+        for c in ti.static(range(len(columns))):
+            values[c] = knots[rows[0] + columns[c]]
+    else:
+        for c in ti.static(range(len(columns))):
+            values[c] = knot_gather(knots, rows, columns[c])
+    return values
 
 
 @ti.func
@@ -245,14 +267,18 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
                 lo = ti.max(newest - length + 1, arrays.last_uncertified[flyer_at - 1] + 1)
                 j = ti.min(ti.max(arrays.root_interval[flyer_at], lo), newest - 1)
                 # The scalar walk, where the passage moved at most a knot: one move either way.
-                x_at_j = knot_gather(knots, lane_row(arrays.hist, g, n - 1, slot_of(j, base, length), length), 0)
-                x_after = knot_gather(knots, lane_row(arrays.hist, g, n - 1, slot_of(j + 1, base, length), length), 0)
+                # Formations flying nearly in step share the knot row (all lanes one j): vector loads.
+                at_j = lane_row(arrays.hist, g, n - 1, slot_of(j, base, length), length)
+                after = lane_row(arrays.hist, g, n - 1, slot_of(j + 1, base, length), length)
+                walk_shared = all_same(j)
+                x_at_j = knot_entries(knots, at_j, walk_shared, ti.static((0,)))[0]
+                x_after = knot_entries(knots, after, walk_shared, ti.static((0,)))[0]
                 j += ti.select(x_after < x_eval, 1, 0) - ti.select(x_at_j > x_eval, 1, 0)
                 k0 = lane_row(arrays.hist, g, n - 1, slot_of(j, base, length), length)
                 k1 = lane_row(arrays.hist, g, n - 1, slot_of(j + 1, base, length), length)
-                x0, v0, theta0 = knot_gather(knots, k0, 0), knot_gather(knots, k0, 1), knot_gather(knots, k0, 2)
-                rate0, c0, s0 = knot_gather(knots, k0, 3), knot_gather(knots, k0, 4), knot_gather(knots, k0, 5)
-                x1, v1, theta1 = knot_gather(knots, k1, 0), knot_gather(knots, k1, 1), knot_gather(knots, k1, 2)
+                shared = all_same(j)
+                x0, v0, theta0, rate0, c0, s0 = knot_entries(knots, k0, shared, ti.static((0, 1, 2, 3, 4, 5)))
+                x1, v1, theta1 = knot_entries(knots, k1, shared, ti.static((0, 1, 2)))
                 ok &= (lo < newest) & (j >= lo) & (j + 1 <= newest) & (x0 <= x_eval) & (x1 >= x_eval)
                 sigma = delay_root(ok, x_eval, x0, v0, x1, v1, h)
                 # The upstream heave at the passage (stepper.wake_from_passage: steady phase, no decay).
@@ -307,8 +333,8 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
                 gap = up_x_new - x_new
                 ok &= (gap * up_rate_new >= collision_product) & (gap >= collision_gap)
                 period = lane_i32([ti.cast(arrays.flyer[row[m] - 1][P_PERIOD_STEPS], ti.i32) for m in ti.static(range(LANES))])
-                flown = up_x_new - knot_gather(knots, lane_row(arrays.hist, g, n - 1, slot_of(j_now + 1 - period, base, length),
-                                                               length), 0)
+                a_period_ago = lane_row(arrays.hist, g, n - 1, slot_of(j_now + 1 - period, base, length), length)
+                flown = up_x_new - knot_entries(knots, a_period_ago, all_same(period), ti.static((0,)))[0]
                 ok &= (flown > 0.0) & (gap * up_rate_new * (ti.cast(period, ti.f64) * h) <= separation_factor * flown)
             moved = x_new - x
             certified = (moved > 0.0) & (u >= 0.0) & (u_new >= 0.0) & ((h * u) ** 2 + (h * u_new) ** 2 <= 9.0 * moved * moved)
@@ -354,42 +380,44 @@ def advance_lockstep(state: ND_VEC3, hist: ND_LANES_F64, amp_hist: ND_F64_3, roo
                      event_time: ND_F64_1,
                      flyer_kind: ND_I32_2, flyer_time: ND_F64_2, sep_since: ND_F64_2, control: ND_F64_2,
                      saves: ND_F64_4, stats_acc: ND_F64_3, stats_out: ND_F64_4, score: ND_F64_2,
-                     next_formation: ND_I32_1,
+                     next_item: ND_I32_1,
                      first_step: ti.i32, n_steps: ti.i32, save_stride: ti.i32, stats_stride: ti.i32,
-                     truncate: ti.i32, n_lanes: ti.i32, history_length: ti.i32, method: ti.template(),
-                     physics: ti.template(), gusty: ti.template()):
+                     truncate: ti.i32, n_workers: ti.i32, history_length: ti.i32, method: ti.template(),
+                     physics: ti.template(), worker_block: ti.template(), gusty: ti.template()):
     """:func:`flonon_ti.stepper.advance` for the common path: the same arguments, the same results.
 
-    ``gusty`` (compile time): the run's one forcing term is a Gust; without one
-    the kernel holds no gust code at all (it cost the unforced runs 7 %).
+    Its items are the whole groups of ``LANES`` formations, then the
+    formations left over (scalar code throughout); the workers take them one
+    at a time as ``advance`` takes formations (:func:`items_of`).  ``gusty``
+    (compile time): the run's one forcing term is a Gust; without one the
+    kernel holds no gust code at all (it cost the unforced runs 7 %).
     """
     arrays = ti.static(kernel_arrays(
         state=state, hist=hist, amp_hist=amp_hist, root_interval=root_interval, last_uncertified=last_uncertified,
         slopes=slopes, form=form, flyer=flyer, forcing=forcing, seed=seed, gusts=gusts, status=status,
         event_time=event_time,
         flyer_kind=flyer_kind, flyer_time=flyer_time, sep_since=sep_since, control=control, saves=saves,
-        stats_acc=stats_acc, stats_out=stats_out, score=score, next_formation=next_formation,
+        stats_acc=stats_acc, stats_out=stats_out, score=score, next_item=next_item,
         history_length=history_length, knot_lanes=LANES))
-    # Over formations, as advance: a group is the item of its first formation
-    # (Taichi's CPU loop hands a thread a block of consecutive iterations, so
-    # the groups spread over the threads as advance's formations do).
-    for lane in range(n_lanes):
-        e = lane
-        while e < state.shape[0]:
-            n_grouped = state.shape[0] - state.shape[0] % LANES
-            j_last = first_step + n_steps + history_length - 1
-            first = e
-            count = 0
+    ti.loop_config(block_dim=worker_block)
+    for worker in range(n_workers):
+        n_groups = state.shape[0] // LANES
+        n_items = n_groups + state.shape[0] % LANES
+        j_last = first_step + n_steps + history_length - 1
+        item = worker
+        while item < n_items:
+            # A group: its formations step in lockstep while they stay on the path.
+            first = n_groups * LANES + item - n_groups
+            count = 1
             on_path = lane_i32(0)
             left_step = lane_i32(first_step)
             left_flyer = lane_i32(0)
-            if e >= n_grouped:
-                count = 1                     # a left-over formation: all scalar
-            elif e % LANES == 0:
+            if item < n_groups:
+                first = item * LANES
                 count = LANES
-                on_path, left_step, left_flyer = step_group(arrays, e // LANES, first_step, n_steps, save_stride,
+                on_path, left_step, left_flyer = step_group(arrays, item, first_step, n_steps, save_stride,
                                                             method, physics, gusty)
-            # One call site of the scalar code, for every formation off the path.
+            # One call site of the scalar code, for every formation off the path (a left-over one: all of it).
             for m in range(count):
                 if lane_value(on_path, m) != 0:
                     write_state(arrays, first + m, 0, j_last, history_length, ring_base(j_last, history_length))
@@ -397,6 +425,11 @@ def advance_lockstep(state: ND_VEC3, hist: ND_LANES_F64, amp_hist: ND_F64_3, roo
                     at = lane_value(left_step, m)
                     advance_formation(arrays, first + m, at, lane_value(left_flyer, m), first_step + n_steps - at,
                                       save_stride, 0, truncate, method, physics)
-            e = state.shape[0]
-            if n_lanes < state.shape[0]:
-                e = ti.atomic_add(next_formation[0], 1)
+            item = n_items
+            if n_workers < n_items:
+                item = ti.atomic_add(next_item[0], 1)
+
+
+def items_of(n_formations: int) -> int:
+    """The lockstep kernel's work items: the whole groups of ``LANES`` formations and the formations left over."""
+    return n_formations // LANES + n_formations % LANES

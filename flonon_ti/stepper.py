@@ -1046,7 +1046,7 @@ class KernelArrays(NamedTuple):
     stats_acc: object         # (E, N, N_ACC): running window sums
     stats_out: object         # (E, W, N, STATS_NAMES)
     score: object             # (E, SCORE_COLUMNS): running maximum score, stopping level, S*, resume step
-    next_formation: object    # (1,) i32: the next formation a free lane takes
+    next_item: object         # (1,) i32: the next item (formation, or group of them) a free worker takes
 
 
 def kernel_arrays(hist, history_length, knot_lanes=1, **named) -> KernelArrays:
@@ -1063,29 +1063,33 @@ def advance(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_interval: N
             slopes: ti.types.ndarray(ndim=1), form: ND_F64_2, flyer: ND_FLYERS,
             forcing: ND_F64_3, seed: ND_U64_1, gusts: ND_F64_1, status: ND_I32_2, event_time: ND_F64_1,
             flyer_kind: ND_I32_2, flyer_time: ND_F64_2, sep_since: ND_F64_2, control: ND_F64_2, saves: ND_F64_4,
-            stats_acc: ND_F64_3, stats_out: ND_F64_4, score: ND_F64_2, next_formation: ND_I32_1,
+            stats_acc: ND_F64_3, stats_out: ND_F64_4, score: ND_F64_2, next_item: ND_I32_1,
             first_step: ti.i32, n_steps: ti.i32, save_stride: ti.i32, stats_stride: ti.i32,
-            truncate: ti.i32, n_lanes: ti.i32, history_length: ti.i32, method: ti.template(),
-            physics: ti.template()):
+            truncate: ti.i32, n_workers: ti.i32, history_length: ti.i32, method: ti.template(),
+            physics: ti.template(), worker_block: ti.template()):
     """Advance all formations from step ``first_step`` by ``n_steps`` steps.
 
     Call it with the arrays by keyword: ``advance(**arrays._asdict(), first_step=...)``.
-    ``n_lanes`` parallel lanes (one thread each at most) share the formations:
-    lane l takes formation l, then the next one not taken (``next_formation``
-    holds it, starting at ``n_lanes``).  With one lane per formation this is
-    the plain parallel loop; fewer lanes cap the threads without recompiling.
+    ``n_workers`` workers share the formations: worker w takes formation w,
+    then the next one not taken (``next_item`` holds it, starting at
+    ``n_workers``).  On the CPU a worker is a thread (``worker_block`` = 1:
+    one loop iteration a task; ``backend.init`` turns off Taichi's splitting
+    of a loop into 512-iteration blocks), so that any ensemble of at least
+    ``n_workers`` formations uses every thread; on a GPU every formation is a
+    worker of its own.
     """
     arrays = ti.static(kernel_arrays(
         state=state, hist=hist, amp_hist=amp_hist, root_interval=root_interval, last_uncertified=last_uncertified,
         slopes=slopes, form=form, flyer=flyer, forcing=forcing, seed=seed, gusts=gusts, status=status, event_time=event_time,
         flyer_kind=flyer_kind, flyer_time=flyer_time, sep_since=sep_since, control=control, saves=saves,
-        stats_acc=stats_acc, stats_out=stats_out, score=score, next_formation=next_formation,
+        stats_acc=stats_acc, stats_out=stats_out, score=score, next_item=next_item,
         history_length=history_length))
-    for lane in range(n_lanes):
-        e = lane
+    ti.loop_config(block_dim=worker_block)
+    for worker in range(n_workers):
+        e = worker
         while e < state.shape[0]:
             advance_formation(arrays, e, first_step, 0, n_steps, save_stride, stats_stride, truncate, method, physics)
             e = state.shape[0]
-            if n_lanes < state.shape[0]:
-                e = ti.atomic_add(next_formation[0], 1)
+            if n_workers < state.shape[0]:
+                e = ti.atomic_add(next_item[0], 1)
 

@@ -89,8 +89,8 @@ def _held_gusts(problem):
     alloc = ensemble._Allocation()
     arrays = ensemble._device_arrays(problem, ensemble.DEFAULT_PHYSICS, alloc)
     advance(**arrays._asdict(), first_step=0, n_steps=problem.n_steps, save_stride=problem.save_stride,
-            stats_stride=0, truncate=0, n_lanes=problem.n_formations, history_length=problem.history_length,
-            method=METHODS[problem.method], physics=ensemble.DEFAULT_PHYSICS)
+            stats_stride=0, truncate=0, n_workers=problem.n_formations, history_length=problem.history_length,
+            method=METHODS[problem.method], physics=ensemble.DEFAULT_PHYSICS, worker_block=1)
     return arrays.gusts.to_numpy().reshape(problem.n_formations, problem.n_flyers, -1)
 
 
