@@ -37,9 +37,13 @@ iterations its vectorised loop takes a stage (the most any cell needed, so
 the Taichi kernel's per-cell mean is at most that).  The machine's one-core
 peaks are measured in the same run: memory bandwidth by NumPy's copy of
 2^24 doubles (16 bytes an element) and a two-pass scale-and-add, flop rate by
-a Taichi loop of 32 independent multiply-add chains on one thread.  A
-plain loop then takes max(flops / flop rate, bytes / bandwidth) a cell-step,
-and the script prints each kernel's rate against that figure.
+a Taichi loop of 32 independent multiply-add chains on one thread (and, for
+the latency, of one chain).  A plain loop then takes max(flops / flop rate,
+bytes / bandwidth) a cell-step at the peaks (vectorised and overlapped
+across cells), or flops / one chain's rate if every operation waited for the
+one before; the script prints each kernel's rate against both, per wall
+second and per CPU second (on a shared machine the process gets less than
+its threads).
 """
 
 import argparse
@@ -50,7 +54,8 @@ import time
 
 
 CELLS_PER_MEMBER = 4.0
-CHAINS = 32          # the compute loop's independent multiply-add chains
+CHAINS = 32          # the compute loop's independent multiply-add chains (its peak); 1 gives the latency
+CPU_SECONDS = {}     # backend -> process CPU time of its timed solve (the machine is shared)
 EXP_FLOPS = 20      # the library exp: range reduction and a polynomial of about degree 11
 
 # Per cell and SSP-RK3 stage, counted from stage_kernel (see the docstring).
@@ -82,6 +87,7 @@ def _timed(model, grid, args, backend, kick):
           f"wall {wall:.1f} s  cpu {cpu:.1f} s  stepping {res.wall_time:.1f} s  "
           f"{grid.n_cells * steps / res.wall_time:.3g} cell-steps/s  status {res.status}  "
           f"load {load0[0]:.2f} -> {os.getloadavg()[0]:.2f}", flush=True)
+    CPU_SECONDS[res.backend] = cpu
     return res
 
 
@@ -130,34 +136,36 @@ def machine_peaks():
         np.multiply(c, 0.5, out=a)
         np.add(a, b, out=a)
         triad = min(triad, time.perf_counter() - t0)
-    iterations = 5_000_000
-    compute_loop(1000)                                    # compile
-    best = np.inf
-    for _ in range(3):
-        t0 = time.perf_counter()
-        compute_loop(iterations)
-        best = min(best, time.perf_counter() - t0)
-    return 16 * n / copy, 40 * n / triad, 2 * CHAINS * iterations / best
+    rates = []
+    for chains, iterations in ((CHAINS, 5_000_000), (1, 50_000_000)):
+        compute_loop(chains, 1000)                        # compile
+        best = np.inf
+        for _ in range(3):
+            t0 = time.perf_counter()
+            compute_loop(chains, iterations)
+            best = min(best, time.perf_counter() - t0)
+        rates.append(2 * chains * iterations / best)
+    return 16 * n / copy, 40 * n / triad, rates[0], rates[1]
 
 
 def _compute_loop_source():
     from flonon_ti.backend import ti
 
     @ti.kernel
-    def loop(n: ti.i32) -> ti.f64:
-        v = ti.Vector([1.0 + 0.01 * k for k in ti.static(range(CHAINS))], dt=ti.f64)
+    def loop(chains: ti.template(), n: ti.i32) -> ti.f64:
+        v = ti.Vector([1.0 + 0.01 * k for k in ti.static(range(chains))], dt=ti.f64)
         ti.loop_config(serialize=True)
         for _ in range(n):
-            v = v * 0.999999 + 1e-7       # independent chains, 2 operations each: throughput, not latency
+            v = v * 0.999999 + 1e-7       # independent chains of 2 operations: many give throughput, one latency
         return v.sum()
     return loop
 
 
-def compute_loop(n):
+def compute_loop(chains, n):
     global _LOOP
     if "_LOOP" not in globals():
         _LOOP = _compute_loop_source()
-    return _LOOP(n)
+    return _LOOP(chains, n)
 
 
 def plain_loop_estimate(iterations, peaks, runs, n_cells, steps):
@@ -174,18 +182,23 @@ def plain_loop_estimate(iterations, peaks, runs, n_cells, steps):
     flops += PER_STEP[0]
     bytes_ += PER_STEP[1]
     print(f"  {'once a step':<22} {PER_STEP[0]:7.1f} flops {PER_STEP[1]:4d} bytes  {PER_STEP[2]}")
-    copy, triad, flop_rate = peaks
+    copy, triad, flop_rate, chain_rate = peaks
     bandwidth = max(copy, triad)
     t_flops, t_bytes = flops / flop_rate, bytes_ / bandwidth
     plain = 1.0 / max(t_flops, t_bytes)
+    serial = 1.0 / max(flops / chain_rate, t_bytes)
     print(f"per cell-step: {flops:.0f} flops, {bytes_:.0f} bytes ({flops / bytes_:.2f} flops a byte)")
     print(f"one core: bandwidth {copy / 1e9:.2f} GB/s (copy), {triad / 1e9:.2f} GB/s (scale and add, two passes); "
-          f"compute loop {flop_rate / 1e9:.2f} Gflop/s")
-    print(f"plain loop on one core: {1e9 * t_flops:.1f} ns of arithmetic, {1e9 * t_bytes:.1f} ns of memory traffic "
-          f"a cell-step -> {plain:.3g} cell-steps/s ({'compute' if t_flops > t_bytes else 'memory'} bound)")
+          f"compute loop {flop_rate / 1e9:.2f} Gflop/s ({CHAINS} chains), {chain_rate / 1e9:.2f} Gflop/s (one chain)")
+    print(f"plain loop on one core at the peaks: {1e9 * t_flops:.1f} ns of arithmetic, {1e9 * t_bytes:.1f} ns of "
+          f"memory traffic a cell-step -> {plain:.3g} cell-steps/s ({'compute' if t_flops > t_bytes else 'memory'} "
+          f"bound); every operation waiting for the one before: {serial:.3g}")
     for res in runs:
         rate = n_cells * steps / res.wall_time
-        print(f"  {res.backend:>6}: {rate:.3g} cell-steps/s = {rate / plain:.2f} x the plain loop's")
+        cpu = CPU_SECONDS.get(res.backend)
+        per_cpu = f"; per CPU second {n_cells * steps / cpu:.3g} = {n_cells * steps / cpu / plain:.3f} x" if cpu else ""
+        print(f"  {res.backend:>6}: {rate:.3g} cell-steps/s = {rate / plain:.3f} x the plain loop's at the peaks, "
+              f"{rate / serial:.2f} x the one-chain figure{per_cpu}")
 
 
 def main(argv=None):
