@@ -34,9 +34,25 @@ time and flyer-steps per second, the ratio quadrants / Taichi of the rates
 (above 1: the fork is faster), and whether the positions and speeds are
 bitwise equal (or their largest relative difference).
 
-Measured on the 2-core development machine, 2026-12-24 (load average about 2
-from other work, so the absolute rates are low; the ratios are side by side):
-see benchmarks/README.md for the latest figures.
+Measured on the 2-core development machine, 2026-12-24, quadrants 1.3.3 (LLVM
+22.1.0) against Taichi 1.7.4 (LLVM 15.0.4), ``python benchmarks/bench_fork.py``
+(load average 5.3-6.4 from other work, so the absolute rates are low; the
+ratios are side by side):
+    lockstep: taichi 0.437 s (4.58e7 flyer-steps/s), quadrants 1.627 s (1.23e7):
+              0.269 (rounds 0.297, 0.348, 0.269)
+    scalar:   taichi 1.633 s (1.22e7), quadrants 1.011 s (1.98e7): 1.616
+              (rounds 0.726, 0.714, 1.867: too noisy to judge)
+    compile (first call): taichi 3.5 / 2.0 s, quadrants 7.2 / 2.9 s
+    results bitwise equal, both kernels.
+One thread (``--threads 1 --formations 200 --rounds 2 --repeats 2``): lockstep
+0.633, 0.540; scalar 1.146, 1.123; bitwise equal.  So quadrants' lockstep
+kernel runs no faster on two threads than on one (1.23e7 against 1.27e7),
+where its scalar kernel and Taichi's lockstep kernel scale: the fork splits
+the lockstep kernel's loop (one iteration per formation, one in eight doing a
+group's work) differently over its threads; and on one thread its code for
+the eight lanes is slower, its scalar code a little faster.
+benchmarks/probe_lanes.py under the fork: one formation per iteration 14.4 ns
+(Taichi 20.4), eight side by side 2.41 ns (Taichi 1.82) a formation-step.
 """
 
 from __future__ import annotations
