@@ -11,7 +11,10 @@ For each N it prints the kernel that ``ensemble.lockstep_applies`` chooses,
 how the formations fall into groups of eight (``history.LANES``: whole groups
 run in lockstep, the ``E % 8`` left over run in the scalar code) and the
 groups per thread, then flyer-steps per second of the default path and of the
-scalar kernel alone (``ensemble.LOCKSTEP = False``), and the ratio
+scalar kernel alone (``ensemble.LOCKSTEP = False``), the default path's
+flyer-steps per CPU second (the process's CPU time, summed over its threads:
+it hides a thread left idle by too few groups, and most of what other work on
+a shared machine takes from the wall-clock rate), and the ratio
 rate(N = 128) / rate(N = 5) of the same run (the issue's target: at least
 0.8).  One more row runs N = 128 on 80 formations (10,240 flyers, ten whole
 groups, nothing left over), to tell what the left-over formations cost from
@@ -70,20 +73,22 @@ def main():
         fl.simulate(**{**kw(5, 2 * LANES), "t_end": 0.05, "save_every": 0.05})
 
     best = {(case, k): math.inf for case in cases for k in kernels}
+    best_cpu = dict(best)
     cohesive = {}
     runs = [(case, k) for case in cases for k in kernels]
     for r in range(args.repeats):
         for case, kernel in runs[r % len(runs):] + runs[:r % len(runs)]:
             ensemble.LOCKSTEP = kernel == "default"
-            started = time.perf_counter()
+            started, cpu = time.perf_counter(), time.process_time()
             res = fl.simulate(**kw(*case))
             best[case, kernel] = min(best[case, kernel], time.perf_counter() - started)
+            best_cpu[case, kernel] = min(best_cpu[case, kernel], time.process_time() - cpu)
             cohesive[case, kernel] = bool(np.all(res.status == "ok") and np.all(res.n_alive == case[0]))
     ensemble.LOCKSTEP = True
     load = os.getloadavg()[0]
 
     head = (f"{'N':>4} {'formations':>10} {'flyers':>7} {'kernel':>9} {'groups':>6} {'left over':>9} "
-            f"{'groups/thread':>13} {'cohesive':>8} {'flyer-steps/s':>14}")
+            f"{'groups/thread':>13} {'cohesive':>8} {'flyer-steps/s':>14} {'per CPU s':>10}")
     if not args.no_scalar:
         head += f" {'scalar alone':>13} {'default/scalar':>14}"
     print(head)
@@ -96,14 +101,17 @@ def main():
             rate[case, k] = n * e * steps / best[case, k]
         line = (f"{n:>4} {e:>10} {n * e:>7} {'lockstep' if lockstep else 'scalar':>9} {groups:>6} {left:>9} "
                 f"{groups / args.threads:>13.1f} {'yes' if all(cohesive[case, k] for k in kernels) else 'NO':>8} "
-                f"{rate[case, 'default']:>14.3g}")
+                f"{rate[case, 'default']:>14.3g} {n * e * steps / best_cpu[case, 'default']:>10.3g}")
         if not args.no_scalar:
             line += f" {rate[case, 'scalar']:>13.3g} {rate[case, 'default'] / rate[case, 'scalar']:>14.2f}"
         print(line)
     ratio = rate[(128, round(args.flyers / 128)), "default"] / rate[(5, round(args.flyers / 5)), "default"]
+    per_cpu = (best_cpu[(5, round(args.flyers / 5)), "default"] / best_cpu[(128, round(args.flyers / 128)), "default"]
+               * round(args.flyers / 128) * 128 / (round(args.flyers / 5) * 5))
     whole = rate[(128, 80), "default"] / rate[(5, round(args.flyers / 5)), "default"]
     print(f"rate N=128 / N=5: {ratio:.3f} ({'meets' if ratio >= 0.8 else 'MISSES'} the 0.8 target); "
-          f"with 80 formations of 128 (whole groups): {whole:.3f}; load average at the end {load:.2f}")
+          f"with 80 formations of 128 (whole groups): {whole:.3f}; per CPU second: {per_cpu:.3f}; "
+          f"load average at the end {load:.2f}")
     if not all(cohesive.values()):
         print("NOT every chain stayed whole: those rates measure shorter chains")
 
