@@ -23,7 +23,21 @@ fastest of ``--repeats``, since the machine is shared.  Usage:
 
     python benchmarks/bench_chains.py [--flyers 10000] [--periods 10] [--repeats 5] [--method ab4]
 
-Latest figures: benchmarks/README.md.
+Measured on the 2-core development machine, 2026-12-24, default settings, the
+machine busy (load average 7-8.8 from other work; 105 s):
+    N    formations  groups  left over  flyer-steps/s  per CPU s  scalar alone
+    2    5000        625     0          1.49e7         2.25e7     8.87e6
+    5    2000        250     0          1.37e7         2.13e7     8.72e6
+    16   625         78      1          1.31e7         1.97e7     9.03e6
+    64   156         19      4          1.17e7         1.79e7     8.85e6
+    128  78          9       6          9.70e6         1.51e7     8.57e6
+    128  80          10      0          1.12e7         1.68e7     8.95e6
+    N=128 / N=5: 0.706 (per CPU second 0.708; whole groups 0.812); all cohesive.
+Three earlier runs (the first without the CPU column) gave 1.100 (load
+1.9-4.3), 0.568 and 0.777 (load 5-8): on a machine this busy the wall-clock
+ratio moves by more than the target's margin.  The scalar kernel's rate is flat
+in N where the lockstep kernel's falls (per CPU second too), so the fall is in
+the lockstep step, beside the 6 of 78 formations left to the scalar code.
 """
 
 from __future__ import annotations

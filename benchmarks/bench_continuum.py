@@ -44,6 +44,22 @@ across cells), or flops / one chain's rate if every operation waited for the
 one before; the script prints each kernel's rate against both, per wall
 second and per CPU second (on a shared machine the process gets less than
 its threads).
+
+Measured on the 2-core development machine, 2026-12-24, default settings, twice,
+the machine busy (load average 5.4-8.3 from other work; 97 and 100 s):
+    taichi: 2.44e6 / 1.81e6 cell-steps/s (wall 24.6 / 33.1 s, CPU 10.4 / 10.5 s:
+            5.7e6 per CPU second)
+    numpy:  8.88e5 / 1.02e6 (wall 67.6 / 58.8 s, CPU 28.2 s: 2.1e6 per CPU second)
+    states agree to 5.7e-14
+    stencil: 603 flops, 368 bytes a cell-step (1.54 Newton iterations a stage)
+    one core: 25.1 / 20.6 GB/s (copy), 35.6 / 25.9 Gflop/s (32 chains),
+              0.63 Gflop/s (one chain, second run)
+    plain loop at the peaks 5.9e7 / 4.3e7 cell-steps/s (compute bound);
+    one dependent chain 1.05e6
+    taichi per CPU second 0.13x the plain loop at the peaks, 5.4x the one-chain
+    figure; numpy 0.05x and 2.0x.
+2026-12-18, ``--flaps 1000``: Taichi 3.65e6 cell-steps/s (548 s), NumPy 1.19e6
+(1674 s), states agreeing to 1e-10 A (experiments/GALLERY_LARGE.md).
 """
 
 import argparse

@@ -55,7 +55,22 @@ earlier ones):
                    jitcdde (tol 3.2e-7, error 6.0e-8) 17.4-23.2 ms: 43.8-57.2x
     rk4  dt 0.01:  4.90-5.83 s, 0.86-1.02e7 flyer-steps/s, error 1.99e-9;
                    jitcdde (tol 1e-8, error 1.85e-9) 53.5-59.5 ms: 9.2-11.8x
-The figures of every path, 2026-12-24: benchmarks/README.md.
+Every path, 2026-12-24, ``python benchmarks/bench_solver.py`` (297 s; load
+average 4.7-5.0 from other work, so the rates are low; the ratios are one run's):
+    path                   dt     kernel    flyer-steps/s  ms/formation  error     jitcdde tol  ms      ratio
+    ab4 (default)          0.01   lockstep  3.98e7         1.256         1.05e-7   5.0e-7       31.36   25.0x
+    abm6                   0.01   lockstep  3.83e7         1.306         1.50e-10  7.9e-10      249.81  191.3x
+    abm6                   0.025  lockstep  2.66e7         0.751         7.53e-8   3.2e-7       40.12   53.5x
+    rk4                    0.01   scalar    4.25e6         11.767        1.99e-9   1.0e-8       184.98  15.7x
+    ab4, custom Physics    0.01   scalar    1.05e7         4.776         1.05e-7   5.0e-7       31.36   6.6x
+    ab4, gusts             0.01   lockstep  1.13e7         4.408         n/a
+    abm6, gusts            0.025  lockstep  1.20e7         1.671         n/a
+    ab4, cyclic ring       0.01   scalar    1.15e7         4.344         5.03e-7   7.9e-8       131.71  30.3x
+    abm6, cyclic ring      0.025  scalar    9.95e6         2.011         3.74e-8   5.0e-9       245.55  122.1x
+    (custom Physics bitwise equal to the default; the ring's reference differs
+    from RK4 at dt 0.0025 by 2.2e-9, the open one's by 1.3e-11: the kernel's
+    ring has an error floor near 2e-9 that does not fall with dt, see
+    docs/performance_history.md, well below the ring errors above.)
 benchmarks/error_budget.py shows where the error at 1e-7 comes from, and
 benchmarks/adams_pairs.py why ABM6's step cannot grow there.
 For a change to the kernel, compare trees with
