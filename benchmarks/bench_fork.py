@@ -51,6 +51,10 @@ where its scalar kernel and Taichi's lockstep kernel scale: the fork splits
 the lockstep kernel's loop (one iteration per formation, one in eight doing a
 group's work) differently over its threads; and on one thread its code for
 the eight lanes is slower, its scalar code a little faster.
+With 2,000 formations x 20 periods (two rounds, load 8.7) the two-thread
+ratios were lockstep 0.421, 0.592 and scalar 1.402, 1.099: near the
+one-thread ones, so at 400 formations the fork leaves one thread with most of
+the 50 groups.
 benchmarks/probe_lanes.py under the fork: one formation per iteration 14.4 ns
 (Taichi 20.4), eight side by side 2.41 ns (Taichi 1.82) a formation-step.
 """
