@@ -1,0 +1,257 @@
+"""The machine's own limit for the lockstep AB4 step: the package against hand-written AVX-512 C of the same method.
+
+The C (``benchmarks/c_reference/lockstep_ab4.c``) is the lockstep kernel's AB4
+flyer-step (``flonon_ti/lockstep.py``, ``step_group``) written by hand: eight
+formations in one zmm register, the package's knot layout, its arithmetic in
+its order (no fused multiply-adds, no fast-math), the walk + Halley /
+Newton-after-Halley / safeguarded-Newton delay root, the steady phase, the
+step-end checks; lanes leaving the common path are counted, not continued
+(the package hands them to its scalar code).  The package takes the RK4 start
+and writes its State at step 3 (``keep_state=True``); the C reads that State
+and takes every AB4 step from there to ``t_end``.  Its final knots, past
+accelerations, root intervals and uncertified knots are then compared bit for
+bit with the package's own continuation of the same State
+(``simulate(start=state)``).
+
+Problem: the benchmark's (``bench_solver.py``): 2,000 open formations x 5
+flyers, AB4, dt 0.01, 100 periods, M* = 0.16, Re_f = 1500, A* = 0.375, S0 =
+7/6 jittered by up to 1 % per formation; no saves (the C saves nothing).
+
+Measured, alternating in one script, each the fastest of ``--repeats``:
+
+* the package: the whole run from t = 0 (``simulate``'s wall time, its start
+  and allocation included), and its continuation from the State at step 3
+  (the C's steps);
+* the C, built here with ``cc -O3 -march=native -fopenmp -ffp-contract=off``,
+  on 2 threads and 1 (OpenMP, one group of eight formations an iteration,
+  ``schedule(dynamic)``), its stepping alone (``omp_get_wtime``);
+* its variants, each a shortcut the package does not take (2 threads):
+  ``same_row``: vector loads of the upstream knots when all eight lanes' delay
+  roots lie in the same knot (the share of such flyer-steps is printed);
+  ``shared_phase``: one phase table for the whole ensemble, valid only because
+  every formation here has the same kinematics (the knots then carry X and U
+  only); and both.
+
+Rates are flyer-steps per second: formations x 5 x steps run (the package's
+whole run counts all 10,000 steps, the continuation and the C the 9,997 after
+the start).
+
+Usage::
+
+    python benchmarks/bench_machine_limit.py [--periods 100] [--formations 2000] [--repeats 3]
+
+Figures: see benchmarks/README.md (section "The machine's own limit").
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+SOURCE = os.path.join(HERE, "c_reference", "lockstep_ab4.c")
+DT = 0.01
+N_FLYERS = 5
+SYSTEM = dict(m_star=0.16, re_f=1500.0, a_star=0.375)
+# The C's variants: name -> preprocessor flags.
+VARIANTS = {"plain": [], "same_row": ["-DSAME_ROW"], "shared_phase": ["-DSHARED_PHASE"],
+            "both": ["-DSAME_ROW", "-DSHARED_PHASE"]}
+CFLAGS = ["-O3", "-march=native", "-fopenmp", "-ffp-contract=off"]
+# The formation columns the C reads, in its order.
+FORM_COLUMNS = ("dt", "thrust", "drag", "collision_spacing", "reference_speed", "collision_gap",
+                "separation_spacing", "stall_speed")
+
+
+def spacings(n_formations):
+    """bench_solver.py's: S0 = 7/6 jittered by up to 1 %."""
+    rng = np.random.default_rng(2024)
+    return 7 / 6 * (1 + 0.01 * rng.uniform(-1, 1, n_formations))
+
+
+def build(folder):
+    """The C's variants, built in ``folder``: name -> binary."""
+    binaries = {}
+    for name, flags in VARIANTS.items():
+        binary = os.path.join(folder, f"lockstep_ab4_{name}")
+        subprocess.run(["cc", *CFLAGS, *flags, SOURCE, "-o", binary, "-lm"], check=True)
+        binaries[name] = binary
+    return binaries
+
+
+def write_input(path, state):
+    """The State's arrays the AB4 step reads, for the C: its formations in whole groups of eight, in lanes."""
+    from flonon_ti.history import LANES, in_lanes
+    from flonon_ti.params import FORMATION_COLUMNS
+    from flonon_ti.stepper import COL_ALIVE, COL_FROZEN, NOT_PENDING, slopes_in_ring
+
+    a = state.arrays
+    e_all, n, length = a["hist"].shape[:3]
+    groups = e_all // LANES
+    e = groups * LANES
+    status = a["status"][:e]
+    active = ((status[:, 0] == 0) & (status[:, COL_FROZEN] == 0) & (status[:, COL_ALIVE] == n)
+              & np.all(a["sep_since"][:e, 1:] == NOT_PENDING, axis=1)).astype(np.int32)
+    form = state.problem["form"][:e][:, [FORMATION_COLUMNS[c] for c in FORM_COLUMNS]]
+    with open(path, "wb") as f:
+        np.array([e, groups, n, length, state.step, 0], dtype=np.int64).tofile(f)
+        in_lanes(a["hist"][:e]).astype(np.float64).tofile(f)
+        in_lanes(slopes_in_ring(a["slopes"][:e], state.step)).astype(np.float64).tofile(f)
+        in_lanes(a["root_interval"][:e].astype(np.int32)).tofile(f)
+        in_lanes(a["last_uncertified"][:e].astype(np.int32)).tofile(f)
+        active.tofile(f)
+        np.ascontiguousarray(form, dtype=np.float64).tofile(f)
+        np.ascontiguousarray(state.problem["flyer"][:e], dtype=np.float64).tofile(f)
+    return e, int(active.sum())
+
+
+def read_output(path, e, n, length):
+    """The C's final arrays, per formation."""
+    from flonon_ti.history import LANES, by_formation
+    from flonon_ti.stepper import SLOPE_RING
+
+    groups = e // LANES
+    raw = open(path, "rb").read()
+    sizes = [(np.float64, groups * n * length * 6 * LANES), (np.float64, groups * n * SLOPE_RING * LANES),
+             (np.int32, groups * n * LANES), (np.int32, groups * n * LANES), (np.int32, groups * LANES)]
+    out, at = [], 0
+    for dtype, count in sizes:
+        out.append(np.frombuffer(raw, dtype=dtype, count=count, offset=at))
+        at += count * np.dtype(dtype).itemsize
+    knots, slopes, ri, lu, on_path = out
+    return dict(hist=by_formation(knots.reshape(-1, LANES), e).reshape(e, n, length, 6),
+                ring=by_formation(slopes.reshape(-1, LANES), e).reshape(e, n, SLOPE_RING),
+                root_interval=by_formation(ri.reshape(-1, LANES), e).reshape(e, n),
+                last_uncertified=by_formation(lu.reshape(-1, LANES), e).reshape(e, n),
+                on_path=on_path.astype(bool))
+
+
+def run_c(binary, infile, outfile, n_steps, threads):
+    out = subprocess.run([binary, infile, outfile, str(n_steps), str(threads), "1"], capture_output=True,
+                         text=True, check=True, env={**os.environ, "OMP_PROC_BIND": "false"})
+    wall, flyer_steps, off, uniform = out.stdout.split()[:4]
+    return float(wall), int(flyer_steps), int(off), float(uniform)
+
+
+def compare(c_out, ref, e, shared_phase):
+    """Bitwise comparison of the C's arrays with the package's continuation; (formations that differ, details)."""
+    from flonon_ti.stepper import slopes_from_ring
+
+    columns = [0, 1] if shared_phase else [0, 1, 2, 4, 5]    # the shared-phase C keeps no phase in the knots
+    hist_c, hist_p = c_out["hist"][..., columns], ref["hist"][:e][..., columns]
+    differs = np.any((hist_c != hist_p).reshape(e, -1), axis=1)
+    slopes_c = slopes_from_ring(c_out["ring"], ref["step"], 3)
+    differs |= np.any((slopes_c != ref["slopes"][:e]).reshape(e, -1), axis=1)
+    differs |= np.any(c_out["root_interval"][:, 1:] != ref["root_interval"][:e, 1:], axis=1)
+    differs |= np.any(c_out["last_uncertified"] != ref["last_uncertified"][:e], axis=1)
+    newest = ref["newest_slot"]
+    x_c, x_p = c_out["hist"][:, :, newest, 0], ref["hist"][:e, :, newest, 0]
+    u_c, u_p = c_out["hist"][:, :, newest, 1], ref["hist"][:e, :, newest, 1]
+    worst = max(float(np.max(np.abs(x_c - x_p) / np.abs(x_p))), float(np.max(np.abs(u_c - u_p) / np.abs(u_p))))
+    return differs, worst
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--periods", type=float, default=100.0)
+    parser.add_argument("--formations", type=int, default=2000)
+    parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--threads", type=int, default=2, help="the package's threads and the C's (besides 1)")
+    parser.add_argument("--no-variants", action="store_true", help="the plain C only")
+    args = parser.parse_args(argv)
+
+    import flonon_ti as fl
+    from flonon_ti.lockstep import start_of
+    from flonon_ti.stepper import METHOD_AB4
+    fl.init("cpu", threads=args.threads)
+    folder = tempfile.mkdtemp(prefix="bench_machine_limit-")
+    binaries = build(folder)
+    if args.no_variants:
+        binaries = {"plain": binaries["plain"]}
+    print(f"C: cc {' '.join(CFLAGS)} ({subprocess.run(['cc', '--version'], capture_output=True, text=True).stdout.splitlines()[0]})")
+
+    n_steps = int(round(args.periods / DT))
+    first = start_of(METHOD_AB4)
+    kw = dict(n_flyers=N_FLYERS, dt=DT, save_every=None, spacing=spacings(args.formations)[:, None], **SYSTEM)
+    fl.simulate(**{**kw, "t_end": 0.2})      # compile
+    state = fl.simulate(**{**kw, "t_end": first * DT}, keep_state=True).state
+    assert state.step == first, state.step
+    infile, outfile = os.path.join(folder, "state.bin"), os.path.join(folder, "out.bin")
+    e, n_active = write_input(infile, state)
+    length = state.arrays["hist"].shape[2]
+    flyer = state.problem["flyer"][:e]
+    same_kinematics = bool(np.all(flyer == flyer[:1]) and np.all(state.arrays["hist"][:e, :, :, 2:] ==
+                                                                   state.arrays["hist"][:1, :, :, 2:]))
+    if not same_kinematics:
+        binaries = {k: v for k, v in binaries.items() if k in ("plain", "same_row")}
+    c_steps = n_steps - first
+    print(f"problem: {args.formations} formations x {N_FLYERS} flyers x {args.periods:g} periods, AB4, dt {DT} "
+          f"({n_steps} steps; the C takes the {c_steps} after the RK4 start, {e} formations in {e // 8} groups, "
+          f"{n_active} on the path at the start); history {length} knots; load {os.getloadavg()[0]:.2f}")
+
+    times = {}
+
+    def best(key, value):
+        times[key] = min(times.get(key, np.inf), value)
+
+    ref = None
+    results = {}
+    for rep in range(args.repeats):
+        started = time.perf_counter()
+        fl.simulate(**{**kw, "t_end": args.periods})
+        best(("package", "whole run"), time.perf_counter() - started)
+        started = time.perf_counter()
+        res = fl.simulate(**{**kw, "t_end": args.periods}, start=state, keep_state=True)
+        best(("package", "continuation"), time.perf_counter() - started)
+        if ref is None:
+            a = res.state.arrays
+            j_newest = n_steps + length - 1
+            ref = dict(hist=a["hist"], slopes=a["slopes"], root_interval=a["root_interval"],
+                       last_uncertified=a["last_uncertified"], step=res.state.step, newest_slot=j_newest % length)
+        for name, binary in binaries.items():
+            for threads in ((args.threads, 1) if name == "plain" else (args.threads,)):
+                wall, flyer_steps, off, uniform = run_c(binary, infile, outfile, c_steps, threads)
+                best((name, threads), wall)
+                if rep == 0 and threads == args.threads:
+                    c_out = read_output(outfile, e, N_FLYERS, length)
+                    differs, worst = compare(c_out, ref, e, name in ("shared_phase", "both"))
+                    results[name] = (off, uniform, differs, worst, c_out["on_path"])
+                    results["flyer_steps"] = flyer_steps
+        print(f"  round {rep + 1}: " + ", ".join(f"{k[0]} {k[1]}: {v:.3f} s" for k, v in times.items()), flush=True)
+
+    whole = args.formations * N_FLYERS * n_steps
+    cont = args.formations * N_FLYERS * c_steps
+    c_flyer_steps = results["flyer_steps"]
+    rate = {}
+    rate["package whole run"] = whole / times[("package", "whole run")]
+    rate["package continuation"] = cont / times[("package", "continuation")]
+    print(f"package ({args.threads} threads): whole run {times[('package', 'whole run')]:.3f} s "
+          f"-> {rate['package whole run']:.3g} flyer-steps/s; continuation from step {first} "
+          f"{times[('package', 'continuation')]:.3f} s -> {rate['package continuation']:.3g}")
+    for (name, threads), wall in times.items():
+        if name == "package":
+            continue
+        r = c_flyer_steps / wall
+        off, uniform, differs, worst, on_path = results[name]
+        line = (f"C {name}, {threads} thread{'s' if threads > 1 else ''}: {wall:.3f} s -> {r:.3g} flyer-steps/s; "
+                f"package whole run / C = {rate['package whole run'] / r:.3f}, "
+                f"continuation / C = {rate['package continuation'] / r:.3f}")
+        if threads == args.threads:
+            line += (f"\n    off the path {off}; formations differing from the package {int(differs.sum())} "
+                     f"(of them off the path {int(np.sum(differs & ~on_path))}); largest relative difference "
+                     f"of final X, U {worst:.2e}")
+            if name in ("same_row", "both"):
+                line += f"; follower-steps with all eight roots in one knot {100 * uniform:.1f} %"
+        print(line)
+    if ("plain", 1) in times:
+        print(f"C plain scaling, 1 -> {args.threads} threads: {times[('plain', 1)] / times[('plain', args.threads)]:.2f}x")
+    print(f"load after: {os.getloadavg()[0]:.2f}")
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,455 @@
+/* The AB4 lockstep step of flonon_ti (flonon_ti/lockstep.py, step_group), by hand, in AVX-512.
+ *
+ * Eight formations side by side in one zmm register, the package's arithmetic
+ * in the package's order (no fused multiply-adds: build with
+ * -ffp-contract=off), on the package's own layout of the knots (history.Past,
+ * layout LANES), so that its results are the package's to the bit.  It starts
+ * from a state the package wrote (benchmarks/bench_machine_limit.py: the RK4
+ * start is the package's) and steps the AB4 phase only.  A lane that leaves the
+ * common path (a walk of more than a knot, a rotation beyond its series, a
+ * threshold crossed) stops there and is counted: the package would hand it to
+ * its scalar code.
+ *
+ * Variants, chosen at compile time, each a shortcut the package does not take:
+ *   -DSAME_ROW      vector loads of the upstream knots when every lane's delay
+ *                   root lies in the same knot (the package gathers lane by lane);
+ *   -DSHARED_PHASE  one phase table (theta, cos, sin, rate) per flyer for the
+ *                   whole ensemble, valid only when every formation has the same
+ *                   kinematics and start phase: the knots then hold X and U only.
+ *
+ * Usage: lockstep_ab4 IN OUT N_STEPS THREADS REPEATS
+ * Prints one line per repeat: "seconds flyer_steps off_path_lanes uniform_fraction".
+ */
+#include <immintrin.h>
+#include <math.h>
+#include <omp.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define LANES 8
+#define KNOT 6
+#define SLOPE_RING 8
+#define RESYNC_STEPS 64
+#define NEWTON_ITERATIONS 12
+#define ROTATION_LIMIT 0.5
+#define RUNAWAY_SPEED 1e12
+#define EPS 2.220446049250313e-16
+
+typedef __m512d V;
+typedef __m256i I;
+typedef __mmask8 M;
+
+/* Formation columns the step reads (in this order in the input file). */
+enum { F_DT, F_THRUST, F_DRAG, F_COLL_SPACING, F_REF_SPEED, F_COLL_GAP, F_SEP_SPACING, F_STALL, F_COLS };
+/* Flyer columns (params.FLYER_COLUMNS). */
+enum { P_INV_MASS, P_AMP, P_OMEGA, P_PERIOD_STEPS, P_PHASE_STEP, P_COS_STEP, P_SIN_STEP, P_COLS };
+
+static int64_t E, G, N, L, FIRST;
+static double *knots, *slopes, *form, *flyer;
+static int32_t *root_interval, *last_uncertified, *active0;
+#ifdef SHARED_PHASE
+static double *phase;        /* (N, knots, 4): theta, rate, cos, sin of each flyer's knot j at j - FIRST */
+static int64_t PHASE_KNOTS;
+#endif
+
+static const double TWO_PI = 6.283185307179586;
+static double INV_TWO_PI;
+
+static inline V vset(double a) { return _mm512_set1_pd(a); }
+static inline V vabs(V a) { return _mm512_abs_pd(a); }
+static inline V vsel(M m, V yes, V no) { return _mm512_mask_blend_pd(m, no, yes); }
+#define LT(a, b) _mm512_cmp_pd_mask(a, b, _CMP_LT_OQ)
+#define LE(a, b) _mm512_cmp_pd_mask(a, b, _CMP_LE_OQ)
+#define GT(a, b) _mm512_cmp_pd_mask(a, b, _CMP_GT_OQ)
+#define GE(a, b) _mm512_cmp_pd_mask(a, b, _CMP_GE_OQ)
+#define EQ(a, b) _mm512_cmp_pd_mask(a, b, _CMP_EQ_OQ)
+
+/* Ring slot of knots j (history.ring_slot): j - base, wrapped once. */
+static inline I slot_of(I j, int32_t base, int32_t length) {
+    I slot = _mm256_sub_epi32(j, _mm256_set1_epi32(base));
+    return _mm256_mask_add_epi32(slot, _mm256_cmplt_epi32_mask(slot, _mm256_setzero_si256()), slot,
+                                 _mm256_set1_epi32(length));
+}
+
+static inline int32_t slot1(int32_t j, int32_t base, int32_t length) {
+    int32_t slot = j - base;
+    return slot < 0 ? slot + length : slot;
+}
+
+/* Lane m of entry c of each lane's own knot slot of flyer n (history.lane_row): a gather. */
+static inline V knot_gather(const double *k, int64_t n, I slot, int c) {
+    const I iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    I idx = _mm256_add_epi32(_mm256_mullo_epi32(slot, _mm256_set1_epi32(KNOT * LANES)),
+                             _mm256_add_epi32(_mm256_set1_epi32((int32_t)(n * L * KNOT * LANES + c * LANES)), iota));
+    return _mm512_i32gather_pd(idx, k, 8);
+}
+
+#ifdef SHARED_PHASE
+/* Entry c of flyer n's phase at the lanes' knots j (absolute). */
+static inline V phase_gather(int64_t n, I j, int c) {
+    I idx = _mm256_add_epi32(_mm256_slli_epi32(j, 2), _mm256_set1_epi32((int32_t)((n * PHASE_KNOTS - FIRST) * 4 + c)));
+    return _mm512_i32gather_pd(idx, phase, 8);
+}
+
+/* The one phase table: formation 0's past phase knots, then its steps (history.turn_by_step, the resync). */
+static void build_phase(int64_t n_steps) {
+    for (int64_t n = 0; n < N; n++) {
+        const double *p = flyer + n * P_COLS;
+        double *t = phase + n * PHASE_KNOTS * 4;
+        for (int64_t j = FIRST; j < FIRST + L; j++)
+            for (int c = 0; c < 4; c++) t[(j - FIRST) * 4 + c] = knots[((n * L + j % L) * KNOT + 2 + c) * LANES];
+        for (int64_t j = FIRST + L - 1; j < FIRST + L - 1 + n_steps; j++) {
+            double *o = t + (j - FIRST) * 4, *q = o + 4;
+            double theta = o[0], theta_new = theta + p[P_PHASE_STEP];
+            double c = o[2] * p[P_COS_STEP] - o[3] * p[P_SIN_STEP];
+            double s = o[3] * p[P_COS_STEP] + o[2] * p[P_SIN_STEP];
+            double rounding = (theta_new - theta) - p[P_PHASE_STEP];
+            q[0] = theta_new;
+            q[1] = o[1];
+            q[2] = c - s * rounding;
+            q[3] = s + c * rounding;
+            if (((j - L + 2) & (RESYNC_STEPS - 1)) == 0) { q[2] = cos(theta_new); q[3] = sin(theta_new); }
+        }
+    }
+}
+#endif
+
+/* history.rotation_series: (cos, sin) of an angle d past (c0, s0), Estrin's scheme in d^2. */
+static inline V rotation_cos(V c0, V s0, V d) {
+    const double S0 = 1.0, S1 = -1.0 / 6.0, S2 = 1.0 / 120.0, S3 = -1.0 / 5040.0, S4 = 1.0 / 362880.0,
+                 S5 = -1.0 / 39916800.0, S6 = 1.0 / 6227020800.0;
+    const double C0 = 1.0, C1 = -0.5, C2 = 1.0 / 24.0, C3 = -1.0 / 720.0, C4 = 1.0 / 40320.0,
+                 C5 = -1.0 / 3628800.0, C6 = 1.0 / 479001600.0, C7 = -1.0 / 87178291200.0;
+    V x = d * d, x2 = x * x, x4 = x2 * x2;
+    V sin_d = (((vset(S0) + vset(S1) * x) + x2 * (vset(S2) + vset(S3) * x))
+               + x4 * ((vset(S4) + vset(S5) * x) + x2 * vset(S6))) * d;
+    V cos_d = ((vset(C0) + vset(C1) * x) + x2 * (vset(C2) + vset(C3) * x))
+              + x4 * ((vset(C4) + vset(C5) * x) + x2 * (vset(C6) + vset(C7) * x));
+    return c0 * cos_d - s0 * sin_d;
+}
+
+/* lockstep.delay_root: Halley's root from the secant root, else a Newton step from it, else safeguarded Newton. */
+static inline V delay_root(M ok, V x, V x0, V v0, V x1, V v1, V h) {
+    /* history.hermite_coefficients, then history.halley_step */
+    V d = x1 - x0;
+    V a1 = h * v0;
+    V a2 = (vset(3.0) * d - vset(2.0) * a1) - h * v1;
+    V a3 = (vset(-2.0) * d + a1) + h * v1;
+    V c0 = x0 - x;
+    V inv_d = vset(1.0) / d;
+    V tol = vset(4.0 * EPS) * (vset(1.0) + (vabs(x) + vabs(x0)) * inv_d);
+    V t = (-c0) * inv_d;
+    V r = (t * (t - vset(1.0))) * (a2 + a3 * (t + vset(1.0)));
+    V dr = a1 + t * (vset(2.0) * a2 + (vset(3.0) * a3) * t);
+    V ddr = vset(2.0) * a2 + (vset(6.0) * a3) * t;
+    V den = (vset(2.0) * dr) * dr - r * ddr;
+    V step = ((vset(2.0) * r) * dr) / den;
+    V sigma = t - step;
+    V size = vabs(step);
+    M valid = GT(den, vset(0.0)) & GT(dr, vset(0.0)) & GE(sigma, vset(0.0)) & LE(sigma, vset(1.0));
+    M accepted = valid & LE(((((vset(0.25) * ddr) * ddr + vabs(a3) * dr) * size) * size) * size, (tol * dr) * dr);
+    M done = accepted | (M)~ok;
+    if (done == 0xFF) return sigma;
+    /* The rare lanes, one by one, with the masked vector code's arithmetic. */
+    double A1[8], A2[8], A3[8], CC[8], ID[8], TL[8], T[8], R[8], SG[8];
+    _mm512_storeu_pd(A1, a1); _mm512_storeu_pd(A2, a2); _mm512_storeu_pd(A3, a3);
+    _mm512_storeu_pd(CC, c0); _mm512_storeu_pd(ID, inv_d); _mm512_storeu_pd(TL, tol);
+    _mm512_storeu_pd(T, t); _mm512_storeu_pd(R, r); _mm512_storeu_pd(SG, sigma);
+    for (int m = 0; m < LANES; m++) {
+        if (done >> m & 1) continue;
+        double b1 = A1[m], b2 = A2[m], b3 = A3[m], e0 = CC[m], tl = TL[m], sg = SG[m];
+        /* history.newton_after_halley */
+        double residual = e0 + sg * (b1 + sg * (b2 + sg * b3));
+        double slope = b1 + sg * (2.0 * b2 + (3.0 * sg) * b3);
+        double s = sg - residual / slope;
+        double moved = fabs(s - sg);
+        if ((valid >> m & 1) && slope > 0.0 && s >= 0.0 && s <= 1.0
+            && (fabs(b2 + (3.0 * b3) * sg) * moved) * moved <= tl * slope) {
+            SG[m] = s;
+            continue;
+        }
+        s = fmin(fmax(T[m] - R[m] * ID[m], 0.0), 1.0);
+        double lo = 0.0, hi = 1.0;
+        for (int it = 0; it < NEWTON_ITERATIONS; it++) {
+            double res = e0 + s * (b1 + s * (b2 + s * b3));
+            if (res == 0.0) break;
+            if (res < 0.0) lo = s; else hi = s;
+            double sl = b1 + s * (2.0 * b2 + (3.0 * s) * b3);
+            double trial = s - res / sl;
+            int newton = sl > 0.0 && trial >= lo && trial <= hi;
+            double s_new = newton ? trial : 0.5 * (lo + hi);
+            double mv = fabs(s_new - s);
+            int converged = mv <= tl || (newton && (fabs(b2 + (3.0 * b3) * s) * mv) * mv <= tl * sl);
+            s = s_new;
+            if (converged) break;
+        }
+        SG[m] = s;
+    }
+    return _mm512_loadu_pd(SG);
+}
+
+/* lockstep.step_group for AB4 on group g from step FIRST for n_steps steps; returns the lanes still on the path. */
+static M step_group(int64_t g, int64_t n_steps, int64_t *uniform, int64_t *tried) {
+    const int64_t NL = N * L * KNOT * LANES;
+    (void)uniform; (void)tried;
+    double *K = knots + g * NL;
+    double *S = slopes + g * N * SLOPE_RING * LANES;
+    int32_t *RI = root_interval + g * N * LANES, *LU = last_uncertified + g * N * LANES;
+    /* The formation and flyer tables per lane (loop-invariant: loaded once). */
+    double col[F_COLS][8], fcol[16][P_COLS][8];
+    int32_t period[16][8];
+    for (int m = 0; m < LANES; m++) {
+        int64_t e = g * LANES + m;
+        for (int c = 0; c < F_COLS; c++) col[c][m] = form[e * F_COLS + c];
+        for (int n = 0; n < N; n++) {
+            for (int c = 0; c < P_COLS; c++) fcol[n][c][m] = flyer[(e * N + n) * P_COLS + c];
+            period[n][m] = (int32_t)fcol[n][P_PERIOD_STEPS][m];
+        }
+    }
+    V h = _mm512_loadu_pd(col[F_DT]), a = _mm512_loadu_pd(col[F_THRUST]), b = _mm512_loadu_pd(col[F_DRAG]);
+    V collision_product = _mm512_loadu_pd(col[F_COLL_SPACING]) * (vset(TWO_PI) * _mm512_loadu_pd(col[F_REF_SPEED]));
+    V collision_gap = _mm512_loadu_pd(col[F_COLL_GAP]);
+    V separation_factor = _mm512_loadu_pd(col[F_SEP_SPACING]) * vset(TWO_PI);
+    V stall_speed = _mm512_loadu_pd(col[F_STALL]);
+    V w = h / vset(24.0);
+    const V C0 = vset(55.0), C1 = vset(-59.0), C2 = vset(37.0), C3 = vset(-9.0);
+    M active = 0;
+    for (int m = 0; m < LANES; m++) active |= (M)((active0[g * LANES + m] != 0) << m);
+    for (int64_t i = 0; i < n_steps && active; i++) {
+        int32_t k = (int32_t)(FIRST + i);
+        int32_t j_now = k + (int32_t)L - 1;
+        int32_t newest = j_now + 1;
+        int32_t base = newest - newest % (int32_t)L;
+        int32_t slot_now = slot1(j_now, base, L), slot_new = newest - base;
+        V up_x_new = vset(0.0), up_rate_new = vset(0.0);
+        for (int64_t n = 0; n < N; n++) {
+            double *own = K + (n * L + slot_now) * KNOT * LANES;
+            V x = _mm512_loadu_pd(own), u = _mm512_loadu_pd(own + LANES);
+            V inv_mass = _mm512_loadu_pd(fcol[n][P_INV_MASS]), amp = _mm512_loadu_pd(fcol[n][P_AMP]);
+            V omega = _mm512_loadu_pd(fcol[n][P_OMEGA]);
+            V phase_step = _mm512_loadu_pd(fcol[n][P_PHASE_STEP]);
+            V cos_step = _mm512_loadu_pd(fcol[n][P_COS_STEP]), sin_step = _mm512_loadu_pd(fcol[n][P_SIN_STEP]);
+            M ok = active;
+#ifdef SHARED_PHASE
+            double *ph = phase + (n * PHASE_KNOTS + j_now - FIRST) * 4;
+            V theta = vset(ph[0]), cos_own = vset(ph[2]), sin_own = vset(ph[3]);
+#else
+            V theta = _mm512_loadu_pd(own + 2 * LANES);
+            V cos_own = _mm512_loadu_pd(own + 4 * LANES), sin_own = _mm512_loadu_pd(own + 5 * LANES);
+#endif
+#ifdef SHARED_PHASE
+            /* The new knot's phase is in the table already. */
+            (void)theta; (void)sin_own; (void)phase_step; (void)cos_step; (void)sin_step;
+#else
+            /* history.turn_by_step */
+            V theta_new = theta + phase_step;
+            V c = cos_own * cos_step - sin_own * sin_step;
+            V s = sin_own * cos_step + cos_own * sin_step;
+            V rounding = (theta_new - theta) - phase_step;
+            V cos_new = c - s * rounding, sin_new = s + c * rounding;
+#endif
+            double *ring = S + n * SLOPE_RING * LANES;
+            V f0 = _mm512_loadu_pd(ring + ((k - 0) & (SLOPE_RING - 1)) * LANES);
+            V f1 = _mm512_loadu_pd(ring + ((k - 1) & (SLOPE_RING - 1)) * LANES);
+            V f2 = _mm512_loadu_pd(ring + ((k - 2) & (SLOPE_RING - 1)) * LANES);
+            V sp0 = _mm512_loadu_pd(K + (n * L + slot1(j_now - 1, base, L)) * KNOT * LANES + LANES);
+            V sp1 = _mm512_loadu_pd(K + (n * L + slot1(j_now - 2, base, L)) * KNOT * LANES + LANES);
+            V sp2 = _mm512_loadu_pd(K + (n * L + slot1(j_now - 3, base, L)) * KNOT * LANES + LANES);
+            V wake = vset(0.0);
+            I j = _mm256_setzero_si256();
+            if (n > 0) {
+                I lo = _mm256_max_epi32(_mm256_set1_epi32(newest - (int32_t)L + 1),
+                                        _mm256_add_epi32(_mm256_loadu_si256((I *)(LU + (n - 1) * LANES)),
+                                                         _mm256_set1_epi32(1)));
+                j = _mm256_min_epi32(_mm256_max_epi32(_mm256_loadu_si256((I *)(RI + n * LANES)), lo),
+                                     _mm256_set1_epi32(newest - 1));
+                V x_at_j, x_after;
+#ifdef SAME_ROW
+                int32_t j_first = _mm256_extract_epi32(j, 0);
+                int same = _mm256_cmpeq_epi32_mask(j, _mm256_set1_epi32(j_first)) == 0xFF;
+                if (same) {
+                    double *kj = K + ((n - 1) * L + slot1(j_first, base, L)) * KNOT * LANES;
+                    double *kj1 = K + ((n - 1) * L + slot1(j_first + 1, base, L)) * KNOT * LANES;
+                    x_at_j = _mm512_loadu_pd(kj);
+                    x_after = _mm512_loadu_pd(kj1);
+                } else
+#endif
+                {
+                    x_at_j = knot_gather(K, n - 1, slot_of(j, base, L), 0);
+                    x_after = knot_gather(K, n - 1, slot_of(_mm256_add_epi32(j, _mm256_set1_epi32(1)), base, L), 0);
+                }
+                /* The walk: one knot either way. */
+                j = _mm256_mask_add_epi32(j, LT(x_after, x), j, _mm256_set1_epi32(1));
+                j = _mm256_mask_sub_epi32(j, GT(x_at_j, x), j, _mm256_set1_epi32(1));
+                I j1 = _mm256_add_epi32(j, _mm256_set1_epi32(1));
+                V x0, v0, x1, v1, theta0, rate0, c0, s0, theta1;
+#ifdef SAME_ROW
+                j_first = _mm256_extract_epi32(j, 0);
+                same = _mm256_cmpeq_epi32_mask(j, _mm256_set1_epi32(j_first)) == 0xFF;
+                (*tried)++;
+                if (same) {
+                    (*uniform)++;
+                    int32_t q0 = slot1(j_first, base, L), q1 = slot1(j_first + 1, base, L);
+                    double *k0 = K + ((n - 1) * L + q0) * KNOT * LANES;
+                    double *k1 = K + ((n - 1) * L + q1) * KNOT * LANES;
+                    x0 = _mm512_loadu_pd(k0); v0 = _mm512_loadu_pd(k0 + LANES);
+                    x1 = _mm512_loadu_pd(k1); v1 = _mm512_loadu_pd(k1 + LANES);
+#ifdef SHARED_PHASE
+                    double *p0 = phase + ((n - 1) * PHASE_KNOTS + j_first - FIRST) * 4, *p1 = p0 + 4;
+                    theta0 = vset(p0[0]); rate0 = vset(p0[1]); c0 = vset(p0[2]); s0 = vset(p0[3]);
+                    theta1 = vset(p1[0]);
+#else
+                    theta0 = _mm512_loadu_pd(k0 + 2 * LANES); rate0 = _mm512_loadu_pd(k0 + 3 * LANES);
+                    c0 = _mm512_loadu_pd(k0 + 4 * LANES); s0 = _mm512_loadu_pd(k0 + 5 * LANES);
+                    theta1 = _mm512_loadu_pd(k1 + 2 * LANES);
+#endif
+                } else
+#endif
+                {
+                    I q0 = slot_of(j, base, L), q1 = slot_of(j1, base, L);
+                    x0 = knot_gather(K, n - 1, q0, 0); v0 = knot_gather(K, n - 1, q0, 1);
+                    x1 = knot_gather(K, n - 1, q1, 0); v1 = knot_gather(K, n - 1, q1, 1);
+#ifdef SHARED_PHASE
+                    theta0 = phase_gather(n - 1, j, 0); rate0 = phase_gather(n - 1, j, 1);
+                    c0 = phase_gather(n - 1, j, 2); s0 = phase_gather(n - 1, j, 3);
+                    theta1 = phase_gather(n - 1, j1, 0);
+#else
+                    theta0 = knot_gather(K, n - 1, q0, 2); rate0 = knot_gather(K, n - 1, q0, 3);
+                    c0 = knot_gather(K, n - 1, q0, 4); s0 = knot_gather(K, n - 1, q0, 5);
+                    theta1 = knot_gather(K, n - 1, q1, 2);
+#endif
+                }
+                ok &= _mm256_cmplt_epi32_mask(lo, _mm256_set1_epi32(newest)) & _mm256_cmpge_epi32_mask(j, lo)
+                      & _mm256_cmple_epi32_mask(j1, _mm256_set1_epi32(newest)) & LE(x0, x) & GE(x1, x);
+                V sigma = delay_root(ok, x, x0, v0, x1, v1, h);
+                /* stepper.wake_from_passage: steady phase, no decay */
+                V offset = sigma * (theta1 - theta0);
+                ok &= LE(vabs(offset), vset(ROTATION_LIMIT));
+                V rotated = rotation_cos(c0, s0, offset);
+                V cos_up = vsel(EQ(offset, vset(0.0)), c0, rotated);
+                wake = ((_mm512_loadu_pd(fcol[n - 1][P_AMP]) * rate0) * vset(INV_TWO_PI)) * cos_up;
+            }
+            V force = vset(0.0);
+            /* Physics.heave_speed, Physics.acceleration; then the AB4 sums */
+            V own_heave = ((amp * omega) * vset(INV_TWO_PI)) * cos_own;
+            V rel = own_heave - wake;
+            V accel = (((a * rel) * rel - (b * _mm512_sqrt_pd(vabs(u))) * u) + a * force) * inv_mass;
+            V x_new = (x + w * ((C1 * sp0 + C2 * sp1) + C3 * sp2)) + (w * C0) * u;
+            V u_new = (u + w * ((C1 * f0 + C2 * f1) + C3 * f2)) + (w * C0) * accel;
+#ifndef SHARED_PHASE
+            if (((k + 1) & (RESYNC_STEPS - 1)) == 0) {
+                double th[8], cs[8], sn[8];
+                _mm512_storeu_pd(th, theta_new);
+                for (int m = 0; m < LANES; m++) { cs[m] = cos(th[m]); sn[m] = sin(th[m]); }
+                cos_new = _mm512_loadu_pd(cs);
+                sin_new = _mm512_loadu_pd(sn);
+            }
+#endif
+            ok &= LE(vabs(x_new), vset(1e300)) & LE(vabs(u_new), vset(RUNAWAY_SPEED));
+            /* stepper.check_events: a threshold crossed leaves the path */
+            ok &= GT(u_new, stall_speed);
+            if (n > 0) {
+                V gap = up_x_new - x_new;
+                ok &= GE(gap * up_rate_new, collision_product) & GE(gap, collision_gap);
+                I per = _mm256_loadu_si256((I *)period[n - 1]);
+                V flown = up_x_new - knot_gather(K, n - 1, slot_of(_mm256_sub_epi32(_mm256_set1_epi32(newest), per),
+                                                                     base, L), 0);
+                ok &= GT(flown, vset(0.0))
+                      & LE((gap * up_rate_new) * (_mm512_cvtepi32_pd(per) * h), separation_factor * flown);
+            }
+            V moved = x_new - x;
+            M certified = GT(moved, vset(0.0)) & GE(u, vset(0.0)) & GE(u_new, vset(0.0))
+                          & LE((h * u) * (h * u) + (h * u_new) * (h * u_new), (vset(9.0) * moved) * moved);
+            /* The new knot, the acceleration, the root's interval: lanes off the path keep theirs. */
+            double *nk = K + (n * L + slot_new) * KNOT * LANES;
+            _mm512_mask_storeu_pd(nk, ok, x_new);
+            _mm512_mask_storeu_pd(nk + LANES, ok, u_new);
+#ifndef SHARED_PHASE
+            _mm512_mask_storeu_pd(nk + 2 * LANES, ok, theta_new);
+            _mm512_mask_storeu_pd(nk + 4 * LANES, ok, cos_new);
+            _mm512_mask_storeu_pd(nk + 5 * LANES, ok, sin_new);
+#endif
+            _mm512_mask_storeu_pd(ring + ((k + 1) & (SLOPE_RING - 1)) * LANES, ok, accel);
+            if (n > 0) _mm256_mask_storeu_epi32(RI + n * LANES, ok, _mm256_add_epi32(j, _mm256_set1_epi32(1)));
+            _mm256_mask_storeu_epi32(LU + n * LANES, ok & (M)~certified, _mm256_set1_epi32(j_now));
+            active = ok;
+            up_x_new = x_new;
+            up_rate_new = omega;
+        }
+    }
+    return active;
+}
+
+static void *read_all(FILE *f, size_t bytes) {
+    void *p = aligned_alloc(64, (bytes + 63) / 64 * 64);
+    if (!p || fread(p, 1, bytes, f) != bytes) { fprintf(stderr, "short input\n"); exit(2); }
+    return p;
+}
+
+int main(int argc, char **argv) {
+    if (argc != 6) { fprintf(stderr, "usage: %s IN OUT N_STEPS THREADS REPEATS\n", argv[0]); return 2; }
+    INV_TWO_PI = 1.0 / TWO_PI;
+    int64_t n_steps = atol(argv[3]);
+    int threads = atoi(argv[4]), repeats = atoi(argv[5]);
+    FILE *f = fopen(argv[1], "rb");
+    if (!f) { perror(argv[1]); return 2; }
+    int64_t head[6];
+    if (fread(head, sizeof head, 1, f) != 1) { fprintf(stderr, "short input\n"); return 2; }
+    E = head[0]; G = head[1]; N = head[2]; L = head[3]; FIRST = head[4];
+    if (N > 16 || G * LANES > E) { fprintf(stderr, "bad header\n"); return 2; }
+    size_t n_knots = (size_t)G * N * L * KNOT * LANES, n_slopes = (size_t)G * N * SLOPE_RING * LANES;
+    size_t n_flyer = (size_t)G * N * LANES;
+    double *knots_in = read_all(f, n_knots * 8), *slopes_in = read_all(f, n_slopes * 8);
+    int32_t *ri_in = read_all(f, n_flyer * 4), *lu_in = read_all(f, n_flyer * 4);
+    active0 = read_all(f, (size_t)G * LANES * 4);
+    form = read_all(f, (size_t)E * F_COLS * 8);
+    flyer = read_all(f, (size_t)E * N * P_COLS * 8);
+    fclose(f);
+    knots = aligned_alloc(64, n_knots * 8);
+    slopes = aligned_alloc(64, n_slopes * 8);
+    root_interval = aligned_alloc(64, (n_flyer * 4 + 63) / 64 * 64);
+    last_uncertified = aligned_alloc(64, (n_flyer * 4 + 63) / 64 * 64);
+#ifdef SHARED_PHASE
+    /* Formation 0's phase stands for all (the caller checked that every formation's is the same). */
+    PHASE_KNOTS = L + n_steps;
+    phase = malloc((size_t)N * PHASE_KNOTS * 4 * 8);
+#endif
+    omp_set_num_threads(threads);
+    M *on_path = malloc(G * sizeof(M));
+    for (int rep = 0; rep < repeats; rep++) {
+        memcpy(knots, knots_in, n_knots * 8);
+        memcpy(slopes, slopes_in, n_slopes * 8);
+        memcpy(root_interval, ri_in, n_flyer * 4);
+        memcpy(last_uncertified, lu_in, n_flyer * 4);
+        int64_t uniform = 0, tried = 0;
+        double t0 = omp_get_wtime();
+#ifdef SHARED_PHASE
+        build_phase(n_steps);
+#endif
+        #pragma omp parallel for schedule(dynamic) reduction(+ : uniform, tried)
+        for (int64_t g = 0; g < G; g++) on_path[g] = step_group(g, n_steps, &uniform, &tried);
+        double t1 = omp_get_wtime();
+        int64_t off = 0;
+        for (int64_t g = 0; g < G; g++)
+            for (int m = 0; m < LANES; m++)
+                off += active0[g * LANES + m] && !(on_path[g] >> m & 1);
+        printf("%.6f %lld %lld %.6f\n", t1 - t0, (long long)(G * LANES * N * n_steps), (long long)off,
+               tried ? (double)uniform / (double)tried : 0.0);
+        fflush(stdout);
+    }
+    FILE *o = fopen(argv[2], "wb");
+    if (!o) { perror(argv[2]); return 2; }
+    fwrite(knots, 8, n_knots, o);
+    fwrite(slopes, 8, n_slopes, o);
+    fwrite(root_interval, 4, n_flyer, o);
+    fwrite(last_uncertified, 4, n_flyer, o);
+    for (int64_t g = 0; g < G; g++)
+        for (int m = 0; m < LANES; m++) {
+            int32_t a = on_path[g] >> m & 1;
+            fwrite(&a, 4, 1, o);
+        }
+    fclose(o);
+    return 0;
+}
