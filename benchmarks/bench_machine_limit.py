@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -61,7 +62,8 @@ N_FLYERS = 5
 SYSTEM = dict(m_star=0.16, re_f=1500.0, a_star=0.375)
 # The C's variants: name -> preprocessor flags.
 VARIANTS = {"plain": [], "same_row": ["-DSAME_ROW"], "shared_phase": ["-DSHARED_PHASE"],
-            "both": ["-DSAME_ROW", "-DSHARED_PHASE"]}
+            "both": ["-DSAME_ROW", "-DSHARED_PHASE"], "two_groups": ["-DGROUPS=2"],
+            "both_two_groups": ["-DSAME_ROW", "-DSHARED_PHASE", "-DGROUPS=2"]}
 CFLAGS = ["-O3", "-march=native", "-fopenmp", "-ffp-contract=off"]
 # The formation columns the C reads, in its order.
 FORM_COLUMNS = ("dt", "thrust", "drag", "collision_spacing", "reference_speed", "collision_gap",
@@ -133,9 +135,9 @@ def read_output(path, e, n, length):
 
 def run_c(binary, infile, outfile, n_steps, threads):
     out = subprocess.run([binary, infile, outfile, str(n_steps), str(threads), "1"], capture_output=True,
-                         text=True, check=True, env={**os.environ, "OMP_PROC_BIND": "false"})
-    wall, flyer_steps, off, uniform = out.stdout.split()[:4]
-    return float(wall), int(flyer_steps), int(off), float(uniform)
+                         text=True, check=True, env={**os.environ, "OMP_PROC_BIND": "false", "OMP_WAIT_POLICY": "passive"})
+    wall, flyer_steps, off, uniform, cpu = out.stdout.split()[:5]
+    return float(wall), float(cpu), int(flyer_steps), int(off), float(uniform)
 
 
 def compare(c_out, ref, e, shared_phase):
@@ -163,20 +165,29 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--threads", type=int, default=2, help="the package's threads and the C's (besides 1)")
     parser.add_argument("--no-variants", action="store_true", help="the plain C only")
+    parser.add_argument("--folder", help="keep the binaries and the State file here (default: a temporary folder, removed)")
     args = parser.parse_args(argv)
 
     import flonon_ti as fl
     from flonon_ti.lockstep import start_of
     from flonon_ti.stepper import METHOD_AB4
     fl.init("cpu", threads=args.threads)
-    folder = tempfile.mkdtemp(prefix="bench_machine_limit-")
+    folder = args.folder or tempfile.mkdtemp(prefix="bench_machine_limit-")
+    os.makedirs(folder, exist_ok=True)
+    try:
+        _measure(args, fl, folder, start_of(METHOD_AB4))
+    finally:
+        if not args.folder:
+            shutil.rmtree(folder, ignore_errors=True)
+
+
+def _measure(args, fl, folder, first):
     binaries = build(folder)
     if args.no_variants:
         binaries = {"plain": binaries["plain"]}
     print(f"C: cc {' '.join(CFLAGS)} ({subprocess.run(['cc', '--version'], capture_output=True, text=True).stdout.splitlines()[0]})")
 
     n_steps = int(round(args.periods / DT))
-    first = start_of(METHOD_AB4)
     kw = dict(n_flyers=N_FLYERS, dt=DT, save_every=None, spacing=spacings(args.formations)[:, None], **SYSTEM)
     fl.simulate(**{**kw, "t_end": 0.2})      # compile
     state = fl.simulate(**{**kw, "t_end": first * DT}, keep_state=True).state
@@ -188,70 +199,80 @@ def main(argv=None):
     same_kinematics = bool(np.all(flyer == flyer[:1]) and np.all(state.arrays["hist"][:e, :, :, 2:] ==
                                                                    state.arrays["hist"][:1, :, :, 2:]))
     if not same_kinematics:
-        binaries = {k: v for k, v in binaries.items() if k in ("plain", "same_row")}
+        binaries = {k: v for k, v in binaries.items() if "-DSHARED_PHASE" not in VARIANTS[k]}
+    if (e // 8) % 2:
+        binaries = {k: v for k, v in binaries.items() if "-DGROUPS=2" not in VARIANTS[k]}
     c_steps = n_steps - first
     print(f"problem: {args.formations} formations x {N_FLYERS} flyers x {args.periods:g} periods, AB4, dt {DT} "
           f"({n_steps} steps; the C takes the {c_steps} after the RK4 start, {e} formations in {e // 8} groups, "
           f"{n_active} on the path at the start); history {length} knots; load {os.getloadavg()[0]:.2f}")
 
+    # (wall, CPU) seconds, the fastest of the repeats each; CPU time is all threads' and is what a busy machine
+    # distorts least (wall time there counts the other users' turns as well).
     times = {}
 
-    def best(key, value):
-        times[key] = min(times.get(key, np.inf), value)
+    def best(key, wall, cpu):
+        old = times.get(key, (np.inf, np.inf))
+        times[key] = (min(old[0], wall), min(old[1], cpu))
+
+    def package(**extra):
+        started, cpu = time.perf_counter(), time.process_time()
+        fl.simulate(**{**kw, "t_end": args.periods}, **extra)
+        return time.perf_counter() - started, time.process_time() - cpu
 
     ref = None
     results = {}
     for rep in range(args.repeats):
-        started = time.perf_counter()
-        fl.simulate(**{**kw, "t_end": args.periods})
-        best(("package", "whole run"), time.perf_counter() - started)
-        started = time.perf_counter()
-        res = fl.simulate(**{**kw, "t_end": args.periods}, start=state, keep_state=True)
-        best(("package", "continuation"), time.perf_counter() - started)
+        best(("package", "whole run"), *package())
+        best(("package", "continuation"), *package(start=state))
         if ref is None:
+            res = fl.simulate(**{**kw, "t_end": args.periods}, start=state, keep_state=True)
             a = res.state.arrays
             j_newest = n_steps + length - 1
             ref = dict(hist=a["hist"], slopes=a["slopes"], root_interval=a["root_interval"],
                        last_uncertified=a["last_uncertified"], step=res.state.step, newest_slot=j_newest % length)
+            del res, a
         for name, binary in binaries.items():
             for threads in ((args.threads, 1) if name == "plain" else (args.threads,)):
-                wall, flyer_steps, off, uniform = run_c(binary, infile, outfile, c_steps, threads)
-                best((name, threads), wall)
+                wall, cpu, flyer_steps, off, uniform = run_c(binary, infile, outfile, c_steps, threads)
+                best((name, threads), wall, cpu)
                 if rep == 0 and threads == args.threads:
                     c_out = read_output(outfile, e, N_FLYERS, length)
-                    differs, worst = compare(c_out, ref, e, name in ("shared_phase", "both"))
+                    differs, worst = compare(c_out, ref, e, "-DSHARED_PHASE" in VARIANTS[name])
                     results[name] = (off, uniform, differs, worst, c_out["on_path"])
                     results["flyer_steps"] = flyer_steps
-        print(f"  round {rep + 1}: " + ", ".join(f"{k[0]} {k[1]}: {v:.3f} s" for k, v in times.items()), flush=True)
+                    del c_out
+        print(f"  round {rep + 1} (load {os.getloadavg()[0]:.2f}): "
+              + ", ".join(f"{k[0]} {k[1]} {v[0]:.3f} s" for k, v in times.items()), flush=True)
 
-    whole = args.formations * N_FLYERS * n_steps
-    cont = args.formations * N_FLYERS * c_steps
+    counts = {"whole run": args.formations * N_FLYERS * n_steps, "continuation": args.formations * N_FLYERS * c_steps}
     c_flyer_steps = results["flyer_steps"]
     rate = {}
-    rate["package whole run"] = whole / times[("package", "whole run")]
-    rate["package continuation"] = cont / times[("package", "continuation")]
-    print(f"package ({args.threads} threads): whole run {times[('package', 'whole run')]:.3f} s "
-          f"-> {rate['package whole run']:.3g} flyer-steps/s; continuation from step {first} "
-          f"{times[('package', 'continuation')]:.3f} s -> {rate['package continuation']:.3g}")
-    for (name, threads), wall in times.items():
+    for part, count in counts.items():
+        wall, cpu = times[("package", part)]
+        rate[part] = (count / wall, count / cpu)
+        print(f"package {part} ({args.threads} threads): {wall:.3f} s -> {rate[part][0]:.3g} flyer-steps/s "
+              f"(CPU {cpu:.3f} s -> {rate[part][1]:.3g} a CPU-second)")
+    for (name, threads), (wall, cpu) in times.items():
         if name == "package":
             continue
-        r = c_flyer_steps / wall
+        r = (c_flyer_steps / wall, c_flyer_steps / cpu)
         off, uniform, differs, worst, on_path = results[name]
-        line = (f"C {name}, {threads} thread{'s' if threads > 1 else ''}: {wall:.3f} s -> {r:.3g} flyer-steps/s; "
-                f"package whole run / C = {rate['package whole run'] / r:.3f}, "
-                f"continuation / C = {rate['package continuation'] / r:.3f}")
+        line = (f"C {name}, {threads} thread{'s' if threads > 1 else ''}: {wall:.3f} s -> {r[0]:.3g} flyer-steps/s "
+                f"(CPU {cpu:.3f} s -> {r[1]:.3g} a CPU-second); package / C: whole run "
+                f"{rate['whole run'][0] / r[0]:.3f} (CPU {rate['whole run'][1] / r[1]:.3f}), continuation "
+                f"{rate['continuation'][0] / r[0]:.3f} (CPU {rate['continuation'][1] / r[1]:.3f})")
         if threads == args.threads:
             line += (f"\n    off the path {off}; formations differing from the package {int(differs.sum())} "
                      f"(of them off the path {int(np.sum(differs & ~on_path))}); largest relative difference "
                      f"of final X, U {worst:.2e}")
-            if name in ("same_row", "both"):
+            if "-DSAME_ROW" in VARIANTS[name]:
                 line += f"; follower-steps with all eight roots in one knot {100 * uniform:.1f} %"
         print(line)
     if ("plain", 1) in times:
-        print(f"C plain scaling, 1 -> {args.threads} threads: {times[('plain', 1)] / times[('plain', args.threads)]:.2f}x")
+        print(f"C plain, 1 -> {args.threads} threads: {times[('plain', 1)][0] / times[('plain', args.threads)][0]:.2f}x "
+              f"(wall)")
     print(f"load after: {os.getloadavg()[0]:.2f}")
-
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -18,7 +18,11 @@
  *                   kinematics and start phase: the knots then hold X and U only.
  *
  * Usage: lockstep_ab4 IN OUT N_STEPS THREADS REPEATS
- * Prints one line per repeat: "seconds flyer_steps off_path_lanes uniform_fraction".
+ *   -DGROUPS=2      two groups a thread, their flyer-steps interleaved (more independent work to overlap).
+ *   -DBLEND_STORES  a blend and a whole store where the package's select keeps a lane's old entry (not a masked store).
+ *
+ * Prints one line per repeat: "wall_seconds flyer_steps off_path_lanes uniform_fraction cpu_seconds"
+ * (cpu_seconds: the process's CPU time over the stepping, all threads).
  */
 #include <immintrin.h>
 #include <math.h>
@@ -27,6 +31,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #define LANES 8
 #define KNOT 6
@@ -67,6 +72,23 @@ static inline V vsel(M m, V yes, V no) { return _mm512_mask_blend_pd(m, no, yes)
 #define EQ(a, b) _mm512_cmp_pd_mask(a, b, _CMP_EQ_OQ)
 
 /* Ring slot of knots j (history.ring_slot): j - base, wrapped once. */
+/* A lane off the path keeps its entry.  BLEND_STORES: a blend and a whole store instead of a masked store. */
+static inline void put(double *p, M ok, V value) {
+#ifdef BLEND_STORES
+    _mm512_storeu_pd(p, vsel(ok, value, _mm512_loadu_pd(p)));
+#else
+    _mm512_mask_storeu_pd(p, ok, value);
+#endif
+}
+
+static inline void put_i(int32_t *p, M ok, I value) {
+#ifdef BLEND_STORES
+    _mm256_storeu_si256((I *)p, _mm256_mask_blend_epi32(ok, _mm256_loadu_si256((I *)p), value));
+#else
+    _mm256_mask_storeu_epi32(p, ok, value);
+#endif
+}
+
 static inline I slot_of(I j, int32_t base, int32_t length) {
     I slot = _mm256_sub_epi32(j, _mm256_set1_epi32(base));
     return _mm256_mask_add_epi32(slot, _mm256_cmplt_epi32_mask(slot, _mm256_setzero_si256()), slot,
@@ -190,196 +212,240 @@ static inline V delay_root(M ok, V x, V x0, V v0, V x1, V v1, V h) {
     return _mm512_loadu_pd(SG);
 }
 
-/* lockstep.step_group for AB4 on group g from step FIRST for n_steps steps; returns the lanes still on the path. */
-static M step_group(int64_t g, int64_t n_steps, int64_t *uniform, int64_t *tried) {
-    const int64_t NL = N * L * KNOT * LANES;
-    (void)uniform; (void)tried;
-    double *K = knots + g * NL;
-    double *S = slopes + g * N * SLOPE_RING * LANES;
-    int32_t *RI = root_interval + g * N * LANES, *LU = last_uncertified + g * N * LANES;
-    /* The formation and flyer tables per lane (loop-invariant: loaded once). */
-    double col[F_COLS][8], fcol[16][P_COLS][8];
+/* One group's arrays, tables and the state its step carries from flyer to flyer. */
+struct group {
+    double *K, *S;
+    int32_t *RI, *LU;
+    double fcol[16][P_COLS][8];
     int32_t period[16][8];
+    V h, a, b, w, collision_product, collision_gap, separation_factor, stall_speed;
+    V up_x_new, up_rate_new;
+    M active;
+    int64_t uniform, tried;
+};
+
+static void group_init(struct group *q, int64_t g) {
+    const int64_t NL = N * L * KNOT * LANES;
+    q->K = knots + g * NL;
+    q->S = slopes + g * N * SLOPE_RING * LANES;
+    q->RI = root_interval + g * N * LANES;
+    q->LU = last_uncertified + g * N * LANES;
+    /* The formation and flyer tables per lane (loop-invariant: loaded once). */
+    double col[F_COLS][8];
     for (int m = 0; m < LANES; m++) {
         int64_t e = g * LANES + m;
         for (int c = 0; c < F_COLS; c++) col[c][m] = form[e * F_COLS + c];
         for (int n = 0; n < N; n++) {
-            for (int c = 0; c < P_COLS; c++) fcol[n][c][m] = flyer[(e * N + n) * P_COLS + c];
-            period[n][m] = (int32_t)fcol[n][P_PERIOD_STEPS][m];
+            for (int c = 0; c < P_COLS; c++) q->fcol[n][c][m] = flyer[(e * N + n) * P_COLS + c];
+            q->period[n][m] = (int32_t)q->fcol[n][P_PERIOD_STEPS][m];
         }
     }
-    V h = _mm512_loadu_pd(col[F_DT]), a = _mm512_loadu_pd(col[F_THRUST]), b = _mm512_loadu_pd(col[F_DRAG]);
-    V collision_product = _mm512_loadu_pd(col[F_COLL_SPACING]) * (vset(TWO_PI) * _mm512_loadu_pd(col[F_REF_SPEED]));
-    V collision_gap = _mm512_loadu_pd(col[F_COLL_GAP]);
-    V separation_factor = _mm512_loadu_pd(col[F_SEP_SPACING]) * vset(TWO_PI);
-    V stall_speed = _mm512_loadu_pd(col[F_STALL]);
-    V w = h / vset(24.0);
+    q->h = _mm512_loadu_pd(col[F_DT]);
+    q->a = _mm512_loadu_pd(col[F_THRUST]);
+    q->b = _mm512_loadu_pd(col[F_DRAG]);
+    q->collision_product = _mm512_loadu_pd(col[F_COLL_SPACING]) * (vset(TWO_PI) * _mm512_loadu_pd(col[F_REF_SPEED]));
+    q->collision_gap = _mm512_loadu_pd(col[F_COLL_GAP]);
+    q->separation_factor = _mm512_loadu_pd(col[F_SEP_SPACING]) * vset(TWO_PI);
+    q->stall_speed = _mm512_loadu_pd(col[F_STALL]);
+    q->w = q->h / vset(24.0);
+    q->active = 0;
+    for (int m = 0; m < LANES; m++) q->active |= (M)((active0[g * LANES + m] != 0) << m);
+    q->uniform = q->tried = 0;
+}
+
+/* One flyer-step of lockstep.step_group (AB4) for one group: flyer n from step k. */
+static inline __attribute__((always_inline)) void flyer_step(struct group *q, int64_t n, int32_t k, int32_t base) {
+    const int32_t j_now = k + (int32_t)L - 1, newest = j_now + 1;
+    const int32_t slot_now = slot1(j_now, base, L), slot_new = newest - base;
+    double *K = q->K, *S = q->S;
+    int32_t *RI = q->RI, *LU = q->LU;
+    double (*fcol)[P_COLS][8] = q->fcol;
+    int32_t (*period)[8] = q->period;
+    const V h = q->h, a = q->a, b = q->b, w = q->w;
+    const V collision_product = q->collision_product, collision_gap = q->collision_gap;
+    const V separation_factor = q->separation_factor, stall_speed = q->stall_speed;
+    const V up_x_new = q->up_x_new, up_rate_new = q->up_rate_new;
+    const M active = q->active;
     const V C0 = vset(55.0), C1 = vset(-59.0), C2 = vset(37.0), C3 = vset(-9.0);
-    M active = 0;
-    for (int m = 0; m < LANES; m++) active |= (M)((active0[g * LANES + m] != 0) << m);
-    for (int64_t i = 0; i < n_steps && active; i++) {
-        int32_t k = (int32_t)(FIRST + i);
-        int32_t j_now = k + (int32_t)L - 1;
-        int32_t newest = j_now + 1;
-        int32_t base = newest - newest % (int32_t)L;
-        int32_t slot_now = slot1(j_now, base, L), slot_new = newest - base;
-        V up_x_new = vset(0.0), up_rate_new = vset(0.0);
-        for (int64_t n = 0; n < N; n++) {
-            double *own = K + (n * L + slot_now) * KNOT * LANES;
-            V x = _mm512_loadu_pd(own), u = _mm512_loadu_pd(own + LANES);
-            V inv_mass = _mm512_loadu_pd(fcol[n][P_INV_MASS]), amp = _mm512_loadu_pd(fcol[n][P_AMP]);
-            V omega = _mm512_loadu_pd(fcol[n][P_OMEGA]);
-            V phase_step = _mm512_loadu_pd(fcol[n][P_PHASE_STEP]);
-            V cos_step = _mm512_loadu_pd(fcol[n][P_COS_STEP]), sin_step = _mm512_loadu_pd(fcol[n][P_SIN_STEP]);
-            M ok = active;
+
+    double *own = K + (n * L + slot_now) * KNOT * LANES;
+    V x = _mm512_loadu_pd(own), u = _mm512_loadu_pd(own + LANES);
+    V inv_mass = _mm512_loadu_pd(fcol[n][P_INV_MASS]), amp = _mm512_loadu_pd(fcol[n][P_AMP]);
+    V omega = _mm512_loadu_pd(fcol[n][P_OMEGA]);
+    V phase_step = _mm512_loadu_pd(fcol[n][P_PHASE_STEP]);
+    V cos_step = _mm512_loadu_pd(fcol[n][P_COS_STEP]), sin_step = _mm512_loadu_pd(fcol[n][P_SIN_STEP]);
+    M ok = active;
 #ifdef SHARED_PHASE
-            double *ph = phase + (n * PHASE_KNOTS + j_now - FIRST) * 4;
-            V theta = vset(ph[0]), cos_own = vset(ph[2]), sin_own = vset(ph[3]);
+    double *ph = phase + (n * PHASE_KNOTS + j_now - FIRST) * 4;
+    V theta = vset(ph[0]), cos_own = vset(ph[2]), sin_own = vset(ph[3]);
 #else
-            V theta = _mm512_loadu_pd(own + 2 * LANES);
-            V cos_own = _mm512_loadu_pd(own + 4 * LANES), sin_own = _mm512_loadu_pd(own + 5 * LANES);
+    V theta = _mm512_loadu_pd(own + 2 * LANES);
+    V cos_own = _mm512_loadu_pd(own + 4 * LANES), sin_own = _mm512_loadu_pd(own + 5 * LANES);
 #endif
 #ifdef SHARED_PHASE
-            /* The new knot's phase is in the table already. */
-            (void)theta; (void)sin_own; (void)phase_step; (void)cos_step; (void)sin_step;
+    /* The new knot's phase is in the table already. */
+    (void)theta; (void)sin_own; (void)phase_step; (void)cos_step; (void)sin_step;
 #else
-            /* history.turn_by_step */
-            V theta_new = theta + phase_step;
-            V c = cos_own * cos_step - sin_own * sin_step;
-            V s = sin_own * cos_step + cos_own * sin_step;
-            V rounding = (theta_new - theta) - phase_step;
-            V cos_new = c - s * rounding, sin_new = s + c * rounding;
+    /* history.turn_by_step */
+    V theta_new = theta + phase_step;
+    V c = cos_own * cos_step - sin_own * sin_step;
+    V s = sin_own * cos_step + cos_own * sin_step;
+    V rounding = (theta_new - theta) - phase_step;
+    V cos_new = c - s * rounding, sin_new = s + c * rounding;
 #endif
-            double *ring = S + n * SLOPE_RING * LANES;
-            V f0 = _mm512_loadu_pd(ring + ((k - 0) & (SLOPE_RING - 1)) * LANES);
-            V f1 = _mm512_loadu_pd(ring + ((k - 1) & (SLOPE_RING - 1)) * LANES);
-            V f2 = _mm512_loadu_pd(ring + ((k - 2) & (SLOPE_RING - 1)) * LANES);
-            V sp0 = _mm512_loadu_pd(K + (n * L + slot1(j_now - 1, base, L)) * KNOT * LANES + LANES);
-            V sp1 = _mm512_loadu_pd(K + (n * L + slot1(j_now - 2, base, L)) * KNOT * LANES + LANES);
-            V sp2 = _mm512_loadu_pd(K + (n * L + slot1(j_now - 3, base, L)) * KNOT * LANES + LANES);
-            V wake = vset(0.0);
-            I j = _mm256_setzero_si256();
-            if (n > 0) {
-                I lo = _mm256_max_epi32(_mm256_set1_epi32(newest - (int32_t)L + 1),
-                                        _mm256_add_epi32(_mm256_loadu_si256((I *)(LU + (n - 1) * LANES)),
-                                                         _mm256_set1_epi32(1)));
-                j = _mm256_min_epi32(_mm256_max_epi32(_mm256_loadu_si256((I *)(RI + n * LANES)), lo),
-                                     _mm256_set1_epi32(newest - 1));
-                V x_at_j, x_after;
+    double *ring = S + n * SLOPE_RING * LANES;
+    V f0 = _mm512_loadu_pd(ring + ((k - 0) & (SLOPE_RING - 1)) * LANES);
+    V f1 = _mm512_loadu_pd(ring + ((k - 1) & (SLOPE_RING - 1)) * LANES);
+    V f2 = _mm512_loadu_pd(ring + ((k - 2) & (SLOPE_RING - 1)) * LANES);
+    V sp0 = _mm512_loadu_pd(K + (n * L + slot1(j_now - 1, base, L)) * KNOT * LANES + LANES);
+    V sp1 = _mm512_loadu_pd(K + (n * L + slot1(j_now - 2, base, L)) * KNOT * LANES + LANES);
+    V sp2 = _mm512_loadu_pd(K + (n * L + slot1(j_now - 3, base, L)) * KNOT * LANES + LANES);
+    V wake = vset(0.0);
+    I j = _mm256_setzero_si256();
+    if (n > 0) {
+        I lo = _mm256_max_epi32(_mm256_set1_epi32(newest - (int32_t)L + 1),
+                                _mm256_add_epi32(_mm256_loadu_si256((I *)(LU + (n - 1) * LANES)),
+                                                 _mm256_set1_epi32(1)));
+        j = _mm256_min_epi32(_mm256_max_epi32(_mm256_loadu_si256((I *)(RI + n * LANES)), lo),
+                             _mm256_set1_epi32(newest - 1));
+        V x_at_j, x_after;
 #ifdef SAME_ROW
-                int32_t j_first = _mm256_extract_epi32(j, 0);
-                int same = _mm256_cmpeq_epi32_mask(j, _mm256_set1_epi32(j_first)) == 0xFF;
-                if (same) {
-                    double *kj = K + ((n - 1) * L + slot1(j_first, base, L)) * KNOT * LANES;
-                    double *kj1 = K + ((n - 1) * L + slot1(j_first + 1, base, L)) * KNOT * LANES;
-                    x_at_j = _mm512_loadu_pd(kj);
-                    x_after = _mm512_loadu_pd(kj1);
-                } else
+        int32_t j_first = _mm256_extract_epi32(j, 0);
+        int same = _mm256_cmpeq_epi32_mask(j, _mm256_set1_epi32(j_first)) == 0xFF;
+        if (same) {
+            double *kj = K + ((n - 1) * L + slot1(j_first, base, L)) * KNOT * LANES;
+            double *kj1 = K + ((n - 1) * L + slot1(j_first + 1, base, L)) * KNOT * LANES;
+            x_at_j = _mm512_loadu_pd(kj);
+            x_after = _mm512_loadu_pd(kj1);
+        } else
 #endif
-                {
-                    x_at_j = knot_gather(K, n - 1, slot_of(j, base, L), 0);
-                    x_after = knot_gather(K, n - 1, slot_of(_mm256_add_epi32(j, _mm256_set1_epi32(1)), base, L), 0);
-                }
-                /* The walk: one knot either way. */
-                j = _mm256_mask_add_epi32(j, LT(x_after, x), j, _mm256_set1_epi32(1));
-                j = _mm256_mask_sub_epi32(j, GT(x_at_j, x), j, _mm256_set1_epi32(1));
-                I j1 = _mm256_add_epi32(j, _mm256_set1_epi32(1));
-                V x0, v0, x1, v1, theta0, rate0, c0, s0, theta1;
-#ifdef SAME_ROW
-                j_first = _mm256_extract_epi32(j, 0);
-                same = _mm256_cmpeq_epi32_mask(j, _mm256_set1_epi32(j_first)) == 0xFF;
-                (*tried)++;
-                if (same) {
-                    (*uniform)++;
-                    int32_t q0 = slot1(j_first, base, L), q1 = slot1(j_first + 1, base, L);
-                    double *k0 = K + ((n - 1) * L + q0) * KNOT * LANES;
-                    double *k1 = K + ((n - 1) * L + q1) * KNOT * LANES;
-                    x0 = _mm512_loadu_pd(k0); v0 = _mm512_loadu_pd(k0 + LANES);
-                    x1 = _mm512_loadu_pd(k1); v1 = _mm512_loadu_pd(k1 + LANES);
-#ifdef SHARED_PHASE
-                    double *p0 = phase + ((n - 1) * PHASE_KNOTS + j_first - FIRST) * 4, *p1 = p0 + 4;
-                    theta0 = vset(p0[0]); rate0 = vset(p0[1]); c0 = vset(p0[2]); s0 = vset(p0[3]);
-                    theta1 = vset(p1[0]);
-#else
-                    theta0 = _mm512_loadu_pd(k0 + 2 * LANES); rate0 = _mm512_loadu_pd(k0 + 3 * LANES);
-                    c0 = _mm512_loadu_pd(k0 + 4 * LANES); s0 = _mm512_loadu_pd(k0 + 5 * LANES);
-                    theta1 = _mm512_loadu_pd(k1 + 2 * LANES);
-#endif
-                } else
-#endif
-                {
-                    I q0 = slot_of(j, base, L), q1 = slot_of(j1, base, L);
-                    x0 = knot_gather(K, n - 1, q0, 0); v0 = knot_gather(K, n - 1, q0, 1);
-                    x1 = knot_gather(K, n - 1, q1, 0); v1 = knot_gather(K, n - 1, q1, 1);
-#ifdef SHARED_PHASE
-                    theta0 = phase_gather(n - 1, j, 0); rate0 = phase_gather(n - 1, j, 1);
-                    c0 = phase_gather(n - 1, j, 2); s0 = phase_gather(n - 1, j, 3);
-                    theta1 = phase_gather(n - 1, j1, 0);
-#else
-                    theta0 = knot_gather(K, n - 1, q0, 2); rate0 = knot_gather(K, n - 1, q0, 3);
-                    c0 = knot_gather(K, n - 1, q0, 4); s0 = knot_gather(K, n - 1, q0, 5);
-                    theta1 = knot_gather(K, n - 1, q1, 2);
-#endif
-                }
-                ok &= _mm256_cmplt_epi32_mask(lo, _mm256_set1_epi32(newest)) & _mm256_cmpge_epi32_mask(j, lo)
-                      & _mm256_cmple_epi32_mask(j1, _mm256_set1_epi32(newest)) & LE(x0, x) & GE(x1, x);
-                V sigma = delay_root(ok, x, x0, v0, x1, v1, h);
-                /* stepper.wake_from_passage: steady phase, no decay */
-                V offset = sigma * (theta1 - theta0);
-                ok &= LE(vabs(offset), vset(ROTATION_LIMIT));
-                V rotated = rotation_cos(c0, s0, offset);
-                V cos_up = vsel(EQ(offset, vset(0.0)), c0, rotated);
-                wake = ((_mm512_loadu_pd(fcol[n - 1][P_AMP]) * rate0) * vset(INV_TWO_PI)) * cos_up;
-            }
-            V force = vset(0.0);
-            /* Physics.heave_speed, Physics.acceleration; then the AB4 sums */
-            V own_heave = ((amp * omega) * vset(INV_TWO_PI)) * cos_own;
-            V rel = own_heave - wake;
-            V accel = (((a * rel) * rel - (b * _mm512_sqrt_pd(vabs(u))) * u) + a * force) * inv_mass;
-            V x_new = (x + w * ((C1 * sp0 + C2 * sp1) + C3 * sp2)) + (w * C0) * u;
-            V u_new = (u + w * ((C1 * f0 + C2 * f1) + C3 * f2)) + (w * C0) * accel;
-#ifndef SHARED_PHASE
-            if (((k + 1) & (RESYNC_STEPS - 1)) == 0) {
-                double th[8], cs[8], sn[8];
-                _mm512_storeu_pd(th, theta_new);
-                for (int m = 0; m < LANES; m++) { cs[m] = cos(th[m]); sn[m] = sin(th[m]); }
-                cos_new = _mm512_loadu_pd(cs);
-                sin_new = _mm512_loadu_pd(sn);
-            }
-#endif
-            ok &= LE(vabs(x_new), vset(1e300)) & LE(vabs(u_new), vset(RUNAWAY_SPEED));
-            /* stepper.check_events: a threshold crossed leaves the path */
-            ok &= GT(u_new, stall_speed);
-            if (n > 0) {
-                V gap = up_x_new - x_new;
-                ok &= GE(gap * up_rate_new, collision_product) & GE(gap, collision_gap);
-                I per = _mm256_loadu_si256((I *)period[n - 1]);
-                V flown = up_x_new - knot_gather(K, n - 1, slot_of(_mm256_sub_epi32(_mm256_set1_epi32(newest), per),
-                                                                     base, L), 0);
-                ok &= GT(flown, vset(0.0))
-                      & LE((gap * up_rate_new) * (_mm512_cvtepi32_pd(per) * h), separation_factor * flown);
-            }
-            V moved = x_new - x;
-            M certified = GT(moved, vset(0.0)) & GE(u, vset(0.0)) & GE(u_new, vset(0.0))
-                          & LE((h * u) * (h * u) + (h * u_new) * (h * u_new), (vset(9.0) * moved) * moved);
-            /* The new knot, the acceleration, the root's interval: lanes off the path keep theirs. */
-            double *nk = K + (n * L + slot_new) * KNOT * LANES;
-            _mm512_mask_storeu_pd(nk, ok, x_new);
-            _mm512_mask_storeu_pd(nk + LANES, ok, u_new);
-#ifndef SHARED_PHASE
-            _mm512_mask_storeu_pd(nk + 2 * LANES, ok, theta_new);
-            _mm512_mask_storeu_pd(nk + 4 * LANES, ok, cos_new);
-            _mm512_mask_storeu_pd(nk + 5 * LANES, ok, sin_new);
-#endif
-            _mm512_mask_storeu_pd(ring + ((k + 1) & (SLOPE_RING - 1)) * LANES, ok, accel);
-            if (n > 0) _mm256_mask_storeu_epi32(RI + n * LANES, ok, _mm256_add_epi32(j, _mm256_set1_epi32(1)));
-            _mm256_mask_storeu_epi32(LU + n * LANES, ok & (M)~certified, _mm256_set1_epi32(j_now));
-            active = ok;
-            up_x_new = x_new;
-            up_rate_new = omega;
+        {
+            x_at_j = knot_gather(K, n - 1, slot_of(j, base, L), 0);
+            x_after = knot_gather(K, n - 1, slot_of(_mm256_add_epi32(j, _mm256_set1_epi32(1)), base, L), 0);
         }
+        /* The walk: one knot either way. */
+        j = _mm256_mask_add_epi32(j, LT(x_after, x), j, _mm256_set1_epi32(1));
+        j = _mm256_mask_sub_epi32(j, GT(x_at_j, x), j, _mm256_set1_epi32(1));
+        I j1 = _mm256_add_epi32(j, _mm256_set1_epi32(1));
+        V x0, v0, x1, v1, theta0, rate0, c0, s0, theta1;
+#ifdef SAME_ROW
+        j_first = _mm256_extract_epi32(j, 0);
+        same = _mm256_cmpeq_epi32_mask(j, _mm256_set1_epi32(j_first)) == 0xFF;
+        q->tried++;
+        if (same) {
+            q->uniform++;
+            int32_t q0 = slot1(j_first, base, L), q1 = slot1(j_first + 1, base, L);
+            double *k0 = K + ((n - 1) * L + q0) * KNOT * LANES;
+            double *k1 = K + ((n - 1) * L + q1) * KNOT * LANES;
+            x0 = _mm512_loadu_pd(k0); v0 = _mm512_loadu_pd(k0 + LANES);
+            x1 = _mm512_loadu_pd(k1); v1 = _mm512_loadu_pd(k1 + LANES);
+#ifdef SHARED_PHASE
+            double *p0 = phase + ((n - 1) * PHASE_KNOTS + j_first - FIRST) * 4, *p1 = p0 + 4;
+            theta0 = vset(p0[0]); rate0 = vset(p0[1]); c0 = vset(p0[2]); s0 = vset(p0[3]);
+            theta1 = vset(p1[0]);
+#else
+            theta0 = _mm512_loadu_pd(k0 + 2 * LANES); rate0 = _mm512_loadu_pd(k0 + 3 * LANES);
+            c0 = _mm512_loadu_pd(k0 + 4 * LANES); s0 = _mm512_loadu_pd(k0 + 5 * LANES);
+            theta1 = _mm512_loadu_pd(k1 + 2 * LANES);
+#endif
+        } else
+#endif
+        {
+            I q0 = slot_of(j, base, L), q1 = slot_of(j1, base, L);
+            x0 = knot_gather(K, n - 1, q0, 0); v0 = knot_gather(K, n - 1, q0, 1);
+            x1 = knot_gather(K, n - 1, q1, 0); v1 = knot_gather(K, n - 1, q1, 1);
+#ifdef SHARED_PHASE
+            theta0 = phase_gather(n - 1, j, 0); rate0 = phase_gather(n - 1, j, 1);
+            c0 = phase_gather(n - 1, j, 2); s0 = phase_gather(n - 1, j, 3);
+            theta1 = phase_gather(n - 1, j1, 0);
+#else
+            theta0 = knot_gather(K, n - 1, q0, 2); rate0 = knot_gather(K, n - 1, q0, 3);
+            c0 = knot_gather(K, n - 1, q0, 4); s0 = knot_gather(K, n - 1, q0, 5);
+            theta1 = knot_gather(K, n - 1, q1, 2);
+#endif
+        }
+        ok &= _mm256_cmplt_epi32_mask(lo, _mm256_set1_epi32(newest)) & _mm256_cmpge_epi32_mask(j, lo)
+              & _mm256_cmple_epi32_mask(j1, _mm256_set1_epi32(newest)) & LE(x0, x) & GE(x1, x);
+        V sigma = delay_root(ok, x, x0, v0, x1, v1, h);
+        /* stepper.wake_from_passage: steady phase, no decay */
+        V offset = sigma * (theta1 - theta0);
+        ok &= LE(vabs(offset), vset(ROTATION_LIMIT));
+        V rotated = rotation_cos(c0, s0, offset);
+        V cos_up = vsel(EQ(offset, vset(0.0)), c0, rotated);
+        wake = ((_mm512_loadu_pd(fcol[n - 1][P_AMP]) * rate0) * vset(INV_TWO_PI)) * cos_up;
     }
-    return active;
+    V force = vset(0.0);
+    /* Physics.heave_speed, Physics.acceleration; then the AB4 sums */
+    V own_heave = ((amp * omega) * vset(INV_TWO_PI)) * cos_own;
+    V rel = own_heave - wake;
+    V accel = (((a * rel) * rel - (b * _mm512_sqrt_pd(vabs(u))) * u) + a * force) * inv_mass;
+    V x_new = (x + w * ((C1 * sp0 + C2 * sp1) + C3 * sp2)) + (w * C0) * u;
+    V u_new = (u + w * ((C1 * f0 + C2 * f1) + C3 * f2)) + (w * C0) * accel;
+#ifndef SHARED_PHASE
+    if (((k + 1) & (RESYNC_STEPS - 1)) == 0) {
+        double th[8], cs[8], sn[8];
+        _mm512_storeu_pd(th, theta_new);
+        for (int m = 0; m < LANES; m++) { cs[m] = cos(th[m]); sn[m] = sin(th[m]); }
+        cos_new = _mm512_loadu_pd(cs);
+        sin_new = _mm512_loadu_pd(sn);
+    }
+#endif
+    ok &= LE(vabs(x_new), vset(1e300)) & LE(vabs(u_new), vset(RUNAWAY_SPEED));
+    /* stepper.check_events: a threshold crossed leaves the path */
+    ok &= GT(u_new, stall_speed);
+    if (n > 0) {
+        V gap = up_x_new - x_new;
+        ok &= GE(gap * up_rate_new, collision_product) & GE(gap, collision_gap);
+        I per = _mm256_loadu_si256((I *)period[n - 1]);
+        V flown = up_x_new - knot_gather(K, n - 1, slot_of(_mm256_sub_epi32(_mm256_set1_epi32(newest), per),
+                                                             base, L), 0);
+        ok &= GT(flown, vset(0.0))
+              & LE((gap * up_rate_new) * (_mm512_cvtepi32_pd(per) * h), separation_factor * flown);
+    }
+    V moved = x_new - x;
+    M certified = GT(moved, vset(0.0)) & GE(u, vset(0.0)) & GE(u_new, vset(0.0))
+                  & LE((h * u) * (h * u) + (h * u_new) * (h * u_new), (vset(9.0) * moved) * moved);
+    /* The new knot, the acceleration, the root's interval: lanes off the path keep theirs. */
+    double *nk = K + (n * L + slot_new) * KNOT * LANES;
+    put(nk, ok, x_new);
+    put(nk + LANES, ok, u_new);
+#ifndef SHARED_PHASE
+    put(nk + 2 * LANES, ok, theta_new);
+    put(nk + 4 * LANES, ok, cos_new);
+    put(nk + 5 * LANES, ok, sin_new);
+#endif
+    put(ring + ((k + 1) & (SLOPE_RING - 1)) * LANES, ok, accel);
+    if (n > 0) put_i(RI + n * LANES, ok, _mm256_add_epi32(j, _mm256_set1_epi32(1)));
+    put_i(LU + n * LANES, ok & (M)~certified, _mm256_set1_epi32(j_now));
+    q->active = ok;
+    q->up_x_new = x_new;
+    q->up_rate_new = omega;
+}
+
+/* lockstep.step_group for AB4 on the groups g .. g + GROUPS - 1 from step FIRST for n_steps steps, their flyer-steps
+ * interleaved (GROUPS > 1 gives the core independent work to overlap); the lanes still on the path go to on_path. */
+#ifndef GROUPS
+#define GROUPS 1
+#endif
+static void step_groups(int64_t g, int64_t n_steps, M *on_path, int64_t *uniform, int64_t *tried) {
+    struct group q[GROUPS];
+    for (int r = 0; r < GROUPS; r++) group_init(&q[r], g + r);
+    for (int64_t i = 0; i < n_steps; i++) {
+        M any = 0;
+        for (int r = 0; r < GROUPS; r++) any |= q[r].active;
+        if (!any) break;
+        int32_t k = (int32_t)(FIRST + i);
+        int32_t newest = k + (int32_t)L;
+        int32_t base = newest - newest % (int32_t)L;
+        for (int r = 0; r < GROUPS; r++) q[r].up_x_new = q[r].up_rate_new = vset(0.0);
+        for (int64_t n = 0; n < N; n++)
+            for (int r = 0; r < GROUPS; r++) flyer_step(&q[r], n, k, base);
+    }
+    for (int r = 0; r < GROUPS; r++) {
+        on_path[g + r] = q[r].active;
+        *uniform += q[r].uniform;
+        *tried += q[r].tried;
+    }
 }
 
 static void *read_all(FILE *f, size_t bytes) {
@@ -398,7 +464,7 @@ int main(int argc, char **argv) {
     int64_t head[6];
     if (fread(head, sizeof head, 1, f) != 1) { fprintf(stderr, "short input\n"); return 2; }
     E = head[0]; G = head[1]; N = head[2]; L = head[3]; FIRST = head[4];
-    if (N > 16 || G * LANES > E) { fprintf(stderr, "bad header\n"); return 2; }
+    if (N > 16 || G * LANES > E || G % GROUPS) { fprintf(stderr, "bad header (or groups not a multiple of %d)\n", GROUPS); return 2; }
     size_t n_knots = (size_t)G * N * L * KNOT * LANES, n_slopes = (size_t)G * N * SLOPE_RING * LANES;
     size_t n_flyer = (size_t)G * N * LANES;
     double *knots_in = read_all(f, n_knots * 8), *slopes_in = read_all(f, n_slopes * 8);
@@ -424,19 +490,23 @@ int main(int argc, char **argv) {
         memcpy(root_interval, ri_in, n_flyer * 4);
         memcpy(last_uncertified, lu_in, n_flyer * 4);
         int64_t uniform = 0, tried = 0;
+        struct timespec c0, c1;
+        clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c0);
         double t0 = omp_get_wtime();
 #ifdef SHARED_PHASE
         build_phase(n_steps);
 #endif
         #pragma omp parallel for schedule(dynamic) reduction(+ : uniform, tried)
-        for (int64_t g = 0; g < G; g++) on_path[g] = step_group(g, n_steps, &uniform, &tried);
+        for (int64_t g = 0; g < G; g += GROUPS) step_groups(g, n_steps, on_path, &uniform, &tried);
         double t1 = omp_get_wtime();
+        clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &c1);
+        double cpu = (double)(c1.tv_sec - c0.tv_sec) + 1e-9 * (double)(c1.tv_nsec - c0.tv_nsec);
         int64_t off = 0;
         for (int64_t g = 0; g < G; g++)
             for (int m = 0; m < LANES; m++)
                 off += active0[g * LANES + m] && !(on_path[g] >> m & 1);
-        printf("%.6f %lld %lld %.6f\n", t1 - t0, (long long)(G * LANES * N * n_steps), (long long)off,
-               tried ? (double)uniform / (double)tried : 0.0);
+        printf("%.6f %lld %lld %.6f %.6f\n", t1 - t0, (long long)(G * LANES * N * n_steps), (long long)off,
+               tried ? (double)uniform / (double)tried : 0.0, cpu);
         fflush(stdout);
     }
     FILE *o = fopen(argv[2], "wb");
