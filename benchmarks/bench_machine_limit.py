@@ -62,8 +62,8 @@ N_FLYERS = 5
 SYSTEM = dict(m_star=0.16, re_f=1500.0, a_star=0.375)
 # The C's variants: name -> preprocessor flags.
 VARIANTS = {"plain": [], "same_row": ["-DSAME_ROW"], "shared_phase": ["-DSHARED_PHASE"],
-            "both": ["-DSAME_ROW", "-DSHARED_PHASE"], "two_groups": ["-DGROUPS=2"],
-            "both_two_groups": ["-DSAME_ROW", "-DSHARED_PHASE", "-DGROUPS=2"]}
+            "both": ["-DSAME_ROW", "-DSHARED_PHASE"], "ring_256": ["-DRING=256"], "two_groups": ["-DGROUPS=2"],
+            "all": ["-DSAME_ROW", "-DSHARED_PHASE", "-DRING=256", "-DGROUPS=2"]}
 CFLAGS = ["-O3", "-march=native", "-fopenmp", "-ffp-contract=off"]
 # The formation columns the C reads, in its order.
 FORM_COLUMNS = ("dt", "thrust", "drag", "collision_spacing", "reference_speed", "collision_gap",
@@ -140,12 +140,24 @@ def run_c(binary, infile, outfile, n_steps, threads):
     return float(wall), float(cpu), int(flyer_steps), int(off), float(uniform)
 
 
-def compare(c_out, ref, e, shared_phase):
-    """Bitwise comparison of the C's arrays with the package's continuation; (formations that differ, details)."""
+def ring_of(flags):
+    """The C's ring length (-DRING), or None: the package's."""
+    rings = [int(f.split("=")[1]) for f in flags if f.startswith("-DRING=")]
+    return rings[0] if rings else None
+
+
+def compare(c_out, ref, e, flags):
+    """Bitwise comparison of the C's arrays with the package's continuation: (formations that differ, the largest
+    relative difference of the final X and U)."""
     from flonon_ti.stepper import slopes_from_ring
 
-    columns = [0, 1] if shared_phase else [0, 1, 2, 4, 5]    # the shared-phase C keeps no phase in the knots
-    hist_c, hist_p = c_out["hist"][..., columns], ref["hist"][:e][..., columns]
+    columns = [0, 1] if "-DSHARED_PHASE" in flags else [0, 1, 2, 4, 5]   # the shared-phase C keeps no phase
+    length = ref["hist"].shape[2]
+    slots = np.arange(length)
+    ring = ring_of(flags)
+    if ring is not None:       # a shorter ring knows the newest knots only
+        slots = np.arange(ref["j_newest"] - ring + 1, ref["j_newest"] + 1) % length
+    hist_c, hist_p = c_out["hist"][:, :, slots][..., columns], ref["hist"][:e][:, :, slots][..., columns]
     differs = np.any((hist_c != hist_p).reshape(e, -1), axis=1)
     slopes_c = slopes_from_ring(c_out["ring"], ref["step"], 3)
     differs |= np.any((slopes_c != ref["slopes"][:e]).reshape(e, -1), axis=1)
@@ -202,6 +214,7 @@ def _measure(args, fl, folder, first):
         binaries = {k: v for k, v in binaries.items() if "-DSHARED_PHASE" not in VARIANTS[k]}
     if (e // 8) % 2:
         binaries = {k: v for k, v in binaries.items() if "-DGROUPS=2" not in VARIANTS[k]}
+    binaries = {k: v for k, v in binaries.items() if (ring_of(VARIANTS[k]) or 0) <= length}
     c_steps = n_steps - first
     print(f"problem: {args.formations} formations x {N_FLYERS} flyers x {args.periods:g} periods, AB4, dt {DT} "
           f"({n_steps} steps; the C takes the {c_steps} after the RK4 start, {e} formations in {e // 8} groups, "
@@ -230,7 +243,8 @@ def _measure(args, fl, folder, first):
             a = res.state.arrays
             j_newest = n_steps + length - 1
             ref = dict(hist=a["hist"], slopes=a["slopes"], root_interval=a["root_interval"],
-                       last_uncertified=a["last_uncertified"], step=res.state.step, newest_slot=j_newest % length)
+                       last_uncertified=a["last_uncertified"], step=res.state.step, newest_slot=j_newest % length,
+                       j_newest=j_newest)
             del res, a
         for name, binary in binaries.items():
             for threads in ((args.threads, 1) if name == "plain" else (args.threads,)):
@@ -238,7 +252,7 @@ def _measure(args, fl, folder, first):
                 best((name, threads), wall, cpu)
                 if rep == 0 and threads == args.threads:
                     c_out = read_output(outfile, e, N_FLYERS, length)
-                    differs, worst = compare(c_out, ref, e, "-DSHARED_PHASE" in VARIANTS[name])
+                    differs, worst = compare(c_out, ref, e, VARIANTS[name])
                     results[name] = (off, uniform, differs, worst, c_out["on_path"])
                     results["flyer_steps"] = flyer_steps
                     del c_out

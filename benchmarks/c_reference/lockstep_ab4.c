@@ -19,6 +19,8 @@
  *
  * Usage: lockstep_ab4 IN OUT N_STEPS THREADS REPEATS
  *   -DGROUPS=2      two groups a thread, their flyer-steps interleaved (more independent work to overlap).
+ *   -DRING=256      a ring of the newest 256 knots instead of the package's (sized for the separation threshold's
+ *                   delay): a lane whose delay outgrows it leaves the path.
  *   -DBLEND_STORES  a blend and a whole store where the package's select keeps a lane's old entry (not a masked store).
  *
  * Prints one line per repeat: "wall_seconds flyer_steps off_path_lanes uniform_fraction cpu_seconds"
@@ -174,25 +176,28 @@ static inline V delay_root(M ok, V x, V x0, V v0, V x1, V v1, V h) {
     M accepted = valid & LE(((((vset(0.25) * ddr) * ddr + vabs(a3) * dr) * size) * size) * size, (tol * dr) * dr);
     M done = accepted | (M)~ok;
     if (done == 0xFF) return sigma;
-    /* The rare lanes, one by one, with the masked vector code's arithmetic. */
+    {
+        /* history.newton_after_halley, for the eight lanes (about one root in seventy needs it here) */
+        V residual = c0 + sigma * (a1 + sigma * (a2 + sigma * a3));
+        V slope = a1 + sigma * (vset(2.0) * a2 + (vset(3.0) * sigma) * a3);
+        V s_newton = sigma - residual / slope;
+        V moved = vabs(s_newton - sigma);
+        M newton_accepted = valid & GT(slope, vset(0.0)) & GE(s_newton, vset(0.0)) & LE(s_newton, vset(1.0))
+                            & LE((vabs(a2 + (vset(3.0) * a3) * sigma) * moved) * moved, tol * slope);
+        M taken = (M)~done & newton_accepted;
+        sigma = vsel(taken, s_newton, sigma);
+        done |= taken;
+    }
+    if (done == 0xFF) return sigma;
+    /* The rarer lanes, one by one, with the masked vector code's arithmetic: the safeguarded Newton. */
     double A1[8], A2[8], A3[8], CC[8], ID[8], TL[8], T[8], R[8], SG[8];
     _mm512_storeu_pd(A1, a1); _mm512_storeu_pd(A2, a2); _mm512_storeu_pd(A3, a3);
     _mm512_storeu_pd(CC, c0); _mm512_storeu_pd(ID, inv_d); _mm512_storeu_pd(TL, tol);
     _mm512_storeu_pd(T, t); _mm512_storeu_pd(R, r); _mm512_storeu_pd(SG, sigma);
     for (int m = 0; m < LANES; m++) {
         if (done >> m & 1) continue;
-        double b1 = A1[m], b2 = A2[m], b3 = A3[m], e0 = CC[m], tl = TL[m], sg = SG[m];
-        /* history.newton_after_halley */
-        double residual = e0 + sg * (b1 + sg * (b2 + sg * b3));
-        double slope = b1 + sg * (2.0 * b2 + (3.0 * sg) * b3);
-        double s = sg - residual / slope;
-        double moved = fabs(s - sg);
-        if ((valid >> m & 1) && slope > 0.0 && s >= 0.0 && s <= 1.0
-            && (fabs(b2 + (3.0 * b3) * sg) * moved) * moved <= tl * slope) {
-            SG[m] = s;
-            continue;
-        }
-        s = fmin(fmax(T[m] - R[m] * ID[m], 0.0), 1.0);
+        double b1 = A1[m], b2 = A2[m], b3 = A3[m], e0 = CC[m], tl = TL[m];
+        double s = fmin(fmax(T[m] - R[m] * ID[m], 0.0), 1.0);
         double lo = 0.0, hi = 1.0;
         for (int it = 0; it < NEWTON_ITERATIONS; it++) {
             double res = e0 + s * (b1 + s * (b2 + s * b3));
@@ -473,6 +478,23 @@ int main(int argc, char **argv) {
     form = read_all(f, (size_t)E * F_COLS * 8);
     flyer = read_all(f, (size_t)E * N * P_COLS * 8);
     fclose(f);
+    const int64_t L_given = L;
+#ifdef RING
+    /* The newest RING knots only, in a ring of that length: knot j becomes j + RING - L (an absolute index is
+     * the step plus the ring's length), and so do the root intervals and uncertified knots. */
+    if (RING > L) { fprintf(stderr, "RING %d is longer than the history (%lld)\n", RING, (long long)L); return 2; }
+    const int64_t shift = RING - L;
+    double *compact = aligned_alloc(64, (size_t)G * N * RING * KNOT * LANES * 8);
+    for (int64_t gn = 0; gn < G * N; gn++)
+        for (int64_t j = FIRST + L - RING; j < FIRST + L; j++)
+            memcpy(compact + (gn * RING + (j + shift) % RING) * KNOT * LANES,
+                   knots_in + (gn * L + j % L) * KNOT * LANES, KNOT * LANES * 8);
+    free(knots_in);
+    knots_in = compact;
+    for (size_t q = 0; q < n_flyer; q++) { ri_in[q] += (int32_t)shift; lu_in[q] += (int32_t)shift; }
+    L = RING;
+    n_knots = (size_t)G * N * L * KNOT * LANES;
+#endif
     knots = aligned_alloc(64, n_knots * 8);
     slopes = aligned_alloc(64, n_slopes * 8);
     root_interval = aligned_alloc(64, (n_flyer * 4 + 63) / 64 * 64);
@@ -511,7 +533,19 @@ int main(int argc, char **argv) {
     }
     FILE *o = fopen(argv[2], "wb");
     if (!o) { perror(argv[2]); return 2; }
+#ifdef RING
+    /* Back in the given ring (only its newest RING knots are known; the rest are zeros). */
+    double *full = calloc((size_t)G * N * L_given * KNOT * LANES, 8);
+    for (int64_t gn = 0; gn < G * N; gn++)
+        for (int64_t j = FIRST + n_steps; j < FIRST + n_steps + RING; j++)
+            memcpy(full + (gn * L_given + (j - shift) % L_given) * KNOT * LANES,
+                   knots + (gn * RING + j % RING) * KNOT * LANES, KNOT * LANES * 8);
+    for (size_t q = 0; q < n_flyer; q++) { root_interval[q] -= (int32_t)shift; last_uncertified[q] -= (int32_t)shift; }
+    fwrite(full, 8, (size_t)G * N * L_given * KNOT * LANES, o);
+#else
+    (void)L_given;
     fwrite(knots, 8, n_knots, o);
+#endif
     fwrite(slopes, 8, n_slopes, o);
     fwrite(root_interval, 4, n_flyer, o);
     fwrite(last_uncertified, 4, n_flyer, o);
