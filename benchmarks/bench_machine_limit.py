@@ -25,12 +25,19 @@ Measured, alternating in one script, each the fastest of ``--repeats``:
 * the C, built here with ``cc -O3 -march=native -fopenmp -ffp-contract=off``,
   on 2 threads and 1 (OpenMP, one group of eight formations an iteration,
   ``schedule(dynamic)``), its stepping alone (``omp_get_wtime``);
-* its variants, each a shortcut the package does not take (2 threads):
+* its variants (2 threads), each bitwise checked the same way:
   ``same_row``: vector loads of the upstream knots when all eight lanes' delay
   roots lie in the same knot (the share of such flyer-steps is printed);
   ``shared_phase``: one phase table for the whole ensemble, valid only because
   every formation here has the same kinematics (the knots then carry X and U
-  only); and both.
+  only); ``both``; ``scalar_gather``: eight scalar loads for each upstream
+  knot entry instead of ``vgatherdpd``; ``pair``: two groups a thread, their
+  operations side by side (sixteen lanes, two zmm registers a value);
+  ``ring_256``: a ring of the newest 256 knots instead of the package's 468
+  (sized for the separation threshold's delay); ``fastest``: same_row,
+  shared_phase and scalar_gather together.  The first two are shortcuts the
+  package cannot take in general (they rest on facts about this ensemble);
+  the others are code generation it could have.
 
 Rates are flyer-steps per second: formations x 5 x steps run (the package's
 whole run counts all 10,000 steps, the continuation and the C the 9,997 after
@@ -62,9 +69,9 @@ N_FLYERS = 5
 SYSTEM = dict(m_star=0.16, re_f=1500.0, a_star=0.375)
 # The C's variants: name -> preprocessor flags.
 VARIANTS = {"plain": [], "same_row": ["-DSAME_ROW"], "shared_phase": ["-DSHARED_PHASE"],
-            "both": ["-DSAME_ROW", "-DSHARED_PHASE"], "ring_256": ["-DRING=256"], "two_groups": ["-DGROUPS=2"],
-            "all": ["-DSAME_ROW", "-DSHARED_PHASE", "-DRING=256", "-DGROUPS=2"]}
-CFLAGS = ["-O3", "-march=native", "-fopenmp", "-ffp-contract=off"]
+            "both": ["-DSAME_ROW", "-DSHARED_PHASE"], "scalar_gather": ["-DSCALAR_GATHER"], "pair": ["-DPAIR=2"],
+            "ring_256": ["-DRING=256"], "fastest": ["-DSAME_ROW", "-DSHARED_PHASE", "-DSCALAR_GATHER"]}
+CFLAGS = ["-O3", "-march=native", "-fopenmp", "-ffp-contract=off", "-Wno-psabi"]
 # The formation columns the C reads, in its order.
 FORM_COLUMNS = ("dt", "thrust", "drag", "collision_spacing", "reference_speed", "collision_gap",
                 "separation_spacing", "stall_speed")
@@ -236,8 +243,9 @@ def _measure(args, fl, folder, first):
     ref = None
     results = {}
     for rep in range(args.repeats):
-        best(("package", "whole run"), *package())
-        best(("package", "continuation"), *package(start=state))
+        this = {}
+        this["package", "whole run"] = package()
+        this["package", "continuation"] = package(start=state)
         if ref is None:
             res = fl.simulate(**{**kw, "t_end": args.periods}, start=state, keep_state=True)
             a = res.state.arrays
@@ -249,15 +257,17 @@ def _measure(args, fl, folder, first):
         for name, binary in binaries.items():
             for threads in ((args.threads, 1) if name == "plain" else (args.threads,)):
                 wall, cpu, flyer_steps, off, uniform = run_c(binary, infile, outfile, c_steps, threads)
-                best((name, threads), wall, cpu)
+                this[name, threads] = (wall, cpu)
                 if rep == 0 and threads == args.threads:
                     c_out = read_output(outfile, e, N_FLYERS, length)
                     differs, worst = compare(c_out, ref, e, VARIANTS[name])
                     results[name] = (off, uniform, differs, worst, c_out["on_path"])
                     results["flyer_steps"] = flyer_steps
                     del c_out
-        print(f"  round {rep + 1} (load {os.getloadavg()[0]:.2f}): "
-              + ", ".join(f"{k[0]} {k[1]} {v[0]:.3f} s" for k, v in times.items()), flush=True)
+        for key, value in this.items():
+            best(key, *value)
+        print(f"  round {rep + 1} (load {os.getloadavg()[0]:.2f}), wall (CPU) s: "
+              + ", ".join(f"{k[0]} {k[1]} {v[0]:.2f} ({v[1]:.2f})" for k, v in this.items()), flush=True)
 
     counts = {"whole run": args.formations * N_FLYERS * n_steps, "continuation": args.formations * N_FLYERS * c_steps}
     c_flyer_steps = results["flyer_steps"]
