@@ -16,6 +16,8 @@ bit with the package's own continuation of the same State
 Problem: the benchmark's (``bench_solver.py``): 2,000 open formations x 5
 flyers, AB4, dt 0.01, 100 periods, M* = 0.16, Re_f = 1500, A* = 0.375, S0 =
 7/6 jittered by up to 1 % per formation; no saves (the C saves nothing).
+``--identical``: every formation at S0 = 7/6, as ``bench_threads.py`` runs
+it (then every lane's root lies in the same knot, always).
 
 Measured, alternating in one script, each the fastest of ``--repeats``:
 
@@ -184,8 +186,18 @@ def main(argv=None):
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--threads", type=int, default=2, help="the package's threads and the C's (besides 1)")
     parser.add_argument("--no-variants", action="store_true", help="the plain C only")
+    parser.add_argument("--identical", action="store_true",
+                        help="every formation at S0 = 7/6 (bench_threads.py's problem) instead of the jittered S0")
     parser.add_argument("--folder", help="keep the binaries and the State file here (default: a temporary folder, removed)")
     args = parser.parse_args(argv)
+    try:
+        with open("/proc/cpuinfo") as f:
+            flags = f.read()
+    except OSError:
+        flags = ""
+    if not all(f" {flag}" in flags for flag in ("avx512f", "avx512vl", "avx512dq")):
+        print("bench_machine_limit: the C needs AVX-512 (F, VL, DQ) and Linux's /proc/cpuinfo to say so")
+        return 2
 
     import flonon_ti as fl
     from flonon_ti.lockstep import start_of
@@ -207,7 +219,8 @@ def _measure(args, fl, folder, first):
     print(f"C: cc {' '.join(CFLAGS)} ({subprocess.run(['cc', '--version'], capture_output=True, text=True).stdout.splitlines()[0]})")
 
     n_steps = int(round(args.periods / DT))
-    kw = dict(n_flyers=N_FLYERS, dt=DT, save_every=None, spacing=spacings(args.formations)[:, None], **SYSTEM)
+    spacing = np.full(args.formations, 7 / 6) if args.identical else spacings(args.formations)
+    kw = dict(n_flyers=N_FLYERS, dt=DT, save_every=None, spacing=spacing[:, None], **SYSTEM)
     fl.simulate(**{**kw, "t_end": 0.2})      # compile
     state = fl.simulate(**{**kw, "t_end": first * DT}, keep_state=True).state
     assert state.step == first, state.step
