@@ -49,7 +49,23 @@ Usage::
 
     python benchmarks/bench_machine_limit.py [--periods 100] [--formations 2000] [--repeats 3]
 
-Figures: see benchmarks/README.md (section "The machine's own limit").
+Measured 2026-12-24 on the 2-core development machine while it was overloaded
+(load 7-8.4), ``--repeats 3``, the fastest of the rounds (wall; CPU-seconds of
+the process, all threads, in brackets):
+    package whole run   5.40 s (2.61): 1.85e7 flyer-steps/s, 3.84e7 a CPU-second
+    package continuation 7.41 s (3.37)
+    C plain, 2 threads  2.48 s (1.22): 4.03e7, 8.21e7 a CPU-second
+    C plain, 1 thread   2.82 s (1.19): 3.55e7, 8.43e7 a CPU-second
+    package / C (plain, 2 threads): 0.46 by wall time, 0.47 by CPU time
+    variants, CPU s: same_row 0.94, shared_phase 1.18, both 0.87,
+        scalar_gather 1.06, pair 1.34, ring_256 1.19, fastest 0.94
+    every variant: all 2,000 formations bitwise the package's, none off the path;
+    91.5 % of follower-steps had all eight roots in one knot
+With ``--identical`` (two rounds): package 2.33 CPU-s, C plain 1.19, both
+0.87, fastest 0.78; package / C 0.51 (plain), 0.34 (fastest).
+Wall times at that load mean little (the C on 2 threads took 0.87-1.19x its
+1-thread time): compare CPU times, or rerun on a quiet machine.
+benchmarks/README.md (section "The machine's own limit") has the rest.
 """
 
 from __future__ import annotations
