@@ -264,16 +264,20 @@ def _measure(args, fl, folder, first):
         old = times.get(key, (np.inf, np.inf))
         times[key] = (min(old[0], wall), min(old[1], cpu))
 
-    def package(**extra):
+    def package(t_end=args.periods, **extra):
         started, cpu = time.perf_counter(), time.process_time()
-        fl.simulate(**{**kw, "t_end": args.periods}, **extra)
+        fl.simulate(**{**kw, "t_end": t_end}, **extra)
         return time.perf_counter() - started, time.process_time() - cpu
+
+    # A run of a hundredth of the steps: the whole run less it is the stepping alone (the fixed costs cancel).
+    short_steps = max(first + 1, n_steps // 100)
 
     ref = None
     results = {}
     for rep in range(args.repeats):
         this = {}
         this["package", "whole run"] = package()
+        this["package", "short run"] = package(t_end=short_steps * DT)
         this["package", "continuation"] = package(start=state)
         if ref is None:
             res = fl.simulate(**{**kw, "t_end": args.periods}, start=state, keep_state=True)
@@ -298,23 +302,27 @@ def _measure(args, fl, folder, first):
         print(f"  round {rep + 1} (load {os.getloadavg()[0]:.2f}), wall (CPU) s: "
               + ", ".join(f"{k[0]} {k[1]} {v[0]:.2f} ({v[1]:.2f})" for k, v in this.items()), flush=True)
 
-    counts = {"whole run": args.formations * N_FLYERS * n_steps, "continuation": args.formations * N_FLYERS * c_steps}
+    counts = {"whole run": args.formations * N_FLYERS * n_steps, "continuation": args.formations * N_FLYERS * c_steps,
+              "stepping": args.formations * N_FLYERS * (n_steps - short_steps)}
+    whole, short = times[("package", "whole run")], times[("package", "short run")]
+    times[("package", "stepping")] = (whole[0] - short[0], whole[1] - short[1])
+    del times[("package", "short run")]
     c_flyer_steps = results["flyer_steps"]
     rate = {}
     for part, count in counts.items():
         wall, cpu = times[("package", part)]
         rate[part] = (count / wall, count / cpu)
         print(f"package {part} ({args.threads} threads): {wall:.3f} s -> {rate[part][0]:.3g} flyer-steps/s "
-              f"(CPU {cpu:.3f} s -> {rate[part][1]:.3g} a CPU-second)")
+              f"(CPU {cpu:.3f} s -> {rate[part][1]:.3g} a CPU-second)"
+              + (f" [whole run less a run of {short_steps} steps]" if part == "stepping" else ""))
     for (name, threads), (wall, cpu) in times.items():
         if name == "package":
             continue
         r = (c_flyer_steps / wall, c_flyer_steps / cpu)
         off, uniform, differs, worst, on_path = results[name]
         line = (f"C {name}, {threads} thread{'s' if threads > 1 else ''}: {wall:.3f} s -> {r[0]:.3g} flyer-steps/s "
-                f"(CPU {cpu:.3f} s -> {r[1]:.3g} a CPU-second); package / C: whole run "
-                f"{rate['whole run'][0] / r[0]:.3f} (CPU {rate['whole run'][1] / r[1]:.3f}), continuation "
-                f"{rate['continuation'][0] / r[0]:.3f} (CPU {rate['continuation'][1] / r[1]:.3f})")
+                f"(CPU {cpu:.3f} s -> {r[1]:.3g} a CPU-second); package / C (wall, CPU): "
+                + ", ".join(f"{part} {rate[part][0] / r[0]:.3f}, {rate[part][1] / r[1]:.3f}" for part in counts))
         if threads == args.threads:
             line += (f"\n    off the path {off}; formations differing from the package {int(differs.sum())} "
                      f"(of them off the path {int(np.sum(differs & ~on_path))}); largest relative difference "
