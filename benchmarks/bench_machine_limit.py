@@ -22,8 +22,9 @@ it (then every lane's root lies in the same knot, always).
 Measured, alternating in one script, each the fastest of ``--repeats``:
 
 * the package: the whole run from t = 0 (``simulate``'s wall time, its start
-  and allocation included), and its continuation from the State at step 3
-  (the C's steps);
+  and allocation included), its continuation from the State at step 3 (the
+  C's steps), and its stepping alone: the whole run less a run of a
+  hundredth of the steps (the fixed costs cancel);
 * the C, built here with ``cc -O3 -march=native -fopenmp -ffp-contract=off``,
   on 2 threads and 1 (OpenMP, one group of eight formations an iteration,
   ``schedule(dynamic)``), its stepping alone (``omp_get_wtime``);
@@ -43,22 +44,27 @@ Measured, alternating in one script, each the fastest of ``--repeats``:
 
 Rates are flyer-steps per second: formations x 5 x steps run (the package's
 whole run counts all 10,000 steps, the continuation and the C the 9,997 after
-the start).
+the start, the stepping alone the 9,900 between the two runs), by wall time
+and per CPU-second of the process (all threads): on a busy machine the CPU
+time is what the other users distort least.
 
 Usage::
 
     python benchmarks/bench_machine_limit.py [--periods 100] [--formations 2000] [--repeats 3]
 
 Measured 2026-12-24 on the 2-core development machine while it was overloaded
-(load 7-8.4), ``--repeats 3``, the fastest of the rounds (wall; CPU-seconds of
-the process, all threads, in brackets):
-    package whole run   5.40 s (2.61): 1.85e7 flyer-steps/s, 3.84e7 a CPU-second
-    package continuation 7.41 s (3.37)
-    C plain, 2 threads  2.48 s (1.22): 4.03e7, 8.21e7 a CPU-second
-    C plain, 1 thread   2.82 s (1.19): 3.55e7, 8.43e7 a CPU-second
-    package / C (plain, 2 threads): 0.46 by wall time, 0.47 by CPU time
-    variants, CPU s: same_row 0.94, shared_phase 1.18, both 0.87,
-        scalar_gather 1.06, pair 1.34, ring_256 1.19, fastest 0.94
+(load 7-8.4), ``--repeats 3``, two runs, the fastest of the rounds (wall;
+CPU-seconds of the process, all threads, in brackets):
+    package whole run   5.40, 7.56 s (2.61, 2.94): 1.85e7, 1.32e7 flyer-steps/s,
+                        3.84e7, 3.41e7 a CPU-second
+    package stepping    (second run) 6.76 s (2.64): 1.46e7, 3.75e7 a CPU-second
+    package continuation 7.41, 7.58 s (3.37, 3.15)
+    C plain, 2 threads  2.48, 2.56 s (1.22, 1.27): 4.03e7, 3.91e7; 8.21e7, 7.87e7 a CPU-second
+    C plain, 1 thread   2.82, 2.42 s (1.19, 1.21): 8.43e7, 8.27e7 a CPU-second
+    package / C (plain, 2 threads), CPU: whole run 0.47, 0.43; stepping 0.48
+    variants, CPU s: same_row 0.94, 0.98; shared_phase 1.18, 1.24; both 0.87,
+        0.93; scalar_gather 1.06, 1.08; pair 1.34, 1.50; ring_256 1.19, 1.18;
+        fastest 0.94, 0.89
     every variant: all 2,000 formations bitwise the package's, none off the path;
     91.5 % of follower-steps had all eight roots in one knot
 With ``--identical`` (two rounds): package 2.33 CPU-s, C plain 1.19, both
