@@ -25,7 +25,8 @@ Measured, alternating in one script, each the fastest of ``--repeats``:
   and allocation included), its continuation from the State at step 3 (the
   C's steps), and its stepping alone: the whole run less a run of a
   hundredth of the steps (the fixed costs cancel);
-* the C, built here with ``cc -O3 -march=native -fopenmp -ffp-contract=off``,
+* the C, built here with ``cc -O3 -march=native -fopenmp -ffp-contract=off``
+  (GCC contracts into fused multiply-adds without the last flag),
   on 2 threads and 1 (OpenMP, one group of eight formations an iteration,
   ``schedule(dynamic)``), its stepping alone (``omp_get_wtime``);
 * its variants (2 threads), each bitwise checked the same way:
@@ -38,9 +39,10 @@ Measured, alternating in one script, each the fastest of ``--repeats``:
   operations side by side (sixteen lanes, two zmm registers a value);
   ``ring_256``: a ring of the newest 256 knots instead of the package's 468
   (sized for the separation threshold's delay); ``fastest``: same_row,
-  shared_phase and scalar_gather together.  The first two are shortcuts the
-  package cannot take in general (they rest on facts about this ensemble);
-  the others are code generation it could have.
+  shared_phase and scalar_gather together.  shared_phase rests on a fact
+  about this ensemble (the same kinematics everywhere, checked here before
+  it runs); same_row is a test made at run time, which the package does not
+  make; the others are code generation and layout.
 
 Rates are flyer-steps per second: formations x 5 x steps run (the package's
 whole run counts all 10,000 steps, the continuation and the C the 9,997 after
@@ -51,6 +53,7 @@ time is what the other users distort least.
 Usage::
 
     python benchmarks/bench_machine_limit.py [--periods 100] [--formations 2000] [--repeats 3]
+        [--identical] [--threads 2] [--no-variants] [--folder DIR]
 
 Measured 2026-12-24 on the 2-core development machine while it was overloaded
 (load 7-8.4), ``--repeats 3``, two runs, the fastest of the rounds (wall;

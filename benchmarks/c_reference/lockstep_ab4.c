@@ -15,9 +15,9 @@
  * (cpu_seconds: the process's CPU time over the stepping, all threads; uniform_fraction: -DSAME_ROW's share
  * of follower-steps whose lanes' roots all lie in one knot).  OUT: the final arrays, as IN has them.
  *
- * Variants, chosen at compile time.  Two are shortcuts the package cannot take in general:
+ * Variants, chosen at compile time.  Two are shortcuts the package does not take:
  *   -DSAME_ROW      vector loads of the upstream knots when every lane's delay
- *                   root lies in the same knot (the package gathers lane by lane);
+ *                   root lies in the same knot, tested at run time (the package gathers lane by lane);
  *   -DSHARED_PHASE  one phase table (theta, rate, cos, sin) per flyer for the
  *                   whole ensemble, valid only when every formation has the same
  *                   kinematics and start phase: the knots then hold X and U only.
