@@ -258,7 +258,7 @@ def _measure(args, fl, folder, first):
     if not same_kinematics:
         binaries = {k: v for k, v in binaries.items() if "-DSHARED_PHASE" not in VARIANTS[k]}
     if (e // 8) % 2:
-        binaries = {k: v for k, v in binaries.items() if "-DGROUPS=2" not in VARIANTS[k]}
+        binaries = {k: v for k, v in binaries.items() if not {"-DGROUPS=2", "-DPAIR=2"} & set(VARIANTS[k])}
     binaries = {k: v for k, v in binaries.items() if (ring_of(VARIANTS[k]) or 0) <= length}
     c_steps = n_steps - first
     print(f"problem: {args.formations} formations x {N_FLYERS} flyers x {args.periods:g} periods, AB4, dt {DT} "
