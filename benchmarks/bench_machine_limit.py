@@ -200,7 +200,10 @@ def compare(c_out, ref, e, flags):
     newest = ref["newest_slot"]
     x_c, x_p = c_out["hist"][:, :, newest, 0], ref["hist"][:e, :, newest, 0]
     u_c, u_p = c_out["hist"][:, :, newest, 1], ref["hist"][:e, :, newest, 1]
-    worst = max(float(np.max(np.abs(x_c - x_p) / np.abs(x_p))), float(np.max(np.abs(u_c - u_p) / np.abs(u_p))))
+    # On the lanes that stayed on the path (the others stopped where the package's scalar code took over).
+    on = c_out["on_path"]
+    worst = max(float(np.max(np.abs(x_c - x_p)[on] / np.abs(x_p)[on], initial=0.0)),
+                float(np.max(np.abs(u_c - u_p)[on] / np.abs(u_p)[on], initial=0.0)))
     return differs, worst
 
 
@@ -335,7 +338,7 @@ def _measure(args, fl, folder, first):
         if threads == args.threads:
             line += (f"\n    off the path {off}; formations differing from the package {int(differs.sum())} "
                      f"(of them off the path {int(np.sum(differs & ~on_path))}); largest relative difference "
-                     f"of final X, U {worst:.2e}")
+                     f"of final X, U on the path {worst:.2e}")
             if "-DSAME_ROW" in VARIANTS[name]:
                 line += f"; follower-steps with all eight roots in one knot {100 * uniform:.1f} %"
         print(line)
