@@ -737,18 +737,116 @@ def write_state(arrays: ti.template(), e, n_stepped, j_old, length, base):
 
 
 @ti.func
+def flyer_inputs(arrays: ti.template(), consts, ctrl, physics: ti.template(), e, n, k, j_now, base, cyclic):
+    """What flyer n's step from t_k reads besides its own knots.
+
+    Returns (the upstream flyer or -1, the newest knot of it to search, the
+    flyer's table row, the upstream amplitude, what the controller senses);
+    the Gust forces held over the step are updated here.
+    """
+    length = arrays.hist.length
+    n_flyers = arrays.hist.flyers
+    up = upstream_of(n, n_flyers, cyclic)
+    newest_up = j_now + 1         # the upstream flyer has finished this step ...
+    if n == 0:
+        newest_up = j_now         # ... except the ring leader's (flyer N, or itself)
+    flyer_params = arrays.flyer[flyer_row(arrays.hist, e, n)]
+    amp_up = 0.0
+    if up >= 0:
+        amp_up = arrays.flyer[flyer_row(arrays.hist, e, up)][P_AMP]
+    update_gusts(arrays, consts, e, n, k)
+    sensed = ti.Vector([0.0, 0.0, 0.0, ctrl[0], ctrl[1], ctrl[2], ctrl[3]])
+    if ti.static(physics.samples):
+        # Sampled-data sensing: the knot reaction_delay before t_k.
+        delay_steps = ti.cast(consts[F_REACTION_STEPS], ti.i32)
+        sensed = sense(arrays, consts, ctrl, physics, amp_up, e, n, up, j_now - delay_steps, delay_steps, length,
+                       base)
+    return up, newest_up, flyer_params, amp_up, sensed
+
+
+@ti.func
+def steady_turn(physics: ti.template(), own, flyer_params):
+    """The phase at t_{k+1} and its (cos, sin), where the phase law is steady.
+
+    A steady phase (the default law) turns by the same angle every step,
+    whose cosine and sine the flyer table holds: the next knot's phase needs
+    neither the scheme's sum nor a series.
+    """
+    theta_next = own[2]
+    turned = ti.math.vec2(own[4], own[5])
+    if ti.static(physics.steady_phase):
+        theta_next = own[2] + flyer_params[P_PHASE_STEP]
+        c_next, s_next = turn_by_step(own[4], own[5], own[2], theta_next, flyer_params[P_PHASE_STEP],
+                                      flyer_params[P_COS_STEP], flyer_params[P_SIN_STEP])
+        turned = ti.math.vec2(c_next, s_next)
+    return theta_next, turned
+
+
+@ti.func
+def scheme_step(arrays: ti.template(), consts, flyer_params, amp_up, physics: ti.template(), e, n, up, newest_up, k,
+                j_now, sensed, base, own, turned, method: ti.template()):
+    """Flyer n's new (X, U, theta) by the run's scheme, its accelerations kept; (passage code, new state).
+
+    The scheme is fixed at compile time: each kernel holds only its own.
+    """
+    t = k * consts[F_DT]
+    code = PASSAGE_FOUND
+    new = vec3(0.0, 0.0, 0.0)
+    accel = 0.0
+    start = ti.static(rk4_steps_first(method))
+    depth = ti.static(SLOPES_KEPT[method])
+    f = past_accelerations(arrays, e, n, k, depth)   # newest first
+    if k < start:
+        code, new, accel = rk4_flyer(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t,
+                                     sensed, base, own)
+    elif ti.static(method == METHOD_AB4):
+        code, new, accel = ab4_flyer(arrays, f, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t,
+                                     j_now, sensed, base, own)
+    if ti.static(method == METHOD_ABM6):
+        slopes = vec6(accel, f[0], f[1], f[2], f[3], f[4])
+        if k >= start:
+            code, new, slopes = abm6_flyer(arrays, f, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t,
+                                           j_now, k == start, sensed, base, own, turned)
+        keep_accelerations(arrays, e, n, k, slopes, k == start)
+    else:
+        keep_accelerations(arrays, e, n, k, vec3(accel, f[0], f[1]), False)
+    return code, new
+
+
+@ti.func
+def store_flyer_knot(arrays: ti.template(), consts, physics: ti.template(), e, n, k, j_now, base, own, new, turned,
+                     flyer_params, sensed):
+    """Flyer n's knot at t_{k+1} (its flapping there, the phase's cos and sin) and its certification."""
+    length = arrays.hist.length
+    h = consts[F_DT]
+    rate, amp = flapping(physics, k * h + h, n, flyer_params, sensed)
+    slot = j_now + 1 - base
+    c, s = turned[0], turned[1]
+    if ti.static(not physics.steady_phase):
+        c, s = cos_sin_near(own[4], own[5], own[2], new[2])
+    if ((k + 1) & (RESYNC_STEPS - 1)) == 0:   # (a power of two: the remainder)
+        c = ti.cos(new[2])
+        s = ti.sin(new[2])
+    put_knot(arrays.hist, e, n, slot, length, vec6(new[0], new[1], new[2], rate, c, s))
+    if ti.static(physics.varies_amplitude):
+        arrays.amp_hist[e, n, slot] = amp
+    if certified_monotone(own[0], own[1], new[0], new[1], h) == 0:
+        put_flyer_entries(arrays.hist, arrays.last_uncertified, e, n, 0, j_now)
+
+
+@ti.func
 def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), e, k, truncate, base, first_flyer,
                    method: ti.template()):
     """Advance every live flyer of formation e from t_k to t_{k+1}, leader first; True if it froze.
 
     ``base`` is :func:`ring_base` of the knot the step writes, t_{k+1}'s.
     Flyers before ``first_flyer`` have taken this step already (the
-    lockstep kernel hands a formation over within a step).
+    lockstep kernel hands a formation over within a step).  A flyer's
+    stages: its inputs, its phase, the scheme's step, the divergence check,
+    then an event (which ends the loop) or its new knot.
     """
     length = arrays.hist.length
     n_flyers = arrays.hist.flyers
-    h = consts[F_DT]
-    t = k * h
     j_now = k + length - 1    # knot index of t_k
     cyclic = consts[F_CYCLIC] > 0.5
     # Only an event changes the flyers alive, and it ends this loop: read them once.
@@ -756,54 +854,12 @@ def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), 
     frozen = False
     n = first_flyer
     while n < alive:
-        up = upstream_of(n, n_flyers, cyclic)
-        newest_up = j_now + 1         # the upstream flyer has finished this step ...
-        if n == 0:
-            newest_up = j_now         # ... except the ring leader's (flyer N, or itself)
-        row = flyer_row(arrays.hist, e, n)
-        flyer_params = arrays.flyer[row]
-        amp_up = 0.0
-        if up >= 0:
-            amp_up = arrays.flyer[flyer_row(arrays.hist, e, up)][P_AMP]
-        update_gusts(arrays, consts, e, n, k)
-        sensed = ti.Vector([0.0, 0.0, 0.0, ctrl[0], ctrl[1], ctrl[2], ctrl[3]])
-        if ti.static(physics.samples):
-            # Sampled-data sensing: the knot reaction_delay before t_k.
-            delay_steps = ti.cast(consts[F_REACTION_STEPS], ti.i32)
-            sensed = sense(arrays, consts, ctrl, physics, amp_up, e, n, up, j_now - delay_steps, delay_steps, length,
-                           base)
-        code = PASSAGE_FOUND
-        new = vec3(0.0, 0.0, 0.0)
-        accel = 0.0
+        up, newest_up, flyer_params, amp_up, sensed = flyer_inputs(arrays, consts, ctrl, physics, e, n, k, j_now, base,
+                                                                   cyclic)
         own = knot(arrays.hist, e, n, j_now, length, base)
-        # A steady phase (the default law) turns by the same angle every step,
-        # whose cosine and sine the flyer table holds: the next knot's phase
-        # needs neither the scheme's sum nor a series.
-        theta_next = own[2]
-        turned = ti.math.vec2(own[4], own[5])
-        if ti.static(physics.steady_phase):
-            theta_next = own[2] + flyer_params[P_PHASE_STEP]
-            c_next, s_next = turn_by_step(own[4], own[5], own[2], theta_next, flyer_params[P_PHASE_STEP],
-                                          flyer_params[P_COS_STEP], flyer_params[P_SIN_STEP])
-            turned = ti.math.vec2(c_next, s_next)
-        # The scheme is fixed at compile time: each kernel holds only its own.
-        start = ti.static(rk4_steps_first(method))
-        depth = ti.static(SLOPES_KEPT[method])
-        f = past_accelerations(arrays, e, n, k, depth)   # newest first
-        if k < start:
-            code, new, accel = rk4_flyer(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t,
-                                         sensed, base, own)
-        elif ti.static(method == METHOD_AB4):
-            code, new, accel = ab4_flyer(arrays, f, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t,
-                                         j_now, sensed, base, own)
-        if ti.static(method == METHOD_ABM6):
-            slopes = vec6(accel, f[0], f[1], f[2], f[3], f[4])
-            if k >= start:
-                code, new, slopes = abm6_flyer(arrays, f, consts, flyer_params, amp_up, physics, e, n, up, newest_up, t,
-                                               j_now, k == start, sensed, base, own, turned)
-            keep_accelerations(arrays, e, n, k, slopes, k == start)
-        else:
-            keep_accelerations(arrays, e, n, k, vec3(accel, f[0], f[1]), False)
+        theta_next, turned = steady_turn(physics, own, flyer_params)
+        code, new = scheme_step(arrays, consts, flyer_params, amp_up, physics, e, n, up, newest_up, k, j_now, sensed,
+                                base, own, turned, method)
         if ti.static(physics.steady_phase):
             new[2] = theta_next   # (the scheme's sum for it is then dead code)
         # (A speed that is not below the runaway one is also NaN or infinite; a steady phase is finite.)
@@ -820,20 +876,7 @@ def step_formation(arrays: ti.template(), consts, ctrl, physics: ti.template(), 
                 frozen = True
             n = n_flyers
         else:
-            rate, amp = flapping(physics, t + h, n, flyer_params, sensed)
-            old = own
-            slot = j_now + 1 - base
-            c, s = turned[0], turned[1]
-            if ti.static(not physics.steady_phase):
-                c, s = cos_sin_near(old[4], old[5], old[2], new[2])
-            if ((k + 1) & (RESYNC_STEPS - 1)) == 0:   # (a power of two: the remainder)
-                c = ti.cos(new[2])
-                s = ti.sin(new[2])
-            put_knot(arrays.hist, e, n, slot, length, vec6(new[0], new[1], new[2], rate, c, s))
-            if ti.static(physics.varies_amplitude):
-                arrays.amp_hist[e, n, slot] = amp
-            if certified_monotone(old[0], old[1], new[0], new[1], h) == 0:
-                put_flyer_entries(arrays.hist, arrays.last_uncertified, e, n, 0, j_now)
+            store_flyer_knot(arrays, consts, physics, e, n, k, j_now, base, own, new, turned, flyer_params, sensed)
             n += 1
     if not frozen:
         frozen = check_events(arrays, consts, e, k, truncate, base)
