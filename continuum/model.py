@@ -28,14 +28,15 @@ from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
-from scipy.special import ndtr
 
 from flonon_ti import theory
-from flonon_ti.forcing import AC, DC, Impulse
+from flonon_ti.forcing import FORCING_KINDS, spelled
 
 __all__ = ["Model", "Lattice", "FundamentalDiagram", "leader_force", "check_forcing"]
 
 TWO_PI = 2.0 * math.pi
+# The forcing kinds the continuum takes on its leader (a Gust's random force it does not).
+CONTINUUM_KINDS = tuple(kind for kind in FORCING_KINDS if kind.continuum)
 
 
 class Lattice(NamedTuple):
@@ -186,27 +187,28 @@ class Model:
 # ------------------------------------------------------------------ forcing of the leader
 
 def check_forcing(forcing):
-    """Validate ``forcing`` (fl.DC / fl.AC / fl.Impulse on flyer 1); return a tuple.
+    """Validate ``forcing`` (the kinds the continuum takes, on flyer 1); return a tuple.
 
     The continuum's leader is its boundary, the only member with its own ODE, so
-    forcing must act on flyer 1 and every argument must be a scalar.
+    forcing must act on flyer 1 and every argument must be a scalar; each kind
+    adds its own checks (:mod:`flonon_ti.forcing`).
     """
-    if isinstance(forcing, (DC, AC, Impulse)):
+    if isinstance(forcing, CONTINUUM_KINDS):
         forcing = (forcing,)
     out = []
     for i, term in enumerate(tuple(forcing)):
-        if not isinstance(term, (DC, AC, Impulse)):
-            raise ValueError(f"forcing[{i}]={term!r} is not allowed: use fl.DC, fl.AC or fl.Impulse")
+        if not isinstance(term, CONTINUUM_KINDS):
+            raise ValueError(f"forcing[{i}]={term!r} is not allowed: use {spelled(CONTINUUM_KINDS)}")
         for name in term.fields:
             v = np.asarray(getattr(term, name), float)
             if v.ndim != 0 or not np.isfinite(v):
                 raise ValueError(f"forcing[{i}].{name}={getattr(term, name)!r} is not allowed: "
                                  "the continuum takes one finite scalar per argument")
-        if int(term.flyer) != 1:
-            raise ValueError(f"forcing[{i}].flyer={term.flyer!r} is not allowed: the continuum "
+        who = term.fields[0]
+        if int(getattr(term, who)) != 1:
+            raise ValueError(f"forcing[{i}].{who}={getattr(term, who)!r} is not allowed: the continuum "
                              "forces only its leader (flyer 1), its boundary")
-        if isinstance(term, Impulse) and not (term.duration > 0 and term.sigma > 0):
-            raise ValueError(f"forcing[{i}]: duration and sigma must be > 0")
+        term.check(f"forcing[{i}]", {name: np.asarray(getattr(term, name), float) for name in term.fields}, None)
         out.append(term)
     return tuple(out)
 
@@ -214,25 +216,12 @@ def check_forcing(forcing):
 def leader_force(forcing, t):
     """Force on the leader at time ``t`` [periods], in units of ``F0``.
 
-    Same conventions as ``flonon_ti.forcing``: DC ``force`` from ``t_on``; AC
-    ``amplitude sin(2 pi frequency t - phase)`` from ``t_on``; Impulse the
-    truncated Gaussian whose time integral is ``magnitude``.
+    Each term's ``force_at`` (the conventions of ``flonon_ti.forcing``): DC
+    ``force`` from ``t_on``; AC ``amplitude sin(2 pi frequency t - phase)``
+    from ``t_on``; Impulse the truncated Gaussian whose time integral is
+    ``magnitude``.
     """
     total = 0.0
     for term in forcing:
-        if isinstance(term, DC):
-            if t >= term.t_on:
-                total += float(term.force)
-        elif isinstance(term, AC):
-            if t >= term.t_on:
-                total += float(term.amplitude) * math.sin(TWO_PI * float(term.frequency) * t
-                                                          - float(term.phase))
-        else:
-            half = 0.5 * float(term.duration)
-            lag = t - float(term.t0)
-            if abs(lag) <= half:
-                sigma = float(term.sigma)
-                inside = ndtr(half / sigma) - ndtr(-half / sigma)
-                total += (float(term.magnitude) / (math.sqrt(TWO_PI) * sigma * inside)
-                          * math.exp(-lag * lag / (2.0 * sigma * sigma)))
+        total += term.force_at(t)
     return total

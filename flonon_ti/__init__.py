@@ -20,10 +20,12 @@ from . import controllers, rare, stats, theory
 from .api import load, simulate
 from .params import estimate_memory
 from .backend import init
-from .forcing import AC, DC, Gust, Impulse
+from . import forcing as _forcing
+from .forcing import *  # noqa: F401,F403  (the forcing kinds: forcing.__all__)
 from .physics import Physics
 from .result import Result
 from .state import State, load_state
 from .sweep_api import SweepResult, load_sweep, sweep
 
-__all__ = ["simulate", "estimate_memory", "sweep", "load", "load_sweep", "SweepResult", "init", "DC", "AC", "Impulse", "Gust", "Physics", "Result", "State", "load_state", "theory", "controllers", "stats", "rare", "__version__"]
+__all__ = ["simulate", "estimate_memory", "sweep", "load", "load_sweep", "SweepResult", "init", *_forcing.__all__, "Physics",
+           "Result", "State", "load_state", "theory", "controllers", "stats", "rare", "__version__"]

@@ -10,7 +10,7 @@ names, with TOML values::
     tau = inf                 # TOML has inf and -inf
     phase = [0.0, 1.0, 2.0]   # a flyer argument, one value per flyer
 
-    [[forcing]]               # one table per term: fl.DC, fl.AC or fl.Impulse
+    [[forcing]]               # one table per term: fl.DC, fl.AC, fl.Impulse or fl.Gust
     type = "Impulse"
     flyer = 2
     magnitude = -0.5
@@ -95,7 +95,7 @@ from numbers import Integral, Real
 import numpy as np
 
 from .errors import ConfigError, kind_of
-from .forcing import AC, DC, Gust, Impulse
+from .forcing import FORCING_KINDS
 from .params import CGS_ONLY, DIMENSIONLESS_ONLY, PARAMETERS, keys_of
 from .plugins import PhysicsSpec, physics_spec  # noqa: F401  (names of this module too)
 
@@ -121,7 +121,7 @@ FILE_KEYS = ("physics_args",)
 NOT_IN_FILES = {p.name: p.not_in_config for p in PARAMETERS if not p.in_config}
 SWEEP_KEYS = ("grid", "random", "repeats", "seed", "chunk_size")
 DISTRIBUTIONS = ("uniform", "normal", "loguniform", "choice")
-FORCING_TYPES = {"DC": DC, "AC": AC, "Impulse": Impulse, "Gust": Gust}
+FORCING_TYPES = {kind.__name__: kind for kind in FORCING_KINDS}
 _NONE_ALLOWED = tuple(p.name for p in PARAMETERS if p.none_ok)
 _FORCING_KEY = re.compile(r"^forcing\[(\d+)\]\.([a-z_][a-z0-9_]*)$")
 
@@ -340,11 +340,11 @@ def _forcing(value):
                 continue
             if name not in cls.fields:
                 raise _unknown(name, list(cls.fields), where=f"{label}.")
-            if name == "flyers" and isinstance(v, str):
+            if name == cls.fields[0] and isinstance(v, str) and cls.groups:
                 args[name] = v               # a Gust's "all" or "followers" (checked by simulate)
                 continue
             args[name] = _numbers(f"{label}.{name}", v)
-            if name in ("flyer", "flyers") and isinstance(v, Integral) and not isinstance(v, bool):
+            if name == cls.fields[0] and isinstance(v, Integral) and not isinstance(v, bool):
                 args[name] = int(v)          # flyer numbers stay integers
         required = [f.name for f in dataclasses.fields(cls) if f.default is dataclasses.MISSING]
         for name in required:

@@ -32,8 +32,9 @@ from .lockstep import advance_lockstep, start_of
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem, config_text
 from .physics import Physics
 from .result import Result
+from .schemes import SCHEMES
 from .stepper import (
-    METHODS, N_ACC, NOT_PENDING, SLOPES_KEPT, STATS_NAMES, STATUS_COLUMNS, STATUS_NAMES, STATUS_OK, KernelArrays, advance,
+    METHODS, N_ACC, NOT_PENDING, STATS_NAMES, STATUS_COLUMNS, STATUS_NAMES, STATUS_OK, KernelArrays, advance,
     SC_LEVEL, SC_MAX, SC_RESUME, SC_STABLE, SCORE_COLUMNS, STATUS_STOPPED, flyer_vec, slopes_from_ring, slopes_in_ring,
     vec3, vec6,
 )
@@ -153,12 +154,12 @@ def _device_arrays(problem: Problem, physics: Physics, alloc: _Allocation, knot_
         delay_steps[:, 1:] = gaps / problem.u0[:, 1:] / problem.form[:, [FORMATION_COLUMNS["dt"]]]
     guess = np.clip(length - 2 - np.ceil(delay_steps), 0, length - 2).astype(np.int32)
     uncertified = np.full((e, n), -1, dtype=np.int32)
-    slopes_np = np.zeros((e, n, SLOPES_KEPT[METHODS[problem.method]]))     # past accelerations kept
+    slopes_np = np.zeros((e, n, SCHEMES[problem.method].slopes_kept))     # past accelerations kept
     if knot_lanes == 1:
         # Flat, (E N,): rows as in history.flyer_row.
         root_interval = alloc.filled(ti.i32, guess.reshape(-1))
         last_uncertified = alloc.filled(ti.i32, uncertified.reshape(-1))
-        slopes_type = vec6 if problem.method == "abm6" else vec3
+        slopes_type = vec6 if slopes_np.shape[-1] == vec6.n else vec3
         slopes = alloc.filled(slopes_type, slopes_np.reshape(e * n, -1), slopes_type.n)
     else:
         # In lanes, as the knots (history.flyer_entries).
@@ -208,7 +209,7 @@ def lockstep_applies(problem: Problem, physics: Physics) -> bool:
     kinds = problem.forcing[..., 0]
     forcing_covered = not np.any(kinds != 0) or (kinds.shape[1] == 1 and np.all(kinds == KIND_GUST))
     return bool(LOCKSTEP and backend.current_arch() == "cpu" and type(physics) is Physics
-                and problem.method in ("ab4", "abm6") and problem.geometry == "open" and not problem.stats_stride
+                and SCHEMES[problem.method].lockstep and problem.geometry == "open" and not problem.stats_stride
                 and problem.n_formations >= LANES and forcing_covered
                 and not np.any(problem.form[:, FORMATION_COLUMNS["inv_tau"]] != 0.0))
 
@@ -370,7 +371,7 @@ def _capture(arrays: KernelArrays, problem: Problem, physics: Physics, lanes: in
         values = device.to_numpy()
         return (values if lanes == 1 else by_formation(values, e)).reshape(shape)
 
-    depth = SLOPES_KEPT[METHODS[problem.method]]
+    depth = SCHEMES[problem.method].slopes_kept
     out = {"hist": get(arrays.hist, (e, n, length, KNOT_SIZE)),
            "root_interval": get(arrays.root_interval, (e, n)),
            "last_uncertified": get(arrays.last_uncertified, (e, n))}

@@ -16,13 +16,13 @@ import math
 
 import numpy as np
 
-from .forcing import EVERY_FLYER, EVERY_FOLLOWER, KIND_AC, KIND_DC, KIND_GUST, KIND_IMPULSE
+from .forcing import EVERY_FLYER, EVERY_FOLLOWER, KINDS_BY_CODE, KIND_GUST, Gust
 from .history import COS_SERIES, RESYNC_STEPS, ROTATION_LIMIT, SIN_SERIES
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS, Problem
 from .physics import INV_TWO_PI as _INV_TWO_PI
 from .rng import STREAM_GUST, gauss
 
-from .schemes import AB4, ABM6, RK4_TABLEAU, SCHEMES
+from .schemes import AB4, ABM6, RK4, RK4_TABLEAU, SCHEMES
 
 __all__ = ["reference_run", "Twin"]
 
@@ -196,20 +196,19 @@ def _acts_on(kind, flyer, n):
 
 
 def _applied_force(table, n, t, held=None):
-    """The forcing terms on flyer n at t; ``held``: the Gusts' forces held for the step, by term."""
+    """The forcing terms on flyer n at t (each kind's record's ``np_value``); ``held``: the Gusts' forces held
+    for the step, by term."""
     total = 0.0
-    for term, (kind, flyer, p0, p1, p2, p3) in enumerate(table):
-        if not _acts_on(kind, flyer, n):
+    for term, (code, flyer, *numbers) in enumerate(table):
+        if not _acts_on(code, flyer, n):
             continue
-        if kind == KIND_GUST:
-            total += held[term]
-        elif kind == KIND_DC and t >= p1:
-            total += p0
-        elif kind == KIND_AC and t >= p3:
-            total += p0 * math.sin(p1 * t - p2)
-        elif kind == KIND_IMPULSE and abs(t - p1) <= p2:
-            total += p0 * math.exp(-(t - p1) ** 2 * p3)
+        kind = KINDS_BY_CODE[int(code)]
+        total += held[term] if kind.held else kind.np_value(numbers, t)
     return total
+
+
+# A Gust's numbers in its row (forcing.Gust.columns).
+_GUST_RHO, _GUST_KICK, _GUST_INTENSITY, _GUST_ON = (Gust.column(name) for name in Gust.columns)
 
 
 # The passage codes (the kernel's PASSAGE_* and CODE_NONFINITE); of several in
@@ -251,7 +250,8 @@ class Twin:
         self.past = [_Past(self.x[i], self.u[i], self.theta[i], self.omega[i], self.h, self.capacity)
                      for i in range(n)]
         self.accel_history = [[0.0] * 6 for _ in range(n)]   # newest first
-        self.start = SCHEMES[problem.method].startup_steps
+        self.scheme = SCHEMES[problem.method]
+        self.start = self.scheme.startup_steps
         self.stride = problem.save_stride
         n_saves = problem.n_steps // self.stride + 1 if self.stride else 1
         self.xs, self.us = np.full((n_saves, n), np.nan), np.full((n_saves, n), np.nan)
@@ -466,7 +466,9 @@ class Twin:
         """Flyer i's Gust forces for the step from t_k: stationary draw at t_on, then the exact OU update."""
         h = self.h
         t = k * h
-        for term, (kind, flyer, rho, kick, intensity, t_on) in enumerate(self.forcing):
+        for term, row in enumerate(self.forcing):
+            kind, flyer, rho, kick = row[0], row[1], row[_GUST_RHO], row[_GUST_KICK]
+            intensity, t_on = row[_GUST_INTENSITY], row[_GUST_ON]
             if int(kind) == KIND_GUST and _acts_on(kind, flyer, i) and t >= t_on:
                 xi = gauss(self.seed, k, i, term, STREAM_GUST)
                 if k > 0 and (k - 1) * h >= t_on:
@@ -486,9 +488,9 @@ class Twin:
         c, s = own[4] * c_step - own[5] * s_step, own[5] * c_step + own[4] * s_step
         rounding = (theta_next - own[2]) - self.phase_step[i]   # undone, as the kernel does
         turned = (c - s * rounding, s + c * rounding)
-        if self.problem.method == "rk4" or k < self.start:
+        if self.scheme is RK4 or k < self.start:
             codes, new, newest_accel, older = self.rk4_flyer(i, t, y, newest_up, own)
-        elif self.problem.method == "ab4":
+        elif self.scheme is AB4:
             codes, new, newest_accel, older = self.ab4_flyer(i, t, y, newest_up, own, j_now)
         else:
             codes, new, newest_accel, older = self.abm6_flyer(i, t, y, newest_up, own, j_now, k == self.start, turned)

@@ -29,7 +29,7 @@ import numpy as np
 
 from . import outcomes
 from .backend import ti
-from .forcing import EVERY_FLYER, EVERY_FOLLOWER, KIND_AC, KIND_DC, KIND_GUST, KIND_IMPULSE
+from .forcing import EVERY_FLYER, EVERY_FOLLOWER, FORCING_KINDS, KIND_GUST
 from .history import (
     PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, RESYNC_STEPS, certified_monotone, cos_sin_near, find_passage,
     Past, flyer_entries, flyer_row, knot, lane_place, phase_offset_at, put_flyer_entries, put_knot, ring_base,
@@ -50,8 +50,8 @@ AB4_W = AB4.predictor
 AB6 = ABM6.predictor
 AM6 = ABM6.corrector
 RK4_B = RK4_TABLEAU["b"]
-# Past accelerations each flyer keeps, newest first (RK4 keeps AB4's, unread).
-SLOPES_KEPT = {METHOD_AB4: 3, METHOD_RK4: 3, METHOD_ABM6: 6}
+# Past accelerations each flyer keeps, newest first, by scheme code (schemes.Scheme.slopes_kept).
+SLOPES_KEPT = {scheme.code: scheme.slopes_kept for scheme in SCHEMES.values()}
 # In layout LANES (history.Past) they are a ring of their own: step k's
 # acceleration at slot (k + 1) mod SLOPE_RING, so a step stores one vector,
 # not all of them moved by one (a lane vector's store costs eight).
@@ -230,27 +230,22 @@ def update_gusts(arrays: ti.template(), consts, e, n, k):
 def applied_force(arrays: ti.template(), terms, e, n, t):
     """Sum of the forcing terms acting on flyer n at time t (units of F0); ``terms`` rows of the table.
 
-    A Gust's force is the one :func:`update_gusts` holds for the step (0 before t_on).
+    Each kind's value is its record's ``ti_value`` (:mod:`flonon_ti.forcing`), zero
+    where it does not act (the sum starts at +0.0, so adding a zero changes no
+    bit).  A Gust's force is the one :func:`update_gusts` holds for the step
+    (0 before t_on).
     """
     forcing = ti.static(arrays.forcing)
     total = 0.0
     for k in range(terms):
-        kind = ti.cast(forcing[e, k, 0], ti.i32)
+        code = ti.cast(forcing[e, k, 0], ti.i32)
         if acts_on(forcing, e, k, n):
-            p0 = forcing[e, k, 2]
-            p1 = forcing[e, k, 3]
-            if kind == KIND_GUST:
-                total += held_gust(arrays, e, n, k)
-            elif kind == KIND_DC:
-                if t >= p1:
-                    total += p0
-            elif kind == KIND_AC:
-                if t >= forcing[e, k, 5]:
-                    total += p0 * ti.sin(p1 * t - forcing[e, k, 4])
-            elif kind == KIND_IMPULSE:
-                lag = t - p1
-                if ti.abs(lag) <= forcing[e, k, 4]:
-                    total += p0 * ti.exp(-lag * lag * forcing[e, k, 5])
+            for kind in ti.static(FORCING_KINDS):
+                if code == kind.kind:
+                    if ti.static(kind.held):
+                        total += held_gust(arrays, e, n, k)
+                    else:
+                        total += kind.ti_value(forcing, e, k, t)
     return total
 
 

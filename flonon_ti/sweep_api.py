@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .forcing import FORCING_KINDS
+from .forcing import FORCING_KINDS, spelled
 from .physics import Physics
 
 __all__ = ["sweep", "SweepResult", "load_sweep", "sweep_toml"]
@@ -46,7 +46,7 @@ def _value(name, value) -> str:
         return "[" + ", ".join(_value(name, v) for v in list(np.asarray(value, dtype=object)
                                                               if isinstance(value, np.ndarray) else value)) + "]"
     raise ValueError(f"{name}={value!r} is not allowed: fl.sweep takes numbers, strings, lists, "
-                     "fl.DC/AC/Impulse terms and a physics named as 'FILE.py:CLASS'")
+                     f"fl.{'/'.join(kind.__name__ for kind in FORCING_KINDS)} terms and a physics named as 'FILE.py:CLASS'")
 
 
 def sweep_toml(*, grid=None, random=None, repeats=1, seed=None, chunk_size=None, physics_args=None,
@@ -63,7 +63,7 @@ def sweep_toml(*, grid=None, random=None, repeats=1, seed=None, chunk_size=None,
     forcing = keywords.get("forcing", ())
     for i, term in enumerate(forcing if isinstance(forcing, (list, tuple)) else (forcing,)):
         if not isinstance(term, FORCING_KINDS):
-            raise ValueError(f"forcing[{i}]={term!r} is not allowed: use fl.DC, fl.AC or fl.Impulse")
+            raise ValueError(f"forcing[{i}]={term!r} is not allowed: use {spelled()}")
         lines += ["", "[[forcing]]", f'type = "{type(term).__name__}"']
         lines += [f"{k} = {_value(f'forcing[{i}].{k}', getattr(term, k))}" for k in term.fields]
     if physics_args:
