@@ -193,7 +193,7 @@ def check_forcing(forcing):
     forcing must act on flyer 1 and every argument must be a scalar; each kind
     adds its own checks (:mod:`flonon_ti.forcing`).
     """
-    if isinstance(forcing, CONTINUUM_KINDS):
+    if not isinstance(forcing, (list, tuple)):
         forcing = (forcing,)
     out = []
     for i, term in enumerate(tuple(forcing)):

@@ -60,3 +60,23 @@ def test_every_scheme_declares_an_observed_order_capped_by_the_past():
     for scheme in SCHEMES.values():
         assert scheme.observed_order == min(scheme.order, PAST_ORDER)
     assert {s.code for s in SCHEMES.values()} == {0, 1, 2}
+
+
+def test_every_scheme_keeps_the_slopes_its_formulas_read_and_counts_their_bytes():
+    from flonon_ti.stepper import SLOPE_RING
+    for scheme in SCHEMES.values():
+        # The predictor reads f_k (new) and slopes_kept older ones at most; the corrector one fewer.
+        assert scheme.slopes_kept >= max(len(scheme.predictor), len(scheme.corrector)) - 1, scheme.name
+        assert scheme.slope_bytes >= 8 * scheme.slopes_kept, scheme.name
+        if scheme.lockstep:
+            assert scheme.slope_bytes >= 8 * SLOPE_RING and SLOPE_RING > scheme.slopes_kept, scheme.name
+    assert [s.name for s in SCHEMES.values() if s.lockstep] == ["ab4", "abm6"]
+
+
+def test_validation_and_its_error_text_name_exactly_the_declared_schemes():
+    from flonon_ti.params import PARAMETER, build_problem
+    for name in SCHEMES:
+        assert build_problem(dict(method=name, t_end=1.0)).method == name
+        assert f'"{name}"' in PARAMETER["method"].doc
+    with pytest.raises(ValueError, match="^method='ab5' is not allowed: use one of " + ", ".join(map(repr, SCHEMES)) + "$"):
+        build_problem(dict(method="ab5"))
