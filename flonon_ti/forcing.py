@@ -93,6 +93,7 @@ class Forcing:
 
 @ti.func
 def _dc_value(forcing: ti.template(), e, k, t):
+    """DC's force on term k of formation e at t, from its row (the kernel's value)."""
     v = 0.0
     if t >= forcing[e, k, 3]:
         v = forcing[e, k, 2]
@@ -126,6 +127,7 @@ class DC(Forcing):
 
 @ti.func
 def _ac_value(forcing: ti.template(), e, k, t):
+    """AC's force on term k of formation e at t, from its row (the kernel's value)."""
     v = 0.0
     if t >= forcing[e, k, 5]:
         v = forcing[e, k, 2] * ti.sin(forcing[e, k, 3] * t - forcing[e, k, 4])
@@ -165,6 +167,7 @@ class AC(Forcing):
 
 @ti.func
 def _impulse_value(forcing: ti.template(), e, k, t):
+    """Impulse's force on term k of formation e at t, from its row (the kernel's value)."""
     v = 0.0
     lag = t - forcing[e, k, 3]
     if ti.abs(lag) <= forcing[e, k, 4]:
