@@ -119,7 +119,9 @@ PARAMETERS = (
        none_ok=True),
     _P("forcing", (), "forcing", "sequence of " + ", ".join(f"fl.{kind.__name__}" for kind in FORCING_KINDS),
        "F0 = rho C_T c s (pi A f)^2 / 2",
-       "external forces; positive pushes forward; flyers 1-based", "forcing"),
+       "external forces; positive pushes forward; flyers 1-based: "
+       + "; ".join(f"fl.{kind.__name__}({', '.join(kind.fields)}), {kind.description}" for kind in FORCING_KINDS),
+       "forcing"),
     _P("seed", 0, "formation", "int", "-",
        "key of each formation's random stream (Philox4x64-10), from which fl.Gust draws: an integer in "
        "[0, 2**64); one value gives every formation the same gusts, an (E,) array (e.g. numpy.arange(E)) "

@@ -109,6 +109,8 @@ def test_every_consumer_lists_exactly_the_declared_kinds():
     assert all(getattr(fl, name) is kind for name, kind in zip(names, forcing.FORCING_KINDS))
     assert set(names) <= set(fl.__all__)
     assert all(f"fl.{name}" in PARAMETER["forcing"].type for name in names)
+    assert all(f"fl.{kind.__name__}({', '.join(kind.fields)}), {kind.description}" in PARAMETER["forcing"].doc
+               for kind in forcing.FORCING_KINDS)
     assert CONTINUUM_KINDS == tuple(kind for kind in forcing.FORCING_KINDS if kind.continuum)
     assert fl.Gust not in CONTINUUM_KINDS
     with pytest.raises(ValueError, match="use " + ", ".join(f"fl.{n}" for n in names[:-1]) + f" or fl.{names[-1]}$"):
