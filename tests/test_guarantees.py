@@ -146,9 +146,10 @@ def test_resume_refuses_chunks_computed_by_other_code(tmp_path):
     with open(out + ".parts/plan.json") as f:
         assert json.load(f)["code"] == code_fingerprint()      # the copy is this code, byte for byte
     assert "Result" in (copy / "result.py").read_text()
-    params = copy / "params.py"
-    params.write_text(params.read_text().replace("DEFAULT_SEPARATION_SPACING = 4.0",
-                                                 "DEFAULT_SEPARATION_SPACING = 4.5"))
+    table = copy / "parameters.py"            # where the default lives (params re-exports it)
+    text = table.read_text()
+    assert "DEFAULT_SEPARATION_SPACING = 4.0" in text
+    table.write_text(text.replace("DEFAULT_SEPARATION_SPACING = 4.0", "DEFAULT_SEPARATION_SPACING = 4.5"))
     line = one_line_error(run("sweep", cfg, "-o", out, "--resume", "--workers", "0", "--quiet", env=env, cwd=tmp_path),
                           "other flonon_ti code", "--force")
     assert code_fingerprint()[:12] in line
