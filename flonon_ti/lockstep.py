@@ -44,10 +44,10 @@ from .history import (
     LANES, NEWTON_ITERATIONS, RESYNC_STEPS, ROTATION_LIMIT, halley_step, lane_f64, lane_i32, lane_row,
     newton_after_halley, ring_base, rotation_series, turn_by_step,
 )
-from .forcing import EVERY_FLYER, EVERY_FOLLOWER
+from .forcing import EVERY_FLYER, EVERY_FOLLOWER, Gust
 from .params import FLYER_COLUMNS, FORMATION_COLUMNS
 from .rng import STREAM_GUST, ti_block_normals
-from .schemes import AB4, ABM6
+from .schemes import AB4, ABM6, SCHEMES
 from .stepper import (
     COL_ALIVE, COL_FROZEN, METHOD_AB4, METHOD_ABM6, ND_F64_1, ND_F64_2, ND_F64_3, ND_F64_4, ND_FLYERS, ND_I32_1, ND_I32_2,
     ND_U64_1, ND_VEC3, NOT_PENDING, RUNAWAY_SPEED, TWO_PI, ab6_sum, advance_formation, am6_known_sum, kernel_arrays,
@@ -58,8 +58,8 @@ __all__ = ["LANES", "advance_lockstep", "items_of"]
 
 ND_LANES_F64 = ti.types.ndarray(dtype=lane_f64, ndim=1)
 ND_LANES_I32 = ti.types.ndarray(dtype=lane_i32, ndim=1)
-# The schemes it runs.
-SCHEME = {METHOD_AB4: AB4, METHOD_ABM6: ABM6}
+# The schemes it runs, by code (schemes.Scheme.lockstep).
+SCHEME = {scheme.code: scheme for scheme in SCHEMES.values() if scheme.lockstep}
 AM6 = ABM6.corrector
 
 
@@ -198,13 +198,19 @@ def group_constants(arrays: ti.template(), e, method: ti.template()):
 
 
 @ti.func
+def gust_column(forcing: ti.template(), e, column: ti.template()):
+    """The lanes' entry ``column`` of their first forcing term's row."""
+    return lane_f64([forcing[e[m], 0, column] for m in ti.static(range(LANES))])
+
+
+@ti.func
 def gust_constants(arrays: ti.template(), e):
     """The lanes' Gust (the one forcing term this kernel covers): who, rho, kick, sigma, onset (stepper.update_gusts) and seeds."""
     who = lane_i32([ti.cast(arrays.forcing[e[m], 0, 1], ti.i32) for m in ti.static(range(LANES))])
-    rho = lane_f64([arrays.forcing[e[m], 0, 2] for m in ti.static(range(LANES))])
-    kick = lane_f64([arrays.forcing[e[m], 0, 3] for m in ti.static(range(LANES))])
-    sigma = lane_f64([arrays.forcing[e[m], 0, 4] for m in ti.static(range(LANES))])
-    on = lane_f64([arrays.forcing[e[m], 0, 5] for m in ti.static(range(LANES))])
+    rho = gust_column(arrays.forcing, e, ti.static(Gust.column("rho")))
+    kick = gust_column(arrays.forcing, e, ti.static(Gust.column("kick")))
+    sigma = gust_column(arrays.forcing, e, ti.static(Gust.column("intensity")))
+    on = gust_column(arrays.forcing, e, ti.static(Gust.column("t_on")))
     seeds = ti.Vector([arrays.seed[e[m]] for m in ti.static(range(LANES))], dt=ti.u64)
     return who, rho, kick, sigma, on, seeds
 
