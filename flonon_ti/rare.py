@@ -1,4 +1,4 @@
-"""Rare failures: the probability that a formation fails before ``t_end``, by adaptive multilevel splitting.
+"""Rare failures: the probability that a formation fails before ``t_end``, by splitting or by resampling.
 
 :func:`splitting` estimates P(failure before t_end) for one set of physical
 arguments under random forcing (``fl.Gust``), far below what brute force
@@ -26,6 +26,23 @@ mean of the groups' estimates and its standard error their standard deviation
 over sqrt(groups): the groups are independent, so this is the method's own
 variance estimator, whatever the score.
 
+Below P ~ 1e-5 this splitting fails on a gusted pair (measured at 0.09 F0,
+n = 100): a group descends from one ancestor by level 15, and the copies of a
+branch point, made where the spacing first passes the level (near its turning
+point; the gust force is continuous, so the next steps are nearly
+deterministic), all reach the same maximum: the levels creep by 1e-4 and the
+group goes extinct, every survivor tied.  More trajectories do not help (four
+groups of 400: three extinct).  The score counts the spacing, not the bond's
+speed, so a copy starts past its peak.
+
+:func:`resampling` (the genealogical particle method of Del Moral and Garnier)
+is the method for those probabilities: groups of formations run side by side
+and are resampled every ``every`` in proportion to exp(tilt x the growth of
+their largest bond amplitude), a quantity of the state (spacing and its rate)
+that grows while a bond gathers energy, before its spacing peaks; a failure is
+banked when it happens.  It needs only ``keep_state``, ``start`` and
+``State.reseed``, not the kernel's score.
+
 Cost is counted in flyer-steps (each formation's steps actually taken, times N)
 and in formation-runs of the whole horizon (flyer-steps / (N t_end / dt)).
 """
@@ -37,7 +54,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["splitting", "SplittingResult"]
+__all__ = ["splitting", "resampling", "SplittingResult"]
+
+# The most bytes of formation states :func:`resampling` holds at once (it runs its groups in batches; a step's copies take about four times this).
+STATE_BYTES = 200 * 2**20
 
 
 @dataclass
@@ -226,6 +246,170 @@ def splitting(*, t_end, n=200, groups=10, keep=0.5, seed=0, max_stages=100, **kw
                            levels=[np.array(v) for v in levels], fractions=[np.array(v) for v in fractions],
                            cost_flyer_steps=cost, cost_formation_runs=cost / (n_flyers * horizon_steps),
                            n_trajectories=n, n_invalid=n_invalid)
+
+
+def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, bond_period=None, seed=0,
+               **kwargs) -> SplittingResult:
+    """Estimate P(failure before ``t_end``) by resampling at fixed times, tilted towards failure.
+
+    The genealogical particle method (Del Moral and Garnier 2005): ``groups`` independent groups of
+    ``n`` formations; every ``every`` each group is resampled in proportion to
+    exp(tilt (A_now - A_then)), A a formation's bond amplitude (below, capped at 1), A_then its value
+    at the last resampling; the copies go on with streams of their own.  A formation that fails
+    within an interval is banked there, with exp(-tilt A_then) times the product of the group's mean
+    weights so far, and leaves the group (weight 0; so does an invalid one): a group's estimate is
+    the sum of what it banked, unbiased for any tilt and interval, which set only the variance.
+    Every formation runs each interval once, so an estimate costs at most ``n groups``
+    formation-runs, whatever P.
+
+    The amplitude: for each bond, the spacing's departure d = S - S* and its rate v = dS/dt (both
+    with the events' wavelength U0 / f_up) make the amplitude sqrt(d^2 + (v / omega)^2) of a bond
+    oscillating at its natural frequency omega = 2 pi / bond_period, in units of the distance from S*
+    to the nearer threshold; A is the largest over bonds.  Unlike the spacing's running maximum (the
+    score of :func:`splitting`), it grows with the energy a bond gathers before its spacing peaks, so
+    the resampling picks formations on their way to a failure rather than past their peak.
+
+    Parameters
+    ----------
+    t_end : float
+        The horizon, in the call's time unit.
+    n : int
+        Formations per group (>= 10).
+    groups : int
+        Independent groups (>= 2); the standard error comes from their spread.
+    tilt : float
+        The weight's exponent per unit of amplitude (>= 0; 0 is brute force).  Too weak and the
+        groups seldom fail; too strong and the failures fill the groups early and their weights spread.
+    every : float
+        The time between resamplings, in the call's time unit (a positive multiple of dt).
+    bond_period : float or None
+        The bond's natural period in leader periods; None: the formation's separation dwell (by
+        default one period of the pair's bond mode, ``simulate``'s ``separation_dwell``).
+    seed : int
+        Seed of the whole estimate (its streams and resampling): the same seed gives the same result.
+    **kwargs
+        The physical arguments of :func:`flonon_ti.simulate`, as for :func:`splitting`.
+
+    Returns
+    -------
+    SplittingResult (``levels``: each group's resampling times; ``fractions``: its mean weights there)
+    """
+    from .api import simulate
+    from .ensemble import initial_state
+    from .params import build_problem
+    for name in ("save_every", "stop_at_score", "keep_state", "start"):
+        if name in kwargs:
+            raise ValueError(f"{name}={kwargs[name]!r} is not allowed: resampling sets it")
+    if kwargs.get("on_collision", "stop") != "stop":
+        raise ValueError(f"on_collision={kwargs['on_collision']!r} is not allowed: resampling needs 'stop'")
+    _check("n", n, int, 10)
+    _check("groups", groups, int, 2)
+    _check("tilt", tilt, float, 0.0)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed={seed!r} is not allowed: a non-negative integer")
+    dt = float(kwargs.get("dt", 0.01))
+    horizon_steps = int(round(t_end / dt))
+    if isinstance(every, bool) or not isinstance(every, (int, float, np.integer, np.floating)) or not (
+            every > 0) or abs(every / dt - round(every / dt)) > 1e-9 * max(1.0, every / dt):
+        raise ValueError(f"every={every!r} is not allowed: a positive multiple of dt={dt!r}")
+    if bond_period is not None and (isinstance(bond_period, bool) or not isinstance(
+            bond_period, (int, float, np.integer, np.floating)) or not 0 < bond_period < math.inf):
+        raise ValueError(f"bond_period={bond_period!r} is not allowed: None or a positive finite number")
+    n, groups, tilt = int(n), int(groups), float(tilt)
+    stride = int(round(every / dt))
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
+    run = dict(kwargs, save_every=None, stop_at_score=math.inf, keep_state=True)
+    params = {k: v for k, v in kwargs.items() if k != "physics"}
+    n_flyers = int(kwargs.get("n_flyers", 2))
+    marks = list(range(stride, horizon_steps, stride)) + [horizon_steps]
+    cost, n_invalid = 0, 0
+    estimates = np.zeros(groups)
+    times, means = [[] for _ in range(groups)], [[] for _ in range(groups)]
+
+    def fresh(count):
+        return rng.integers(0, 2**63, size=count, dtype=np.uint64)
+
+    # Groups run side by side, as many as keep their states within STATE_BYTES (a pair's state is
+    # 12 kB, six flyers' 37 kB); each is resampled within itself.
+    one = initial_state(build_problem(dict(params, t_end=t_end, save_every=None, seed=0)), kwargs.get("physics"))
+    per_formation = sum(v.nbytes for v in one.arrays.values())
+    g0 = 0
+    while g0 < groups:
+        batch = int(min(groups - g0, max(1, STATE_BYTES // (n * per_formation))))
+        total = n * batch
+        state = initial_state(build_problem(dict(params, t_end=t_end, save_every=None, seed=fresh(total))),
+                              kwargs.get("physics"))
+        value = np.zeros(total)                  # A now
+        then = np.zeros(total)                   # A at the last resampling
+        log_product, begin = np.zeros(batch), 0  # log of the product of the mean weights so far
+        for mark in marks:
+            res = simulate(**dict(run, t_end=mark * dt), start=state.reseed(fresh(total)))
+            ends = np.where(np.isnan(res.event_time), mark, np.round(res.event_time / dt))
+            cost += int(np.sum(ends - begin)) * n_flyers
+            begin = mark
+            state = res.state
+            n_invalid += int(res.invalid.sum())
+            # The failures of this interval count now, each by exp(-tilt A_then) times the product so
+            # far; then they (and any invalid formation) leave the group, weight 0.
+            banked = np.where(res.failed, np.exp(-tilt * then), 0.0).reshape(batch, n).mean(axis=1)
+            estimates[g0:g0 + batch] += np.exp(log_product) * banked
+            if mark == horizon_steps:
+                break
+            # A capped at 1: a bond past its barrier goes on to fail with little help, and weighting its
+            # run to the collision would put one formation over the whole group.
+            value = np.minimum(_amplitude(state, bond_period), 1.0)
+            alive = (res.status == "ok").reshape(batch, n)
+            log_w = (tilt * (value - then)).reshape(batch, n)
+            top = np.max(np.where(alive, log_w, -np.inf), axis=1, keepdims=True)
+            gone = ~alive.any(axis=1)            # a group with nothing left to run contributes no more
+            top[gone] = 0.0
+            w = np.where(alive, np.exp(log_w - top), 0.0)
+            log_product += np.where(gone, -np.inf, top[:, 0] + np.log(np.maximum(w.mean(axis=1), 1e-300)))
+            w[gone] = 1.0
+            # Systematic resampling within each group: a formation's number of copies is its weight's
+            # share of n, rounded up or down at random (unbiased); the mean weight enters the estimate.
+            edges = np.cumsum(w / w.sum(axis=1, keepdims=True), axis=1)
+            edges[:, -1] = 1.0
+            order = np.concatenate([
+                b * n + np.minimum(np.searchsorted(edges[b], (rng.random() + np.arange(n)) / n, side="right"), n - 1)
+                for b in range(batch)])
+            state, then = state[order], value[order]
+            for b in range(batch):
+                times[g0 + b].append(mark * dt)
+                means[g0 + b].append(float(np.exp(log_product[b])))
+        g0 += batch
+    estimate = float(np.mean(estimates))
+    se = float(np.std(estimates, ddof=1) / math.sqrt(groups))
+    return SplittingResult(probability=estimate, standard_error=se, group_estimates=estimates,
+                           levels=[np.array(v) for v in times], fractions=[np.array(v) for v in means],
+                           cost_flyer_steps=cost, cost_formation_runs=cost / (n_flyers * horizon_steps),
+                           n_trajectories=n, n_invalid=n_invalid)
+
+
+def _amplitude(state, bond_period):
+    """(E,) the largest bond amplitude of each formation now (:func:`resampling`), read off the state."""
+    from .params import FLYER_COLUMNS, FORMATION_COLUMNS
+    e = state.n_formations
+    x, u = state.arrays["state"][:, :, 0], state.arrays["state"][:, :, 1]
+    form = np.broadcast_to(state.problem["form"], (e,) + state.problem["form"].shape[1:])
+    flyer = np.broadcast_to(state.problem["flyer"], (e,) + state.problem["flyer"].shape[1:])
+    stable = state.arrays["score"][:, 2]
+    period = form[:, FORMATION_COLUMNS["separation_dwell"]] if bond_period is None else np.full(e, bond_period)
+    if not np.all((period > 0) & np.isfinite(period)):
+        raise ValueError("bond_period=None is not allowed with an infinite separation_dwell: give the bond's period")
+    reach = np.minimum(stable - form[:, FORMATION_COLUMNS["collision_spacing"]],
+                       form[:, FORMATION_COLUMNS["separation_spacing"]] - stable)
+    # The events' spacing g f_up / U0 and its rate; the open leader has no bond (a ring's first flyer
+    # follows the last across the length).
+    per_length = flyer[:, :, FLYER_COLUMNS["omega"]] / (2 * math.pi) / form[:, [FORMATION_COLUMNS["reference_speed"]]]
+    up = np.roll(np.arange(x.shape[1]), 1)
+    gap = x[:, up] - x
+    gap[:, 0] += form[:, FORMATION_COLUMNS["length"]]
+    bonds = slice(0, None) if np.all(form[:, FORMATION_COLUMNS["cyclic"]] > 0.5) else slice(1, None)
+    d = (gap * per_length[:, up] - stable[:, None])[:, bonds]
+    v = ((u[:, up] - u) * per_length[:, up])[:, bonds]
+    amplitude = np.hypot(d, v * period[:, None] / (2 * math.pi)) / reach[:, None]
+    return amplitude.max(axis=1) if amplitude.shape[1] else np.zeros(e)
 
 
 def _assign(births, rows, copies):
