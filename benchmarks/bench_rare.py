@@ -44,11 +44,16 @@ def main():
     ap.add_argument("--t-end", type=float, default=20.0)
     ap.add_argument("--brute", type=int, default=100_000)
     ap.add_argument("--repeats", type=int, default=20)
-    ap.add_argument("--n", type=int, default=100)
+    ap.add_argument("--n", type=int, default=None, help="a group's size (default 100 splitting, 300 resampling)")
     ap.add_argument("--groups", type=int, default=10)
     ap.add_argument("--keep", type=float, default=0.5)
+    ap.add_argument("--method", choices=("splitting", "resampling"), default="resampling")
+    ap.add_argument("--tilt", type=float, default=9.0, help="resampling's tilt")
+    ap.add_argument("--every", type=float, default=0.3, help="resampling's interval (periods)")
     ap.add_argument("--seed", type=int, default=0, help="offset of every seed (brute force's and the repeats')")
     args = ap.parse_args()
+    if args.n is None:
+        args.n = 100 if args.method == "splitting" else 300
     case = dict(n_flyers=2, dt=0.02, spacing=1.0 + 1.0 / 6.0, separation_spacing=2.0, stall_speed=-math.inf,
                 m_star=0.16, re_f=1500.0, a_star=0.375, forcing=(fl.Gust("all", args.intensity, 1.0),))
     t0 = time.perf_counter()
@@ -61,8 +66,12 @@ def main():
     print(f"brute force: {k} of {args.brute} failed: P = {p:.3e} (95 % {low:.3e} - {high:.3e}), "
           f"SE {p_se:.2e}, {time.perf_counter() - t0:.1f} s")
     t0 = time.perf_counter()
-    runs = [rare.splitting(t_end=args.t_end, n=args.n, groups=args.groups, keep=args.keep,
-                           seed=1000 + r + 100 * args.seed, **case) for r in range(args.repeats)]
+    if args.method == "splitting":
+        runs = [rare.splitting(t_end=args.t_end, n=args.n, groups=args.groups, keep=args.keep,
+                               seed=1000 + r + 100 * args.seed, **case) for r in range(args.repeats)]
+    else:
+        runs = [rare.resampling(t_end=args.t_end, n=args.n, groups=args.groups, tilt=args.tilt, every=args.every,
+                                seed=1000 + r + 100 * args.seed, **case) for r in range(args.repeats)]
     est = np.array([r.probability for r in runs])
     se = np.array([r.standard_error for r in runs])
     cost = np.mean([r.cost_formation_runs for r in runs])
@@ -70,7 +79,7 @@ def main():
     combined = math.sqrt(spread**2 / args.repeats + p_se**2)
     rel = spread / est.mean()
     brute_cost = (1 - est.mean()) / (est.mean() * rel**2)     # formation-runs for the same relative error
-    print(f"splitting: {args.repeats} repeats of n = {args.n} x {args.groups} groups, "
+    print(f"{args.method}: {args.repeats} repeats of n = {args.n} x {args.groups} groups, "
           f"{time.perf_counter() - t0:.1f} s")
     print(f"  mean {est.mean():.3e}, spread {spread:.2e}, mean reported SE {np.sqrt(np.mean(se**2)):.2e}")
     print(f"  |mean - brute| = {abs(est.mean() - p):.2e} vs 2 combined SE {2 * combined:.2e}: "
@@ -78,7 +87,8 @@ def main():
     print(f"  spread / reported SE = {spread / np.sqrt(np.mean(se**2)):.2f} (within 1.5 of 1 passes)")
     print(f"  cost {cost:.0f} formation-runs an estimate at relative error {rel:.2f}; brute force at that "
           f"error: {brute_cost:.0f} (speed-up {brute_cost / cost:.2f}x)")
-    print(f"  levels of the first group: {np.round(runs[0].levels[0], 3)}")
+    if args.method == "splitting":
+        print(f"  levels of the first group: {np.round(runs[0].levels[0], 3)}")
 
 
 if __name__ == "__main__":

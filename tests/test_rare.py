@@ -1,4 +1,4 @@
-"""Splitting against brute force on a case brute force affords (P(failure) ~ 2e-2)."""
+"""Splitting and resampling against brute force on a case brute force affords (P(failure) ~ 2e-2)."""
 
 import math
 
@@ -15,23 +15,59 @@ T = 20.0
 REPEATS = 12
 
 
-def test_splitting_agrees_with_brute_force_and_its_error_with_the_repeats():
-    runs = [rare.splitting(t_end=T, n=100, groups=8, keep=0.5, seed=100 + r, **CASE) for r in range(REPEATS)]
+@pytest.fixture(scope="module")
+def brute():
+    """P(failure) of CASE by brute force, with its standard error (30,000 formations)."""
+    n_brute = 30_000
+    res = fl.simulate(t_end=T, seed=np.arange(10**6, 10**6 + n_brute), save_every=None, **CASE)
+    p = res.failed.mean()
+    assert 0.01 < p < 0.03 and not res.invalid.any()
+    return p, math.sqrt(p * (1 - p) / n_brute)
+
+
+def _agrees(runs, brute):
+    """The repeats' mean within 2 combined standard errors of brute force; their spread the reported error's."""
+    p, p_se = brute
     estimates = np.array([r.probability for r in runs])
     errors = np.array([r.standard_error for r in runs])
-    n_brute = 30_000
-    brute = fl.simulate(t_end=T, seed=np.arange(10**6, 10**6 + n_brute), save_every=None, **CASE)
-    p = brute.failed.mean()
-    p_se = math.sqrt(p * (1 - p) / n_brute)
-    assert 0.01 < p < 0.03 and not brute.invalid.any()
     spread = np.std(estimates, ddof=1)
-    combined = math.sqrt(spread**2 / REPEATS + p_se**2)
+    combined = math.sqrt(spread**2 / len(runs) + p_se**2)
     assert abs(estimates.mean() - p) < 2 * combined
     # The reported standard error is the repeats' spread, within a factor of 1.5.
     assert 1 / 1.5 < spread / math.sqrt(np.mean(errors**2)) < 1.5
+
+
+def test_splitting_agrees_with_brute_force_and_its_error_with_the_repeats(brute):
+    runs = [rare.splitting(t_end=T, n=100, groups=8, keep=0.5, seed=100 + r, **CASE) for r in range(REPEATS)]
+    _agrees(runs, brute)
     for r in runs:
         assert 0 < r.cost_formation_runs and r.cost_flyer_steps == pytest.approx(r.cost_formation_runs * 2 * T / 0.02)
         assert all(np.all(np.diff(levels) > 0) and np.all(np.isfinite(levels)) for levels in r.levels)
+
+
+def test_resampling_agrees_with_brute_force_and_its_error_with_the_repeats(brute):
+    runs = [rare.resampling(t_end=T, n=300, groups=8, tilt=6.0, every=1.0, seed=200 + r, **CASE)
+            for r in range(REPEATS)]
+    _agrees(runs, brute)
+    for r in runs:
+        # Every formation runs the horizon at most once; the failures leave early.
+        assert 0 < r.cost_formation_runs <= 300 * 8
+        assert r.cost_flyer_steps == pytest.approx(r.cost_formation_runs * 2 * T / 0.02)
+        assert all(np.allclose(times, np.arange(1.0, T)) for times in r.levels)
+
+
+def test_the_amplitude_is_the_bond_spacing_and_its_rate_read_off_the_state():
+    res = fl.simulate(t_end=3.0, seed=np.arange(50), save_every=0.02, stop_at_score=np.inf, keep_state=True, **CASE)
+    # The spacing from the saved trajectory (the events' wavelength: U0 of the lattice, f = 1), its rate
+    # by the second-order one-sided difference of the last three saved positions.
+    u0 = res.state.problem["form"][:, fl.params.FORMATION_COLUMNS["reference_speed"]]
+    s = (res.X[:, :, 0] - res.X[:, :, 1]) / u0[:, None]
+    rate = (3 * s[:, -1] - 4 * s[:, -2] + s[:, -3]) / (2 * 0.02)
+    period = fl.params._bond_period(*(np.array([v]) for v in (0.16, 1500.0, 0.375, 1.0, 10.0, np.inf)))[0]
+    by_hand = np.hypot(s[:, -1] - CASE["spacing"], rate * period / (2 * math.pi)) / (2.0 - CASE["spacing"])
+    assert np.allclose(rare._amplitude(res.state, None), by_hand, rtol=0.02, atol=0.02)
+    # Without the rate the amplitude would read low by more than that.
+    assert np.max(by_hand - np.abs(s[:, -1] - CASE["spacing"]) / (2.0 - CASE["spacing"])) > 0.05
 
 
 def test_splitting_is_reproducible_from_its_seed():
@@ -41,6 +77,9 @@ def test_splitting_is_reproducible_from_its_seed():
     assert np.array_equal(a.group_estimates, b.group_estimates) and a.cost_flyer_steps == b.cost_flyer_steps
     assert [list(v) for v in a.levels] == [list(v) for v in b.levels]
     assert [list(v) for v in a.levels] != [list(v) for v in c.levels]
+    a = rare.resampling(t_end=5.0, n=20, groups=2, tilt=8.0, seed=3, **CASE)
+    b = rare.resampling(t_end=5.0, n=20, groups=2, tilt=8.0, seed=3, **CASE)
+    assert np.array_equal(a.group_estimates, b.group_estimates) and a.cost_flyer_steps == b.cost_flyer_steps
 
 
 @pytest.mark.parametrize("kw,pattern", [
@@ -54,3 +93,15 @@ def test_splitting_is_reproducible_from_its_seed():
 def test_bad_arguments_are_refused(kw, pattern):
     with pytest.raises(ValueError, match=pattern):
         rare.splitting(t_end=1.0, **{**CASE, **kw})
+
+
+@pytest.mark.parametrize("kw,pattern", [
+    (dict(n=5), r"^n=5 is not allowed: it must be an integer >= 10"),
+    (dict(tilt=-1.0), r"^tilt=-1.0 is not allowed: it must be a number >= 0"),
+    (dict(every=0.03), r"^every=0.03 is not allowed: a positive multiple of dt=0.02"),
+    (dict(bond_period=0.0), r"^bond_period=0.0 is not allowed: None or a positive finite number"),
+    (dict(keep_state=True), r"^keep_state=True is not allowed: resampling sets it"),
+])
+def test_bad_resampling_arguments_are_refused(kw, pattern):
+    with pytest.raises(ValueError, match=pattern):
+        rare.resampling(t_end=1.0, **{**CASE, **kw})
