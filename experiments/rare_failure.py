@@ -6,22 +6,53 @@ Setup
     separation, S > 2, in stop mode; no stall: see :mod:`experiments._large_common`).
     Every flyer feels its own gust, ``fl.Gust("all", intensity, CORRELATION)``.
     For each group size N and intensity, ``REPEATS`` independent
-    ``fl.rare.splitting`` estimates of P(failure before T_END), each from its
-    own seed.
+    ``fl.rare.resampling`` estimates of P(failure before T_END), each from its
+    own seed: groups of formations resampled every ``EVERY`` periods in
+    proportion to exp(tilt x the growth of their largest bond amplitude), the
+    failures banked as they happen (flonon_ti.rare).
 
 Reported
     P (the mean of the repeats), its relative error (the repeats' spread over
     their mean: the error of one estimate), the cost of one estimate in
     formation-runs of the whole horizon, and the speed-up over brute force at
-    the same relative error, (1 - P) / (P rel^2) formation-runs.
+    the same relative error, (1 - P) / (P rel^2) formation-runs over the cost.
+
+Why not ``fl.rare.splitting``
+    Adaptive multilevel splitting on the score (the spacing's running maximum)
+    did not reach below about 1e-5: measured on a pair at 0.09 F0 (n = 100), a
+    group's 100 trajectories descended from 2 ancestors by level 13 and from one
+    by level 15; copies of one branch point then all reached the same maximum
+    (the spacing near its turning point, the gust force continuous: the next
+    steps are nearly deterministic), the levels crept up by 1e-4 and the group
+    went extinct with all 50 survivors tied at 0.73246.  Four groups of 400 at
+    the same intensity: three extinct.  The spacing alone says nothing of the
+    bond's speed, so copies made at the first crossing of a level are already
+    past their peak.  The resampling's amplitude counts the speed.
 
 Where the paper is silent
-    The horizon (t_end periods) and the intensities are ours, from brute-force
-    probes at 4,000 formations (N = 2: 2.5e-4 at 0.1 F0, 1.6e-2 at 0.13; N = 4:
-    7.5e-4 at 0.045, 2e-2 at 0.06; N = 6: 0.23 at 0.02) and single splitting
-    estimates (N = 6 at 0.012: 4e-2 and 6.5e-2).  They do not reach 10^-6: on
-    this score the splitting degrades below about 10^-5 (see INTENSITIES).  The
-    full size has not been run yet.
+    The horizon, the intensities and the tilts are ours.  Brute force for a pair
+    (2 x 10^5 formations): 5.1e-4 +- 0.5e-4 at 0.10 F0 (102 failures, all
+    collisions); N = 4: 2e-3 at 0.05 F0 (16 of 8,000, all collisions of the last
+    flyer); earlier probes of 4,000: N = 4 7.5e-4 at 0.045, N = 6 0.23 at 0.02.
+
+What was run (2026-12-24, the shared 2-core machine at load 6-8)
+    Quick size (a pair at 0.10 F0, 3 repeats of 4 groups of 100): 59 s.
+    The full size (3 sizes x 3 intensities x 10 repeats of 10 groups of 2,000,
+    about 20,000 formation-runs and 4-5 min each at that load: about 7 hours)
+    has not been run in one piece.  By hand, at the full settings (n = 2,000,
+    10 groups, EVERY = 0.3), a pair:
+      0.10 F0, tilt 11 (n = 1,000): 5.4e-4 +- 0.7e-4 (brute force 5.1e-4 +- 0.5e-4).
+      0.08 F0, tilt 23, 4 repeats: 6.3e-7, 2.2e-6, 2.1e-6, 1.5e-6: mean 1.6e-6,
+        relative error of one estimate 0.45 (of the mean of 4: 0.22), 19,500
+        formation-runs each; brute force at 0.45 needs 3.1e6 (about 160 times).
+      0.075 F0, tilt 25, 10 repeats: see RUNS_0075.
+    N = 4 and N = 6 have not been run with resampling: their TILTS are guesses.
+    The issue's target, relative error 0.3 of one estimate at or below 1e-6
+    within 1e5 formation-runs, is not met: at 0.08 F0 one estimate of 19,500
+    formation-runs reads 0.45, and its groups spread by a factor 10-100 (the
+    weights' product over 66 resamplings; halving the interval from 1.0 to
+    0.3 halved the spread at 0.10 F0, so a shorter interval or larger groups
+    are the next things to try).
 """
 
 from __future__ import annotations
@@ -36,26 +67,29 @@ from . import _common
 from . import _large_common as L
 
 NAME = "rare_failure"
-FIGURE = "beyond the paper (rare failures under gusts, by splitting)"
+FIGURE = "beyond the paper (rare failures under gusts, by resampling)"
 
 # Parameter block.  The intensities (F0) of each size: longer groups break at much weaker gusts
-# (N = 6 fails in a fifth of 20-period runs at 0.02 F0, a pair in one of 4,000 at 0.1 F0).
-# Below P ~ 1e-5 the splitting on this score degrades: a pair at 0.1 F0 (brute force 2.5e-4) takes
-# 50-75 levels and two estimates read 1.3e-4 +- 0.7e-4 and 2.3e-4 +- 2.2e-4; at 0.08 F0 three estimates
-# went extinct twice (0) and once read 6e-18, so the table stops at 0.1 F0 for a pair.
-INTENSITIES = {2: (0.1, 0.11, 0.12), 4: (0.04, 0.045, 0.05), 6: (0.008, 0.012, 0.016)}
-FULL = dict(sizes=(2, 4, 6), levels=(0, 1, 2), repeats=10, n=100, groups=10, t_end=20.0, dt=0.02)
-QUICK = dict(sizes=(2, 4), levels=(1, 2), repeats=3, n=50, groups=4, t_end=20.0, dt=0.02)
+# (N = 6 fails in a fifth of 20-period runs at 0.02 F0, a pair in one of 2,000 at 0.1 F0).
+INTENSITIES = {2: (0.075, 0.08, 0.10), 4: (0.04, 0.045, 0.05), 6: (0.008, 0.012, 0.016)}
+# The tilt of each (size, intensity), about 1.5 ln(1 / P) where probed (a pair: 11 at 5e-4, 23 at
+# 1.6e-6); it sets only the variance, never the mean.  The N = 4 and N = 6 tilts are guesses by the
+# same rule from brute-force probes (N = 4: 2e-3 at 0.05 F0, 16 of 8,000, all collisions of the last
+# flyer); one N = 4 probe at 0.045 with tilt 18 (4 groups of 500) read 1.1e-3 +- 0.9e-3, its groups
+# filled with failures early: too strong there.
+TILTS = {2: (25.0, 23.0, 11.0), 4: (16.0, 14.0, 12.0), 6: (9.0, 6.0, 4.0)}
+FULL = dict(sizes=(2, 4, 6), levels=(0, 1, 2), repeats=10, n=2000, groups=10, t_end=20.0, dt=0.02)
+QUICK = dict(sizes=(2,), levels=(2,), repeats=3, n=100, groups=4, t_end=20.0, dt=0.02)
 SMOKE = dict(sizes=(2,), levels=(2,), repeats=2, n=20, groups=2, t_end=10.0, dt=0.02)
 CORRELATION = 1.0      # periods
-KEEP = 0.5             # the fraction kept at each level (0.2 read low against brute force: flonon_ti.rare)
+EVERY = 0.3            # periods between resamplings (0.3 halved the groups' spread of 1.0 at 0.1 F0)
 
 
-def estimate(n_flyers, intensity, p, seed):
-    """One splitting estimate (flonon_ti.rare.SplittingResult)."""
-    return rare.splitting(t_end=p["t_end"], n=p["n"], groups=p["groups"], keep=KEEP, seed=seed,
-                          n_flyers=n_flyers, dt=p["dt"], spacing=L.LATTICE,
-                          forcing=(_gust(intensity),), **L.FAILURE_BASE, **L.EVENTS)
+def estimate(n_flyers, level, p, seed):
+    """One resampling estimate (flonon_ti.rare.SplittingResult) at INTENSITIES[n_flyers][level]."""
+    return rare.resampling(t_end=p["t_end"], n=p["n"], groups=p["groups"], tilt=TILTS[n_flyers][level],
+                           every=EVERY, seed=seed, n_flyers=n_flyers, dt=p["dt"], spacing=L.LATTICE,
+                           forcing=(_gust(INTENSITIES[n_flyers][level]),), **L.FAILURE_BASE, **L.EVENTS)
 
 
 def _gust(intensity):
@@ -71,22 +105,25 @@ def run(path, quick=False, smoke=False):
     shape = (sizes.size, intensities.shape[1], p["repeats"])
     est, se, cost = np.zeros(shape), np.zeros(shape), np.zeros(shape)
     for i, n_flyers in enumerate(sizes):
-        for k, intensity in enumerate(intensities[i]):
+        for k, level in enumerate(p["levels"]):
             for r in range(p["repeats"]):
-                out = estimate(int(n_flyers), float(intensity), p, seed=10_000 * i + 100 * k + r)
+                out = estimate(int(n_flyers), level, p, seed=10_000 * int(n_flyers) + 100 * level + r)
                 est[i, k, r], se[i, k, r], cost[i, k, r] = out.probability, out.standard_error, \
                     out.cost_formation_runs
-    params = dict(p, intensities={str(k): v for k, v in INTENSITIES.items()}, base=L.FAILURE_BASE, correlation=CORRELATION, keep=KEEP, flyers="all", spacing=L.LATTICE,
+    params = dict(p, intensities={str(k): v for k, v in INTENSITIES.items()},
+                  tilts={str(k): v for k, v in TILTS.items()}, every=EVERY, method="resampling",
+                  base=L.FAILURE_BASE, correlation=CORRELATION, flyers="all", spacing=L.LATTICE,
                   c_t=L.C_T, c_d=L.C_D, tau="inf", geometry="open", on_collision="stop", **L.EVENTS)
     dims = "size, intensity, repeat"
     with _common.output_file(path, experiment=NAME, figure=FIGURE, quick=quick or smoke, smoke=smoke,
                              parameters=params, runtime_s=clock.elapsed, units=L.DIMENSIONLESS_UNITS,
                              description="Splitting estimates of the probability that an open group fails "
-                                         "within t_end under Ornstein-Uhlenbeck gusts on every flyer.") as f:
+                                         "within t_end under Ornstein-Uhlenbeck gusts on every flyer "
+                                         "(fl.rare.resampling).") as f:
         L.put(f, "sizes", sizes, "flyers", "group size N", "size")
         L.put(f, "intensities", intensities, "F0", "gust intensity (stationary standard deviation) of each size",
               "size, intensity")
-        L.put(f, "estimate", est, "", "P(failure before t_end), one splitting estimate", dims)
+        L.put(f, "estimate", est, "", "P(failure before t_end), one resampling estimate", dims)
         L.put(f, "standard_error", se, "", "the estimate's own standard error (independent groups)", dims)
         L.put(f, "cost", cost, "formation-runs", "cost of the estimate in runs of one formation to t_end", dims)
 
@@ -134,7 +171,7 @@ def plot(h5_path, png_path):
     ax.set_xlabel("gust intensity [F0]")
     ax.set_ylabel("P(failure before t_end)")
     ax.legend(fontsize=8)
-    L.save_figure(fig, png_path, title="Rare failures by splitting (error bars: the mean's)")
+    L.save_figure(fig, png_path, title="Rare failures by resampling (error bars: the mean's)")
 
 
 if __name__ == "__main__":
