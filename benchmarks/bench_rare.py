@@ -1,31 +1,36 @@
-"""Splitting against brute force where brute force still reaches: P(failure) ~ 10^-3.
+"""Resampling and splitting against brute force where brute force still reaches: P(failure) ~ 10^-3.
 
 A pair at the Fig. 15 baseline (M* = 0.16, Re_f = 1500, A* = 0.375) on its
 lattice site S* = 7/6, separation at S = 2, no stall, a Gust on both flyers
 (``--intensity`` F0, correlation 1 period), ``--t-end`` periods at dt = 0.02.
-Brute force: ``--brute`` formations, P with its Wilson interval.  Splitting:
-``--repeats`` independent ``fl.rare.splitting`` estimates (``--n`` trajectories
-a group, ``--groups`` groups, ``--keep`` kept a level); it prints their mean, their spread,
-the mean reported standard error, whether the mean agrees with brute force
-within 2 combined standard errors, the spread over the reported error (within
-1.5 of 1 passes), and the cost in formation-runs with the speed-up over brute
-force at the same relative error.
+Brute force: ``--brute`` formations, P with its Wilson interval.  Then ``--repeats``
+independent estimates by ``--method``: ``resampling`` (default; ``fl.rare.resampling``,
+``--n`` formations a group, ``--groups`` groups, ``--tilt``, resampled ``--every``
+periods) or ``splitting`` (``fl.rare.splitting``, ``--n`` trajectories a group, ``--keep``
+kept a level).  It prints their mean, their spread, the mean reported standard error,
+whether the mean agrees with brute force within 2 combined standard errors, the spread
+over the reported error (within 1.5 of 1 passes), and the cost in formation-runs with the
+speed-up over brute force at the same relative error.
 
     python benchmarks/bench_rare.py [--intensity 0.11] [--repeats 20]
 
-Latest figures (2026-12-24, 2 busy cores, defaults: intensity 0.11 F0, 20 periods,
-keep 0.5, 20 repeats of n = 100 x 10 groups, about 75 s each):
+Latest figures (2026-12-24, 2 busy cores):
 
-  --seed 0: brute force 244 of 10^5 (P = 2.44e-3, 95 % 2.15e-3 - 2.77e-3); splitting
-            mean 1.92e-3, spread 0.86e-3, reported SE 1.03e-3 (ratio 0.83); 2.09
-            combined SE low (fails the 2-SE test narrowly).
+  resampling, defaults (0.11 F0, 20 periods, tilt 9, every 0.3, 20 repeats of n = 300 x
+  10 groups; 700 s for the 20), ``python benchmarks/bench_rare.py``:
+            brute force 244 of 10^5 (P = 2.44e-3, 95 % 2.15e-3 - 2.77e-3); resampling
+            mean 2.29e-3, spread 0.55e-3, reported SE 0.51e-3 (ratio 1.08); 0.74
+            combined SE low (agrees).  One estimate costs 2,961 formation-runs at
+            relative error 0.24; brute force at that error 7,628 (2.6x).
+  splitting (``--method splitting``, keep 0.5, n = 100 x 10 groups):
+  --seed 0: brute force as above; splitting mean 1.92e-3, spread 0.86e-3, reported SE
+            1.03e-3 (ratio 0.83); 2.09 combined SE low (fails the 2-SE test narrowly).
   --seed 7: brute force 207 of 10^5 (P = 2.07e-3, 1.81e-3 - 2.37e-3); splitting
             mean 2.31e-3, spread 1.06e-3, reported SE 1.17e-3 (ratio 0.91); 1.0
             combined SE high (agrees).
-  Pooled: brute force 451 of 2 x 10^5 = 2.26e-3, splitting 2.12e-3.  One estimate
-  costs about 5,000 formation-runs at relative error 0.45, 0.43-0.49x brute
-  force's cost at that error: at 10^-3 this score buys nothing yet.
-  (keep 0.2, --seed 0: mean 1.83e-3, ratio 1.14, 2.08 SE low.)
+  One splitting estimate costs about 5,000 formation-runs at relative error 0.45,
+  0.43-0.49x brute force's cost at that error.  (keep 0.2, --seed 0: mean 1.83e-3,
+  ratio 1.14, 2.08 SE low.)
 """
 
 import argparse
