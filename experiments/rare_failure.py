@@ -38,18 +38,22 @@ Where the paper is silent
 What was run (2026-12-24, the shared 2-core machine at load 6-8)
     Quick size (a pair at 0.10 F0, 3 repeats of 4 groups of 100): 59 s.
     The full size (3 sizes x 3 intensities x 10 repeats of 10 groups of 2,000,
-    about 20,000 formation-runs and 4-5 min each at that load: about 7 hours)
+    about 20,000 formation-runs and 1-5 min each with the load: 7 hours or more)
     has not been run in one piece.  By hand, at the full settings (n = 2,000,
     10 groups, EVERY = 0.3), a pair:
       0.10 F0, tilt 11 (n = 1,000): 5.4e-4 +- 0.7e-4 (brute force 5.1e-4 +- 0.5e-4).
       0.08 F0, tilt 23, 4 repeats: 6.3e-7, 2.2e-6, 2.1e-6, 1.5e-6: mean 1.6e-6,
         relative error of one estimate 0.45 (of the mean of 4: 0.22), 19,500
         formation-runs each; brute force at 0.45 needs 3.1e6 (about 160 times).
-      0.075 F0, tilt 25, 10 repeats: see RUNS_0075.
+      0.075 F0, tilt 25, 10 repeats: 7.6e-8, 6.4e-7, 6.8e-7, 5.0e-7, 7.4e-8,
+        1.2e-6, 1.3e-7, 4.9e-7, 7.5e-7, 2.6e-6: mean 7.1e-7, relative error of
+        one estimate 1.04 (of the mean 0.33), spread / reported SE 0.83, 18,400
+        formation-runs each (1.8e5 for the 10); brute force at 1.04 needs
+        1.3e6 formation-runs (70 times one estimate's).
     N = 4 and N = 6 have not been run with resampling: their TILTS are guesses.
-    The issue's target, relative error 0.3 of one estimate at or below 1e-6
-    within 1e5 formation-runs, is not met: at 0.08 F0 one estimate of 19,500
-    formation-runs reads 0.45, and its groups spread by a factor 10-100 (the
+    The issue's target, relative error 0.3 at or below 1e-6 within 1e5
+    formation-runs, is not met: at 0.075 F0 the mean of 10 reaches 0.33 for
+    1.8e5 formation-runs, one estimate 1.04; the groups spread by a factor 10-100 (the
     weights' product over 66 resamplings; halving the interval from 1.0 to
     0.3 halved the spread at 0.10 F0, so a shorter interval or larger groups
     are the next things to try).
