@@ -280,6 +280,7 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, bond_period=No
     tilt : float
         The weight's exponent per unit of amplitude (>= 0; 0 is brute force).  Too weak and the
         groups seldom fail; too strong and the failures fill the groups early and their weights spread.
+        About 1.5 ln(1 / P) served a gusted pair: 9 at 2.4e-3, 11 at 5e-4, 23 at 1.6e-6, 25 at 7e-7.
     every : float
         The time between resamplings, in the call's time unit (a positive multiple of dt).
     bond_period : float or None
