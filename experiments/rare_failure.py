@@ -7,7 +7,7 @@ Setup
     Every flyer feels its own gust, ``fl.Gust("all", intensity, CORRELATION)``.
     For each group size N and intensity, ``REPEATS`` independent
     ``fl.rare.resampling`` estimates of P(failure before T_END), each from its
-    own seed: groups of formations resampled every ``EVERY`` periods in
+    own seed: groups of formations resampled every ``every`` periods in
     proportion to exp(tilt x the growth of their largest bond amplitude), the
     failures banked as they happen (flonon_ti.rare).
 
@@ -38,9 +38,10 @@ Where the paper is silent
 What was run (2026-12-24, the shared 2-core machine at load 6-8)
     Quick size (a pair at 0.10 F0, 3 repeats of 4 groups of 100): 59 s.
     The full size (3 sizes x 3 intensities x 10 repeats of 10 groups of 2,000,
-    about 20,000 formation-runs and 1-5 min each with the load: 7 hours or more)
+    about 20,000 formation-runs and 4 min each for a pair at load 5, more for
+    N = 4, 6: 6 hours or more)
     has not been run in one piece.  By hand, at the full settings (n = 2,000,
-    10 groups, EVERY = 0.3), a pair:
+    10 groups) but resampling every 0.3 period unless said, a pair:
       0.10 F0, tilt 11 (n = 1,000): 5.4e-4 +- 0.7e-4 (brute force 5.1e-4 +- 0.5e-4).
       0.08 F0, tilt 23, 4 repeats: 6.3e-7, 2.2e-6, 2.1e-6, 1.5e-6: mean 1.6e-6,
         relative error of one estimate 0.45 (of the mean of 4: 0.22), 19,500
@@ -50,13 +51,22 @@ What was run (2026-12-24, the shared 2-core machine at load 6-8)
         one estimate 1.04 (of the mean 0.33), spread / reported SE 0.83, 18,400
         formation-runs each (1.8e5 for the 10); brute force at 1.04 needs
         1.3e6 formation-runs (70 times one estimate's).
+      0.075 F0, tilt 25, every 0.1 (the full size's), 10 repeats: 7.2e-8,
+        6.1e-7, 1.3e-7, 2.6e-7, 1.2e-7, 2.1e-7, 3.8e-7, 1.3e-7, 2.2e-7, 9.2e-8:
+        mean 2.2e-7, relative error of one estimate 0.74 (of the mean 0.23),
+        spread / reported SE 1.13, 19,800 formation-runs each (2.0e5 for the
+        10); brute force at 0.74 needs 8.3e6 (about 420 times one estimate's).
+      The two means at 0.075 F0 differ by 2.0 combined SE (7.1e-7 +- 2.3e-7,
+      2.2e-7 +- 0.5e-7): the estimates are heavy-tailed (one large value moves
+      a mean of 10), so P there is known to within a factor of about 3.
     N = 4 and N = 6 have not been run with resampling: their TILTS are guesses.
     The issue's target, relative error 0.3 at or below 1e-6 within 1e5
-    formation-runs, is not met: at 0.075 F0 the mean of 10 reaches 0.33 for
-    1.8e5 formation-runs, one estimate 1.04; the groups spread by a factor 10-100 (the
-    weights' product over 66 resamplings; halving the interval from 1.0 to
-    0.3 halved the spread at 0.10 F0, so a shorter interval or larger groups
-    are the next things to try).
+    formation-runs, is not met: at 0.075 F0 the mean of 10 reaches 0.23 for
+    2.0e5 formation-runs, one estimate 0.74; a group's estimate spreads by a
+    factor 10-100 (the product of its 66-200 mean weights).  Every 0.3 period
+    instead of 1.0 halved that spread at 0.10 F0; every 0.1 instead of 0.3 cut
+    the groups without a failure at 0.075 F0 from 20 to 7 of 100.  Larger
+    groups, or an amplitude that also counts the gust force, come next.
 """
 
 from __future__ import annotations
@@ -82,17 +92,18 @@ INTENSITIES = {2: (0.075, 0.08, 0.10), 4: (0.04, 0.045, 0.05), 6: (0.008, 0.012,
 # flyer); one N = 4 probe at 0.045 with tilt 18 (4 groups of 500) read 1.1e-3 +- 0.9e-3, its groups
 # filled with failures early: too strong there.
 TILTS = {2: (25.0, 23.0, 11.0), 4: (16.0, 14.0, 12.0), 6: (9.0, 6.0, 4.0)}
-FULL = dict(sizes=(2, 4, 6), levels=(0, 1, 2), repeats=10, n=2000, groups=10, t_end=20.0, dt=0.02)
-QUICK = dict(sizes=(2,), levels=(2,), repeats=3, n=100, groups=4, t_end=20.0, dt=0.02)
-SMOKE = dict(sizes=(2,), levels=(2,), repeats=2, n=20, groups=2, t_end=10.0, dt=0.02)
+# every: periods between resamplings (at 0.075 F0, 0.1 left 7 of 100 groups without a failure and
+# 0.3 left 20; at 0.10 F0, 0.3 halved the groups' spread of 1.0); 0.1 costs three times the launches.
+FULL = dict(sizes=(2, 4, 6), levels=(0, 1, 2), repeats=10, n=2000, groups=10, t_end=20.0, dt=0.02, every=0.1)
+QUICK = dict(sizes=(2,), levels=(2,), repeats=3, n=100, groups=4, t_end=20.0, dt=0.02, every=0.3)
+SMOKE = dict(sizes=(2,), levels=(2,), repeats=2, n=20, groups=2, t_end=10.0, dt=0.02, every=0.3)
 CORRELATION = 1.0      # periods
-EVERY = 0.3            # periods between resamplings (0.3 halved the groups' spread of 1.0 at 0.1 F0)
 
 
 def estimate(n_flyers, level, p, seed):
     """One resampling estimate (flonon_ti.rare.SplittingResult) at INTENSITIES[n_flyers][level]."""
     return rare.resampling(t_end=p["t_end"], n=p["n"], groups=p["groups"], tilt=TILTS[n_flyers][level],
-                           every=EVERY, seed=seed, n_flyers=n_flyers, dt=p["dt"], spacing=L.LATTICE,
+                           every=p["every"], seed=seed, n_flyers=n_flyers, dt=p["dt"], spacing=L.LATTICE,
                            forcing=(_gust(INTENSITIES[n_flyers][level]),), **L.FAILURE_BASE, **L.EVENTS)
 
 
@@ -115,7 +126,7 @@ def run(path, quick=False, smoke=False):
                 est[i, k, r], se[i, k, r], cost[i, k, r] = out.probability, out.standard_error, \
                     out.cost_formation_runs
     params = dict(p, intensities={str(k): v for k, v in INTENSITIES.items()},
-                  tilts={str(k): v for k, v in TILTS.items()}, every=EVERY, method="resampling",
+                  tilts={str(k): v for k, v in TILTS.items()}, method="resampling",
                   base=L.FAILURE_BASE, correlation=CORRELATION, flyers="all", spacing=L.LATTICE,
                   c_t=L.C_T, c_d=L.C_D, tau="inf", geometry="open", on_collision="stop", **L.EVENTS)
     dims = "size, intensity, repeat"
