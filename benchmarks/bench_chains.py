@@ -8,17 +8,17 @@ flyer alive): the rate of a chain that broke would measure a shorter one, so
 a run that is not cohesive is flagged.
 
 For each N it prints the kernel that ``ensemble.lockstep_applies`` chooses,
-how the formations fall into groups of eight (``history.LANES``: whole groups
-run in lockstep, the ``E % 8`` left over run in the scalar code) and the
-groups per thread, then flyer-steps per second of the default path and of the
+how the formations fall into groups of eight (``history.LANES``; since
+2026-12-24 the ``E % 8`` left over fill a last, partial group, which runs in
+lockstep too; before, they ran in the scalar code) and the groups per thread, then flyer-steps per second of the default path and of the
 scalar kernel alone (``ensemble.LOCKSTEP = False``), the default path's
 flyer-steps per CPU second (the process's CPU time, summed over its threads:
 it hides a thread left idle by too few groups, and most of what other work on
 a shared machine takes from the wall-clock rate), and the ratio
 rate(N = 128) / rate(N = 5) of the same run (the issue's target: at least
 0.8).  One more row runs N = 128 on 80 formations (10,240 flyers, ten whole
-groups, nothing left over), to tell what the left-over formations cost from
-what the length of the chain costs.  The runs rotate and each keeps its
+groups, nothing left over), to tell what a partial group costs from what the
+length of the chain costs.  The runs rotate and each keeps its
 fastest of ``--repeats``, since the machine is shared.  Usage:
 
     python benchmarks/bench_chains.py [--flyers 10000] [--periods 10] [--repeats 5] [--method ab4]
@@ -101,7 +101,7 @@ def main():
     ensemble.LOCKSTEP = True
     load = os.getloadavg()[0]
 
-    head = (f"{'N':>4} {'formations':>10} {'flyers':>7} {'kernel':>9} {'groups':>6} {'left over':>9} "
+    head = (f"{'N':>4} {'formations':>10} {'flyers':>7} {'kernel':>9} {'groups':>6} {'in partial':>10} "
             f"{'groups/thread':>13} {'cohesive':>8} {'flyer-steps/s':>14} {'per CPU s':>10}")
     if not args.no_scalar:
         head += f" {'scalar alone':>13} {'default/scalar':>14}"
@@ -110,10 +110,10 @@ def main():
     for case in cases:
         n, e = case
         lockstep = ensemble.lockstep_applies(build_problem(kw(n, e)), ensemble.DEFAULT_PHYSICS)
-        groups, left = (e // LANES, e % LANES) if lockstep else (0, e)
+        groups, left = (-(-e // LANES), e % LANES) if lockstep else (0, e)   # (left: lanes of the partial group)
         for k in kernels:
             rate[case, k] = n * e * steps / best[case, k]
-        line = (f"{n:>4} {e:>10} {n * e:>7} {'lockstep' if lockstep else 'scalar':>9} {groups:>6} {left:>9} "
+        line = (f"{n:>4} {e:>10} {n * e:>7} {'lockstep' if lockstep else 'scalar':>9} {groups:>6} {left:>10} "
                 f"{groups / args.threads:>13.1f} {'yes' if all(cohesive[case, k] for k in kernels) else 'NO':>8} "
                 f"{rate[case, 'default']:>14.3g} {n * e * steps / best_cpu[case, 'default']:>10.3g}")
         if not args.no_scalar:
