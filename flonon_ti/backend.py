@@ -9,6 +9,7 @@ a test fixture, and :func:`ensure_initialized` calls it lazily with defaults.
 from __future__ import annotations
 
 import contextlib
+import functools
 import io
 import os
 
@@ -85,13 +86,6 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
         # the kernels a full-machine run compiled.  The pool is always the
         # machine's; thread_limit() caps the threads a launch uses.
         kwargs["cpu_max_num_threads"] = core_count()
-        # The stepping kernels map their work to threads themselves (one loop
-        # iteration a worker, stepper.advance); Taichi's own pass would hand
-        # each thread a block of at least 512 iterations, so that a loop over
-        # two workers ran on one thread.  (Taichi's offline cache key leaves
-        # this option out: a kernel cached with the pass on still runs
-        # correctly, with the old mapping.)
-        kwargs["make_cpu_multithreading_loop"] = False
     # Taichi prints "[Taichi] Starting on arch=..." to stdout, which a library
     # (and a CLI whose stdout is data) must not.
     with contextlib.redirect_stdout(io.StringIO()):
@@ -99,6 +93,30 @@ def init(arch: str = "cpu", threads: int | None = None, debug: bool = False) -> 
     _free_vector_ndarrays()
     _state["arch"] = key
     _state["generation"] += 1
+
+
+def maps_own_threads(kernel):
+    """``kernel``, compiled with Taichi's splitting of CPU loops into blocks off: it maps its work to threads itself.
+
+    The stepping kernels' parallel loop has one iteration a worker
+    (:func:`flonon_ti.stepper.advance`); Taichi's pass would hand each thread
+    a block of at least 512 iterations, so that a loop over two workers ran
+    on one thread.  Other kernels (the continuum's loops over cells) keep the
+    pass, which makes them about 25 % faster.  The option is read when a
+    kernel compiles, so it is set around every call; Taichi's offline cache
+    key leaves it out, which is safe because a kernel always compiles under
+    the same setting.
+    """
+    @functools.wraps(kernel)
+    def launch(*args, **kwargs):
+        config = ti.lang.impl.get_runtime().prog.config()
+        before = config.make_cpu_multithreading_loop
+        config.make_cpu_multithreading_loop = False
+        try:
+            return kernel(*args, **kwargs)
+        finally:
+            config.make_cpu_multithreading_loop = before
+    return launch
 
 
 def generation() -> int:

@@ -39,7 +39,7 @@ phase rate, which the knot holds already), one acceleration and the root
 interval.
 """
 
-from .backend import ti
+from .backend import maps_own_threads, ti
 from .history import (
     LANES, NEWTON_ITERATIONS, RESYNC_STEPS, ROTATION_LIMIT, halley_step, lane_f64, lane_i32, lane_row,
     newton_after_halley, ring_base, rotation_series, turn_by_step,
@@ -470,6 +470,7 @@ def step_group(arrays: ti.template(), g, first_step, n_steps, save_stride, metho
     return active, left_step, left_flyer
 
 
+@maps_own_threads
 @ti.kernel
 def advance_lockstep(state: ND_VEC3, hist: ND_LANES_F64, amp_hist: ND_F64_3, root_interval: ND_LANES_I32,
                      last_uncertified: ND_LANES_I32, slopes: ND_LANES_F64, form: ND_F64_2,

@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from . import outcomes
-from .backend import ti
+from .backend import maps_own_threads, ti
 from .forcing import EVERY_FLYER, EVERY_FOLLOWER, FORCING_KINDS, KIND_GUST
 from .history import (
     PASSAGE_AHEAD, PASSAGE_FOUND, PASSAGE_TOO_OLD, RESYNC_STEPS, certified_monotone, cos_sin_near, find_passage,
@@ -1096,6 +1096,7 @@ def kernel_arrays(hist, history_length, knot_lanes=1, **named) -> KernelArrays:
                         **named)
 
 
+@maps_own_threads
 @ti.kernel
 def advance(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_interval: ND_I32_1, last_uncertified: ND_I32_1,
             slopes: ti.types.ndarray(ndim=1), form: ND_F64_2, flyer: ND_FLYERS,
@@ -1111,7 +1112,7 @@ def advance(state: ND_VEC3, hist: ND_KNOTS, amp_hist: ND_F64_3, root_interval: N
     ``n_workers`` workers share the formations: worker w takes formation w,
     then the next one not taken (``next_item`` holds it, starting at
     ``n_workers``).  On the CPU a worker is a thread (``worker_block`` = 1:
-    one loop iteration a task; ``backend.init`` turns off Taichi's splitting
+    one loop iteration a task; ``backend.maps_own_threads`` turns off Taichi's splitting
     of a loop into 512-iteration blocks), so that any ensemble of at least
     ``n_workers`` formations uses every thread; on a GPU every formation is a
     worker of its own.
