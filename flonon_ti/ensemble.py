@@ -44,8 +44,13 @@ __all__ = ["run", "initial_state", "DEFAULT_PHYSICS", "FLYER_STEPS_PER_LAUNCH"]
 
 DEFAULT_PHYSICS = Physics()
 # Work per kernel launch: long enough to hide the launch, short enough for a
-# responsive progress bar and Ctrl-C.
+# responsive progress bar and Ctrl-C (a few tenths of a second).  The lockstep
+# kernel runs several times faster, and a launch as long as that reuses each
+# group's rings from its core's cache over more steps: 2,000 x 5 flyers over
+# 10,000 steps ran 1.15x (one thread) and 1.22x (two) faster in whole-run
+# launches than in launches of 400 steps.
 FLYER_STEPS_PER_LAUNCH = 4_000_000
+LOCKSTEP_LAUNCH_FACTOR = 8
 # The arrays read back after the last launch, in _gather's order.
 GATHERED = ("state", "status", "event_time", "flyer_kind", "flyer_time", "saves", "stats_out")
 
@@ -266,7 +271,8 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     if second > first_step:
         with _compile_notice(progress, (problem.method, id(physics), kernel)):
             launch(first_step, 1)
-    chunk = max(1, min(problem.n_steps, FLYER_STEPS_PER_LAUNCH // max(1, e * problem.n_flyers)))
+    per_launch = FLYER_STEPS_PER_LAUNCH * (LOCKSTEP_LAUNCH_FACTOR if kernel is advance_lockstep else 1)
+    chunk = max(1, min(problem.n_steps, per_launch // max(1, e * problem.n_flyers)))
     bar = _progress_bar(problem, progress)
     starts = list(range(second, problem.n_steps, chunk))
     lockstep_start = start_of(METHODS[problem.method])

@@ -180,6 +180,7 @@ def test_formation_is_the_same_with_one_thread_or_two_and_in_chunked_launches(mo
         one = fl.simulate(**kw)
     finally:
         fl.init("cpu")
+    monkeypatch.setattr(ensemble, "LOCKSTEP_LAUNCH_FACTOR", 1)
     monkeypatch.setattr(ensemble, "FLYER_STEPS_PER_LAUNCH", 24 * 3 * 37)    # launches of 37 steps
     chunked = fl.simulate(**kw)
     for other in (one, chunked):

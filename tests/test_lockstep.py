@@ -41,6 +41,7 @@ def spread(e, seed, width):
 @pytest.mark.parametrize("method", ["ab4", "abm6"])
 def test_steady_chains_equal_the_scalar_kernel_bit_for_bit(monkeypatch, method):
     # 2 whole groups and 5 formations left over, launched in short chunks.
+    monkeypatch.setattr(ensemble, "LOCKSTEP_LAUNCH_FACTOR", 1)
     monkeypatch.setattr(ensemble, "FLYER_STEPS_PER_LAUNCH", 20_000)
     scalar, lockstep = both_kernels(monkeypatch, method=method, n_flyers=5, t_end=30.0, dt=0.01, save_every=0.5,
                                     spacing=spread(2 * LANES + 5, 1, 0.01), m_star=0.16, re_f=1500.0, a_star=0.375)
@@ -69,6 +70,7 @@ def test_failing_chains_hand_over_and_equal_the_scalar_kernel(monkeypatch, metho
 def test_gusty_chains_equal_the_scalar_kernel_bit_for_bit(monkeypatch, method, flyers):
     # A Gust per formation (its flyers, intensities and t_on differ by lane; gusts strong enough
     # in some lanes to break the chain and hand it over), in short chunks, with 6 flyers (two blocks).
+    monkeypatch.setattr(ensemble, "LOCKSTEP_LAUNCH_FACTOR", 1)
     monkeypatch.setattr(ensemble, "FLYER_STEPS_PER_LAUNCH", 30_000)
     e = 2 * LANES + 3
     g = np.random.default_rng(8)

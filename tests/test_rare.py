@@ -7,6 +7,7 @@ import pytest
 
 import flonon_ti as fl
 from flonon_ti import rare
+from flonon_ti.tables import bond_period
 
 # A pair at the Fig. 15 baseline on its lattice site S* = 7/6, a gust on both flyers, 20 periods.
 CASE = dict(n_flyers=2, dt=0.02, spacing=1.0 + 1.0 / 6.0, separation_spacing=2.0, stall_speed=-math.inf,
@@ -63,7 +64,7 @@ def test_the_amplitude_is_the_bond_spacing_and_its_rate_read_off_the_state():
     u0 = res.state.problem["form"][:, fl.params.FORMATION_COLUMNS["reference_speed"]]
     s = (res.X[:, :, 0] - res.X[:, :, 1]) / u0[:, None]
     rate = (3 * s[:, -1] - 4 * s[:, -2] + s[:, -3]) / (2 * 0.02)
-    period = fl.params._bond_period(*(np.array([v]) for v in (0.16, 1500.0, 0.375, 1.0, 10.0, np.inf)))[0]
+    period = bond_period(*(np.array([v]) for v in (0.16, 1500.0, 0.375, 1.0, 10.0, np.inf)))[0]
     by_hand = np.hypot(s[:, -1] - CASE["spacing"], rate * period / (2 * math.pi)) / (2.0 - CASE["spacing"])
     assert np.allclose(rare._amplitude(res.state, None), by_hand, rtol=0.02, atol=0.02)
     # Without the rate the amplitude would read low by more than that.
