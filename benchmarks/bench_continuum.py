@@ -140,7 +140,6 @@ def newton_iterations(model, dt, kick, members=1000, flaps=10.0):
 def machine_peaks():
     """One core: (copy bandwidth, two-pass scale-and-add bandwidth) in bytes/s, and a compiled loop's flop rate."""
     import numpy as np
-    from flonon_ti.backend import ti
     n = 1 << 24
     a, b, c = (np.full(n, 1.0 + k) for k in range(3))
     copy = triad = np.inf

@@ -162,7 +162,6 @@ def main():
 
     import flonon_ti as fl
     from flonon_ti import ensemble
-    from flonon_ti.crosscheck import jitcdde_solve
     from flonon_ti.params import build_problem
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     from bench_physics import CopiedLaws
@@ -185,7 +184,6 @@ def main():
             kw.update(geometry="cyclic", length=ring_length(s0, u_star), tau=RING_TAU)
         return kw
 
-    times = np.arange(0.0, PERIODS + 0.5, 1.0)
     refs = {}
     for geometry in ("open", "ring"):
         refs[geometry] = _jitcdde_one((s0[0], REFERENCE_TOL, geometry))[1]

@@ -675,8 +675,6 @@ def _evaluate(coords, designs, base, n_flyers, realisations, seeds, ready, objec
     scores = _scores(ready, objective, options, res, designs.shape[0], realisations)
     if ready is None:
         return scores, None
-    from .result import Result  # noqa: F401  (rows of a Result, below)
-
     summaries = []
     for c in range(designs.shape[0]):
         rows = slice(c * realisations, (c + 1) * realisations)

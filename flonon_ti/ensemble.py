@@ -441,7 +441,7 @@ def _progress_bar(problem, progress):
 def _gather(problem, state, status, event_time, flyer_kind, flyer_time, saves, stats_out, n_windows,
             first_step=0) -> Result:
     """Convert device outputs to the call's units (saves and windows after ``first_step``, a continuation's start)."""
-    e, n = problem.n_formations, problem.n_flyers
+    n = problem.n_flyers
     if problem.save_stride and first_step:
         first_slot = -(-first_step // problem.save_stride)
         saves = saves[:, first_slot:]

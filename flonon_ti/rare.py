@@ -100,6 +100,19 @@ def _check(name, value, kind, low):
                          f">= {low}")
 
 
+def _check_common(method, kwargs, n, groups, seed):
+    """The arguments both estimators share: what they set themselves, stop mode, sizes and seed."""
+    for name in ("save_every", "stop_at_score", "keep_state", "start"):
+        if name in kwargs:
+            raise ValueError(f"{name}={kwargs[name]!r} is not allowed: {method} sets it")
+    if kwargs.get("on_collision", "stop") != "stop":
+        raise ValueError(f"on_collision={kwargs['on_collision']!r} is not allowed: {method} needs 'stop'")
+    _check("n", n, int, 10)
+    _check("groups", groups, int, 2)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed={seed!r} is not allowed: a non-negative integer")
+
+
 def splitting(*, t_end, n=200, groups=10, keep=0.5, seed=0, max_stages=100, **kwargs) -> SplittingResult:
     """Estimate the probability that a formation fails before ``t_end`` under the given random forcing.
 
@@ -130,18 +143,10 @@ def splitting(*, t_end, n=200, groups=10, keep=0.5, seed=0, max_stages=100, **kw
     from .api import simulate
     from .ensemble import initial_state
     from .params import build_problem
-    for name in ("save_every", "stop_at_score", "keep_state", "start"):
-        if name in kwargs:
-            raise ValueError(f"{name}={kwargs[name]!r} is not allowed: splitting sets it")
-    if kwargs.get("on_collision", "stop") != "stop":
-        raise ValueError(f"on_collision={kwargs['on_collision']!r} is not allowed: splitting needs 'stop'")
-    _check("n", n, int, 10)
-    _check("groups", groups, int, 2)
+    _check_common("splitting", kwargs, n, groups, seed)
     _check("max_stages", max_stages, int, 1)
     if not (isinstance(keep, (float, int, np.floating)) and 0.0 < keep < 1.0):
         raise ValueError(f"keep={keep!r} is not allowed: a fraction in (0, 1)")
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed={seed!r} is not allowed: a non-negative integer")
     n, groups = int(n), int(groups)
     rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
     run = dict(kwargs, t_end=t_end, save_every=None)
@@ -298,16 +303,8 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, bond_period=No
     from .api import simulate
     from .ensemble import initial_state
     from .params import build_problem
-    for name in ("save_every", "stop_at_score", "keep_state", "start"):
-        if name in kwargs:
-            raise ValueError(f"{name}={kwargs[name]!r} is not allowed: resampling sets it")
-    if kwargs.get("on_collision", "stop") != "stop":
-        raise ValueError(f"on_collision={kwargs['on_collision']!r} is not allowed: resampling needs 'stop'")
-    _check("n", n, int, 10)
-    _check("groups", groups, int, 2)
+    _check_common("resampling", kwargs, n, groups, seed)
     _check("tilt", tilt, float, 0.0)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed={seed!r} is not allowed: a non-negative integer")
     dt = float(kwargs.get("dt", 0.01))
     horizon_steps = int(round(t_end / dt))
     if isinstance(every, bool) or not isinstance(every, (int, float, np.integer, np.floating)) or not (

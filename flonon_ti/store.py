@@ -97,8 +97,6 @@ import functools
 import hashlib
 import json
 import os
-import re
-import shutil
 
 import h5py
 import numpy as np
