@@ -40,7 +40,7 @@ from .stepper import (
 )
 from .state import FINGERPRINT, State, _physics_name
 
-__all__ = ["run", "initial_state", "DEFAULT_PHYSICS", "FLYER_STEPS_PER_LAUNCH"]
+__all__ = ["run", "DeviceEnsemble", "initial_state", "DEFAULT_PHYSICS", "FLYER_STEPS_PER_LAUNCH"]
 
 DEFAULT_PHYSICS = Physics()
 # Work per kernel launch: long enough to hide the launch, short enough for a
@@ -227,85 +227,232 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
     caller) to continue from its step; the result then covers the saves after
     it.  ``keep_state``: the result carries the final State as ``state``.
     """
-    backend.ensure_initialized()
-    physics = DEFAULT_PHYSICS if physics is None else physics
-    if start is not None and problem.n_formations != start.n_formations:
-        problem = _repeat_rows(problem, start.n_formations)
-    if start is not None:
-        # The streams are the state's: the result records its seeds.
-        seeds = np.array(start.arrays["seed"], dtype=np.uint64)
-        problem = dataclasses.replace(problem, seed=seeds, per_formation={**problem.per_formation, "seed": seeds})
-    e = problem.n_formations
-    alloc = _Allocation()
-    # The score (stop_at_score) and formations resuming at steps of their own are the scalar kernel's.
-    together = start is None or np.all(start.steps == start.steps[0])
-    plain = together and bool(np.all(np.isnan(problem.score[:, 0])))
-    kernel = advance_lockstep if plain and lockstep_applies(problem, physics) else advance
-    lanes = LANES if kernel is advance_lockstep else 1
-    arrays = _device_arrays(problem, physics, alloc, lanes)
-    first_step = 0
-    if start is not None:
-        first_step = int(start.steps.min())
-        _restore(arrays, start, problem, lanes)
-    # Workers (stepper.advance): on the CPU one a thread, each taking items
-    # (formations, or the lockstep kernel's groups) from a shared counter, so
-    # every thread works while items remain; on a GPU one an item.
-    n_items = items_of(e) if kernel is advance_lockstep else e
-    on_cpu = backend.current_arch() == "cpu"
-    n_workers = max(1, min(backend.thread_limit(), n_items)) if on_cpu else n_items
-    worker_block = 1 if on_cpu else 0
-
-    # The lockstep kernel compiles its gust code only for a gusty run.
-    variant = dict(gusty=problem.gusty) if kernel is advance_lockstep else {}
-
-    def launch(first, steps):
-        arrays.next_item.fill(n_workers)
-        kernel(**arrays._asdict(), first_step=first, n_steps=steps, save_stride=problem.save_stride,
-               stats_stride=problem.stats_stride, truncate=int(problem.truncate), n_workers=n_workers,
-               history_length=problem.history_length,
-               method=METHODS[problem.method], physics=physics, worker_block=worker_block, **variant)
-
-    # The first launch is one step: it is the one that may compile, so the
-    # notice covers it and the bar's rate and ETA start after it.
-    second = min(first_step + 1, problem.n_steps)
-    if second > first_step:
-        with _compile_notice(progress, (problem.method, id(physics), kernel)):
-            launch(first_step, 1)
-    per_launch = FLYER_STEPS_PER_LAUNCH * (LOCKSTEP_LAUNCH_FACTOR if kernel is advance_lockstep else 1)
-    chunk = max(1, min(problem.n_steps, per_launch // max(1, e * problem.n_flyers)))
-    bar = _progress_bar(problem, progress)
-    starts = list(range(second, problem.n_steps, chunk))
-    lockstep_start = start_of(METHODS[problem.method])
-    if kernel is advance_lockstep and problem.n_steps > lockstep_start:
-        # The start is scalar code: a launch of its own, so the next one runs in lockstep.
-        starts = sorted({first for first in starts if first > lockstep_start}
-                        | {second} | ({lockstep_start} if lockstep_start > second else set()))
-    starts = [first for first in starts if first < problem.n_steps]
-    for first, end in zip(starts, starts[1:] + [problem.n_steps]):
-        steps = end - first
-        launch(first, steps)
-        if bar is not None:
-            bar.update(steps)
-    if bar is not None:
-        bar.close()
-    n_windows = problem.n_steps // problem.stats_stride if problem.stats_stride else 0
-    result = _gather(problem, *(getattr(arrays, name).to_numpy() for name in GATHERED), n_windows, first_step)
-    tracked = ~np.isnan(problem.score[:, 0])
-    result.max_score = np.where(tracked, arrays.score.to_numpy()[:, SC_MAX], np.nan)
+    ensemble = DeviceEnsemble(problem, physics, start)
+    ensemble.advance(ensemble.problem.n_steps, progress)
+    result = ensemble.result()
     if keep_state:
-        result.state = _capture(arrays, problem, physics, lanes)
-    alloc.give_back()
+        result.state = ensemble.capture()
+    ensemble.close()
     return result
 
 
-def _repeat_rows(problem: Problem, e: int) -> Problem:
-    """A one-formation ``problem`` made ``e`` formations (a continuation's scalar arguments)."""
-    rows = np.zeros(e, dtype=np.intp)
-    take = lambda a: a[rows] if isinstance(a, np.ndarray) and a.ndim and a.shape[0] == 1 else a  # noqa: E731
+class DeviceEnsemble:
+    """E formations held in device arrays between launches: advanced piece by piece, copied onto
+    each other in place, given new random streams.
+
+    :func:`run` makes one and advances it to the problem's end.  A method that
+    resamples the ensemble as it goes (``flonon_ti.rare.resampling``) advances
+    it an interval at a time and copies formations between intervals
+    (:meth:`copy_formations`): only the copied formations' arrays move, and
+    nothing goes through the host but what it reads (:meth:`read`).
+    """
+
+    def __init__(self, problem: Problem, physics: "Physics | None" = None, start: "State | None" = None):
+        backend.ensure_initialized()
+        physics = DEFAULT_PHYSICS if physics is None else physics
+        if start is not None and problem.n_formations != start.n_formations:
+            problem = _take_rows(problem, np.zeros(start.n_formations, dtype=np.intp))
+        if start is not None:
+            # The streams are the state's: the result records its seeds.
+            seeds = np.array(start.arrays["seed"], dtype=np.uint64)
+            problem = dataclasses.replace(problem, seed=seeds, per_formation={**problem.per_formation, "seed": seeds})
+        self.problem, self.physics = problem, physics
+        e = problem.n_formations
+        self._alloc = _Allocation()
+        # The score (stop_at_score) and formations resuming at steps of their own are the scalar kernel's.
+        together = start is None or np.all(start.steps == start.steps[0])
+        plain = together and bool(np.all(np.isnan(problem.score[:, 0])))
+        self._kernel = advance_lockstep if plain and lockstep_applies(problem, physics) else advance
+        self.lanes = LANES if self._kernel is advance_lockstep else 1
+        self.arrays = _device_arrays(problem, physics, self._alloc, self.lanes)
+        self.first_step = 0
+        if start is not None:
+            self.first_step = int(start.steps.min())
+            _restore(self.arrays, start, problem, self.lanes)
+        self.step = self.first_step        # every launch so far ended here
+        # Workers (stepper.advance): on the CPU one a thread, each taking items
+        # (formations, or the lockstep kernel's groups) from a shared counter, so
+        # every thread works while items remain; on a GPU one an item.
+        n_items = items_of(e) if self._kernel is advance_lockstep else e
+        on_cpu = backend.current_arch() == "cpu"
+        self._n_workers = max(1, min(backend.thread_limit(), n_items)) if on_cpu else n_items
+        self._worker_block = 1 if on_cpu else 0
+        self._launched = False
+        self._own_tables = False
+
+    def _launch(self, first, steps):
+        problem = self.problem
+        # The lockstep kernel compiles its gust code only for a gusty run.
+        variant = dict(gusty=problem.gusty) if self._kernel is advance_lockstep else {}
+        self.arrays.next_item.fill(self._n_workers)
+        self._kernel(**self.arrays._asdict(), first_step=first, n_steps=steps, save_stride=problem.save_stride,
+                     stats_stride=problem.stats_stride, truncate=int(problem.truncate), n_workers=self._n_workers,
+                     history_length=problem.history_length, method=METHODS[problem.method], physics=self.physics,
+                     worker_block=self._worker_block, **variant)
+
+    def advance(self, to_step: int, progress: bool = False) -> None:
+        """Launch the kernel from the current step to ``to_step`` (at most the problem's end)."""
+        problem = self.problem
+        to_step = min(int(to_step), problem.n_steps)
+        first = self.step
+        if first >= to_step:
+            return
+        if not self._launched:
+            # The first launch is one step: it is the one that may compile, so the
+            # notice covers it and the bar's rate and ETA start after it.
+            with _compile_notice(progress, (problem.method, id(self.physics), self._kernel)):
+                self._launch(first, 1)
+            self._launched = True
+            first += 1
+        lockstep = self._kernel is advance_lockstep
+        per_launch = FLYER_STEPS_PER_LAUNCH * (LOCKSTEP_LAUNCH_FACTOR if lockstep else 1)
+        chunk = max(1, min(problem.n_steps, per_launch // max(1, problem.n_formations * problem.n_flyers)))
+        starts = list(range(first, to_step, chunk))
+        lockstep_start = start_of(METHODS[problem.method])
+        if lockstep and to_step > lockstep_start:
+            # The start is scalar code: a launch of its own, so the next one runs in lockstep.
+            starts = sorted({s for s in starts if s > lockstep_start}
+                            | {first} | ({lockstep_start} if lockstep_start > first else set()))
+        starts = [s for s in starts if s < to_step]
+        bar = _progress_bar(problem, progress, to_step - self.step, first - self.step)
+        for begin, end in zip(starts, starts[1:] + [to_step]):
+            self._launch(begin, end - begin)
+            if bar is not None:
+                bar.update(end - begin)
+        if bar is not None:
+            bar.close()
+        self.step = to_step
+
+    def read(self, name: str) -> np.ndarray:
+        """One of the formations-first arrays (``state``, ``status``, ``event_time``, ...) as NumPy."""
+        if name not in _FORMATIONS_FIRST:
+            raise ValueError(f"name={name!r} is not allowed: one of {', '.join(_FORMATIONS_FIRST)}")
+        return getattr(self.arrays, name).to_numpy()
+
+    def reseed(self, seeds) -> None:
+        """New random streams from the current step on (``State.reseed`` for formations on the device)."""
+        seeds = np.array(seeds, dtype=np.uint64)    # a copy: later copies of formations change it in place
+        if seeds.shape != (self.problem.n_formations,):
+            raise ValueError(f"seeds of shape {seeds.shape} is not allowed: ({self.problem.n_formations},)")
+        self.arrays.seed.from_numpy(seeds)
+        self.problem = dataclasses.replace(self.problem, seed=seeds,
+                                           per_formation={**self.problem.per_formation, "seed": seeds})
+
+    def copy_formations(self, into, source) -> None:
+        """Make formation ``into[k]`` a copy of formation ``source[k]``, for every k, in place.
+
+        No formation may be both copied and overwritten: ``into`` holds distinct formations, none in
+        ``source``.  The saves and window statistics are the run's outputs, not its state: an ensemble
+        that saves or keeps windows is not copied.
+        """
+        problem = self.problem
+        into = np.ascontiguousarray(into, dtype=np.int32)
+        source = np.ascontiguousarray(source, dtype=np.int32)
+        e = problem.n_formations
+        if into.shape != source.shape or into.ndim != 1 or (into.size and (
+                min(into.min(), source.min()) < 0 or max(into.max(), source.max()) >= e)):
+            raise ValueError(f"into and source are not allowed: two equal-length 1-D arrays of formations in [0, {e})")
+        if np.unique(into).size != into.size or np.intersect1d(into, source).size:
+            raise ValueError("into is not allowed: distinct formations, none of them a source")
+        if problem.save_stride or problem.stats_stride:
+            raise ValueError("copy_formations is not allowed on an ensemble that saves trajectories or windows")
+        if not into.size:
+            return
+        to, fro = self._alloc.filled(ti.i32, into), self._alloc.filled(ti.i32, source)
+        a = self.arrays
+        per_flyer = ["hist", "root_interval", "last_uncertified", "slopes"] + (["gusts"] if problem.gusty else [])
+        for name in per_flyer:
+            arr = getattr(a, name)
+            if self.lanes == 1:
+                _copy_rows_flat(arr, to, fro, arr.shape[0] // e)
+            else:
+                _copy_rows_in_lanes(arr, to, fro, arr.shape[0] // -(-e // LANES))
+        _copy_rows_flat(a.flyer, to, fro, problem.n_flyers)
+        _copy_rows_flat(a.seed, to, fro, 1)
+        _copy_rows_flat(a.event_time, to, fro, 1)
+        for name in ("state", "status", "flyer_kind", "flyer_time", "sep_since", "score", "form", "control"):
+            _copy_rows_2d(getattr(a, name), to, fro)
+        for name in ("stats_acc", "forcing") + (("amp_hist",) if self.physics.varies_amplitude else ()):
+            _copy_rows_3d(getattr(a, name), to, fro)
+        if not self._own_tables:
+            # The tables become this ensemble's own, so that later copies change them in place.
+            self.problem = _take_rows(problem, np.arange(e))
+            self._own_tables = True
+        _copy_table_rows(self.problem, into, source)
+
+    def result(self) -> Result:
+        """The formations now, as :func:`run` returns them (saves and windows after the start)."""
+        problem, arrays = self.problem, self.arrays
+        n_windows = problem.n_steps // problem.stats_stride if problem.stats_stride else 0
+        result = _gather(problem, *(getattr(arrays, name).to_numpy() for name in GATHERED), n_windows,
+                         self.first_step)
+        tracked = ~np.isnan(problem.score[:, 0])
+        result.max_score = np.where(tracked, arrays.score.to_numpy()[:, SC_MAX], np.nan)
+        return result
+
+    def capture(self) -> State:
+        """The formations now, as a :class:`State`."""
+        return _capture(self.arrays, self.problem, self.physics, self.lanes, step=self.step)
+
+    def close(self) -> None:
+        """Give the device arrays back to the pool."""
+        self._alloc.give_back()
+
+
+# The arrays with formations first (E, ...) on either layout: what DeviceEnsemble.read offers.
+_FORMATIONS_FIRST = ("state", "status", "event_time", "flyer_kind", "flyer_time", "sep_since", "stats_acc", "seed",
+                     "score", "form", "control", "forcing")
+
+
+@ti.kernel
+def _copy_rows_flat(arr: ti.types.ndarray(ndim=1), into: ti.types.ndarray(dtype=ti.i32, ndim=1),
+                    source: ti.types.ndarray(dtype=ti.i32, ndim=1), rows: ti.i32):
+    """A flat per-formation array (formation f at rows f rows ... (f + 1) rows - 1): into[k] := source[k]."""
+    for k, r in ti.ndrange(into.shape[0], rows):
+        arr[into[k] * rows + r] = arr[source[k] * rows + r]
+
+
+@ti.kernel
+def _copy_rows_in_lanes(arr: ti.types.ndarray(ndim=1), into: ti.types.ndarray(dtype=ti.i32, ndim=1),
+                        source: ti.types.ndarray(dtype=ti.i32, ndim=1), rows: ti.i32):
+    """The same in the lockstep layout (history.in_lanes): formation f is lane f % LANES of its group's rows."""
+    for k, r in ti.ndrange(into.shape[0], rows):
+        i, s = into[k], source[k]
+        arr[(i // LANES) * rows + r][i % LANES] = arr[(s // LANES) * rows + r][s % LANES]
+
+
+@ti.kernel
+def _copy_rows_2d(arr: ti.types.ndarray(ndim=2), into: ti.types.ndarray(dtype=ti.i32, ndim=1),
+                  source: ti.types.ndarray(dtype=ti.i32, ndim=1)):
+    for k, c in ti.ndrange(into.shape[0], arr.shape[1]):
+        arr[into[k], c] = arr[source[k], c]
+
+
+@ti.kernel
+def _copy_rows_3d(arr: ti.types.ndarray(ndim=3), into: ti.types.ndarray(dtype=ti.i32, ndim=1),
+                  source: ti.types.ndarray(dtype=ti.i32, ndim=1)):
+    for k, b, c in ti.ndrange(into.shape[0], arr.shape[1], arr.shape[2]):
+        arr[into[k], b, c] = arr[source[k], b, c]
+
+
+def _take_rows(problem: Problem, rows: np.ndarray) -> Problem:
+    """``problem``'s formations ``rows`` (a one-formation problem repeated, or an ensemble's copies)."""
+    e0 = problem.n_formations
+    take = lambda a: a[rows] if isinstance(a, np.ndarray) and a.ndim and a.shape[0] == e0 else a  # noqa: E731
     fields = {name: take(getattr(problem, name)) for name in (
         "form", "flyer", "forcing", "control", "x0", "u0", "theta0", "time_scale", "length_scale", "seed", "score")}
-    return dataclasses.replace(problem, n_formations=e, per_formation={k: take(v) for k, v in problem.per_formation.items()},
-                               **fields)
+    return dataclasses.replace(problem, n_formations=len(rows),
+                               per_formation={k: take(v) for k, v in problem.per_formation.items()}, **fields)
+
+
+def _copy_table_rows(problem: Problem, into, source) -> None:
+    """Formations ``into`` of ``problem``'s per-formation tables made copies of ``source``, in place."""
+    e = problem.n_formations
+    tables = [getattr(problem, name) for name in (
+        "form", "flyer", "forcing", "control", "x0", "u0", "theta0", "time_scale", "length_scale", "seed", "score")]
+    for table in tables + list(problem.per_formation.values()):
+        if isinstance(table, np.ndarray) and table.ndim and table.shape[0] == e:
+            table[into] = table[source]
 
 
 def _restore(arrays: KernelArrays, state: State, problem: Problem, lanes: int) -> None:
@@ -430,11 +577,11 @@ def _compile_notice(progress, key):
         timer.cancel()
 
 
-def _progress_bar(problem, progress):
+def _progress_bar(problem, progress, total, done):
     if not progress:
         return None
     from tqdm import tqdm
-    return tqdm(total=problem.n_steps, initial=min(1, problem.n_steps), unit="step",
+    return tqdm(total=total, initial=done, unit="step",
                 desc=f"{problem.n_formations} formations", unit_scale=True, leave=False)
 
 

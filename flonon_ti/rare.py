@@ -49,6 +49,7 @@ and in formation-runs of the whole horizon (flyer-steps / (N t_end / dt)).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -300,9 +301,10 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, bond_period=No
     -------
     SplittingResult (``levels``: each group's resampling times; ``fractions``: its mean weights there)
     """
-    from .api import simulate
-    from .ensemble import initial_state
+    from .ensemble import DEFAULT_PHYSICS, DeviceEnsemble
+    from .outcomes import CODES, FAILURES, INVALID
     from .params import build_problem
+    from .physics import check_physics
     _check_common("resampling", kwargs, n, groups, seed)
     _check("tilt", tilt, float, 0.0)
     dt = float(kwargs.get("dt", 0.01))
@@ -316,47 +318,57 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, bond_period=No
     n, groups, tilt = int(n), int(groups), float(tilt)
     stride = int(round(every / dt))
     rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
-    run = dict(kwargs, save_every=None, stop_at_score=math.inf, keep_state=True)
     params = {k: v for k, v in kwargs.items() if k != "physics"}
+    physics = kwargs.get("physics") or DEFAULT_PHYSICS
+    check_physics(physics)
     n_flyers = int(kwargs.get("n_flyers", 2))
     marks = list(range(stride, horizon_steps, stride)) + [horizon_steps]
     cost, n_invalid = 0, 0
     estimates = np.zeros(groups)
     times, means = [[] for _ in range(groups)], [[] for _ in range(groups)]
+    failure_codes = [CODES[name] for name in FAILURES]
+    invalid_codes = [CODES[name] for name in INVALID]
 
     def fresh(count):
         return rng.integers(0, 2**63, size=count, dtype=np.uint64)
 
-    # Groups run side by side, as many as keep their states within STATE_BYTES (a pair's state is
-    # 12 kB, six flyers' 37 kB); each is resampled within itself.
-    one = initial_state(build_problem(dict(params, t_end=t_end, save_every=None, seed=0)), kwargs.get("physics"))
-    per_formation = sum(v.nbytes for v in one.arrays.values())
+    # Groups run side by side, as many as keep their device arrays within STATE_BYTES (a pair's
+    # formation is 12 kB, six flyers' 37 kB); each is resampled within itself.  The formations stay
+    # on the device throughout: an interval is one advance, a resampling copies only the formations
+    # that change (DeviceEnsemble.copy_formations), and only state and status come to the host.
+    one = build_problem(dict(params, t_end=t_end, save_every=None, seed=0), check_memory=False)
     g0 = 0
     while g0 < groups:
-        batch = int(min(groups - g0, max(1, STATE_BYTES // (n * per_formation))))
+        batch = int(min(groups - g0, max(1, STATE_BYTES // (n * one.memory_bytes() // one.n_formations))))
         total = n * batch
-        state = initial_state(build_problem(dict(params, t_end=t_end, save_every=None, seed=fresh(total))),
-                              kwargs.get("physics"))
-        value = np.zeros(total)                  # A now
+        # stop_at_score only for S*, the amplitude's centre: the score is not tracked (NaN level).
+        problem = build_problem(dict(params, t_end=t_end, save_every=None, seed=fresh(total), stop_at_score=1.0))
+        problem = dataclasses.replace(problem, score=np.column_stack([np.full(total, np.nan), problem.score[:, 1]]))
+        ensemble = DeviceEnsemble(problem, physics)
         then = np.zeros(total)                   # A at the last resampling
         log_product, begin = np.zeros(batch), 0  # log of the product of the mean weights so far
+        running = np.ones(total, dtype=bool)     # ok at the interval's start
         for mark in marks:
-            res = simulate(**dict(run, t_end=mark * dt), start=state.reseed(fresh(total)))
-            ends = np.where(np.isnan(res.event_time), mark, np.round(res.event_time / dt))
-            cost += int(np.sum(ends - begin)) * n_flyers
+            ensemble.reseed(fresh(total))
+            ensemble.advance(mark)
+            status, event_time = ensemble.read("status"), ensemble.read("event_time")
+            ends = np.where(np.isnan(event_time), mark, np.round(event_time / problem.dt))
+            cost += int(np.sum(np.where(running, ends - begin, 0))) * n_flyers
             begin = mark
-            state = res.state
-            n_invalid += int(res.invalid.sum())
+            failed = running & np.isin(status[:, 0], failure_codes)
+            n_invalid += int(np.sum(running & np.isin(status[:, 0], invalid_codes)))
             # The failures of this interval count now, each by exp(-tilt A_then) times the product so
             # far; then they (and any invalid formation) leave the group, weight 0.
-            banked = np.where(res.failed, np.exp(-tilt * then), 0.0).reshape(batch, n).mean(axis=1)
+            banked = np.where(failed, np.exp(-tilt * then), 0.0).reshape(batch, n).mean(axis=1)
             estimates[g0:g0 + batch] += np.exp(log_product) * banked
             if mark == horizon_steps:
                 break
             # A capped at 1: a bond past its barrier goes on to fail with little help, and weighting its
             # run to the collision would put one formation over the whole group.
-            value = np.minimum(_amplitude(state, bond_period), 1.0)
-            alive = (res.status == "ok").reshape(batch, n)
+            now = ensemble.problem
+            value = np.minimum(_amplitude(ensemble.read("state"), now.form, now.flyer, now.score[:, 1], bond_period),
+                               1.0)
+            alive = (status[:, 0] == CODES["ok"]).reshape(batch, n)
             log_w = (tilt * (value - then)).reshape(batch, n)
             top = np.max(np.where(alive, log_w, -np.inf), axis=1, keepdims=True)
             gone = ~alive.any(axis=1)            # a group with nothing left to run contributes no more
@@ -366,15 +378,27 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, bond_period=No
             w[gone] = 1.0
             # Systematic resampling within each group: a formation's number of copies is its weight's
             # share of n, rounded up or down at random (unbiased); the mean weight enters the estimate.
-            edges = np.cumsum(w / w.sum(axis=1, keepdims=True), axis=1)
-            edges[:, -1] = 1.0
-            order = np.concatenate([
-                b * n + np.minimum(np.searchsorted(edges[b], (rng.random() + np.arange(n)) / n, side="right"), n - 1)
-                for b in range(batch)])
-            state, then = state[order], value[order]
+            # A formation with copies keeps its place, and its extra copies take the places of the
+            # formations with none (the order within a group does not matter).
+            into, source = [], []
+            for b in range(batch):
+                held = np.flatnonzero(w[b] > 0)          # only a formation with weight can be copied
+                edges = np.cumsum(w[b, held]) / np.sum(w[b, held])
+                edges[-1] = 1.0
+                picks = held[np.minimum(np.searchsorted(edges, (rng.random() + np.arange(n)) / n, side="right"),
+                                        held.size - 1)]
+                copies = np.bincount(picks, minlength=n)
+                into.append(b * n + np.flatnonzero(copies == 0))
+                source.append(b * n + np.repeat(np.arange(n), np.maximum(copies - 1, 0)))
+            into, source = np.concatenate(into), np.concatenate(source)
+            ensemble.copy_formations(into, source)
+            then = value.copy()
+            then[into] = value[source]
+            running = np.repeat(~gone, n)
             for b in range(batch):
                 times[g0 + b].append(mark * dt)
                 means[g0 + b].append(float(np.exp(log_product[b])))
+        ensemble.close()
         g0 += batch
     estimate = float(np.mean(estimates))
     se = float(np.std(estimates, ddof=1) / math.sqrt(groups))
@@ -384,14 +408,12 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, bond_period=No
                            n_trajectories=n, n_invalid=n_invalid)
 
 
-def _amplitude(state, bond_period):
-    """(E,) the largest bond amplitude of each formation now (:func:`resampling`), read off the state."""
+def _amplitude(state, form, flyer, stable, bond_period):
+    """(E,) the largest bond amplitude of each formation now (:func:`resampling`): ``state`` (E, N, 3)
+    X, U, theta, ``form`` and ``flyer`` the problem's tables, ``stable`` (E,) the score's S*."""
     from .params import FLYER_COLUMNS, FORMATION_COLUMNS
-    e = state.n_formations
-    x, u = state.arrays["state"][:, :, 0], state.arrays["state"][:, :, 1]
-    form = np.broadcast_to(state.problem["form"], (e,) + state.problem["form"].shape[1:])
-    flyer = np.broadcast_to(state.problem["flyer"], (e,) + state.problem["flyer"].shape[1:])
-    stable = state.arrays["score"][:, 2]
+    e = state.shape[0]
+    x, u = state[:, :, 0], state[:, :, 1]
     period = form[:, FORMATION_COLUMNS["separation_dwell"]] if bond_period is None else np.full(e, bond_period)
     if not np.all((period > 0) & np.isfinite(period)):
         raise ValueError("bond_period=None is not allowed with an infinite separation_dwell: give the bond's period")

@@ -47,12 +47,14 @@ def test_splitting_agrees_with_brute_force_and_its_error_with_the_repeats(brute)
 
 
 def test_resampling_agrees_with_brute_force_and_its_error_with_the_repeats(brute):
-    runs = [rare.resampling(t_end=T, n=300, groups=8, tilt=6.0, every=1.0, seed=200 + r, **CASE)
-            for r in range(REPEATS)]
+    # 40 repeats: the ratio of the repeats' spread to the reported error, from 20 of them, fell outside
+    # (1 / 1.5, 1.5) in 11 % of 4,000 draws from 68 estimates (whose own ratio was 0.88); of 40, in 1.4 %.
+    runs = [rare.resampling(t_end=T, n=200, groups=8, tilt=6.0, every=1.0, seed=200 + r, **CASE)
+            for r in range(40)]
     _agrees(runs, brute)
     for r in runs:
         # Every formation runs the horizon at most once; the failures leave early.
-        assert 0 < r.cost_formation_runs <= 300 * 8
+        assert 0 < r.cost_formation_runs <= 200 * 8
         assert r.cost_flyer_steps == pytest.approx(r.cost_formation_runs * 2 * T / 0.02)
         assert all(np.allclose(times, np.arange(1.0, T)) for times in r.levels)
 
@@ -66,7 +68,8 @@ def test_the_amplitude_is_the_bond_spacing_and_its_rate_read_off_the_state():
     rate = (3 * s[:, -1] - 4 * s[:, -2] + s[:, -3]) / (2 * 0.02)
     period = bond_period(*(np.array([v]) for v in (0.16, 1500.0, 0.375, 1.0, 10.0, np.inf)))[0]
     by_hand = np.hypot(s[:, -1] - CASE["spacing"], rate * period / (2 * math.pi)) / (2.0 - CASE["spacing"])
-    assert np.allclose(rare._amplitude(res.state, None), by_hand, rtol=0.02, atol=0.02)
+    assert np.allclose(rare._amplitude(res.state.arrays["state"], res.state.problem["form"], res.state.problem["flyer"],
+                                   res.state.arrays["score"][:, 2], None), by_hand, rtol=0.02, atol=0.02)
     # Without the rate the amplitude would read low by more than that.
     assert np.max(by_hand - np.abs(s[:, -1] - CASE["spacing"]) / (2.0 - CASE["spacing"])) > 0.05
 

@@ -214,3 +214,40 @@ def test_the_twin_scores_and_stops_as_the_kernel():
 def test_bad_levels_are_refused(kw, pattern):
     with pytest.raises(ValueError, match=pattern):
         fl.simulate(t_end=1.0, **kw)
+
+
+@pytest.mark.parametrize("geometry", ["open", "cyclic"])   # open: the lockstep kernel's layout; cyclic: the scalar's
+def test_copies_on_the_device_continue_as_their_sources_and_as_a_selected_state(geometry):
+    """DeviceEnsemble.copy_formations (what resampling does between intervals) against State selection."""
+    from flonon_ti.params import build_problem
+    kw = dict(_kw("ab4", "open-stop" if geometry == "open" else "cyclic-stop-stats"), save_every=None,
+              stats_every=None, t_end=T)
+    e = 17
+    seeds, later = np.arange(e) + 300, np.arange(e) + 900
+    device = ensemble.DeviceEnsemble(build_problem(dict(kw, seed=seeds)))
+    assert device.lanes == (8 if geometry == "open" else 1)
+    device.advance(round(T / 2 / 0.02))
+    into, source = np.array([3, 9, 16]), np.array([5, 12, 5])
+    device.copy_formations(into, source)
+    device.reseed(later)
+    device.advance(round(T / 0.02))
+    on_device = device.result()
+    device.close()
+    # The same by the host: the state at T/2, its formations selected, reseeded, continued.
+    half = fl.simulate(seed=seeds, keep_state=True, **dict(kw, t_end=T / 2))
+    order = np.arange(e)
+    order[into] = source
+    rest = fl.simulate(start=half.state[order].reseed(later), **kw)
+    assert np.any(rest.event_time > T / 2) and np.any(np.isnan(rest.event_time))
+    for name in ("X", "U", "status", "event_time", "flyer_status", "flyer_event_time"):
+        assert _same(getattr(on_device, name), getattr(rest, name)), name
+
+
+def test_bad_copies_are_refused():
+    from flonon_ti.params import build_problem
+    device = ensemble.DeviceEnsemble(build_problem(dict(n_flyers=2, t_end=1.0, seed=np.arange(4))))
+    with pytest.raises(ValueError, match="^into is not allowed: distinct formations, none of them a source"):
+        device.copy_formations([1, 2], [2, 0])
+    with pytest.raises(ValueError, match=r"^into and source are not allowed: .* in \[0, 4\)"):
+        device.copy_formations([1, 7], [0, 0])
+    device.close()
