@@ -85,13 +85,13 @@ FIGURE = "beyond the paper (rare failures under gusts, by resampling)"
 
 # Parameter block.  The intensities (F0) of each size: longer groups break at much weaker gusts
 # (N = 6 fails in a fifth of 20-period runs at 0.02 F0, a pair in one of 2,000 at 0.1 F0).
-INTENSITIES = {2: (0.075, 0.08, 0.10), 4: (0.04, 0.045, 0.05), 6: (0.008, 0.012, 0.016)}
+INTENSITIES = {2: (0.075, 0.08, 0.10), 4: (0.045, 0.05, 0.055), 6: (0.008, 0.010, 0.012)}
 # The tilt of each (size, intensity), about 1.5 ln(1 / P) where probed (a pair: 11 at 5e-4, 23 at
 # 1.6e-6); it sets only the variance, never the mean.  The N = 4 and N = 6 tilts are guesses by the
 # same rule from brute-force probes (N = 4: 2e-3 at 0.05 F0, 16 of 8,000, all collisions of the last
 # flyer); one N = 4 probe at 0.045 with tilt 18 (4 groups of 500) read 1.1e-3 +- 0.9e-3, its groups
 # filled with failures early: too strong there.
-TILTS = {2: (25.0, 23.0, 11.0), 4: (16.0, 14.0, 12.0), 6: (9.0, 6.0, 4.0)}
+TILTS = {2: (25.0, 23.0, 11.0), 4: (12.0, 10.0, 8.0), 6: (8.0, 7.0, 6.0)}
 # every: periods between resamplings (at 0.075 F0, 0.1 left 7 of 100 groups without a failure and
 # 0.3 left 20; at 0.10 F0, 0.3 halved the groups' spread of 1.0); 0.1 costs three times the launches.
 FULL = dict(sizes=(2, 4, 6), levels=(0, 1, 2), repeats=10, n=2000, groups=10, t_end=20.0, dt=0.02, every=0.1)
@@ -158,7 +158,8 @@ def headline(h5_path):
     with h5py.File(h5_path, "r") as f:
         sizes, intensities = f["sizes"][()], f["intensities"][()]
         p, rel, cost, brute = _table(f)
-    out = {}
+    # Every (size, intensity) of the table, size by size, in F0.
+    out = {"intensities": [float(v) for v in intensities.ravel()]}
     for i, n in enumerate(sizes):
         for k in range(intensities.shape[1]):
             out[f"intensity_N{n}_I{k}"] = float(intensities[i, k])

@@ -168,7 +168,9 @@ def reproduce(name: str, out_dir, quick: bool = False, size: str | None = None, 
     finally:
         if os.path.exists(tmp):
             os.remove(tmp)
-    numbers = {k: float(v) for k, v in module.headline(h5).items()}
+    # Numbers, or a list of numbers (rare_failure's intensities).
+    numbers = {k: [float(x) for x in v] if isinstance(v, (list, tuple)) else float(v)
+               for k, v in module.headline(h5).items()}
     numbers["runtime_s"] = time.perf_counter() - started
     atomic_text(os.path.join(out_dir, f"{name}.json"), json.dumps(numbers, indent=2, sort_keys=True))
     return numbers

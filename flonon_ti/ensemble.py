@@ -55,10 +55,9 @@ LOCKSTEP_LAUNCH_FACTOR = 8
 GATHERED = ("state", "status", "event_time", "flyer_kind", "flyer_time", "saves", "stats_out")
 
 
-@ti.kernel
-def fill_steady_past(hist: ti.types.ndarray(ndim=1), state: ti.types.ndarray(dtype=vec3, ndim=2),
-                     flyer: ti.types.ndarray(dtype=flyer_vec, ndim=1), form: ti.types.ndarray(dtype=ti.f64, ndim=2),
-                     length: ti.i32, lanes: ti.template()):
+@ti.func
+def steady_past(hist: ti.template(), state: ti.template(), flyer: ti.template(), form: ti.template(), length,
+                lanes: ti.template()):
     """Default past: steady cruise at the initial speed, flapping continued backwards."""
     past = ti.static(Past(knots=hist, flyers=state.shape[1], length=length, lanes=lanes))
     for e, n in ti.ndrange(state.shape[0], state.shape[1]):
@@ -71,8 +70,24 @@ def fill_steady_past(hist: ti.types.ndarray(ndim=1), state: ti.types.ndarray(dty
             put_knot(past, e, n, j, length, vec6(y[0] + y[1] * t, y[1], theta, omega, ti.cos(theta), ti.sin(theta)))
 
 
-# Small runs in a Python loop spent most of their time making device arrays
-# (Taichi records a Python traceback for each): the arrays of the last run of at
+# One kernel a layout: the knots' element type is part of the array's annotation.
+@ti.kernel
+def fill_steady_past(hist: ti.types.ndarray(dtype=vec6, ndim=1), state: ti.types.ndarray(dtype=vec3, ndim=2),
+                     flyer: ti.types.ndarray(dtype=flyer_vec, ndim=1), form: ti.types.ndarray(dtype=ti.f64, ndim=2),
+                     length: ti.i32):
+    steady_past(hist, state, flyer, form, length, 1)
+
+
+@ti.kernel
+def fill_steady_past_in_lanes(hist: ti.types.ndarray(dtype=lane_f64, ndim=1),
+                              state: ti.types.ndarray(dtype=vec3, ndim=2),
+                              flyer: ti.types.ndarray(dtype=flyer_vec, ndim=1),
+                              form: ti.types.ndarray(dtype=ti.f64, ndim=2), length: ti.i32):
+    steady_past(hist, state, flyer, form, length, LANES)
+
+
+# Off the CPU, small runs in a Python loop spent most of their time making device
+# arrays (Taichi records a Python traceback for each): the arrays of the last run of at
 # most POOL_BYTES are kept and handed to the next run of the same shapes, which
 # overwrites every element.  A run takes its arrays out of the pool, so runs in
 # two threads never share one; a re-initialised Taichi starts from an empty pool.
@@ -81,13 +96,38 @@ _pool: dict = {"generation": None, "free": {}}
 _pool_lock = threading.Lock()
 
 
+class _HostArray(np.ndarray):
+    """A NumPy array that the kernels read and write in place, on the CPU.
+
+    Taichi passes a NumPy array to a kernel by its address on the CPU, so the
+    run's arrays live in NumPy there: no upload or download launches (a call
+    on 16 formations spent about 5 ms in 30 of them).  The three methods of a
+    device array make both kinds serve the same code.
+    """
+
+    def to_numpy(self) -> np.ndarray:
+        return np.array(self)       # a plain copy
+
+    def from_numpy(self, values) -> None:
+        self[...] = values
+
+
+_NUMPY_TYPES = {ti.f64: np.float64, ti.i32: np.int32, ti.u64: np.uint64}
+
+
 class _Allocation:
-    """The device arrays of one run: from the pool where the shape matches, else made."""
+    """The arrays of one run: NumPy on the CPU; elsewhere device arrays, from the pool where the shape matches."""
 
     def __init__(self):
         self.taken = []      # (key, array, bytes)
 
-    def empty(self, dtype, shape):
+    def empty(self, dtype, shape, device=False):
+        """``device``: a device array even on the CPU, for an argument whose annotation leaves the
+        element type open (NumPy's trailing axis could be a vector or a dimension)."""
+        if backend.current_arch() == "cpu" and not device:
+            vector = getattr(dtype, "n", 0)
+            scalar = _NUMPY_TYPES[getattr(dtype, "dtype", dtype) if vector else dtype]
+            return np.zeros(tuple(shape) + ((vector,) if vector else ()), dtype=scalar).view(_HostArray)
         key = (id(dtype), tuple(shape))
         with _pool_lock:
             same = _pool["generation"] == backend.generation()
@@ -99,15 +139,15 @@ class _Allocation:
         self.taken.append((key, arr, size * int(np.prod(shape))))
         return arr
 
-    def filled(self, dtype, values, vector_length=0):
-        """A device array holding ``values`` (the last axis is the vector for vector dtypes)."""
-        arr = self.empty(dtype, values.shape[:-1] if vector_length else values.shape)
+    def filled(self, dtype, values, vector_length=0, device=False):
+        """An array holding ``values`` (the last axis is the vector for vector dtypes)."""
+        arr = self.empty(dtype, values.shape[:-1] if vector_length else values.shape, device)
         arr.from_numpy(np.ascontiguousarray(values))
         return arr
 
     def give_back(self):
         """Make these arrays the pool, if they are small enough to keep."""
-        if sum(size for _, _, size in self.taken) > POOL_BYTES:
+        if not self.taken or sum(size for _, _, size in self.taken) > POOL_BYTES:
             return
         free: dict = {}
         for key, arr, _ in self.taken:
@@ -143,7 +183,7 @@ def _device_arrays(problem: Problem, physics: Physics, alloc: _Allocation, knot_
         hist = alloc.empty(vec6, (e * n * length,))   # flat: see history.Past
     else:
         hist = alloc.empty(lane_f64, (-(-e // LANES) * n * length * KNOT_SIZE,))
-    fill_steady_past(hist, state, flyer, form, length, knot_lanes)
+    (fill_steady_past if knot_lanes == 1 else fill_steady_past_in_lanes)(hist, state, flyer, form, length)
     # A recorded amplitude (the past: the prescribed one) only when a law varies
     # it; otherwise a placeholder the kernel never reads.
     if physics.varies_amplitude:
@@ -165,7 +205,8 @@ def _device_arrays(problem: Problem, physics: Physics, alloc: _Allocation, knot_
         root_interval = alloc.filled(ti.i32, guess.reshape(-1))
         last_uncertified = alloc.filled(ti.i32, uncertified.reshape(-1))
         slopes_type = vec6 if slopes_np.shape[-1] == vec6.n else vec3
-        slopes = alloc.filled(slopes_type, slopes_np.reshape(e * n, -1), slopes_type.n)
+        # (The scalar kernel's annotation leaves the vector's length to the scheme.)
+        slopes = alloc.filled(slopes_type, slopes_np.reshape(e * n, -1), slopes_type.n, device=True)
     else:
         # In lanes, as the knots (history.flyer_entries).
         root_interval = alloc.filled(lane_i32, in_lanes(guess), LANES)
@@ -358,22 +399,23 @@ class DeviceEnsemble:
             raise ValueError("copy_formations is not allowed on an ensemble that saves trajectories or windows")
         if not into.size:
             return
-        to, fro = self._alloc.filled(ti.i32, into), self._alloc.filled(ti.i32, source)
         a = self.arrays
         per_flyer = ["hist", "root_interval", "last_uncertified", "slopes"] + (["gusts"] if problem.gusty else [])
-        for name in per_flyer:
+        in_lanes_layout = set(per_flyer) if self.lanes != 1 else set()
+        names = per_flyer + ["flyer", "seed", "event_time", "state", "status", "flyer_kind", "flyer_time",
+                             "sep_since", "score", "form", "control", "stats_acc", "forcing"]
+        if self.physics.varies_amplitude:
+            names.append("amp_hist")
+        for name in names:
             arr = getattr(a, name)
-            if self.lanes == 1:
-                _copy_rows_flat(arr, to, fro, arr.shape[0] // e)
+            host = arr if isinstance(arr, np.ndarray) else arr.to_numpy()
+            if name in in_lanes_layout:
+                # Formation f is lane f % LANES of its group's rows (history.in_lanes).
+                _copy_lanes(host.reshape(-(-e // LANES), -1, LANES), into, source)
             else:
-                _copy_rows_in_lanes(arr, to, fro, arr.shape[0] // -(-e // LANES))
-        _copy_rows_flat(a.flyer, to, fro, problem.n_flyers)
-        _copy_rows_flat(a.seed, to, fro, 1)
-        _copy_rows_flat(a.event_time, to, fro, 1)
-        for name in ("state", "status", "flyer_kind", "flyer_time", "sep_since", "score", "form", "control"):
-            _copy_rows_2d(getattr(a, name), to, fro)
-        for name in ("stats_acc", "forcing") + (("amp_hist",) if self.physics.varies_amplitude else ()):
-            _copy_rows_3d(getattr(a, name), to, fro)
+                _copy_rows(host.reshape(e, -1), into, source)
+            if not isinstance(arr, np.ndarray):
+                arr.from_numpy(host)
         if not self._own_tables:
             # The tables become this ensemble's own, so that later copies change them in place.
             self.problem = _take_rows(problem, np.arange(e))
@@ -405,34 +447,23 @@ _FORMATIONS_FIRST = ("state", "status", "event_time", "flyer_kind", "flyer_time"
 
 
 @ti.kernel
-def _copy_rows_flat(arr: ti.types.ndarray(ndim=1), into: ti.types.ndarray(dtype=ti.i32, ndim=1),
-                    source: ti.types.ndarray(dtype=ti.i32, ndim=1), rows: ti.i32):
-    """A flat per-formation array (formation f at rows f rows ... (f + 1) rows - 1): into[k] := source[k]."""
-    for k, r in ti.ndrange(into.shape[0], rows):
-        arr[into[k] * rows + r] = arr[source[k] * rows + r]
-
-
-@ti.kernel
-def _copy_rows_in_lanes(arr: ti.types.ndarray(ndim=1), into: ti.types.ndarray(dtype=ti.i32, ndim=1),
-                        source: ti.types.ndarray(dtype=ti.i32, ndim=1), rows: ti.i32):
-    """The same in the lockstep layout (history.in_lanes): formation f is lane f % LANES of its group's rows."""
-    for k, r in ti.ndrange(into.shape[0], rows):
+def _copy_rows(arr: ti.types.ndarray(ndim=2), into: ti.types.ndarray(dtype=ti.i32, ndim=1),
+               source: ti.types.ndarray(dtype=ti.i32, ndim=1)):
+    """Row into[k] := row source[k] of a formations-first array, flattened to (E, entries)."""
+    for k in range(into.shape[0]):
         i, s = into[k], source[k]
-        arr[(i // LANES) * rows + r][i % LANES] = arr[(s // LANES) * rows + r][s % LANES]
+        for c in range(arr.shape[1]):
+            arr[i, c] = arr[s, c]
 
 
 @ti.kernel
-def _copy_rows_2d(arr: ti.types.ndarray(ndim=2), into: ti.types.ndarray(dtype=ti.i32, ndim=1),
-                  source: ti.types.ndarray(dtype=ti.i32, ndim=1)):
-    for k, c in ti.ndrange(into.shape[0], arr.shape[1]):
-        arr[into[k], c] = arr[source[k], c]
-
-
-@ti.kernel
-def _copy_rows_3d(arr: ti.types.ndarray(ndim=3), into: ti.types.ndarray(dtype=ti.i32, ndim=1),
-                  source: ti.types.ndarray(dtype=ti.i32, ndim=1)):
-    for k, b, c in ti.ndrange(into.shape[0], arr.shape[1], arr.shape[2]):
-        arr[into[k], b, c] = arr[source[k], b, c]
+def _copy_lanes(arr: ti.types.ndarray(ndim=3), into: ti.types.ndarray(dtype=ti.i32, ndim=1),
+                source: ti.types.ndarray(dtype=ti.i32, ndim=1)):
+    """The same in the lockstep layout, (groups, rows, LANES)."""
+    for k in range(into.shape[0]):
+        gi, li, gs, ls = into[k] // LANES, into[k] % LANES, source[k] // LANES, source[k] % LANES
+        for r in range(arr.shape[1]):
+            arr[gi, r, li] = arr[gs, r, ls]
 
 
 def _take_rows(problem: Problem, rows: np.ndarray) -> Problem:

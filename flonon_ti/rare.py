@@ -40,8 +40,12 @@ is the method for those probabilities: groups of formations run side by side
 and are resampled every ``every`` in proportion to exp(tilt x the growth of
 their largest bond amplitude), a quantity of the state (spacing and its rate)
 that grows while a bond gathers energy, before its spacing peaks; a failure is
-banked when it happens.  It needs only ``keep_state``, ``start`` and
-``State.reseed``, not the kernel's score.
+banked when it happens.  Its formations stay in one
+:class:`flonon_ti.ensemble.DeviceEnsemble` throughout: an interval is one
+launch, a resampling copies only the formations that change, in place, and
+only their state and status come back to the host (an estimate of 20,000
+formation-runs of a pair took 9 s, against minutes when each interval was a
+``simulate`` call from a ``State``).
 
 Cost is counted in flyer-steps (each formation's steps actually taken, times N)
 and in formation-runs of the whole horizon (flyer-steps / (N t_end / dt)).

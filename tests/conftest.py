@@ -51,7 +51,9 @@ def _check_experiment_outputs(name, out, runtime_limit_s):
         assert os.path.getsize(os.path.join(out, f"{name}.{ext}")) > 0
     with open(os.path.join(out, f"{name}.json")) as f:
         stored = json.load(f)
-    assert all(isinstance(v, (int, float)) for v in stored.values())
+    # Numbers, or a list of numbers (rare_failure's intensities).
+    assert all(isinstance(v, (int, float)) or (isinstance(v, list) and all(isinstance(x, (int, float)) for x in v))
+               for v in stored.values())
     assert stored["runtime_s"] < runtime_limit_s
     h5 = os.path.join(out, f"{name}.h5")
     with h5py.File(h5, "r") as f:
