@@ -35,38 +35,43 @@ Where the paper is silent
     collisions); N = 4: 2e-3 at 0.05 F0 (16 of 8,000, all collisions of the last
     flyer); earlier probes of 4,000: N = 4 7.5e-4 at 0.045, N = 6 0.23 at 0.02.
 
-What was run (2026-12-24, the shared 2-core machine at load 6-8)
-    Quick size (a pair at 0.10 F0, 3 repeats of 4 groups of 100): 59 s.
+What was run (2026-12-24, the 2-core development machine, quiet)
     The full size (3 sizes x 3 intensities x 10 repeats of 10 groups of 2,000,
-    about 20,000 formation-runs and 4 min each for a pair at load 5, more for
-    N = 4, 6: 6 hours or more)
-    has not been run in one piece.  By hand, at the full settings (n = 2,000,
-    10 groups) but resampling every 0.3 period unless said, a pair:
-      0.10 F0, tilt 11 (n = 1,000): 5.4e-4 +- 0.7e-4 (brute force 5.1e-4 +- 0.5e-4).
-      0.08 F0, tilt 23, 4 repeats: 6.3e-7, 2.2e-6, 2.1e-6, 1.5e-6: mean 1.6e-6,
-        relative error of one estimate 0.45 (of the mean of 4: 0.22), 19,500
-        formation-runs each; brute force at 0.45 needs 3.1e6 (about 160 times).
-      0.075 F0, tilt 25, 10 repeats: 7.6e-8, 6.4e-7, 6.8e-7, 5.0e-7, 7.4e-8,
-        1.2e-6, 1.3e-7, 4.9e-7, 7.5e-7, 2.6e-6: mean 7.1e-7, relative error of
-        one estimate 1.04 (of the mean 0.33), spread / reported SE 0.83, 18,400
-        formation-runs each (1.8e5 for the 10); brute force at 1.04 needs
-        1.3e6 formation-runs (70 times one estimate's).
-      0.075 F0, tilt 25, every 0.1 (the full size's), 10 repeats: 7.2e-8,
-        6.1e-7, 1.3e-7, 2.6e-7, 1.2e-7, 2.1e-7, 3.8e-7, 1.3e-7, 2.2e-7, 9.2e-8:
-        mean 2.2e-7, relative error of one estimate 0.74 (of the mean 0.23),
-        spread / reported SE 1.13, 19,800 formation-runs each (2.0e5 for the
-        10); brute force at 0.74 needs 8.3e6 (about 420 times one estimate's).
-      The two means at 0.075 F0 differ by 2.0 combined SE (7.1e-7 +- 2.3e-7,
-      2.2e-7 +- 0.5e-7): the estimates are heavy-tailed (one large value moves
-      a mean of 10), so P there is known to within a factor of about 3.
-    N = 4 and N = 6 have not been run with resampling: their TILTS are guesses.
-    The issue's target, relative error 0.3 at or below 1e-6 within 1e5
-    formation-runs, is not met: at 0.075 F0 the mean of 10 reaches 0.23 for
-    2.0e5 formation-runs, one estimate 0.74; a group's estimate spreads by a
-    factor 10-100 (the product of its 66-200 mean weights).  Every 0.3 period
-    instead of 1.0 halved that spread at 0.10 F0; every 0.1 instead of 0.3 cut
-    the groups without a failure at 0.075 F0 from 20 to 7 of 100.  Larger
-    groups, or an amplitude that also counts the gust force, come next.
+    resampled every 0.1 period; about 19,900 formation-runs an estimate): 1,933 s
+    (``flonon reproduce rare_failure``).  P is the mean of the 10 estimates,
+    "one" the relative error of one estimate (their spread over their mean),
+    "mean" that of the mean of 10 (one over sqrt(10)); the speed-up is brute
+    force's cost at one estimate's error, (1 - P) / (P one^2), over one estimate's:
+
+      N  intensity  P        one   mean  spread/SE  speed-up
+      2  0.075      4.1e-7   1.07  0.34  1.01       107
+      2  0.08       2.0e-6   0.62  0.20  0.94        66
+      2  0.10       4.7e-4   0.11  0.03  0.88       9.6
+      4  0.045      4.1e-4   0.21  0.07  0.51       2.9
+      4  0.05       1.9e-3   0.22  0.07  0.92       0.52
+      4  0.055      6.9e-3   0.13  0.04  0.98       0.41
+      6  0.008      7.6e-3   0.14  0.04  0.93       0.34
+      6  0.010      2.6e-2   0.06  0.02  0.76       0.54
+      6  0.012      5.5e-2   0.05  0.02  0.87       0.34
+
+    Brute force (40,000 formations each): N = 4 at 0.045 F0 18 failures, 4.5e-4
+    (resampling 4.1e-4); at 0.04 F0 one, 2.5e-5.  Earlier, a pair at 0.10 F0 from
+    2 x 10^5 formations: 5.1e-4 +- 0.5e-4 (resampling 4.7e-4).
+    The issue's target (a value at or below 1e-6, relative error at most 0.3 from 10
+    repeats, at most 10^5 formation-runs) is not met: the pair at 0.075 F0
+    reaches 4.1e-7 with 0.34 for the mean of 10 estimates, which cost
+    2.0 x 10^5 formation-runs (one estimate: 1.07 at 19,800).  Earlier runs of the
+    same setting gave means of 2.2e-7 +- 0.5e-7 and 7.1e-7 +- 2.3e-7 (every 0.3
+    period): the estimates are heavy-tailed (a group's estimate is a product of
+    about 200 mean weights), so P there is known to within a factor of about 2.
+    N = 4 and 6 are shown where the resampling finds failures: below about 1e-4
+    it finds none.  N = 4 at 0.04 F0 (P about 2.5e-5) gave no failure in 4 groups
+    of 500 with tilts 10 to 40, with the largest bond amplitude, the last bond's
+    or their root mean square; N = 6 at 0.003 and 0.005 F0 likewise (tilts 12 to
+    30).  The amplitude does not steer a chain's failures, which start as a
+    wave running down it.  At the table's P, brute force costs about the same or
+    less (speed-ups 0.3 to 2.9).
+    Quick size (a pair at 0.10 F0, 3 repeats of 4 groups of 100): a smoke run.
 """
 
 from __future__ import annotations
@@ -84,13 +89,14 @@ NAME = "rare_failure"
 FIGURE = "beyond the paper (rare failures under gusts, by resampling)"
 
 # Parameter block.  The intensities (F0) of each size: longer groups break at much weaker gusts
-# (N = 6 fails in a fifth of 20-period runs at 0.02 F0, a pair in one of 2,000 at 0.1 F0).
+# (N = 6 fails in a fifth of 20-period runs at 0.02 F0, a pair in one of 2,000 at 0.1 F0).  For N = 4
+# and 6, where the resampling still finds failures (see "What was run").
 INTENSITIES = {2: (0.075, 0.08, 0.10), 4: (0.045, 0.05, 0.055), 6: (0.008, 0.010, 0.012)}
 # The tilt of each (size, intensity), about 1.5 ln(1 / P) where probed (a pair: 11 at 5e-4, 23 at
-# 1.6e-6); it sets only the variance, never the mean.  The N = 4 and N = 6 tilts are guesses by the
-# same rule from brute-force probes (N = 4: 2e-3 at 0.05 F0, 16 of 8,000, all collisions of the last
-# flyer); one N = 4 probe at 0.045 with tilt 18 (4 groups of 500) read 1.1e-3 +- 0.9e-3, its groups
-# filled with failures early: too strong there.
+# 1.6e-6); it sets only the variance, never the mean.  The N = 4 and N = 6 tilts follow the same rule
+# from probes (N = 4: 2e-3 at 0.05 F0, 16 of 8,000 brute-force formations, all collisions of the last
+# flyer; resampling 4 groups of 500: 4.2e-4 at 0.045 with 14, 5.4e-3 for N = 6 at 0.008 with 9); one
+# N = 4 probe at 0.045 with tilt 18 read 1.1e-3 +- 0.9e-3, its groups filled with failures early.
 TILTS = {2: (25.0, 23.0, 11.0), 4: (12.0, 10.0, 8.0), 6: (8.0, 7.0, 6.0)}
 # every: periods between resamplings (at 0.075 F0, 0.1 left 7 of 100 groups without a failure and
 # 0.3 left 20; at 0.10 F0, 0.3 halved the groups' spread of 1.0); 0.1 costs three times the launches.
