@@ -278,8 +278,8 @@ def run(problem: Problem, physics: "Physics | None" = None, progress: bool = Fal
 
 
 class DeviceEnsemble:
-    """E formations held in device arrays between launches: advanced piece by piece, copied onto
-    each other in place, given new random streams.
+    """E formations held in the kernel's arrays between launches (NumPy's on the CPU, device arrays
+    elsewhere): advanced piece by piece, copied onto each other in place, given new random streams.
 
     :func:`run` makes one and advances it to the problem's end.  A method that
     resamples the ensemble as it goes (``flonon_ti.rare.resampling``) advances
