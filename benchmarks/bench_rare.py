@@ -14,7 +14,16 @@ speed-up over brute force at the same relative error.
 
     python benchmarks/bench_rare.py [--intensity 0.11] [--repeats 20]
 
-Latest figures (2026-12-24, 2 busy cores):
+Latest figures (2026-12-24, evening, resampling on the device; a fresh-clone test suite
+running beside it):
+
+  resampling, defaults, ``python benchmarks/bench_rare.py``: brute force 244 of 10^5
+            (P = 2.44e-3, 95 % 2.15e-3 - 2.77e-3, 20.3 s); 20 repeats in 31.3 s: mean
+            2.21e-3, spread 0.49e-3, reported SE 0.51e-3 (ratio 0.96); 1.2 combined SE
+            low (agrees).  One estimate costs 2,963 formation-runs at relative error
+            0.22; brute force at that error 9,190 (3.1x).
+
+Earlier (2026-12-24, 2 busy cores, each interval a ``simulate`` call):
 
   resampling, defaults (0.11 F0, 20 periods, tilt 9, every 0.3, 20 repeats of n = 300 x
   10 groups; 700 s for the 20), ``python benchmarks/bench_rare.py``:
