@@ -466,12 +466,16 @@ def _copy_lanes(arr: ti.types.ndarray(ndim=3), into: ti.types.ndarray(dtype=ti.i
             arr[gi, r, li] = arr[gs, r, ls]
 
 
+# A Problem's fields with formations first (besides ``per_formation``'s tables).
+_PER_FORMATION_FIELDS = ("form", "flyer", "forcing", "control", "x0", "u0", "theta0", "time_scale", "length_scale",
+                         "seed", "score")
+
+
 def _take_rows(problem: Problem, rows: np.ndarray) -> Problem:
     """``problem``'s formations ``rows`` (a one-formation problem repeated, or an ensemble's copies)."""
     e0 = problem.n_formations
     take = lambda a: a[rows] if isinstance(a, np.ndarray) and a.ndim and a.shape[0] == e0 else a  # noqa: E731
-    fields = {name: take(getattr(problem, name)) for name in (
-        "form", "flyer", "forcing", "control", "x0", "u0", "theta0", "time_scale", "length_scale", "seed", "score")}
+    fields = {name: take(getattr(problem, name)) for name in _PER_FORMATION_FIELDS}
     return dataclasses.replace(problem, n_formations=len(rows),
                                per_formation={k: take(v) for k, v in problem.per_formation.items()}, **fields)
 
@@ -479,8 +483,7 @@ def _take_rows(problem: Problem, rows: np.ndarray) -> Problem:
 def _copy_table_rows(problem: Problem, into, source) -> None:
     """Formations ``into`` of ``problem``'s per-formation tables made copies of ``source``, in place."""
     e = problem.n_formations
-    tables = [getattr(problem, name) for name in (
-        "form", "flyer", "forcing", "control", "x0", "u0", "theta0", "time_scale", "length_scale", "seed", "score")]
+    tables = [getattr(problem, name) for name in _PER_FORMATION_FIELDS]
     for table in tables + list(problem.per_formation.values()):
         if isinstance(table, np.ndarray) and table.ndim and table.shape[0] == e:
             table[into] = table[source]
