@@ -58,7 +58,7 @@ __all__ = [
     "C_T", "C_D", "LATTICE", "CHAIN", "SEPARATION", "EVENTS", "FAILURE_BASE",
     "f0_dimensionless", "impulse_for_velocity", "failed_by_size", "group_outcomes", "failure_fraction",
     "nmax_runs", "output_file", "put", "get", "read_parameters", "Stopwatch",
-    "figure", "save_figure", "chunked",
+    "figure", "save_figure", "chunked", "Checkpoints",
 ]
 
 C_T = 1.0
@@ -218,6 +218,58 @@ def output_file(path, *, experiment, figure, quick, parameters, description, run
 def read_parameters(f):
     """The parameter block stored at the file's root."""
     return json.loads(f.attrs["parameters"])
+
+
+class Checkpoints:
+    """Finished pieces of a long experiment, kept beside its output so that a killed run resumes.
+
+    The folder ``OUT.h5.parts/`` holds ``plan.json`` (the experiment's
+    parameter block and the code fingerprint) and one ``NAME.json`` per
+    finished piece, each written atomically: the files present are exactly
+    the pieces done.  A folder whose plan differs (other parameters, other
+    code) is discarded, since its pieces would not be the ones asked for.
+    :meth:`remove` deletes the folder once the output file is complete.
+    """
+
+    def __init__(self, out_path, parameters):
+        from flonon_ti.store import code_fingerprint
+
+        self.folder = os.fspath(out_path) + ".parts"
+        self.plan = json.loads(json.dumps(_common._jsonable(
+            {"parameters": parameters, "code_sha256": code_fingerprint()}), sort_keys=True))
+        if self._stored_plan() != self.plan:
+            self.remove()
+
+    def _stored_plan(self):
+        try:
+            with open(os.path.join(self.folder, "plan.json")) as f:
+                return json.load(f)
+        except (OSError, ValueError):
+            return None
+
+    def _path(self, name):
+        return os.path.join(self.folder, f"{name}.json")
+
+    def get(self, name):
+        """The stored piece ``name`` (a dict), or None if it is not done."""
+        try:
+            with open(self._path(name)) as f:
+                return json.load(f)
+        except (OSError, ValueError):
+            return None
+
+    def put(self, name, values: dict):
+        from flonon_ti.files import atomic_text
+
+        if self._stored_plan() is None:
+            os.makedirs(self.folder, exist_ok=True)
+            atomic_text(os.path.join(self.folder, "plan.json"), json.dumps(self.plan, sort_keys=True))
+        atomic_text(self._path(name), json.dumps(values))
+
+    def remove(self):
+        import shutil
+
+        shutil.rmtree(self.folder, ignore_errors=True)
 
 
 # --------------------------------------------------------------------------------------

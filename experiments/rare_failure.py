@@ -77,6 +77,7 @@ What was run (2026-12-24, the 2-core development machine, quiet)
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 
@@ -100,16 +101,31 @@ INTENSITIES = {2: (0.075, 0.08, 0.10), 4: (0.045, 0.05, 0.055), 6: (0.008, 0.010
 TILTS = {2: (25.0, 23.0, 11.0), 4: (12.0, 10.0, 8.0), 6: (8.0, 7.0, 6.0)}
 # every: periods between resamplings (at 0.075 F0, 0.1 left 7 of 100 groups without a failure and
 # 0.3 left 20; at 0.10 F0, 0.3 halved the groups' spread of 1.0); 0.1 costs three times the launches.
-FULL = dict(sizes=(2, 4, 6), levels=(0, 1, 2), repeats=10, n=2000, groups=10, t_end=20.0, dt=0.02, every=0.1)
-QUICK = dict(sizes=(2,), levels=(2,), repeats=3, n=100, groups=4, t_end=20.0, dt=0.02, every=0.3)
-SMOKE = dict(sizes=(2,), levels=(2,), repeats=2, n=20, groups=2, t_end=10.0, dt=0.02, every=0.3)
+# n: formations a group, by size and intensity.  The pair's two rarest points take groups of 10,000
+# (10^5 formation-runs an estimate): at equal cost, 5 groups of 4,000 spread 0.42 of their mean where 10
+# groups of 2,000 spread 1.07 (a pair at 0.075 F0, 10 estimates each), since a small group's estimate
+# (a product of about 200 mean weights) is heavy-tailed.
+# refine: one point repeated at dt / 2 (its size, its intensity, and how many repeats).
+FULL = dict(sizes=(2, 4, 6), levels=(0, 1, 2), repeats=10, groups=10, t_end=20.0, dt=0.02, every=0.1,
+            n={2: (10_000, 10_000, 2_000), 4: (2_000,) * 3, 6: (2_000,) * 3},
+            refine=dict(size=2, level=0, repeats=4))
+QUICK = dict(sizes=(2,), levels=(2,), repeats=3, n=100, groups=4, t_end=20.0, dt=0.02, every=0.3,
+             refine=dict(size=2, level=2, repeats=2))
+SMOKE = dict(sizes=(2,), levels=(2,), repeats=2, n=20, groups=2, t_end=10.0, dt=0.02, every=0.3,
+             refine=dict(size=2, level=2, repeats=2))
 CORRELATION = 1.0      # periods
 
 
-def estimate(n_flyers, level, p, seed):
+def formations_per_group(p, n_flyers, level):
+    """The size's and intensity's group size under the parameter block ``p``."""
+    return p["n"] if np.isscalar(p["n"]) else p["n"][n_flyers][level]
+
+
+def estimate(n_flyers, level, p, seed, dt=None):
     """One resampling estimate (flonon_ti.rare.SplittingResult) at INTENSITIES[n_flyers][level]."""
-    return rare.resampling(t_end=p["t_end"], n=p["n"], groups=p["groups"], tilt=TILTS[n_flyers][level],
-                           every=p["every"], seed=seed, n_flyers=n_flyers, dt=p["dt"], spacing=L.LATTICE,
+    return rare.resampling(t_end=p["t_end"], n=formations_per_group(p, n_flyers, level), groups=p["groups"],
+                           tilt=TILTS[n_flyers][level], every=p["every"], seed=seed, n_flyers=n_flyers,
+                           dt=p["dt"] if dt is None else dt, spacing=L.LATTICE,
                            forcing=(_gust(INTENSITIES[n_flyers][level]),), **L.FAILURE_BASE, **L.EVENTS)
 
 
@@ -118,35 +134,67 @@ def _gust(intensity):
     return fl.Gust("all", intensity, CORRELATION)
 
 
+def _estimates(checkpoints, name, n_flyers, level, p, seeds, dt=None):
+    """(estimate, standard error, cost, seconds) of each seed, from the checkpoints where done."""
+    rows = []
+    for seed in seeds:
+        piece = f"{name}-seed{seed}"
+        done = checkpoints.get(piece)
+        if done is None:
+            started = time.perf_counter()
+            out = estimate(n_flyers, level, p, seed, dt)
+            done = dict(estimate=out.probability, standard_error=out.standard_error,
+                        cost=out.cost_formation_runs, seconds=time.perf_counter() - started)
+            checkpoints.put(piece, done)
+        rows.append([done["estimate"], done["standard_error"], done["cost"], done["seconds"]])
+    return np.array(rows, float).reshape(len(seeds), 4)
+
+
 def run(path, quick=False, smoke=False):
     p = SMOKE if smoke else QUICK if quick else FULL
-    clock = L.Stopwatch()
     sizes = np.array(p["sizes"])
     intensities = np.array([[INTENSITIES[int(n)][k] for k in p["levels"]] for n in sizes], float)
-    shape = (sizes.size, intensities.shape[1], p["repeats"])
-    est, se, cost = np.zeros(shape), np.zeros(shape), np.zeros(shape)
-    for i, n_flyers in enumerate(sizes):
-        for k, level in enumerate(p["levels"]):
-            for r in range(p["repeats"]):
-                out = estimate(int(n_flyers), level, p, seed=10_000 * int(n_flyers) + 100 * level + r)
-                est[i, k, r], se[i, k, r], cost[i, k, r] = out.probability, out.standard_error, \
-                    out.cost_formation_runs
     params = dict(p, intensities={str(k): v for k, v in INTENSITIES.items()},
                   tilts={str(k): v for k, v in TILTS.items()}, method="resampling",
                   base=L.FAILURE_BASE, correlation=CORRELATION, flyers="all", spacing=L.LATTICE,
                   c_t=L.C_T, c_d=L.C_D, tau="inf", geometry="open", on_collision="stop", **L.EVENTS)
+    # Each estimate is kept as it finishes (PATH.parts/): a killed run resumes where it stopped.
+    checkpoints = L.Checkpoints(path, params)
+    shape = (sizes.size, intensities.shape[1], p["repeats"])
+    table, n_group = np.zeros(shape + (4,)), np.zeros(shape[:2], np.int64)
+    for i, n_flyers in enumerate(sizes):
+        for k, level in enumerate(p["levels"]):
+            n_group[i, k] = formations_per_group(p, int(n_flyers), level)
+            seeds = [10_000 * int(n_flyers) + 100 * level + r for r in range(p["repeats"])]
+            table[i, k] = _estimates(checkpoints, f"N{n_flyers}-I{level}", int(n_flyers), level, p, seeds)
+    ref = p["refine"]
+    ref_seeds = [50_000 + 10_000 * ref["size"] + 100 * ref["level"] + r for r in range(ref["repeats"])]
+    refined = _estimates(checkpoints, f"N{ref['size']}-I{ref['level']}-half-dt", ref["size"], ref["level"], p,
+                         ref_seeds, dt=p["dt"] / 2)
     dims = "size, intensity, repeat"
+    runtime = table[..., 3].sum() + refined[:, 3].sum()
     with _common.output_file(path, experiment=NAME, figure=FIGURE, quick=quick or smoke, smoke=smoke,
-                             parameters=params, runtime_s=clock.elapsed, units=L.DIMENSIONLESS_UNITS,
+                             parameters=params, runtime_s=runtime, units=L.DIMENSIONLESS_UNITS,
                              description="Splitting estimates of the probability that an open group fails "
                                          "within t_end under Ornstein-Uhlenbeck gusts on every flyer "
                                          "(fl.rare.resampling).") as f:
         L.put(f, "sizes", sizes, "flyers", "group size N", "size")
         L.put(f, "intensities", intensities, "F0", "gust intensity (stationary standard deviation) of each size",
               "size, intensity")
-        L.put(f, "estimate", est, "", "P(failure before t_end), one resampling estimate", dims)
-        L.put(f, "standard_error", se, "", "the estimate's own standard error (independent groups)", dims)
-        L.put(f, "cost", cost, "formation-runs", "cost of the estimate in runs of one formation to t_end", dims)
+        L.put(f, "formations_per_group", n_group, "formations", "formations in each of the estimate's groups",
+              "size, intensity")
+        L.put(f, "estimate", table[..., 0], "", "P(failure before t_end), one resampling estimate", dims)
+        L.put(f, "standard_error", table[..., 1], "", "the estimate's own standard error (independent groups)",
+              dims)
+        L.put(f, "cost", table[..., 2], "formation-runs", "cost of the estimate in runs of one formation to t_end",
+              dims)
+        g = f.create_group("refined")
+        g.attrs.update(size=ref["size"], intensity=INTENSITIES[ref["size"]][ref["level"]], dt=p["dt"] / 2)
+        L.put(g, "estimate", refined[:, 0], "", "P(failure before t_end) at dt / 2, one resampling estimate",
+              "repeat")
+        L.put(g, "standard_error", refined[:, 1], "", "the estimate's own standard error", "repeat")
+        L.put(g, "cost", refined[:, 2], "formation-runs", "cost of the estimate", "repeat")
+    checkpoints.remove()
 
 
 def _table(f):
@@ -164,6 +212,7 @@ def headline(h5_path):
     with h5py.File(h5_path, "r") as f:
         sizes, intensities = f["sizes"][()], f["intensities"][()]
         p, rel, cost, brute = _table(f)
+        refined, ref_attrs = f["refined/estimate"][()], dict(f["refined"].attrs)
     # Every (size, intensity) of the table, size by size, in F0.
     out = {"intensities": [float(v) for v in intensities.ravel()]}
     for i, n in enumerate(sizes):
@@ -173,6 +222,11 @@ def headline(h5_path):
             out[f"rel_err_N{n}_I{k}"] = float(rel[i, k])
             out[f"cost_N{n}_I{k}"] = float(cost[i, k])
             out[f"speedup_N{n}_I{k}"] = float(brute[i, k] / cost[i, k]) if cost[i, k] > 0 else math.nan
+    # The refined point: one size and intensity again at dt / 2.
+    for key in ("size", "intensity", "dt"):
+        out[f"refined_{key}"] = float(ref_attrs[key])
+    out["p_refined"] = float(refined.mean())
+    out["rel_err_refined"] = float(refined.std(ddof=1) / refined.mean()) if refined.mean() > 0 else math.nan
     return out
 
 

@@ -1,6 +1,7 @@
 """Splitting and resampling against brute force on a case brute force affords (P(failure) ~ 2e-2)."""
 
 import math
+import os
 
 import numpy as np
 import pytest
@@ -109,3 +110,45 @@ def test_bad_arguments_are_refused(kw, pattern):
 def test_bad_resampling_arguments_are_refused(kw, pattern):
     with pytest.raises(ValueError, match=pattern):
         rare.resampling(t_end=1.0, **{**CASE, **kw})
+
+
+def test_a_killed_rare_failure_run_resumes_from_its_finished_estimates(tmp_path, monkeypatch):
+    """Each estimate is kept as it finishes; a rerun computes only the rest, and its file is a clean run's."""
+    import h5py
+    from flonon_ti.experiments import rare_failure as R
+
+    real, seeds, kill_at = R.estimate, [], [3]
+
+    def counted(*args, **kw):
+        seeds.append(args[3])
+        if len(seeds) == kill_at[0]:
+            raise KeyboardInterrupt          # the run is killed during this estimate
+        return real(*args, **kw)
+
+    monkeypatch.setattr(R, "estimate", counted)
+    killed = str(tmp_path / "killed" / "rare_failure.h5")
+    os.makedirs(os.path.dirname(killed))
+    with pytest.raises(KeyboardInterrupt):
+        R.run(killed, smoke=True)
+    assert not os.path.exists(killed) and len(os.listdir(killed + ".parts")) == 1 + 2     # the plan, two estimates
+    before, kill_at[0] = list(seeds), 0
+    seeds.clear()
+    R.run(killed, smoke=True)
+    total = R.SMOKE["repeats"] * len(R.SMOKE["levels"]) * len(R.SMOKE["sizes"]) + R.SMOKE["refine"]["repeats"]
+    assert len(seeds) == total - 2 and seeds[0] == before[2]          # the rest only, from the killed one on
+    assert not os.path.exists(killed + ".parts")
+    clean = str(tmp_path / "rare_failure.h5")
+    R.run(clean, smoke=True)
+    with h5py.File(killed, "r") as a, h5py.File(clean, "r") as b:
+        for name in ("estimate", "cost", "refined/estimate"):
+            assert np.array_equal(a[name][()], b[name][()])
+
+
+def test_checkpoints_of_another_plan_are_discarded(tmp_path):
+    from flonon_ti.experiments import _large_common as L
+
+    out = tmp_path / "x.h5"
+    L.Checkpoints(out, {"n": 1}).put("a", {"v": 1.0})
+    assert L.Checkpoints(out, {"n": 1}).get("a") == {"v": 1.0}
+    assert L.Checkpoints(out, {"n": 2}).get("a") is None          # other parameters: started over
+    assert not (tmp_path / "x.h5.parts").exists()
