@@ -2,7 +2,7 @@
 
 Usage (from the repository root)::
 
-    python benchmarks/bench_threads.py [--formations 2000] [--small 16] [--repeats 3]
+    python benchmarks/bench_threads.py [--formations 2000] [--small 16] [--repeats 3] [--small-repeats 30] [--rounds 2]
 
 Three measurements, interleaved, each the fastest of ``--repeats``:
 
@@ -10,7 +10,10 @@ Three measurements, interleaved, each the fastest of ``--repeats``:
    dt 0.01, the benchmark's chain, no saves) in a fresh process with
    ``fl.init("cpu", threads)`` for threads = 1 and 2: its speed-up t1 / t2;
 2. the same for ``--small`` formations (two lockstep groups of eight for
-   16): does a small ensemble use every thread (t2 / t1 at most 0.8)?
+   16): does a small ensemble use every thread (t2 / t1 at most 0.8)?  A
+   call takes about 20 ms, so each process takes the fastest of
+   ``--small-repeats`` calls (30), and the processes alternate
+   ``--rounds`` times (2): the machine's hiccups last longer than a call;
 3. a plain OpenMP C loop, compiled here with ``cc -O2 -fopenmp``: an
    independent damped, driven oscillator per item with a square root and a
    division a step (about the solver's mix), ``schedule(static)`` over items,
@@ -96,6 +99,8 @@ def main(argv=None):
     parser.add_argument("--formations", type=int, default=2000)
     parser.add_argument("--small", type=int, default=16)
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--small-repeats", type=int, default=30)
+    parser.add_argument("--rounds", type=int, default=2)
     args = parser.parse_args(argv)
     folder = tempfile.mkdtemp(prefix="bench_threads-")
     source, binary = os.path.join(folder, "loop.c"), os.path.join(folder, "loop")
@@ -104,9 +109,9 @@ def main(argv=None):
     subprocess.run(["cc", "-O2", "-fopenmp", source, "-o", binary, "-lm"], check=True)
     items, steps = 2000, 40_000
     times = {}
-    for threads in (1, 2, 1, 2):          # interleaved: a busy spell touches both
+    for threads in (1, 2) * args.rounds:          # interleaved: a busy spell touches both
         for name, measure in (("package", lambda: package_time(threads, args.formations, args.repeats)),
-                              ("small", lambda: package_time(threads, args.small, args.repeats)),
+                              ("small", lambda: package_time(threads, args.small, args.small_repeats)),
                               ("C", lambda: c_time(binary, threads, items, steps, args.repeats))):
             key = (name, threads)
             times[key] = min(times.get(key, float("inf")), measure())

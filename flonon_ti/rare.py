@@ -258,7 +258,7 @@ def splitting(*, t_end, n=200, groups=10, keep=0.5, seed=0, max_stages=100, **kw
                            n_trajectories=n, n_invalid=n_invalid)
 
 
-def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, bond_period=None, seed=0,
+def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, ess_fraction=1.0, bond_period=None, seed=0,
                **kwargs) -> SplittingResult:
     """Estimate P(failure before ``t_end``) by resampling at fixed times, tilted towards failure.
 
@@ -293,6 +293,14 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, bond_period=No
         About 1.5 ln(1 / P) served a gusted pair: 9 at 2.4e-3, 11 at 5e-4, 23 at 1.6e-6, 25 at 7e-7.
     every : float
         The time between resamplings, in the call's time unit (a positive multiple of dt).
+    ess_fraction : float
+        In (0, 1]: at each ``every`` a group is resampled only when its effective sample size,
+        (sum w)^2 / sum w^2 over its n formations (a failed one weighs 0), is below this fraction of n;
+        otherwise its weights carry on to the next check, and its failures are banked with the same
+        exp(-tilt A_then).  1 (the default): at every check.  Fewer resamplings copy fewer
+        formations: a pair at 0.075 F0, 10^5 formations an estimate, every 0.1 period, took 29 s an
+        estimate at 0.5 (2 groups of 50,000) and 53 s at 1 (10 of 10,000), with the same spread
+        (0.45 and 0.46 of the mean, 10 estimates each); 0.2 spread 0.62.
     bond_period : float or None
         The bond's natural period in leader periods; None: the formation's separation dwell (by
         default one period of the pair's bond mode, ``simulate``'s ``separation_dwell``).
@@ -311,6 +319,9 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, bond_period=No
     from .physics import check_physics
     _check_common("resampling", kwargs, n, groups, seed)
     _check("tilt", tilt, float, 0.0)
+    if isinstance(ess_fraction, bool) or not isinstance(ess_fraction, (int, float, np.integer, np.floating)) or not (
+            0 < ess_fraction <= 1):
+        raise ValueError(f"ess_fraction={ess_fraction!r} is not allowed: a number in (0, 1]")
     dt = float(kwargs.get("dt", 0.01))
     horizon_steps = int(round(t_end / dt))
     if isinstance(every, bool) or not isinstance(every, (int, float, np.integer, np.floating)) or not (
@@ -349,9 +360,9 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, bond_period=No
         problem = build_problem(dict(params, t_end=t_end, save_every=None, seed=fresh(total), stop_at_score=1.0))
         problem = dataclasses.replace(problem, score=np.column_stack([np.full(total, np.nan), problem.score[:, 1]]))
         ensemble = DeviceEnsemble(problem, physics)
-        then = np.zeros(total)                   # A at the last resampling
+        then = np.zeros(total)                   # A at the group's last resampling
         log_product, begin = np.zeros(batch), 0  # log of the product of the mean weights so far
-        running = np.ones(total, dtype=bool)     # ok at the interval's start
+        running = np.ones(total, dtype=bool)     # ok at the interval's start: not yet banked
         for mark in marks:
             ensemble.reseed(fresh(total))
             ensemble.advance(mark)
@@ -378,14 +389,19 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, bond_period=No
             gone = ~alive.any(axis=1)            # a group with nothing left to run contributes no more
             top[gone] = 0.0
             w = np.where(alive, np.exp(log_w - top), 0.0)
-            log_product += np.where(gone, -np.inf, top[:, 0] + np.log(np.maximum(w.mean(axis=1), 1e-300)))
-            w[gone] = 1.0
+            # Which groups resample now: every one (ess_fraction 1), or those whose weights spread so
+            # that their effective size fell below ess_fraction n; the others carry their weights on.
+            with np.errstate(invalid="ignore", divide="ignore"):
+                ess = np.sum(w, axis=1) ** 2 / np.sum(w * w, axis=1) / n
+            resample = ~gone & ((ess_fraction >= 1.0) | (ess < ess_fraction))
+            log_product += np.where(gone, -np.inf, np.where(
+                resample, top[:, 0] + np.log(np.maximum(w.mean(axis=1), 1e-300)), 0.0))
             # Systematic resampling within each group: a formation's number of copies is its weight's
             # share of n, rounded up or down at random (unbiased); the mean weight enters the estimate.
             # A formation with copies keeps its place, and its extra copies take the places of the
             # formations with none (the order within a group does not matter).
-            into, source = [], []
-            for b in range(batch):
+            into, source = [np.zeros(0, np.intp)], [np.zeros(0, np.intp)]
+            for b in np.flatnonzero(resample):
                 held = np.flatnonzero(w[b] > 0)          # only a formation with weight can be copied
                 edges = np.cumsum(w[b, held]) / np.sum(w[b, held])
                 edges[-1] = 1.0
@@ -396,10 +412,12 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, bond_period=No
                 source.append(b * n + np.repeat(np.arange(n), np.maximum(copies - 1, 0)))
             into, source = np.concatenate(into), np.concatenate(source)
             ensemble.copy_formations(into, source)
-            then = value.copy()
+            fresh_start = np.repeat(resample, n)
+            then = np.where(fresh_start, value, then)
             then[into] = value[source]
-            running = np.repeat(~gone, n)
-            for b in range(batch):
+            # A resampled group's slots all hold live copies; elsewhere the banked and invalid stay out.
+            running = np.where(fresh_start, True, alive.ravel()) & np.repeat(~gone, n)
+            for b in np.flatnonzero(resample):
                 times[g0 + b].append(mark * dt)
                 means[g0 + b].append(float(np.exp(log_product[b])))
         ensemble.close()

@@ -60,6 +60,19 @@ def test_resampling_agrees_with_brute_force_and_its_error_with_the_repeats(brute
         assert all(np.allclose(times, np.arange(1.0, T)) for times in r.levels)
 
 
+def test_resampling_only_where_the_weights_spread_agrees_with_brute_force(brute):
+    # Checked every 0.5 period, a group resampled only when its effective size falls below half.
+    runs = [rare.resampling(t_end=T, n=200, groups=8, tilt=6.0, every=0.5, ess_fraction=0.5, seed=300 + r, **CASE)
+            for r in range(20)]
+    p, p_se = brute
+    estimates = np.array([r.probability for r in runs])
+    assert abs(estimates.mean() - p) < 2 * math.sqrt(np.var(estimates, ddof=1) / len(runs) + p_se**2)
+    checks = T / 0.5 - 1
+    resamplings = [len(times) for r in runs for times in r.levels]
+    assert 0 < np.mean(resamplings) < 0.8 * checks
+    assert all(0 < r.cost_formation_runs <= 200 * 8 for r in runs)
+
+
 def test_the_amplitude_is_the_bond_spacing_and_its_rate_read_off_the_state():
     res = fl.simulate(t_end=3.0, seed=np.arange(50), save_every=0.02, stop_at_score=np.inf, keep_state=True, **CASE)
     # The spacing from the saved trajectory (the events' wavelength: U0 of the lattice, f = 1), its rate
@@ -106,6 +119,8 @@ def test_bad_arguments_are_refused(kw, pattern):
     (dict(every=0.03), r"^every=0.03 is not allowed: a positive multiple of dt=0.02"),
     (dict(bond_period=0.0), r"^bond_period=0.0 is not allowed: None or a positive finite number"),
     (dict(keep_state=True), r"^keep_state=True is not allowed: resampling sets it"),
+    (dict(ess_fraction=0.0), r"^ess_fraction=0.0 is not allowed: a number in \(0, 1\]"),
+    (dict(ess_fraction=1.5), r"^ess_fraction=1.5 is not allowed"),
 ])
 def test_bad_resampling_arguments_are_refused(kw, pattern):
     with pytest.raises(ValueError, match=pattern):
