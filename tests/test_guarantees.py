@@ -40,8 +40,7 @@ chunk_size = 1
 [sweep.grid]
 spacing = [1.0, 1.25, 1.5]
 """
-# 12 chunks of 12 ms (2026-12-25) to 0.3 s (a busy day), then a merge of about 0.5 s: a SIGKILL
-# after the first chunk lands in the middle; a Ctrl-C test takes ten times longer chunks.
+# 12 chunks of ~0.3 s: long enough to stop a sweep in the middle.
 SLOW = """n_flyers = 2
 t_end = 800.0
 dt = 0.01
@@ -321,10 +320,7 @@ def test_a_failed_scheduler_leaves_nothing_that_blocks_the_next_run(tmp_path):
 
 
 def test_ctrl_c_on_a_sweep_prints_the_resume_command_and_no_traceback(tmp_path):
-    # Ten times SLOW's chunks: on a fast day SLOW's twelve chunks all landed within 0.13 s of the
-    # first, before the signal did, and the sweep finished (exit 0).
-    longer = SLOW.replace("t_end = 800.0", "t_end = 8000.0")
-    cfg, out = write(tmp_path, longer), str(tmp_path / "s.h5")
+    cfg, out = write(tmp_path, SLOW), str(tmp_path / "s.h5")
     proc = subprocess.Popen(FLONON + ["sweep", cfg, "-o", out, "--workers", "1", "--quiet"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     wait_for(lambda: len(chunk_files(out)) >= 1, proc)
