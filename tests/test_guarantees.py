@@ -319,10 +319,18 @@ def test_a_failed_scheduler_leaves_nothing_that_blocks_the_next_run(tmp_path):
     assert done.returncode == 0, done.stderr
 
 
+def _ctrl_c_reaches_python():
+    # A background job of a non-interactive shell starts with SIGINT ignored, and its children inherit
+    # that; the sweep then (rightly) carries on through a Ctrl-C.  The test delivers Ctrl-C as a
+    # terminal would, however the test run itself was started.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_on_a_sweep_prints_the_resume_command_and_no_traceback(tmp_path):
     cfg, out = write(tmp_path, SLOW), str(tmp_path / "s.h5")
     proc = subprocess.Popen(FLONON + ["sweep", cfg, "-o", out, "--workers", "1", "--quiet"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_ctrl_c_reaches_python)
     wait_for(lambda: len(chunk_files(out)) >= 1, proc)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
