@@ -48,7 +48,6 @@ import math
 import os
 import time
 
-import h5py
 import numpy as np
 
 from . import _common
@@ -223,32 +222,31 @@ def read_parameters(f):
 class Checkpoints:
     """Finished pieces of a long experiment, kept beside its output so that a killed run resumes.
 
-    The folder ``OUT.h5.parts/`` holds ``plan.json`` (the experiment's
-    parameter block and the code fingerprint) and one ``NAME.json`` per
-    finished piece, each written atomically: the files present are exactly
-    the pieces done.  A folder whose plan differs (other parameters, other
-    code) is discarded, since its pieces would not be the ones asked for.
-    :meth:`remove` deletes the folder once the output file is complete.
+    The sweep's journal folder (:class:`flonon_ti.journal.Journal`, ``OUT.h5.parts/``) holds
+    ``plan.json`` (the experiment's parameter block and the code fingerprint) and one
+    ``NAME.json`` per finished piece, each written atomically: the files present are exactly
+    the pieces done.  A folder whose plan differs (other parameters, other code, or a damaged
+    plan) is discarded, since its pieces would not be the ones asked for.  :meth:`remove`
+    deletes the folder once the output file is complete.
     """
 
     def __init__(self, out_path, parameters):
+        from flonon_ti.journal import Journal
         from flonon_ti.store import code_fingerprint
 
-        self.folder = os.fspath(out_path) + ".parts"
+        self._journal = Journal(out_path)
+        # In JSON's own form (lists for tuples), to compare equal with the stored plan.
         self.plan = json.loads(json.dumps(_common._jsonable(
             {"parameters": parameters, "code_sha256": code_fingerprint()}), sort_keys=True))
-        if self._stored_plan() != self.plan:
-            self.remove()
-
-    def _stored_plan(self):
         try:
-            with open(os.path.join(self.folder, "plan.json")) as f:
-                return json.load(f)
-        except (OSError, ValueError):
-            return None
+            self._planned = self._journal.read_plan() == self.plan
+        except ValueError:                      # a damaged plan.json
+            self._planned = False
+        if not self._planned:
+            self._journal.remove()
 
     def _path(self, name):
-        return os.path.join(self.folder, f"{name}.json")
+        return os.path.join(self._journal.folder, f"{name}.json")
 
     def get(self, name):
         """The stored piece ``name`` (a dict), or None if it is not done."""
@@ -261,15 +259,13 @@ class Checkpoints:
     def put(self, name, values: dict):
         from flonon_ti.files import atomic_text
 
-        if self._stored_plan() is None:
-            os.makedirs(self.folder, exist_ok=True)
-            atomic_text(os.path.join(self.folder, "plan.json"), json.dumps(self.plan, sort_keys=True))
+        if not self._planned:
+            self._journal.write_plan(self.plan)
+            self._planned = True
         atomic_text(self._path(name), json.dumps(values))
 
     def remove(self):
-        import shutil
-
-        shutil.rmtree(self.folder, ignore_errors=True)
+        self._journal.remove()
 
 
 # --------------------------------------------------------------------------------------

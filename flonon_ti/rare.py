@@ -44,8 +44,8 @@ banked when it happens.  Its formations stay in one
 :class:`flonon_ti.ensemble.DeviceEnsemble` throughout: an interval is one
 launch, a resampling copies only the formations that change, in place, and
 only their state and status come back to the host (an estimate of 20,000
-formation-runs of a pair took 9 s, against minutes when each interval was a
-``simulate`` call from a ``State``).
+formation-runs of a pair took 15.8 s, against 149.7 s when each interval was a
+``simulate`` call from a ``State``: docs/performance_history.md).
 
 Cost is counted in flyer-steps (each formation's steps actually taken, times N)
 and in formation-runs of the whole horizon (flyer-steps / (N t_end / dt)).
@@ -98,9 +98,13 @@ class SplittingResult:
         return self.standard_error / self.probability if self.probability > 0 else math.inf
 
 
+def _is_number(value) -> bool:
+    """A real number, not a bool (which Python counts as an int)."""
+    return not isinstance(value, bool) and isinstance(value, (int, np.integer, float, np.floating))
+
+
 def _check(name, value, kind, low):
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer, float, np.floating)) or not (
-            value >= low) or (kind is int and int(value) != value):
+    if not _is_number(value) or not (value >= low) or (kind is int and int(value) != value):
         raise ValueError(f"{name}={value!r} is not allowed: it must be {'an integer' if kind is int else 'a number'} "
                          f">= {low}")
 
@@ -319,16 +323,13 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, ess_fraction=1
     from .physics import check_physics
     _check_common("resampling", kwargs, n, groups, seed)
     _check("tilt", tilt, float, 0.0)
-    if isinstance(ess_fraction, bool) or not isinstance(ess_fraction, (int, float, np.integer, np.floating)) or not (
-            0 < ess_fraction <= 1):
+    if not _is_number(ess_fraction) or not 0 < ess_fraction <= 1:
         raise ValueError(f"ess_fraction={ess_fraction!r} is not allowed: a number in (0, 1]")
     dt = float(kwargs.get("dt", 0.01))
     horizon_steps = int(round(t_end / dt))
-    if isinstance(every, bool) or not isinstance(every, (int, float, np.integer, np.floating)) or not (
-            every > 0) or abs(every / dt - round(every / dt)) > 1e-9 * max(1.0, every / dt):
+    if not _is_number(every) or not every > 0 or abs(every / dt - round(every / dt)) > 1e-9 * max(1.0, every / dt):
         raise ValueError(f"every={every!r} is not allowed: a positive multiple of dt={dt!r}")
-    if bond_period is not None and (isinstance(bond_period, bool) or not isinstance(
-            bond_period, (int, float, np.integer, np.floating)) or not 0 < bond_period < math.inf):
+    if bond_period is not None and (not _is_number(bond_period) or not 0 < bond_period < math.inf):
         raise ValueError(f"bond_period={bond_period!r} is not allowed: None or a positive finite number")
     n, groups, tilt = int(n), int(groups), float(tilt)
     stride = int(round(every / dt))
@@ -415,8 +416,9 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, ess_fraction=1
             fresh_start = np.repeat(resample, n)
             then = np.where(fresh_start, value, then)
             then[into] = value[source]
-            # A resampled group's slots all hold live copies; elsewhere the banked and invalid stay out.
-            running = np.where(fresh_start, True, alive.ravel()) & np.repeat(~gone, n)
+            # A resampled group's slots all hold live copies; elsewhere the banked and invalid stay out
+            # (a gone group has none alive and is not resampled).
+            running = fresh_start | alive.ravel()
             for b in np.flatnonzero(resample):
                 times[g0 + b].append(mark * dt)
                 means[g0 + b].append(float(np.exp(log_product[b])))
