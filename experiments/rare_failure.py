@@ -35,26 +35,26 @@ Where the paper is silent
     collisions); N = 4: 2e-3 at 0.05 F0 (16 of 8,000, all collisions of the last
     flyer); earlier probes of 4,000: N = 4 7.5e-4 at 0.045, N = 6 0.23 at 0.02.
 
-What was run (2026-12-24, the 2-core development machine)
+What was run (2026-12-24 into the 25th, the 2-core development machine)
     The full size (3 sizes x 3 intensities x 10 repeats, each of 10 groups, resampled every 0.1
     period at every check; groups of 10,000 for the pair at 0.075 and 0.08 F0, about 97,000
     formation-runs an estimate, and of 2,000 elsewhere, about 19,900), and the pair at 0.075 F0
     again at dt 0.01 (4 repeats): ``flonon reproduce rare_failure``, killed once and resumed
     from its kept estimates; the estimates took 2,286 s, part of it beside other work.  P is
     the mean of the 10 estimates, "one" the relative error of one estimate (their spread over
-    their mean), "mean" that of the mean of 10 (one over sqrt(10)); the speed-up is brute
+    their mean; that of the mean of 10 is one over sqrt(10)); the speed-up is brute
     force's cost at one estimate's error, (1 - P) / (P one^2), over one estimate's:
 
-      N  intensity  P        one   mean  spread/SE  cost     speed-up
-      2  0.075      2.7e-7   0.46  0.15  0.91       97,900   177
-      2  0.08       4.9e-6   0.72  0.23  1.17       97,000   4.1
-      2  0.10       4.7e-4   0.11  0.03  0.88       19,900   9.6
-      4  0.045      4.1e-4   0.21  0.07  0.51       19,900   2.9
-      4  0.05       1.9e-3   0.22  0.07  0.92       19,800   0.52
-      4  0.055      6.9e-3   0.13  0.04  0.98       19,800   0.41
-      6  0.008      7.6e-3   0.14  0.04  0.93       19,900   0.34
-      6  0.010      2.6e-2   0.06  0.02  0.76       19,900   0.54
-      6  0.012      5.5e-2   0.05  0.02  0.87       19,900   0.34
+      N  intensity  P (+- SE of the mean)  one   spread/SE  cost     speed-up
+      2  0.075      2.74e-7 +- 0.40e-7     0.46  0.91       97,900   177
+      2  0.08       4.89e-6 +- 1.1e-6      0.72  1.17       97,000   4.1
+      2  0.10       4.67e-4 +- 0.16e-4     0.11  0.88       19,900   9.6
+      4  0.045      4.10e-4 +- 0.27e-4     0.21  0.51       19,900   2.9
+      4  0.05       1.91e-3 +- 0.14e-3     0.22  0.92       19,800   0.52
+      4  0.055      6.93e-3 +- 0.29e-3     0.13  0.98       19,800   0.41
+      6  0.008      7.64e-3 +- 0.34e-3     0.14  0.93       19,900   0.34
+      6  0.010      2.57e-2 +- 0.05e-2     0.06  0.76       19,900   0.54
+      6  0.012      5.45e-2 +- 0.09e-2     0.05  0.87       19,900   0.34
 
     Refined: the pair at 0.075 F0 at dt 0.01 reads 2.68e-7 +- 0.45e-7 (mean of 4, one 0.34)
     against dt 0.02's 2.74e-7 +- 0.40e-7 (mean of 10): within 2 %, far inside the errors.
@@ -64,19 +64,19 @@ What was run (2026-12-24, the 2-core development machine)
     The issue's target (a value at or below 1e-6, relative error at most 0.3 from 10
     repeats, at most 10^5 formation-runs) is not met: the pair at 0.075 F0 reaches 2.7e-7
     with 0.46 for one estimate of 97,900 formation-runs (the mean of 10: 0.15 at 10 times
-    that).  Why it stops there: a group floods with failures.  Four groups of 10,000 at
-    0.075 F0 banked 277,784 failures (a formation's copies fail again and again), every one
+    that).  Why it stops there: a group floods with failures.  One estimate of 4 groups of 10,000
+    at 0.075 F0 (a probe with a logging patch) banked 277,784 failures (a formation's copies fail again and again), every one
     of them capped at A = 1 at its last resampling, so they all carry the same weight
     exp(-tilt) and a group's estimate is set by the product of its mean weights on the
     climb to A = 1: the groups of one estimate differ by up to 6.5 times.  Larger groups at the
     same cost do not help (2 of 50,000: 0.45), nor fewer resamplings (ess_fraction 0.5:
-    0.45 at 29 s an estimate rather than 53 s; 0.2: 0.62), nor other tilts at 10 x 2,000
+    0.45 at 29 s an estimate rather than 53 s; 0.2: 0.62), nor other tilts at 10 x 2,000 (benchmarks/bench_rare_settings.py)
     (18: 1.43, 25: 0.87, 32: 0.86, 40: 1.00), nor the amplitude in units of the distance
     to the barrier S = 5/6 with the cap there (tilts 10 and 14: 1.45, 1.55; a probe, not
     kept), nor weights in A^2 (tilts 15, 22: 2.35, 1.81; a probe, not kept).
     At 0.08 F0 (tilt 23) five of the ten estimates lie at 1.9-2.5e-6 with small errors and
     five at 4.8-13e-6, each led by one group: ln P linear in 1/I^2 through 0.10 and
-    0.075 F0 (a large-deviation form) puts P(0.08) near 2.2e-6, so its tilt is likely
+    0.075 F0 (a large-deviation form) puts P(0.08) near 2.2e-6 (an extrapolation), so its tilt is likely
     too strong and its mean still unsettled.
     N = 4 and 6 are shown where the resampling finds failures: below about 1e-4
     it finds none.  N = 4 at 0.04 F0 (P about 2.5e-5) gave no failure in 4 groups

@@ -1,0 +1,74 @@
+"""One resampling setting at one point of ``rare_failure``'s table, repeated: the spread of its estimates.
+
+Usage (from the repository root)::
+
+    python benchmarks/bench_rare_settings.py [--size 2] [--level 0] [--n 10000] [--groups 10]
+        [--repeats 10] [--ess-fraction 1.0] [--every 0.1] [--tilt TILT] [--seed 800]
+
+``--repeats`` independent ``fl.rare.resampling`` estimates at
+``experiments.rare_failure``'s intensity of (size, level), its gust, dt 0.02 and 20
+periods (the tilt the table's unless given), from seeds ``--seed``, ``--seed`` + 1, ...
+Prints each estimate (its reported SE, its cost in formation-runs, its time and how
+often its groups resampled), then their mean, one estimate's relative error (the
+spread of the repeats over their mean) and the reported SE over the mean.  Issue 29
+asks for a relative error of at most 0.3 within 10^5 formation-runs at P <= 1e-6.
+
+Measured 2026-12-25 (2-core machine; the pair at 0.075 F0, tilt 25, 10 repeats each):
+``--n 50000 --groups 2 --ess-fraction 0.5 --seed 700``: 3.2e-7, relative error 0.45,
+29 s an estimate; ``--n 10000 --ess-fraction 0.2 --seed 800``: 2.9e-7, 0.62, 27 s;
+``--n 2000 --ess-fraction 0.5 --seed 500`` with ``--tilt`` 18, 25, 32, 40: relative
+errors 1.43, 0.87, 0.86, 1.00 (means 3.7, 2.9, 1.1, 0.63e-7).  The table's own setting
+(``--n 10000 --seed 20000``): 2.7e-7, 0.46, 53 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import flonon_ti as fl
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--size", type=int, default=2)
+    parser.add_argument("--level", type=int, default=0)
+    parser.add_argument("--n", type=int, default=10_000)
+    parser.add_argument("--groups", type=int, default=10)
+    parser.add_argument("--repeats", type=int, default=10)
+    parser.add_argument("--ess-fraction", type=float, default=1.0)
+    parser.add_argument("--every", type=float, default=0.1)
+    parser.add_argument("--tilt", type=float, default=None)
+    parser.add_argument("--seed", type=int, default=800)
+    args = parser.parse_args(argv)
+    fl.init("cpu")
+    from flonon_ti import rare
+    from flonon_ti.experiments import _large_common as L
+    from flonon_ti.experiments import rare_failure as R
+
+    tilt = R.TILTS[args.size][args.level] if args.tilt is None else args.tilt
+    intensity = R.INTENSITIES[args.size][args.level]
+    print(f"N = {args.size} at {intensity} F0, tilt {tilt}, {args.groups} groups of {args.n}, every {args.every}, "
+          f"ess_fraction {args.ess_fraction}, {args.repeats} repeats", flush=True)
+    rows = []
+    for r in range(args.repeats):
+        started = time.perf_counter()
+        out = rare.resampling(t_end=20.0, n=args.n, groups=args.groups, tilt=tilt, every=args.every,
+                              ess_fraction=args.ess_fraction, seed=args.seed + r, n_flyers=args.size, dt=0.02,
+                              spacing=L.LATTICE, forcing=(R._gust(intensity),), **L.FAILURE_BASE, **L.EVENTS)
+        rows.append((out.probability, out.standard_error, out.cost_formation_runs, time.perf_counter() - started,
+                     np.mean([len(times) for times in out.levels])))
+        print("  %2d: %.3e (SE %.2e), %.0f formation-runs, %.1f s, %.0f resamplings a group" % ((r,) + rows[-1]),
+              flush=True)
+    est = np.array([row[0] for row in rows])
+    se = np.array([row[1] for row in rows])
+    one = est.std(ddof=1) / est.mean() if est.mean() > 0 else float("nan")
+    print("mean %.3e (SE of the mean %.2e), one estimate's relative error %.2f, reported SE / mean %.2f, "
+          "%.1f s an estimate" % (est.mean(), est.std(ddof=1) / np.sqrt(len(est)), one,
+                                  np.sqrt(np.mean(se**2)) / est.mean(), np.mean([row[3] for row in rows])))
+
+
+if __name__ == "__main__":
+    main()
