@@ -42,6 +42,8 @@ def main(argv=None):
     parser.add_argument("--every", type=float, default=0.1)
     parser.add_argument("--tilt", type=float, default=None)
     parser.add_argument("--seed", type=int, default=800)
+    parser.add_argument("--amplitude", action="store_true",
+                        help="weigh by the bond amplitude (resampling's default), not the table's importance")
     args = parser.parse_args(argv)
     fl.init("cpu")
     from flonon_ti import rare
@@ -50,13 +52,16 @@ def main(argv=None):
 
     tilt = R.TILTS[args.size][args.level] if args.tilt is None else args.tilt
     intensity = R.INTENSITIES[args.size][args.level]
+    importance = None if args.amplitude else R.IMPORTANCE[args.size]
     print(f"N = {args.size} at {intensity} F0, tilt {tilt}, {args.groups} groups of {args.n}, every {args.every}, "
-          f"ess_fraction {args.ess_fraction}, {args.repeats} repeats", flush=True)
+          f"ess_fraction {args.ess_fraction}, {args.repeats} repeats, importance "
+          f"{'amplitude' if importance is None else importance.__name__}", flush=True)
     rows = []
     for r in range(args.repeats):
         started = time.perf_counter()
         out = rare.resampling(t_end=20.0, n=args.n, groups=args.groups, tilt=tilt, every=args.every,
-                              ess_fraction=args.ess_fraction, seed=args.seed + r, n_flyers=args.size, dt=0.02,
+                              ess_fraction=args.ess_fraction, importance=importance, seed=args.seed + r,
+                              n_flyers=args.size, dt=0.02,
                               spacing=L.LATTICE, forcing=(R._gust(intensity),), **L.FAILURE_BASE, **L.EVENTS)
         rows.append((out.probability, out.standard_error, out.cost_formation_runs, time.perf_counter() - started,
                      np.mean([len(times) for times in out.levels])))

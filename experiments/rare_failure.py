@@ -112,7 +112,12 @@ INTENSITIES = {2: (0.075, 0.08, 0.10), 4: (0.045, 0.05, 0.055), 6: (0.008, 0.010
 # from probes (N = 4: 2e-3 at 0.05 F0, 16 of 8,000 brute-force formations, all collisions of the last
 # flyer; resampling 4 groups of 500: 4.2e-4 at 0.045 with 14, 5.4e-3 for N = 6 at 0.008 with 9); one
 # N = 4 probe at 0.045 with tilt 18 read 1.1e-3 +- 0.9e-3, its groups filled with failures early.
-TILTS = {2: (25.0, 23.0, 11.0), 4: (12.0, 10.0, 8.0), 6: (8.0, 7.0, 6.0)}
+TILTS = {2: (20.0, 17.0, 10.0), 4: (12.0, 10.0, 8.0), 6: (8.0, 7.0, 6.0)}
+# A pair's importance: its committor's direction, fitted by benchmarks/bench_committor.py (logit q =
+# C0 + C_D d + C_V v + C_UP F_up + C_DOWN F_down over 800 states at 0.14 F0, 100 copies each, 3
+# periods).  The bond amplitude, fl.rare.resampling's default, does not tell a state about to
+# collide from one as far stretched: the longer groups keep it.
+COMMITTOR = dict(c0=-6.74, d=-6.89, v=-5.32, up=0.37, down=8.50)
 # every: periods between resamplings (at 0.075 F0, 0.1 left 7 of 100 groups without a failure and
 # 0.3 left 20; at 0.10 F0, 0.3 halved the groups' spread of 1.0); 0.1 costs three times the launches.
 # n: formations a group, by size and intensity.  The pair's two rarest points take groups of 10,000
@@ -129,6 +134,15 @@ SMOKE = dict(sizes=(2,), levels=(2,), repeats=2, n=20, groups=2, t_end=10.0, dt=
 CORRELATION = 1.0      # periods
 
 
+def compression(departure, rate, force_up, force_down):
+    """A pair's importance (fl.rare.resampling): the committor's log-odds over its value at q = 1/2."""
+    c = COMMITTOR
+    return (c["d"] * departure + c["v"] * rate + c["up"] * force_up + c["down"] * force_down) / -c["c0"]
+
+
+IMPORTANCE = {2: compression, 4: None, 6: None}
+
+
 def formations_per_group(p, n_flyers, level):
     """The size's and intensity's group size under the parameter block ``p``."""
     return p["n"] if np.isscalar(p["n"]) else p["n"][n_flyers][level]
@@ -137,7 +151,8 @@ def formations_per_group(p, n_flyers, level):
 def estimate(n_flyers, level, p, seed, dt=None):
     """One resampling estimate (flonon_ti.rare.SplittingResult) at INTENSITIES[n_flyers][level]."""
     return rare.resampling(t_end=p["t_end"], n=formations_per_group(p, n_flyers, level), groups=p["groups"],
-                           tilt=TILTS[n_flyers][level], every=p["every"], seed=seed, n_flyers=n_flyers,
+                           tilt=TILTS[n_flyers][level], every=p["every"], importance=IMPORTANCE[n_flyers],
+                           seed=seed, n_flyers=n_flyers,
                            dt=p["dt"] if dt is None else dt, spacing=L.LATTICE,
                            forcing=(_gust(INTENSITIES[n_flyers][level]),), **L.FAILURE_BASE, **L.EVENTS)
 
@@ -168,7 +183,8 @@ def run(path, quick=False, smoke=False):
     sizes = np.array(p["sizes"])
     intensities = np.array([[INTENSITIES[int(n)][k] for k in p["levels"]] for n in sizes], float)
     params = dict(p, intensities={str(k): v for k, v in INTENSITIES.items()},
-                  tilts={str(k): v for k, v in TILTS.items()}, method="resampling",
+                  tilts={str(k): v for k, v in TILTS.items()}, method="resampling", committor=COMMITTOR,
+                  importance={str(k): "amplitude" if f is None else f.__name__ for k, f in IMPORTANCE.items()},
                   base=L.FAILURE_BASE, correlation=CORRELATION, flyers="all", spacing=L.LATTICE,
                   c_t=L.C_T, c_d=L.C_D, tau="inf", geometry="open", on_collision="stop", **L.EVENTS)
     # Each estimate is kept as it finishes (PATH.parts/): a killed run resumes where it stopped.

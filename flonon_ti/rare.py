@@ -262,15 +262,16 @@ def splitting(*, t_end, n=200, groups=10, keep=0.5, seed=0, max_stages=100, **kw
                            n_trajectories=n, n_invalid=n_invalid)
 
 
-def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, ess_fraction=1.0, bond_period=None, seed=0,
-               **kwargs) -> SplittingResult:
+def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, ess_fraction=1.0, bond_period=None, importance=None,
+               seed=0, **kwargs) -> SplittingResult:
     """Estimate P(failure before ``t_end``) by resampling at fixed times, tilted towards failure.
 
     The genealogical particle method (Del Moral and Garnier 2005): ``groups`` independent groups of
     ``n`` formations; every ``every`` each group is resampled in proportion to
-    exp(tilt (A_now - A_then)), A a formation's bond amplitude (below, capped at 1), A_then its value
-    at the last resampling; the copies go on with streams of their own.  A formation that fails
-    within an interval is banked there, with exp(-tilt A_then) times the product of the group's mean
+    exp(tilt (A_now - A_then)), A a formation's importance (by default its bond amplitude, below;
+    capped at 1), A_then its value at the last resampling; the copies go on with streams of their
+    own.  A formation that fails within an interval is banked there, with exp(tilt (A_0 - A_then))
+    (A_0 the value at t = 0, where every formation starts alike) times the product of the group's mean
     weights so far, and leaves the group (weight 0; so does an invalid one): a group's estimate is
     the sum of what it banked, unbiased for any tilt and interval, which set only the variance.
     Every formation runs each interval once, so an estimate costs at most ``n groups``
@@ -281,7 +282,10 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, ess_fraction=1
     oscillating at its natural frequency omega = 2 pi / bond_period, in units of the distance from S*
     to the nearer threshold; A is the largest over bonds.  Unlike the spacing's running maximum (the
     score of :func:`splitting`), it grows with the energy a bond gathers before its spacing peaks, so
-    the resampling picks formations on their way to a failure rather than past their peak.
+    the resampling picks formations on their way to a failure rather than past their peak.  It
+    does not tell a bond on its way to a collision from one as far stretched, which is what a
+    pair's committor (the chance to fail, measured from copies: benchmarks/bench_committor.py)
+    turns on, with the gust on the follower; ``importance`` takes such a function instead.
 
     Parameters
     ----------
@@ -301,13 +305,22 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, ess_fraction=1
         In (0, 1]: at each ``every`` a group is resampled only when its effective sample size,
         (sum w)^2 / sum w^2 over its n formations (a failed one weighs 0), is below this fraction of n;
         otherwise its weights carry on to the next check, and its failures are banked with the same
-        exp(-tilt A_then).  1 (the default): at every check.  Fewer resamplings copy fewer
+        exp(tilt (A_0 - A_then)).  1 (the default): at every check.  Fewer resamplings copy fewer
         formations: a pair at 0.075 F0, 10^5 formations an estimate, every 0.1 period, took 29 s an
         estimate at 0.5 (2 groups of 50,000) and 53 s at 1 (10 of 10,000), with the same spread
         (0.45 and 0.46 of the mean, 10 estimates each); 0.2 spread 0.62.
     bond_period : float or None
         The bond's natural period in leader periods; None: the formation's separation dwell (by
         default one period of the pair's bond mode, ``simulate``'s ``separation_dwell``).
+    importance : callable or None
+        What A is.  None: the bond amplitude above.  Otherwise ``importance(departure, rate,
+        force_up, force_down)``, four (E, B) arrays with a column per bond (an open group's followers
+        2 to N, a ring's flyers 1 to N): the spacing's departure S - S* and its rate dS/dt (event
+        wavelengths, per leader period) and the gust force held on the bond's upstream and downstream
+        flyer (F0, summed over the Gust terms; 0 without one).  It returns each bond's value, (E, B),
+        1 where failure is as likely as not; a formation's A is its bonds' largest, capped at 1.
+        Whatever it is, the estimate stays unbiased; a function that ranks states by their chance
+        to fail lowers the variance.
     seed : int
         Seed of the whole estimate (its streams and resampling): the same seed gives the same result.
     **kwargs
@@ -317,7 +330,7 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, ess_fraction=1
     -------
     SplittingResult (``levels``: each group's resampling times; ``fractions``: its mean weights there)
     """
-    from .ensemble import DEFAULT_PHYSICS, DeviceEnsemble
+    from .ensemble import DEFAULT_PHYSICS, DeviceEnsemble, by_formation
     from .outcomes import CODES, FAILURES, INVALID
     from .params import build_problem
     from .physics import check_physics
@@ -331,6 +344,9 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, ess_fraction=1
         raise ValueError(f"every={every!r} is not allowed: a positive multiple of dt={dt!r}")
     if bond_period is not None and (not _is_number(bond_period) or not 0 < bond_period < math.inf):
         raise ValueError(f"bond_period={bond_period!r} is not allowed: None or a positive finite number")
+    if importance is not None and not callable(importance):
+        raise ValueError(f"importance={importance!r} is not allowed: None or a function of (departure, rate, "
+                         "force_up, force_down)")
     n, groups, tilt = int(n), int(groups), float(tilt)
     stride = int(round(every / dt))
     rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
@@ -361,7 +377,26 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, ess_fraction=1
         problem = build_problem(dict(params, t_end=t_end, save_every=None, seed=fresh(total), stop_at_score=1.0))
         problem = dataclasses.replace(problem, score=np.column_stack([np.full(total, np.nan), problem.score[:, 1]]))
         ensemble = DeviceEnsemble(problem, physics)
-        then = np.zeros(total)                   # A at the group's last resampling
+
+        def value_now():
+            # A now, capped at 1: a bond past its barrier goes on to fail with little help, and weighting
+            # its run to the collision would put one formation over the whole group.
+            now = ensemble.problem
+            held = None
+            if now.gusty and importance is not None:
+                held = ensemble.arrays.gusts.to_numpy()
+                held = (held if ensemble.lanes == 1 else by_formation(held, total)).reshape(total, n_flyers, -1)
+            bonds = _bonds(ensemble.read("state"), held, now.form, now.flyer, now.score[:, 1])
+            if importance is None:
+                return np.minimum(_amplitude(bonds, now.form, now.score[:, 1], bond_period), 1.0)
+            values = np.asarray(importance(*bonds), dtype=float)
+            if values.shape != bonds[0].shape:
+                raise ValueError(f"importance returned shape {values.shape}, which is not allowed: "
+                                 f"{bonds[0].shape}, a value per formation and bond")
+            return np.minimum(values.max(axis=1), 1.0) if values.shape[1] else np.zeros(total)
+
+        first = value_now()                      # every formation starts from the same state
+        then = first.copy()                      # A at the group's last resampling
         log_product, begin = np.zeros(batch), 0  # log of the product of the mean weights so far
         running = np.ones(total, dtype=bool)     # ok at the interval's start: not yet banked
         for mark in marks:
@@ -373,17 +408,14 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, ess_fraction=1
             begin = mark
             failed = running & np.isin(status[:, 0], failure_codes)
             n_invalid += int(np.sum(running & np.isin(status[:, 0], invalid_codes)))
-            # The failures of this interval count now, each by exp(-tilt A_then) times the product so
-            # far; then they (and any invalid formation) leave the group, weight 0.
-            banked = np.where(failed, np.exp(-tilt * then), 0.0).reshape(batch, n).mean(axis=1)
+            # The failures of this interval count now, each by exp(tilt (A_0 - A_then)) times the product
+            # so far (A_0 at t = 0, 0 for the amplitude); then they (and any invalid formation) leave the
+            # group, weight 0.
+            banked = np.where(failed, np.exp(tilt * (first - then)), 0.0).reshape(batch, n).mean(axis=1)
             estimates[g0:g0 + batch] += np.exp(log_product) * banked
             if mark == horizon_steps:
                 break
-            # A capped at 1: a bond past its barrier goes on to fail with little help, and weighting its
-            # run to the collision would put one formation over the whole group.
-            now = ensemble.problem
-            value = np.minimum(_amplitude(ensemble.read("state"), now.form, now.flyer, now.score[:, 1], bond_period),
-                               1.0)
+            value = value_now()
             alive = (status[:, 0] == CODES["ok"]).reshape(batch, n)
             log_w = (tilt * (value - then)).reshape(batch, n)
             top = np.max(np.where(alive, log_w, -np.inf), axis=1, keepdims=True)
@@ -432,27 +464,39 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, ess_fraction=1
                            n_trajectories=n, n_invalid=n_invalid)
 
 
-def _amplitude(state, form, flyer, stable, bond_period):
-    """(E,) the largest bond amplitude of each formation now (:func:`resampling`): ``state`` (E, N, 3)
-    X, U, theta, ``form`` and ``flyer`` the problem's tables, ``stable`` (E,) the score's S*."""
+def _bonds(state, held, form, flyer, stable):
+    """Each bond's departure S - S*, its rate dS/dt, and the held gust force on its upstream and
+    downstream flyer, four (E, B) arrays (:func:`resampling`'s ``importance``): ``state`` (E, N, 3)
+    X, U, theta, ``held`` (E, N, terms) the held forces (stepper.held_gust; a term that is no Gust
+    holds 0) or None, ``form`` and ``flyer`` the problem's tables, ``stable`` (E,) the score's S*."""
     from .params import FLYER_COLUMNS, FORMATION_COLUMNS
-    e = state.shape[0]
+    e, n = state.shape[:2]
     x, u = state[:, :, 0], state[:, :, 1]
+    # The events' spacing g f_up / U0 and its rate; the open leader has no bond (a ring's first flyer
+    # follows the last across the length).
+    per_length = flyer[:, :, FLYER_COLUMNS["omega"]] / (2 * math.pi) / form[:, [FORMATION_COLUMNS["reference_speed"]]]
+    up = np.roll(np.arange(n), 1)
+    gap = x[:, up] - x
+    gap[:, 0] += form[:, FORMATION_COLUMNS["length"]]
+    bonds = slice(0, None) if np.all(form[:, FORMATION_COLUMNS["cyclic"]] > 0.5) else slice(1, None)
+    departure = (gap * per_length[:, up] - stable[:, None])[:, bonds]
+    rate = ((u[:, up] - u) * per_length[:, up])[:, bonds]
+    force = np.zeros((e, n)) if held is None else held.sum(axis=2)
+    return departure, rate, force[:, up][:, bonds], force[:, bonds]
+
+
+def _amplitude(bonds, form, stable, bond_period):
+    """(E,) the largest bond amplitude of each formation now (:func:`resampling`): ``bonds`` from
+    :func:`_bonds`, ``form`` the problem's formation table, ``stable`` (E,) the score's S*."""
+    from .params import FORMATION_COLUMNS
+    departure, rate = bonds[0], bonds[1]
+    e = departure.shape[0]
     period = form[:, FORMATION_COLUMNS["separation_dwell"]] if bond_period is None else np.full(e, bond_period)
     if not np.all((period > 0) & np.isfinite(period)):
         raise ValueError("bond_period=None is not allowed with an infinite separation_dwell: give the bond's period")
     reach = np.minimum(stable - form[:, FORMATION_COLUMNS["collision_spacing"]],
                        form[:, FORMATION_COLUMNS["separation_spacing"]] - stable)
-    # The events' spacing g f_up / U0 and its rate; the open leader has no bond (a ring's first flyer
-    # follows the last across the length).
-    per_length = flyer[:, :, FLYER_COLUMNS["omega"]] / (2 * math.pi) / form[:, [FORMATION_COLUMNS["reference_speed"]]]
-    up = np.roll(np.arange(x.shape[1]), 1)
-    gap = x[:, up] - x
-    gap[:, 0] += form[:, FORMATION_COLUMNS["length"]]
-    bonds = slice(0, None) if np.all(form[:, FORMATION_COLUMNS["cyclic"]] > 0.5) else slice(1, None)
-    d = (gap * per_length[:, up] - stable[:, None])[:, bonds]
-    v = ((u[:, up] - u) * per_length[:, up])[:, bonds]
-    amplitude = np.hypot(d, v * period[:, None] / (2 * math.pi)) / reach[:, None]
+    amplitude = np.hypot(departure, rate * period[:, None] / (2 * math.pi)) / reach[:, None]
     return amplitude.max(axis=1) if amplitude.shape[1] else np.zeros(e)
 
 

@@ -60,6 +60,15 @@ def test_resampling_agrees_with_brute_force_and_its_error_with_the_repeats(brute
         assert all(np.allclose(times, np.arange(1.0, T)) for times in r.levels)
 
 
+def test_resampling_by_a_committor_fit_agrees_with_brute_force_and_its_error_with_the_repeats(brute):
+    # rare_failure's importance for a pair: the gusts held on the bond's flyers enter it.
+    from flonon_ti.experiments.rare_failure import compression
+    runs = [rare.resampling(t_end=T, n=200, groups=8, tilt=4.0, every=1.0, importance=compression, seed=400 + r,
+                            **CASE) for r in range(40)]
+    _agrees(runs, brute)
+    assert all(0 < r.cost_formation_runs <= 200 * 8 for r in runs)
+
+
 def test_resampling_only_where_the_weights_spread_agrees_with_brute_force(brute):
     # Checked every 0.5 period, a group resampled only when its effective size falls below half.
     runs = [rare.resampling(t_end=T, n=200, groups=8, tilt=6.0, every=0.5, ess_fraction=0.5, seed=300 + r, **CASE)
@@ -82,8 +91,14 @@ def test_the_amplitude_is_the_bond_spacing_and_its_rate_read_off_the_state():
     rate = (3 * s[:, -1] - 4 * s[:, -2] + s[:, -3]) / (2 * 0.02)
     period = bond_period(*(np.array([v]) for v in (0.16, 1500.0, 0.375, 1.0, 10.0, np.inf)))[0]
     by_hand = np.hypot(s[:, -1] - CASE["spacing"], rate * period / (2 * math.pi)) / (2.0 - CASE["spacing"])
-    assert np.allclose(rare._amplitude(res.state.arrays["state"], res.state.problem["form"], res.state.problem["flyer"],
-                                   res.state.arrays["score"][:, 2], None), by_hand, rtol=0.02, atol=0.02)
+    form, stable = res.state.problem["form"], res.state.arrays["score"][:, 2]
+    bonds = rare._bonds(res.state.arrays["state"], res.state.arrays["gusts"].reshape(50, 2, 1), form,
+                        res.state.problem["flyer"], stable)
+    assert np.allclose(rare._amplitude(bonds, form, stable, None), by_hand, rtol=0.02, atol=0.02)
+    assert np.allclose(bonds[0][:, 0], s[:, -1] - CASE["spacing"], atol=1e-3)
+    # The forces held on the bond's leader and follower are the state's own.
+    assert np.array_equal(bonds[2][:, 0], res.state.arrays["gusts"][:, 0])
+    assert np.array_equal(bonds[3][:, 0], res.state.arrays["gusts"][:, 1])
     # Without the rate the amplitude would read low by more than that.
     assert np.max(by_hand - np.abs(s[:, -1] - CASE["spacing"]) / (2.0 - CASE["spacing"])) > 0.05
 
@@ -121,10 +136,12 @@ def test_bad_arguments_are_refused(kw, pattern):
     (dict(keep_state=True), r"^keep_state=True is not allowed: resampling sets it"),
     (dict(ess_fraction=0.0), r"^ess_fraction=0.0 is not allowed: a number in \(0, 1\]"),
     (dict(ess_fraction=1.5), r"^ess_fraction=1.5 is not allowed"),
+    (dict(importance=2.0), r"^importance=2.0 is not allowed: None or a function"),
+    (dict(importance=lambda d, v, up, down: d[:, 0]), r"^importance returned shape \(20,\), which is not allowed"),
 ])
 def test_bad_resampling_arguments_are_refused(kw, pattern):
     with pytest.raises(ValueError, match=pattern):
-        rare.resampling(t_end=1.0, **{**CASE, **kw})
+        rare.resampling(t_end=1.0, **{"n": 10, "groups": 2, **CASE, **kw})
 
 
 def test_a_killed_rare_failure_run_resumes_from_its_finished_estimates(tmp_path, monkeypatch):
