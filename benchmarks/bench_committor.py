@@ -14,11 +14,15 @@ the others, then the logistic fit logit q = c0 + c_d d + c_v v + c_up F_up + c_d
 (d = S - S*, v = dS/dt, the held gust forces on leader and follower), by maximum likelihood,
 with the fit's log-likelihood beside those of fits on fewer of the four.
 
-Measured 2026-12-25 with the defaults (2-core machine, 15 s): 800 states, 216 with q > 0.02.
-The amplitude does not tell them apart, the direction does: d -0.54 against -0.40, v -0.27
-against +0.01, F_down +0.12 against 0.00.  Fit: c0 -6.74, c_d -6.89, c_v -5.32, c_up +0.37,
-c_down +8.50 (negative log-likelihood 15,592; on d and v alone 18,480).  ``experiments.rare_failure``
-takes A = (c_d d + c_v v + c_up F_up + c_down F_down) / -c0, 1 where q = 1/2, for its pairs.
+Measured 2026-12-25 with the defaults (2-core machine, 44 s): 800 states, 208 with q > 0.02.
+They differ from the others most in direction: d -0.54 against -0.40, v -0.28 against +0.01,
+F_down +0.12 against 0.00 (A 0.67 against 0.49: some are past the barrier).  Fit: c0 -6.71,
+c_d -6.85, c_v -5.48, c_up +0.52, c_down +8.37 (negative log-likelihood 15,553; on d and v alone
+18,371).  ``experiments.rare_failure`` takes A = (c_d d + c_v v + c_up F_up + c_down F_down) / -c0,
+1 where q = 1/2, for its pairs, with the coefficients of an earlier draw of the same fit (other
+seeds): -6.74, -6.89, -5.32, +0.37, +8.50.  A probe of 197 states at 0.10 F0 with A > 0.45 (200
+copies, 4 periods): the 9 with q > 0.02 had A 0.506 against 0.501, d -0.41 against -0.20, v -0.30
+against -0.01, F_down - F_up -0.41 against -0.06: the amplitude alone did not tell them apart.
 """
 
 from __future__ import annotations

@@ -113,9 +113,9 @@ INTENSITIES = {2: (0.075, 0.08, 0.10), 4: (0.045, 0.05, 0.055), 6: (0.008, 0.010
 # flyer; resampling 4 groups of 500: 4.2e-4 at 0.045 with 14, 5.4e-3 for N = 6 at 0.008 with 9); one
 # N = 4 probe at 0.045 with tilt 18 read 1.1e-3 +- 0.9e-3, its groups filled with failures early.
 TILTS = {2: (20.0, 17.0, 10.0), 4: (12.0, 10.0, 8.0), 6: (8.0, 7.0, 6.0)}
-# A pair's importance: its committor's direction, fitted by benchmarks/bench_committor.py (logit q =
-# C0 + C_D d + C_V v + C_UP F_up + C_DOWN F_down over 800 states at 0.14 F0, 100 copies each, 3
-# periods).  The bond amplitude, fl.rare.resampling's default, does not tell a state about to
+# A pair's importance: its committor's direction, fitted as benchmarks/bench_committor.py does (logit
+# q = c0 + c_d d + c_v v + c_up F_up + c_down F_down over 800 states at 0.14 F0, 100 copies each, 3
+# periods; a draw on other seeds than the script's, whose own fit differs by at most 0.16).  The bond amplitude, fl.rare.resampling's default, does not tell a state about to
 # collide from one as far stretched: the longer groups keep it.
 COMMITTOR = dict(c0=-6.74, d=-6.89, v=-5.32, up=0.37, down=8.50)
 # every: periods between resamplings (at 0.075 F0, 0.1 left 7 of 100 groups without a failure and

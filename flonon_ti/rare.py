@@ -318,7 +318,7 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, ess_fraction=1
         2 to N, a ring's flyers 1 to N): the spacing's departure S - S* and its rate dS/dt (event
         wavelengths, per leader period) and the gust force held on the bond's upstream and downstream
         flyer (F0, summed over the Gust terms; 0 without one).  It returns each bond's value, (E, B),
-        1 where failure is as likely as not; a formation's A is its bonds' largest, capped at 1.
+        1 where failure is as likely as not; a formation's A is its bonds' largest, within [0, 1].
         Whatever it is, the estimate stays unbiased; a function that ranks states by their chance
         to fail lowers the variance.
     seed : int
@@ -393,7 +393,9 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, ess_fraction=1
             if values.shape != bonds[0].shape:
                 raise ValueError(f"importance returned shape {values.shape}, which is not allowed: "
                                  f"{bonds[0].shape}, a value per formation and bond")
-            return np.minimum(values.max(axis=1), 1.0) if values.shape[1] else np.zeros(total)
+            # Below 0 reads as 0: a bond swinging away from failure (a pair's extension half a period
+            # after its compression) would otherwise take its lineage's weight down and up again.
+            return np.clip(values.max(axis=1), 0.0, 1.0) if values.shape[1] else np.zeros(total)
 
         first = value_now()                      # every formation starts from the same state
         then = first.copy()                      # A at the group's last resampling
