@@ -4,21 +4,30 @@ Usage (from the repository root)::
 
     python benchmarks/bench_rare_settings.py [--size 2] [--level 0] [--n 10000] [--groups 10]
         [--repeats 10] [--ess-fraction 1.0] [--every 0.1] [--tilt TILT] [--seed 800]
+        [--intensity F0] [--amplitude]
 
 ``--repeats`` independent ``fl.rare.resampling`` estimates at
-``experiments.rare_failure``'s intensity of (size, level), its gust, dt 0.02 and 20
-periods (the tilt the table's unless given), from seeds ``--seed``, ``--seed`` + 1, ...
+``experiments.rare_failure``'s intensity of (size, level) (or ``--intensity``), its gust,
+dt 0.02 and 20 periods (the tilt the table's unless given), weighed by the table's
+importance of that size (``--amplitude``: the bond amplitude, resampling's default), from
+seeds ``--seed``, ``--seed`` + 1, ...
 Prints each estimate (its reported SE, its cost in formation-runs, its time and how
 often its groups resampled), then their mean, one estimate's relative error (the
 spread of the repeats over their mean) and the reported SE over the mean.  Issue 29
 asks for a relative error of at most 0.3 within 10^5 formation-runs at P <= 1e-6.
 
-Measured 2026-12-25 (2-core machine; the pair at 0.075 F0, tilt 25, 10 repeats each):
+Measured 2026-12-25 with ``--amplitude`` (2-core machine; the pair at 0.075 F0, tilt 25,
+10 repeats each):
 ``--n 50000 --groups 2 --ess-fraction 0.5 --seed 700``: 3.2e-7, relative error 0.45,
 29 s an estimate; ``--n 10000 --ess-fraction 0.2 --seed 800``: 2.9e-7, 0.62, 27 s;
 ``--n 2000 --ess-fraction 0.5 --seed 500`` with ``--tilt`` 18, 25, 32, 40: relative
 errors 1.43, 0.87, 0.86, 1.00 (means 3.7, 2.9, 1.1, 0.63e-7).  The table's own setting
-(``--n 10000 --seed 20000``): 2.7e-7, 0.46, 53 s.
+(``--n 10000 --seed 20000``): 2.7e-7, 0.46, 53 s.  With the pair's committor direction
+(the default now): ``--level 1 --n 10000 --seed 900`` before its floor at 0: 3.03e-6, 0.67,
+61 s; ``--level 2 --n 2000 --repeats 14 --seed 5000``: 4.76e-4, 0.14; at 0.12 F0 (brute force
+7.57e-3 +- 0.19e-3), ``--intensity 0.12 --n 2000 --seed 7100 --tilt 5``: 7.48e-3 +- 0.13e-3,
+and ``--intensity 0.12 --n 2000 --seed 7000 --tilt 0 --amplitude`` (no weights: the
+survivors' copies replace the failures) 7.23e-3 +- 0.22e-3.
 """
 
 from __future__ import annotations
@@ -41,6 +50,7 @@ def main(argv=None):
     parser.add_argument("--ess-fraction", type=float, default=1.0)
     parser.add_argument("--every", type=float, default=0.1)
     parser.add_argument("--tilt", type=float, default=None)
+    parser.add_argument("--intensity", type=float, default=None, help="F0; default: the table's at (size, level)")
     parser.add_argument("--seed", type=int, default=800)
     parser.add_argument("--amplitude", action="store_true",
                         help="weigh by the bond amplitude (resampling's default), not the table's importance")
@@ -51,7 +61,7 @@ def main(argv=None):
     from flonon_ti.experiments import rare_failure as R
 
     tilt = R.TILTS[args.size][args.level] if args.tilt is None else args.tilt
-    intensity = R.INTENSITIES[args.size][args.level]
+    intensity = R.INTENSITIES[args.size][args.level] if args.intensity is None else args.intensity
     importance = None if args.amplitude else R.IMPORTANCE[args.size]
     print(f"N = {args.size} at {intensity} F0, tilt {tilt}, {args.groups} groups of {args.n}, every {args.every}, "
           f"ess_fraction {args.ess_fraction}, {args.repeats} repeats, importance "

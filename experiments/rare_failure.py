@@ -8,8 +8,11 @@ Setup
     For each group size N and intensity, ``REPEATS`` independent
     ``fl.rare.resampling`` estimates of P(failure before T_END), each from its
     own seed: groups of formations resampled every ``every`` periods in
-    proportion to exp(tilt x the growth of their largest bond amplitude), the
-    failures banked as they happen (flonon_ti.rare).
+    proportion to exp(tilt x the growth of their importance), the failures
+    banked as they happen (flonon_ti.rare).  A pair's importance is
+    :func:`compression`, the direction of its measured committor
+    (benchmarks/bench_committor.py); a longer group's is its largest bond
+    amplitude, resampling's default.
 
 Reported
     P (the mean of the repeats), its relative error (the repeats' spread over
@@ -30,25 +33,27 @@ Why not ``fl.rare.splitting``
     past their peak.  The resampling's amplitude counts the speed.
 
 Where the paper is silent
-    The horizon, the intensities and the tilts are ours.  Brute force for a pair
-    (2 x 10^5 formations): 5.1e-4 +- 0.5e-4 at 0.10 F0 (102 failures, all
-    collisions); N = 4: 2e-3 at 0.05 F0 (16 of 8,000, all collisions of the last
-    flyer); earlier probes of 4,000: N = 4 7.5e-4 at 0.045, N = 6 0.23 at 0.02.
+    The horizon, the intensities, the tilts and the importance are ours.  Brute
+    force for a pair (benchmarks/bench_brute_force.py): 7.57e-3 +- 0.19e-3 at 0.12
+    F0 (2 x 10^5 formations), 5.29e-4 +- 0.23e-4 at 0.10 F0 (10^6), 3.30e-6 +-
+    0.57e-6 at 0.08 F0 (10^7, 33 failures); N = 4: 2e-3 at 0.05 F0 (16 of 8,000,
+    all collisions of the last flyer); earlier probes of 4,000: N = 4 7.5e-4 at
+    0.045, N = 6 0.23 at 0.02.
 
-What was run (2026-12-24 into the 25th, the 2-core development machine)
+What was run (2026-12-25, the 2-core development machine, code 2e11a10)
     The full size (3 sizes x 3 intensities x 10 repeats, each of 10 groups, resampled every 0.1
-    period at every check; groups of 10,000 for the pair at 0.075 and 0.08 F0, about 97,000
+    period at every check; groups of 10,000 for the pair at 0.075 and 0.08 F0, about 99,800
     formation-runs an estimate, and of 2,000 elsewhere, about 19,900), and the pair at 0.075 F0
-    again at dt 0.01 (4 repeats): ``flonon reproduce rare_failure``, killed once and resumed
-    from its kept estimates; the estimates took 2,286 s, part of it beside other work.  P is
-    the mean of the 10 estimates, "one" the relative error of one estimate (their spread over
-    their mean; that of the mean of 10 is one over sqrt(10)); the speed-up is brute
+    again at dt 0.01 (4 repeats): ``flonon reproduce rare_failure``, 2,681 s of estimates
+    (beside probes of other settings).
+    P is the mean of the 10 estimates, "one" the relative error of one estimate (their spread
+    over their mean; that of the mean of 10 is one over sqrt(10)); the speed-up is brute
     force's cost at one estimate's error, (1 - P) / (P one^2), over one estimate's:
 
       N  intensity  P (+- SE of the mean)  one   spread/SE  cost     speed-up
-      2  0.075      2.74e-7 +- 0.40e-7     0.46  0.91       97,900   177
-      2  0.08       4.89e-6 +- 1.1e-6      0.72  1.17       97,000   4.1
-      2  0.10       4.67e-4 +- 0.16e-4     0.11  0.88       19,900   9.6
+      2  0.075      5.30e-7 +- 1.71e-7     1.02  0.93       99,800   18
+      2  0.08       2.25e-6 +- 0.15e-6     0.21  1.13       99,800   97
+      2  0.10       4.67e-4 +- 0.17e-4     0.11  0.83       19,960   8.4
       4  0.045      4.10e-4 +- 0.27e-4     0.21  0.51       19,900   2.9
       4  0.05       1.91e-3 +- 0.14e-3     0.22  0.92       19,800   0.52
       4  0.055      6.93e-3 +- 0.29e-3     0.13  0.98       19,800   0.41
@@ -56,28 +61,24 @@ What was run (2026-12-24 into the 25th, the 2-core development machine)
       6  0.010      2.57e-2 +- 0.05e-2     0.06  0.76       19,900   0.54
       6  0.012      5.45e-2 +- 0.09e-2     0.05  0.87       19,900   0.34
 
-    Refined: the pair at 0.075 F0 at dt 0.01 reads 2.68e-7 +- 0.45e-7 (mean of 4, one 0.34)
-    against dt 0.02's 2.74e-7 +- 0.40e-7 (mean of 10): within 2 %, far inside the errors.
+    Refined: the pair at 0.075 F0 at dt 0.01 reads 5.0e-7 +- 2.6e-7 (mean of 4, one 1.06)
+    against dt 0.02's 5.3e-7 +- 1.7e-7: 6 % apart, inside errors of +-50 %.
     Brute force (40,000 formations each): N = 4 at 0.045 F0 18 failures, 4.5e-4
-    (resampling 4.1e-4); at 0.04 F0 one, 2.5e-5.  Earlier, a pair at 0.10 F0 from
-    2 x 10^5 formations: 5.1e-4 +- 0.5e-4 (resampling 4.7e-4).
+    (resampling 4.1e-4); at 0.04 F0 one, 2.5e-5.
+    The pair's rows against brute force: 2.25e-6 at 0.08 F0 is 1.8 combined SE below
+    brute force's 3.30e-6, 4.67e-4 at 0.10 F0 2.2 below 5.29e-4; 5.3e-7 at 0.075 F0 lies
+    in the 4.5-4.8e-7 that ln P linear in 1/I^2 through the brute-force points extrapolates
+    to (slopes -0.0871 and -0.0902 between 0.12, 0.10 and 0.08 F0).  The amplitude's table
+    of 2026-12-24 (tilts 25, 23, 11) read 2.74e-7, 4.89e-6 and 4.67e-4 for the same three:
+    its 0.075 F0 value at 0.6 of the extrapolation, its 0.08 F0 value 1.3 combined SE high.
+    The estimates are heavy-tailed (at 0.075 F0 the largest is 36 % of the ten's sum), and
+    the committor direction's means lie below brute force at every intensity checked (0.12,
+    0.10, 0.08 F0), by 0.5 to 2.2 combined SE: their typical value is below their mean.
     The issue's target (a value at or below 1e-6, relative error at most 0.3 from 10
-    repeats, at most 10^5 formation-runs) is not met: the pair at 0.075 F0 reaches 2.7e-7
-    with 0.46 for one estimate of 97,900 formation-runs (the mean of 10: 0.15 at 10 times
-    that).  Why it stops there: a group floods with failures.  One estimate of 4 groups of 10,000
-    at 0.075 F0 (a probe with a logging patch) banked 277,784 failures (a formation's copies fail again and again), every one
-    of them capped at A = 1 at its last resampling, so they all carry the same weight
-    exp(-tilt) and a group's estimate is set by the product of its mean weights on the
-    climb to A = 1: the groups of one estimate differ by up to 6.5 times.  Larger groups at the
-    same cost do not help (2 of 50,000: 0.45), nor fewer resamplings (ess_fraction 0.5:
-    0.45 at 29 s an estimate rather than 53 s; 0.2: 0.62), nor other tilts at 10 x 2,000 (benchmarks/bench_rare_settings.py)
-    (18: 1.43, 25: 0.87, 32: 0.86, 40: 1.00), nor the amplitude in units of the distance
-    to the barrier S = 5/6 with the cap there (tilts 10 and 14: 1.45, 1.55; a probe, not
-    kept), nor weights in A^2 (tilts 15, 22: 2.35, 1.81; a probe, not kept).
-    At 0.08 F0 (tilt 23) five of the ten estimates lie at 1.9-2.5e-6 with small errors and
-    five at 4.8-13e-6, each led by one group: ln P linear in 1/I^2 through 0.10 and
-    0.075 F0 (a large-deviation form) puts P(0.08) near 2.2e-6 (an extrapolation), so its tilt is likely
-    too strong and its mean still unsettled.
+    repeats, at most 10^5 formation-runs) is not met: at 0.075 F0 one estimate of 99,800
+    formation-runs has a relative error of 1.02 (the amplitude's 0.46, with its mean low);
+    0.08 F0 reaches 0.21 at P about 2-3e-6.  What else was tried, and did not help, is in
+    experiments/GALLERY_LARGE.md.
     N = 4 and 6 are shown where the resampling finds failures: below about 1e-4
     it finds none.  N = 4 at 0.04 F0 (P about 2.5e-5) gave no failure in 4 groups
     of 500 with tilts 10 to 40, with the largest bond amplitude, the last bond's
@@ -107,22 +108,26 @@ FIGURE = "beyond the paper (rare failures under gusts, by resampling)"
 # (N = 6 fails in a fifth of 20-period runs at 0.02 F0, a pair in one of 2,000 at 0.1 F0).  For N = 4
 # and 6, where the resampling still finds failures (see "What was run").
 INTENSITIES = {2: (0.075, 0.08, 0.10), 4: (0.045, 0.05, 0.055), 6: (0.008, 0.010, 0.012)}
-# The tilt of each (size, intensity), about 1.5 ln(1 / P) where probed (a pair: 11 at 5e-4, 23 at
-# 1.6e-6); it sets only the variance, never the mean.  The N = 4 and N = 6 tilts follow the same rule
+# The tilt of each (size, intensity); it sets only the variance, never the mean.  A pair's, on its
+# committor's direction: 20 at 0.075 F0 (probes of 10 groups of 2,000: tilts 14, 17, 20, 24 spread
+# 0.57, 0.73, 0.55, 1.23 of the mean, from 4, 10, 10 and 10 estimates), 17 and 10 from ln(1 / P) in
+# proportion.  With the amplitude the rule was about 1.5 ln(1 / P) (a
+# pair: 11 at 5e-4, 23 at 1.6e-6).  The N = 4 and N = 6 tilts follow that rule
 # from probes (N = 4: 2e-3 at 0.05 F0, 16 of 8,000 brute-force formations, all collisions of the last
 # flyer; resampling 4 groups of 500: 4.2e-4 at 0.045 with 14, 5.4e-3 for N = 6 at 0.008 with 9); one
 # N = 4 probe at 0.045 with tilt 18 read 1.1e-3 +- 0.9e-3, its groups filled with failures early.
 TILTS = {2: (20.0, 17.0, 10.0), 4: (12.0, 10.0, 8.0), 6: (8.0, 7.0, 6.0)}
 # A pair's importance: its committor's direction, fitted as benchmarks/bench_committor.py does (logit
 # q = c0 + c_d d + c_v v + c_up F_up + c_down F_down over 800 states at 0.14 F0, 100 copies each, 3
-# periods; a draw on other seeds than the script's, whose own fit differs by at most 0.16).  The bond amplitude, fl.rare.resampling's default, does not tell a state about to
-# collide from one as far stretched: the longer groups keep it.
+# periods; a draw on other seeds than the script's, whose own fit differs by at most 0.16).  The bond
+# amplitude, fl.rare.resampling's default, does not tell a state about to collide from one as far
+# stretched; the longer groups keep it (no committor fit along a chain yet).
 COMMITTOR = dict(c0=-6.74, d=-6.89, v=-5.32, up=0.37, down=8.50)
 # every: periods between resamplings (at 0.075 F0, 0.1 left 7 of 100 groups without a failure and
 # 0.3 left 20; at 0.10 F0, 0.3 halved the groups' spread of 1.0); 0.1 costs three times the launches.
 # n: formations a group, by size and intensity.  The pair's two rarest points take groups of 10,000
-# (10^5 formation-runs an estimate, the issue's budget): one estimate's spread at 0.075 F0 fell from
-# 1.07 of the mean with groups of 2,000 to 0.46 (10 estimates each).
+# (10^5 formation-runs an estimate, the issue's budget): with the amplitude, one estimate's spread at
+# 0.075 F0 fell from 1.07 of the mean with groups of 2,000 to 0.46 (10 estimates each).
 # refine: one point repeated at dt / 2 (its size, its intensity, and how many repeats).
 FULL = dict(sizes=(2, 4, 6), levels=(0, 1, 2), repeats=10, groups=10, t_end=20.0, dt=0.02, every=0.1,
             n={2: (10_000, 10_000, 2_000), 4: (2_000,) * 3, 6: (2_000,) * 3},
