@@ -38,7 +38,8 @@ speed, so a copy starts past its peak.
 :func:`resampling` (the genealogical particle method of Del Moral and Garnier)
 is the method for those probabilities: groups of formations run side by side
 and are resampled every ``every`` in proportion to exp(tilt x the growth of
-their largest bond amplitude), a quantity of the state (spacing and its rate)
+their largest bond amplitude, or of an importance function of the bonds' spacing,
+its rate and the gusts on their flyers), the amplitude a quantity of the state
 that grows while a bond gathers energy, before its spacing peaks; a failure is
 banked when it happens.  Its formations stay in one
 :class:`flonon_ti.ensemble.DeviceEnsemble` throughout: an interval is one
