@@ -109,14 +109,18 @@ FIGURE = "beyond the paper (rare failures under gusts, by resampling)"
 # and 6, where the resampling still finds failures (see "What was run").
 INTENSITIES = {2: (0.075, 0.08, 0.10), 4: (0.045, 0.05, 0.055), 6: (0.008, 0.010, 0.012)}
 # The tilt of each (size, intensity); it sets only the variance, never the mean.  A pair's, on its
-# committor's direction: 20 at 0.075 F0 (probes of 10 groups of 2,000: tilts 14, 17, 20, 24 spread
-# 0.57, 0.73, 0.55, 1.23 of the mean, from 4, 10, 10 and 10 estimates), 17 and 10 from ln(1 / P) in
-# proportion.  With the amplitude the rule was about 1.5 ln(1 / P) (a
-# pair: 11 at 5e-4, 23 at 1.6e-6).  The N = 4 and N = 6 tilts follow that rule
+# committor's direction (1 where q = 1/2, 0 at the start): ln(1 / (2 P)), so that exp(tilt A) grows
+# as 1 / q would, with P from brute force or its extrapolation (5e-7, 3e-6, 5e-4: 14, 12, 7).  At
+# 0.075 F0 (10 estimates of 10 groups of 10,000 each, benchmarks/bench_rare_settings.py): tilt 14
+# read 4.74e-7 +- 0.65e-7, one estimate's error 0.43 (--seed 32000), tilt 20 5.3e-7 +- 1.7e-7, 1.02
+# (the table of 2026-12-25), and 20 with 2 groups of 50,000 6.9e-7 +- 1.9e-7, 0.90 (--seed 31000):
+# too strong a tilt fills the groups with copies of one near-failure ancestor.  With the amplitude
+# (1 at failure) the rule was about 1.5 ln(1 / P) (a pair: 11 at 5e-4, 23 at 1.6e-6).  The N = 4 and
+# N = 6 tilts follow that rule
 # from probes (N = 4: 2e-3 at 0.05 F0, 16 of 8,000 brute-force formations, all collisions of the last
 # flyer; resampling 4 groups of 500: 4.2e-4 at 0.045 with 14, 5.4e-3 for N = 6 at 0.008 with 9); one
 # N = 4 probe at 0.045 with tilt 18 read 1.1e-3 +- 0.9e-3, its groups filled with failures early.
-TILTS = {2: (20.0, 17.0, 10.0), 4: (12.0, 10.0, 8.0), 6: (8.0, 7.0, 6.0)}
+TILTS = {2: (14.0, 12.0, 7.0), 4: (12.0, 10.0, 8.0), 6: (8.0, 7.0, 6.0)}
 # A pair's importance: its committor's direction, fitted as benchmarks/bench_committor.py does (logit
 # q = c0 + c_d d + c_v v + c_up F_up + c_down F_down over 800 states at 0.14 F0, 100 copies each, 3
 # periods; a draw on other seeds than the script's, whose own fit differs by at most 0.16).  The bond
