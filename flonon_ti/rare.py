@@ -299,7 +299,9 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, ess_fraction=1
     tilt : float
         The weight's exponent per unit of amplitude (>= 0; 0 is brute force).  Too weak and the
         groups seldom fail; too strong and the failures fill the groups early and their weights spread.
-        About 1.5 ln(1 / P) served a gusted pair: 9 at 2.4e-3, 11 at 5e-4, 23 at 1.6e-6, 25 at 7e-7.
+        With the amplitude (1 at failure) about 1.5 ln(1 / P) served a gusted pair: 9 at 2.4e-3, 11 at
+        5e-4, 23 at 1.6e-6, 25 at 7e-7.  With an ``importance`` that reads 1 where the chance to fail
+        is 1/2 and 0 at the start, ln(1 / (2 P)), so that exp(tilt A) grows as 1 / q: 14 at 5e-7.
     every : float
         The time between resamplings, in the call's time unit (a positive multiple of dt).
     ess_fraction : float
