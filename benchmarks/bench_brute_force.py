@@ -13,6 +13,9 @@ Prints P, its standard error and the exact (Clopper-Pearson) 95 % interval.
 
 Measured 2026-12-25 (2-core machine, 793 s, about 12,600 formations a second): the pair at
 0.08 F0, 10^7 formations: 33 failures, P = 3.30e-6 +- 0.57e-6, 95 % interval 2.27e-6 to 4.63e-6.
+The pair at 0.10 F0 (``--level 2 --seed 4000000000``, 1,249 s beside other runs): 5,055 failures of
+10^7, P = 5.055e-4 +- 0.071e-4, 95 % interval 4.92e-4 to 5.20e-4 (with the 10^6 of seed 3000000000,
+529 failures: 5.08e-4 +- 0.07e-4 from 1.1 x 10^7).
 """
 
 from __future__ import annotations

@@ -28,6 +28,12 @@ errors 1.43, 0.87, 0.86, 1.00 (means 3.7, 2.9, 1.1, 0.63e-7).  The table's own s
 7.57e-3 +- 0.19e-3), ``--intensity 0.12 --n 2000 --seed 7100 --tilt 5``: 7.48e-3 +- 0.13e-3,
 and ``--intensity 0.12 --n 2000 --seed 7000 --tilt 0 --amplitude`` (no weights: the
 survivors' copies replace the failures) 7.23e-3 +- 0.22e-3.
+The tilt, at 0.075 F0: ``--n 50000 --groups 2 --tilt 20 --seed 31000`` (the table's earlier
+tilt): 6.9e-7 +- 1.9e-7, 0.90; the table's tilt now, 14 (ln(1 / (2 P))), ``--n 10000 --seed
+32000``: 4.74e-7 +- 0.65e-7, 0.43, 69 s an estimate; ``--every 0.2 --seed 34000``: 5.72e-7 +-
+0.72e-7, 0.40, 51 s; ``--every 0.2 --n 50000 --groups 2 --seed 35000``: 6.8e-7 +- 1.4e-7, 0.63.
+At 0.10 F0 with 7, ``--level 2 --n 2000 --seed 33000``: 4.85e-4 +- 0.20e-4, 0.13 (brute force
+5.08e-4 +- 0.07e-4 from 1.1 x 10^7).
 """
 
 from __future__ import annotations

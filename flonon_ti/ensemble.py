@@ -365,9 +365,14 @@ class DeviceEnsemble:
         self.step = to_step
 
     def read(self, name: str) -> np.ndarray:
-        """One of the formations-first arrays (``state``, ``status``, ``event_time``, ...) as NumPy."""
+        """One of the formations-first arrays (``state``, ``status``, ``event_time``, ...) as NumPy, or
+        ``gusts``: each formation's held gust forces, (E, N x terms), from either layout."""
+        e = self.problem.n_formations
+        if name == "gusts" and self.problem.gusty:
+            return _formations_first(self.arrays.gusts, e, self.lanes, (e, -1))
         if name not in _FORMATIONS_FIRST:
-            raise ValueError(f"name={name!r} is not allowed: one of {', '.join(_FORMATIONS_FIRST)}")
+            raise ValueError(f"name={name!r} is not allowed: one of {', '.join(_FORMATIONS_FIRST)}"
+                             + (", gusts" if self.problem.gusty else ""))
         return getattr(self.arrays, name).to_numpy()
 
     def reseed(self, seeds) -> None:
@@ -548,14 +553,19 @@ def initial_state(problem: Problem, physics: "Physics | None" = None) -> State:
     return state
 
 
+def _formations_first(device, e: int, lanes: int, shape) -> np.ndarray:
+    """A per-flyer device array as NumPy, formation by formation (the lanes layout undone)."""
+    values = device.to_numpy()
+    return (values if lanes == 1 else by_formation(values, e)).reshape(shape)
+
+
 def _capture(arrays: KernelArrays, problem: Problem, physics: Physics, lanes: int, step=None) -> State:
     """The arrays after the last launch (at ``step``, default the problem's end) as a :class:`State`."""
     step = problem.n_steps if step is None else step
     e, n, length = problem.n_formations, problem.n_flyers, problem.history_length
 
     def get(device, shape):
-        values = device.to_numpy()
-        return (values if lanes == 1 else by_formation(values, e)).reshape(shape)
+        return _formations_first(device, e, lanes, shape)
 
     depth = SCHEMES[problem.method].slopes_kept
     out = {"hist": get(arrays.hist, (e, n, length, KNOT_SIZE)),

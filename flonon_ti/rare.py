@@ -333,7 +333,7 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, ess_fraction=1
     -------
     SplittingResult (``levels``: each group's resampling times; ``fractions``: its mean weights there)
     """
-    from .ensemble import DEFAULT_PHYSICS, DeviceEnsemble, by_formation
+    from .ensemble import DEFAULT_PHYSICS, DeviceEnsemble
     from .outcomes import CODES, FAILURES, INVALID
     from .params import build_problem
     from .physics import check_physics
@@ -387,8 +387,7 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, ess_fraction=1
             now = ensemble.problem
             held = None
             if now.gusty and importance is not None:
-                held = ensemble.arrays.gusts.to_numpy()
-                held = (held if ensemble.lanes == 1 else by_formation(held, total)).reshape(total, n_flyers, -1)
+                held = ensemble.read("gusts").reshape(total, n_flyers, -1)
             bonds = _bonds(ensemble.read("state"), held, now.form, now.flyer, now.score[:, 1])
             if importance is None:
                 return np.minimum(_amplitude(bonds, now.form, now.score[:, 1], bond_period), 1.0)
