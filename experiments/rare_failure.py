@@ -35,25 +35,25 @@ Why not ``fl.rare.splitting``
 Where the paper is silent
     The horizon, the intensities, the tilts and the importance are ours.  Brute
     force for a pair (benchmarks/bench_brute_force.py): 7.57e-3 +- 0.19e-3 at 0.12
-    F0 (2 x 10^5 formations), 5.29e-4 +- 0.23e-4 at 0.10 F0 (10^6), 3.30e-6 +-
+    F0 (2 x 10^5 formations), 5.08e-4 +- 0.07e-4 at 0.10 F0 (1.1 x 10^7), 3.30e-6 +-
     0.57e-6 at 0.08 F0 (10^7, 33 failures); N = 4: 2e-3 at 0.05 F0 (16 of 8,000,
     all collisions of the last flyer); earlier probes of 4,000: N = 4 7.5e-4 at
     0.045, N = 6 0.23 at 0.02.
 
-What was run (2026-12-25, the 2-core development machine, code 2e11a10)
+What was run (2026-12-25, the 2-core development machine, code f0af65b)
     The full size (3 sizes x 3 intensities x 10 repeats, each of 10 groups, resampled every 0.1
-    period at every check; groups of 10,000 for the pair at 0.075 and 0.08 F0, about 99,800
+    period at every check; groups of 10,000 for the pair at 0.075 and 0.08 F0, about 99,990
     formation-runs an estimate, and of 2,000 elsewhere, about 19,900), and the pair at 0.075 F0
-    again at dt 0.01 (4 repeats): ``flonon reproduce rare_failure``, 2,681 s of estimates
-    (beside probes of other settings).
+    again at dt 0.01 (4 repeats): ``flonon reproduce rare_failure``, 3,010 s (beside probes of
+    other settings for most of it).  The pair's tilts are 14, 12 and 7 (ln(1 / (2 P))).
     P is the mean of the 10 estimates, "one" the relative error of one estimate (their spread
     over their mean; that of the mean of 10 is one over sqrt(10)); the speed-up is brute
     force's cost at one estimate's error, (1 - P) / (P one^2), over one estimate's:
 
       N  intensity  P (+- SE of the mean)  one   spread/SE  cost     speed-up
-      2  0.075      5.30e-7 +- 1.71e-7     1.02  0.93       99,800   18
-      2  0.08       2.25e-6 +- 0.15e-6     0.21  1.13       99,800   97
-      2  0.10       4.67e-4 +- 0.17e-4     0.11  0.83       19,960   8.4
+      2  0.075      7.91e-7 +- 2.49e-7     0.99  0.94       99,990   13
+      2  0.08       2.95e-6 +- 0.17e-6     0.18  0.90       99,990   102
+      2  0.10       5.07e-4 +- 0.12e-4     0.07  0.61       19,990   18
       4  0.045      4.10e-4 +- 0.27e-4     0.21  0.51       19,900   2.9
       4  0.05       1.91e-3 +- 0.14e-3     0.22  0.92       19,800   0.52
       4  0.055      6.93e-3 +- 0.29e-3     0.13  0.98       19,800   0.41
@@ -61,24 +61,28 @@ What was run (2026-12-25, the 2-core development machine, code 2e11a10)
       6  0.010      2.57e-2 +- 0.05e-2     0.06  0.76       19,900   0.54
       6  0.012      5.45e-2 +- 0.09e-2     0.05  0.87       19,900   0.34
 
-    Refined: the pair at 0.075 F0 at dt 0.01 reads 5.0e-7 +- 2.6e-7 (mean of 4, one 1.06)
-    against dt 0.02's 5.3e-7 +- 1.7e-7: 6 % apart, inside errors of +-50 %.
+    The pair's rows against brute force: 5.07e-4 at 0.10 F0 against 5.08e-4 +- 0.07e-4 (1.1 x
+    10^7 formations; 0.1 combined SE), 2.95e-6 at 0.08 F0 against 3.30e-6 +- 0.57e-6 (10^7;
+    0.6 combined SE).  The earlier, stronger tilts (20, 17, 10) read 5.3e-7, 2.25e-6 and
+    4.67e-4: low by 1.8 and 2.2 combined SE at 0.08 and 0.10 F0 (too strong a tilt makes the
+    estimates heavy-tailed, their typical value below their mean).  At 0.075 F0 the estimates
+    are heavy-tailed at any tilt tried: two of the ten (2.7e-6 and 1.7e-6) hold 56 % of the
+    sum.  Fifty estimates at tilt 14 of 10^5 formation-runs each (this table's ten and four
+    probes' forty, benchmarks/bench_rare_settings.py) pool to 6.45e-7 +- 0.68e-7 (one estimate's
+    error 0.75, median 4.9e-7; 14 % of them above twice the median), against the 4.7-4.8e-7
+    that ln P linear in 1/I^2 through the brute-force points extrapolates to (slopes -0.0884 and
+    -0.0895 between 0.12, 0.10 and 0.08 F0).
+    Refined: at dt 0.01 the pair at 0.075 F0 reads 4.12e-7 +- 0.15e-7 (mean of 4, one 0.07),
+    against dt 0.02's 7.9e-7 +- 2.5e-7 (median 4.7e-7) and the fifty's median 4.9e-7: four
+    estimates miss the tail, so the step is settled only to within it (the medians 17 % apart).
     Brute force (40,000 formations each): N = 4 at 0.045 F0 18 failures, 4.5e-4
     (resampling 4.1e-4); at 0.04 F0 one, 2.5e-5.
-    The pair's rows against brute force: 2.25e-6 at 0.08 F0 is 1.8 combined SE below
-    brute force's 3.30e-6, 4.67e-4 at 0.10 F0 2.2 below 5.29e-4; 5.3e-7 at 0.075 F0 lies
-    in the 4.5-4.8e-7 that ln P linear in 1/I^2 through the brute-force points extrapolates
-    to (slopes -0.0871 and -0.0902 between 0.12, 0.10 and 0.08 F0).  The amplitude's table
-    of 2026-12-24 (tilts 25, 23, 11) read 2.74e-7, 4.89e-6 and 4.67e-4 for the same three:
-    its 0.075 F0 value at 0.6 of the extrapolation, its 0.08 F0 value 1.3 combined SE high.
-    The estimates are heavy-tailed (at 0.075 F0 the largest is 36 % of the ten's sum), and
-    the committor direction's means lie below brute force at every intensity checked (0.12,
-    0.10, 0.08 F0), by 0.5 to 2.2 combined SE: their typical value is below their mean.
     The issue's target (a value at or below 1e-6, relative error at most 0.3 from 10
-    repeats, at most 10^5 formation-runs) is not met: at 0.075 F0 one estimate of 99,800
-    formation-runs has a relative error of 1.02 (the amplitude's 0.46, with its mean low);
-    0.08 F0 reaches 0.21 at P about 2-3e-6.  What else was tried, and did not help, is in
-    experiments/GALLERY_LARGE.md.
+    repeats, at most 10^5 formation-runs) is not met: at 0.075 F0 one estimate of 10^5
+    formation-runs has a relative error of 0.99 here and 0.40 to 0.77 in the probes; at 0.0765
+    F0 (tilt 13, P about 8.8e-7 by the extrapolation) ten estimates read 8.6e-7 +- 1.5e-7, one
+    0.55, one of them 2.4 times the next; 0.08 F0 reaches 0.18 at P about 3e-6.  What else was
+    tried, and did not help, is in experiments/GALLERY_LARGE.md.
     N = 4 and 6 are shown where the resampling finds failures: below about 1e-4
     it finds none.  N = 4 at 0.04 F0 (P about 2.5e-5) gave no failure in 4 groups
     of 500 with tilts 10 to 40, with the largest bond amplitude, the last bond's
