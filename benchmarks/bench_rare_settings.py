@@ -4,11 +4,11 @@ Usage (from the repository root)::
 
     python benchmarks/bench_rare_settings.py [--size 2] [--level 0] [--n 10000] [--groups 10]
         [--repeats 10] [--ess-fraction 1.0] [--every 0.1] [--tilt TILT] [--seed 800]
-        [--intensity F0] [--amplitude]
+        [--intensity F0] [--dt 0.02] [--amplitude]
 
 ``--repeats`` independent ``fl.rare.resampling`` estimates at
 ``experiments.rare_failure``'s intensity of (size, level) (or ``--intensity``), its gust,
-dt 0.02 and 20 periods (the tilt the table's unless given), weighed by the table's
+dt 0.02 (or ``--dt``) and 20 periods (the tilt the table's unless given), weighed by the table's
 importance of that size (``--amplitude``: the bond amplitude, resampling's default), from
 seeds ``--seed``, ``--seed`` + 1, ...
 Prints each estimate (its reported SE, its cost in formation-runs, its time and how
@@ -33,7 +33,8 @@ tilt): 6.9e-7 +- 1.9e-7, 0.90; the table's tilt now, 14 (ln(1 / (2 P))), ``--n 1
 32000``: 4.74e-7 +- 0.65e-7, 0.43, 69 s an estimate; ``--every 0.2 --seed 34000``: 5.72e-7 +-
 0.72e-7, 0.40, 51 s; ``--every 0.2 --n 50000 --groups 2 --seed 35000``: 6.8e-7 +- 1.4e-7, 0.63.
 At 0.10 F0 with 7, ``--level 2 --n 2000 --seed 33000``: 4.85e-4 +- 0.20e-4, 0.13 (brute force
-5.08e-4 +- 0.07e-4 from 1.1 x 10^7).
+5.08e-4 +- 0.07e-4 from 1.1 x 10^7); at dt 0.01, ``--level 2 --n 2000 --dt 0.01 --seed 38000``:
+4.91e-4 +- 0.17e-4, 0.11, 17 s an estimate.
 """
 
 from __future__ import annotations
@@ -58,6 +59,7 @@ def main(argv=None):
     parser.add_argument("--tilt", type=float, default=None)
     parser.add_argument("--intensity", type=float, default=None, help="F0; default: the table's at (size, level)")
     parser.add_argument("--seed", type=int, default=800)
+    parser.add_argument("--dt", type=float, default=0.02, help="the step (the table's 0.02; 0.01 to refine)")
     parser.add_argument("--amplitude", action="store_true",
                         help="weigh by the bond amplitude (resampling's default), not the table's importance")
     args = parser.parse_args(argv)
@@ -69,7 +71,8 @@ def main(argv=None):
     tilt = R.TILTS[args.size][args.level] if args.tilt is None else args.tilt
     intensity = R.INTENSITIES[args.size][args.level] if args.intensity is None else args.intensity
     importance = None if args.amplitude else R.IMPORTANCE[args.size]
-    print(f"N = {args.size} at {intensity} F0, tilt {tilt}, {args.groups} groups of {args.n}, every {args.every}, "
+    print(f"N = {args.size} at {intensity} F0, dt {args.dt}, tilt {tilt}, {args.groups} groups of {args.n}, "
+          f"every {args.every}, "
           f"ess_fraction {args.ess_fraction}, {args.repeats} repeats, importance "
           f"{'amplitude' if importance is None else importance.__name__}", flush=True)
     rows = []
@@ -77,7 +80,7 @@ def main(argv=None):
         started = time.perf_counter()
         out = rare.resampling(t_end=20.0, n=args.n, groups=args.groups, tilt=tilt, every=args.every,
                               ess_fraction=args.ess_fraction, importance=importance, seed=args.seed + r,
-                              n_flyers=args.size, dt=0.02,
+                              n_flyers=args.size, dt=args.dt,
                               spacing=L.LATTICE, forcing=(R._gust(intensity),), **L.FAILURE_BASE, **L.EVENTS)
         rows.append((out.probability, out.standard_error, out.cost_formation_runs, time.perf_counter() - started,
                      np.mean([len(times) for times in out.levels])))

@@ -75,6 +75,8 @@ What was run (2026-12-25, the 2-core development machine, code f0af65b)
     Refined: at dt 0.01 the pair at 0.075 F0 reads 4.12e-7 +- 0.15e-7 (mean of 4, one 0.07),
     against dt 0.02's 7.9e-7 +- 2.5e-7 (median 4.7e-7) and the fifty's median 4.9e-7: four
     estimates miss the tail, so the step is settled only to within it (the medians 17 % apart).
+    At 0.10 F0, ten estimates at dt 0.01 (benchmarks/bench_rare_settings.py --level 2 --n 2000
+    --dt 0.01 --seed 38000) read 4.91e-4 +- 0.17e-4 against dt 0.02's 5.07e-4 +- 0.12e-4: 3 % apart.
     Brute force (40,000 formations each): N = 4 at 0.045 F0 18 failures, 4.5e-4
     (resampling 4.1e-4); at 0.04 F0 one, 2.5e-5.
     The issue's target (a value at or below 1e-6, relative error at most 0.3 from 10
