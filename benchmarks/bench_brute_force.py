@@ -43,7 +43,6 @@ def main(argv=None):
     parser.add_argument("--log", default="brute.jsonl")
     args = parser.parse_args(argv)
     fl.init("cpu")
-    from flonon_ti.experiments import _large_common as L
     from flonon_ti.experiments import rare_failure as R
 
     intensity = R.INTENSITIES[args.size][args.level] if args.intensity is None else args.intensity
@@ -54,8 +53,7 @@ def main(argv=None):
     for k in range(len(done), args.formations // args.chunk):
         started = time.perf_counter()
         seeds = args.seed + k * args.chunk + np.arange(args.chunk, dtype=np.uint64)
-        res = fl.simulate(t_end=20.0, n_flyers=args.size, dt=0.02, save_every=None, seed=seeds, spacing=L.LATTICE,
-                          forcing=(R._gust(intensity),), **L.FAILURE_BASE, **L.EVENTS)
+        res = fl.simulate(t_end=20.0, save_every=None, seed=seeds, **R.physical(args.size, intensity, 0.02))
         row = dict(chunk=k, n=args.chunk, failed=int(res.failed.sum()), invalid=int(res.invalid.sum()),
                    times=[float(t) for t in res.event_time[res.failed]], seconds=time.perf_counter() - started)
         with open(args.log, "a") as f:

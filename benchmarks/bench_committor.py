@@ -59,12 +59,10 @@ def main(argv=None):
     args = parser.parse_args(argv)
     fl.init("cpu")
     from flonon_ti import rare
-    from flonon_ti.experiments import _large_common as L
     from flonon_ti.experiments import rare_failure as R
 
     started = time.perf_counter()
-    run = dict(n_flyers=2, dt=0.02, save_every=None, spacing=L.LATTICE, forcing=(R._gust(args.intensity),),
-               **L.FAILURE_BASE, **L.EVENTS)
+    run = dict(save_every=None, **R.physical(2, args.intensity, 0.02))
     res = fl.simulate(t_end=10.0, seed=np.arange(args.formations), keep_state=True, stop_at_score=np.inf, **run)
     state = res.state
     form, stable = state.problem["form"], state.arrays["score"][:, 2]

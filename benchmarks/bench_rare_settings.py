@@ -65,7 +65,6 @@ def main(argv=None):
     args = parser.parse_args(argv)
     fl.init("cpu")
     from flonon_ti import rare
-    from flonon_ti.experiments import _large_common as L
     from flonon_ti.experiments import rare_failure as R
 
     tilt = R.TILTS[args.size][args.level] if args.tilt is None else args.tilt
@@ -80,8 +79,7 @@ def main(argv=None):
         started = time.perf_counter()
         out = rare.resampling(t_end=20.0, n=args.n, groups=args.groups, tilt=tilt, every=args.every,
                               ess_fraction=args.ess_fraction, importance=importance, seed=args.seed + r,
-                              n_flyers=args.size, dt=args.dt,
-                              spacing=L.LATTICE, forcing=(R._gust(intensity),), **L.FAILURE_BASE, **L.EVENTS)
+                              **R.physical(args.size, intensity, args.dt))
         rows.append((out.probability, out.standard_error, out.cost_formation_runs, time.perf_counter() - started,
                      np.mean([len(times) for times in out.levels])))
         print("  %2d: %.3e (SE %.2e), %.0f formation-runs, %.1f s, %.0f resamplings a group" % ((r,) + rows[-1]),

@@ -163,18 +163,18 @@ def formations_per_group(p, n_flyers, level):
     return p["n"] if np.isscalar(p["n"]) else p["n"][n_flyers][level]
 
 
+def physical(n_flyers, intensity, dt):
+    """simulate's physical arguments of the table's runs (and of the benchmarks that check it)."""
+    import flonon_ti as fl
+    return dict(n_flyers=n_flyers, dt=dt, spacing=L.LATTICE, forcing=(fl.Gust("all", intensity, CORRELATION),),
+                **L.FAILURE_BASE, **L.EVENTS)
+
+
 def estimate(n_flyers, level, p, seed, dt=None):
     """One resampling estimate (flonon_ti.rare.SplittingResult) at INTENSITIES[n_flyers][level]."""
     return rare.resampling(t_end=p["t_end"], n=formations_per_group(p, n_flyers, level), groups=p["groups"],
                            tilt=TILTS[n_flyers][level], every=p["every"], importance=IMPORTANCE[n_flyers],
-                           seed=seed, n_flyers=n_flyers,
-                           dt=p["dt"] if dt is None else dt, spacing=L.LATTICE,
-                           forcing=(_gust(INTENSITIES[n_flyers][level]),), **L.FAILURE_BASE, **L.EVENTS)
-
-
-def _gust(intensity):
-    import flonon_ti as fl
-    return fl.Gust("all", intensity, CORRELATION)
+                           seed=seed, **physical(n_flyers, INTENSITIES[n_flyers][level], p["dt"] if dt is None else dt))
 
 
 def _estimates(checkpoints, name, n_flyers, level, p, seeds, dt=None):
