@@ -6,7 +6,7 @@ Usage (from the repository root)::
         [--chunk 50000] [--seed 3000000000] [--log brute.jsonl]
 
 ``--formations`` pairs (or groups of ``--size``) at ``experiments.rare_failure``'s
-intensity of (size, level) or at ``--intensity``, its gust, dt 0.02 and 20 periods, each with its own seed
+intensity of (size, level) (its resampling points, ``RESAMPLING_INTENSITIES``) or at ``--intensity``, its gust, dt 0.02 and 20 periods, each with its own seed
 (``--seed`` + its number), run in chunks of ``--chunk``.  Each finished chunk is a line
 of ``--log`` (its failures and their times), so a killed run goes on where it stopped.
 Prints P, its standard error and the exact (Clopper-Pearson) 95 % interval.
@@ -36,7 +36,7 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--size", type=int, default=2)
     parser.add_argument("--level", type=int, default=1)
-    parser.add_argument("--intensity", type=float, default=None, help="F0; default: the table's at (size, level)")
+    parser.add_argument("--intensity", type=float, default=None, help="F0; default: the resampling point (size, level)")
     parser.add_argument("--formations", type=int, default=10_000_000)
     parser.add_argument("--chunk", type=int, default=50_000)
     parser.add_argument("--seed", type=int, default=3_000_000_000)
@@ -45,7 +45,7 @@ def main(argv=None):
     fl.init("cpu")
     from flonon_ti.experiments import rare_failure as R
 
-    intensity = R.INTENSITIES[args.size][args.level] if args.intensity is None else args.intensity
+    intensity = R.RESAMPLING_INTENSITIES[args.size][args.level] if args.intensity is None else args.intensity
     done = []
     if os.path.exists(args.log):
         with open(args.log) as f:

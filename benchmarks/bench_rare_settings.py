@@ -7,7 +7,7 @@ Usage (from the repository root)::
         [--intensity F0] [--dt 0.02] [--amplitude]
 
 ``--repeats`` independent ``fl.rare.resampling`` estimates at
-``experiments.rare_failure``'s intensity of (size, level) (or ``--intensity``), its gust,
+``experiments.rare_failure``'s resampling point (size, level) (``RESAMPLING_INTENSITIES``, or ``--intensity``), its gust,
 dt 0.02 (or ``--dt``) and 20 periods (the tilt the table's unless given), weighed by the table's
 importance of that size (``--amplitude``: the bond amplitude, resampling's default), from
 seeds ``--seed``, ``--seed`` + 1, ...
@@ -57,7 +57,7 @@ def main(argv=None):
     parser.add_argument("--ess-fraction", type=float, default=1.0)
     parser.add_argument("--every", type=float, default=0.1)
     parser.add_argument("--tilt", type=float, default=None)
-    parser.add_argument("--intensity", type=float, default=None, help="F0; default: the table's at (size, level)")
+    parser.add_argument("--intensity", type=float, default=None, help="F0; default: the resampling point (size, level)")
     parser.add_argument("--seed", type=int, default=800)
     parser.add_argument("--dt", type=float, default=0.02, help="the step (the table's 0.02; 0.01 to refine)")
     parser.add_argument("--amplitude", action="store_true",
@@ -68,7 +68,7 @@ def main(argv=None):
     from flonon_ti.experiments import rare_failure as R
 
     tilt = R.TILTS[args.size][args.level] if args.tilt is None else args.tilt
-    intensity = R.INTENSITIES[args.size][args.level] if args.intensity is None else args.intensity
+    intensity = R.RESAMPLING_INTENSITIES[args.size][args.level] if args.intensity is None else args.intensity
     importance = None if args.amplitude else R.IMPORTANCE[args.size]
     print(f"N = {args.size} at {intensity} F0, dt {args.dt}, tilt {tilt}, {args.groups} groups of {args.n}, "
           f"every {args.every}, "

@@ -113,7 +113,20 @@ FIGURE = "beyond the paper (rare failures under gusts, by resampling)"
 # Parameter block.  The intensities (F0) of each size: longer groups break at much weaker gusts
 # (N = 6 fails in a fifth of 20-period runs at 0.02 F0, a pair in one of 2,000 at 0.1 F0).  For N = 4
 # and 6, where the resampling still finds failures (see "What was run").
-INTENSITIES = {2: (0.075, 0.08, 0.10), 4: (0.045, 0.05, 0.055), 6: (0.008, 0.010, 0.012)}
+INTENSITIES = {2: (0.065, 0.075, 0.10), 4: (0.045, 0.05, 0.055), 6: (0.008, 0.010, 0.012)}
+# How each size is estimated.  A pair: importance sampling of its gusts (fl.rare.gust_importance) under
+# PUSH; the longer groups: resampling (fl.rare.resampling), at TILTS, by the bond amplitude.
+METHOD = {2: "gust_importance", 4: "resampling", 6: "resampling"}
+# The pair's push: the gusts' mean path to its committor's q = 1/2 surface at 0.075 F0 (linear
+# response, benchmarks/bench_push.py: leader -0.275 F0 peaking 0.67 period before, width 0.92;
+# follower +0.277 F0 at the push time, width 0.67), at 0.75 of its size.  At 0.075 F0 (three
+# estimates of 10,000 each, one estimate's relative error): 0.6 of it 0.15-0.21 (3.3e-7: too weak a
+# push misses failures), 0.7 0.12-0.16, 0.8 0.11-0.17; the path itself (x 1) and a hand fit x 1.3 0.25
+# to 0.46 (failures that happen against the push weigh heavily).
+PUSH = rare.Push((1, 2), peak=(-0.275, 0.277), lead=(0.67, -0.02), sigma=(0.92, 0.67)).scaled(0.75)
+# The points the resampling was tuned at (TILTS): the pair's before its rows went to gust importance
+# sampling (benchmarks/bench_rare_settings.py and bench_brute_force.py index these).
+RESAMPLING_INTENSITIES = {2: (0.075, 0.08, 0.10), 4: INTENSITIES[4], 6: INTENSITIES[6]}
 # The tilt of each (size, intensity); it sets only the variance, never the mean.  A pair's, on its
 # committor's direction (1 where q = 1/2, 0 at the start): ln(1 / (2 P)), so that exp(tilt A) grows
 # as 1 / q would, with P from brute force or its extrapolation (5e-7, 3e-6, 5e-4: 14, 12, 7).  At
@@ -140,11 +153,11 @@ COMMITTOR = dict(c0=-6.74, d=-6.89, v=-5.32, up=0.37, down=8.50)
 # 0.075 F0 fell from 1.07 of the mean with groups of 2,000 to 0.46 (10 estimates each).
 # refine: one point repeated at dt / 2 (its size, its intensity, and how many repeats).
 FULL = dict(sizes=(2, 4, 6), levels=(0, 1, 2), repeats=10, groups=10, t_end=20.0, dt=0.02, every=0.1,
-            n={2: (10_000, 10_000, 2_000), 4: (2_000,) * 3, 6: (2_000,) * 3},
-            refine=dict(size=2, level=0, repeats=4))
-QUICK = dict(sizes=(2,), levels=(2,), repeats=3, n=100, groups=4, t_end=20.0, dt=0.02, every=0.3,
+            n={2: (30_000,) * 3, 4: (2_000,) * 3, 6: (2_000,) * 3},
+            refine=dict(size=2, level=1, repeats=10))
+QUICK = dict(sizes=(2,), levels=(2,), repeats=3, n=5000, groups=4, t_end=20.0, dt=0.02, every=0.3,
              refine=dict(size=2, level=2, repeats=2))
-SMOKE = dict(sizes=(2,), levels=(2,), repeats=2, n=20, groups=2, t_end=10.0, dt=0.02, every=0.3,
+SMOKE = dict(sizes=(2,), levels=(2,), repeats=2, n=200, groups=2, t_end=10.0, dt=0.02, every=0.3,
              refine=dict(size=2, level=2, repeats=2))
 CORRELATION = 1.0      # periods
 
@@ -171,10 +184,15 @@ def physical(n_flyers, intensity, dt):
 
 
 def estimate(n_flyers, level, p, seed, dt=None):
-    """One resampling estimate (flonon_ti.rare.SplittingResult) at INTENSITIES[n_flyers][level]."""
+    """One estimate at INTENSITIES[n_flyers][level] by the size's METHOD (its probability, standard_error and
+    cost_formation_runs)."""
+    physics = physical(n_flyers, INTENSITIES[n_flyers][level], p["dt"] if dt is None else dt)
+    if METHOD[n_flyers] == "gust_importance":
+        return rare.gust_importance(t_end=p["t_end"], push=PUSH, n=formations_per_group(p, n_flyers, level),
+                                    seed=seed, **physics)
     return rare.resampling(t_end=p["t_end"], n=formations_per_group(p, n_flyers, level), groups=p["groups"],
                            tilt=TILTS[n_flyers][level], every=p["every"], importance=IMPORTANCE[n_flyers],
-                           seed=seed, **physical(n_flyers, INTENSITIES[n_flyers][level], p["dt"] if dt is None else dt))
+                           seed=seed, **physics)
 
 
 def _estimates(checkpoints, name, n_flyers, level, p, seeds, dt=None):
@@ -198,7 +216,9 @@ def run(path, quick=False, smoke=False):
     sizes = np.array(p["sizes"])
     intensities = np.array([[INTENSITIES[int(n)][k] for k in p["levels"]] for n in sizes], float)
     params = dict(p, intensities={str(k): v for k, v in INTENSITIES.items()},
-                  tilts={str(k): v for k, v in TILTS.items()}, method="resampling", committor=COMMITTOR,
+                  tilts={str(k): v for k, v in TILTS.items()}, method={str(k): v for k, v in METHOD.items()},
+                  committor=COMMITTOR, push=dict(flyers=PUSH.flyers, peak=PUSH.peak, lead=PUSH.lead,
+                                                 sigma=PUSH.sigma, reach=PUSH.reach),
                   importance={str(k): "amplitude" if f is None else f.__name__ for k, f in IMPORTANCE.items()},
                   base=L.FAILURE_BASE, correlation=CORRELATION, flyers="all", spacing=L.LATTICE,
                   c_t=L.C_T, c_d=L.C_D, tau="inf", geometry="open", on_collision="stop", **L.EVENTS)
@@ -219,22 +239,23 @@ def run(path, quick=False, smoke=False):
     runtime = table[..., 3].sum() + refined[:, 3].sum()
     with _common.output_file(path, experiment=NAME, figure=FIGURE, quick=quick or smoke, smoke=smoke,
                              parameters=params, runtime_s=runtime, units=L.DIMENSIONLESS_UNITS,
-                             description="Splitting estimates of the probability that an open group fails "
-                                         "within t_end under Ornstein-Uhlenbeck gusts on every flyer "
-                                         "(fl.rare.resampling).") as f:
+                             description="Estimates of the probability that an open group fails within t_end "
+                                         "under Ornstein-Uhlenbeck gusts on every flyer (a pair by "
+                                         "fl.rare.gust_importance, longer groups by fl.rare.resampling).") as f:
         L.put(f, "sizes", sizes, "flyers", "group size N", "size")
         L.put(f, "intensities", intensities, "F0", "gust intensity (stationary standard deviation) of each size",
               "size, intensity")
-        L.put(f, "formations_per_group", n_group, "formations", "formations in each of the estimate's groups",
+        L.put(f, "formations_per_group", n_group, "formations",
+              "formations in each of the estimate's groups (gust importance sampling: in the estimate)",
               "size, intensity")
-        L.put(f, "estimate", table[..., 0], "", "P(failure before t_end), one resampling estimate", dims)
-        L.put(f, "standard_error", table[..., 1], "", "the estimate's own standard error (independent groups)",
+        L.put(f, "estimate", table[..., 0], "", "P(failure before t_end), one estimate (the size's method)", dims)
+        L.put(f, "standard_error", table[..., 1], "", "the estimate's own standard error",
               dims)
         L.put(f, "cost", table[..., 2], "formation-runs", "cost of the estimate in runs of one formation to t_end",
               dims)
         g = f.create_group("refined")
         g.attrs.update(size=ref["size"], intensity=INTENSITIES[ref["size"]][ref["level"]], dt=p["dt"] / 2)
-        L.put(g, "estimate", refined[:, 0], "", "P(failure before t_end) at dt / 2, one resampling estimate",
+        L.put(g, "estimate", refined[:, 0], "", "P(failure before t_end) at dt / 2, one estimate",
               "repeat")
         L.put(g, "standard_error", refined[:, 1], "", "the estimate's own standard error", "repeat")
         L.put(g, "cost", refined[:, 2], "formation-runs", "cost of the estimate", "repeat")

@@ -60,7 +60,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["splitting", "resampling", "SplittingResult"]
+__all__ = ["splitting", "resampling", "SplittingResult", "Push", "gust_importance", "learn_push",
+           "ImportanceResult"]
 
 # The most bytes of formation states :func:`resampling` holds at once (it runs its groups in batches; a step's copies take about four times this).
 STATE_BYTES = 200 * 2**20
@@ -467,6 +468,410 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, ess_fraction=1
                            cost_flyer_steps=cost, cost_formation_runs=cost / (n_flyers * horizon_steps),
                            n_trajectories=n, n_invalid=n_invalid)
 
+
+
+# ----------------------------------------------------------------- importance sampling of the gusts
+
+@dataclass(frozen=True)
+class Push:
+    """A deterministic push towards failure: a Gaussian bump of force on each of ``flyers``.
+
+    The bump on flyer ``flyers[i]`` peaks at ``peak[i]`` (F0, signed) ``lead[i]`` before the push
+    time (the call's time unit; negative: after it), with width ``sigma[i]``, and is cut beyond
+    ``reach`` widths.  :func:`gust_importance` adds it at a random push time to the flyer's gust force;
+    :func:`learn_push` fits one to the mean gust force of the failures.
+    """
+
+    flyers: tuple
+    peak: tuple
+    lead: tuple
+    sigma: tuple
+    reach: float = 3.0
+
+    def __post_init__(self):
+        for name in ("flyers", "peak", "lead", "sigma"):
+            value = getattr(self, name)
+            if np.ndim(value) != 1 or len(value) != len(self.flyers) or len(value) == 0:
+                raise ValueError(f"Push.{name}={value!r} is not allowed: one value per flyer of "
+                                 f"flyers={self.flyers!r} (at least one)")
+            object.__setattr__(self, name, tuple(float(v) if name != "flyers" else v for v in value))
+        if not all(isinstance(f, (int, np.integer)) and not isinstance(f, bool) and f >= 1 for f in self.flyers) \
+                or len(set(self.flyers)) != len(self.flyers):
+            raise ValueError(f"Push.flyers={self.flyers!r} is not allowed: distinct flyer numbers from 1")
+        object.__setattr__(self, "flyers", tuple(int(f) for f in self.flyers))
+        if not all(math.isfinite(v) for v in self.peak + self.lead):
+            raise ValueError(f"Push.peak={self.peak!r}, lead={self.lead!r} are not allowed: finite numbers")
+        if not all(math.isfinite(v) and v > 0 for v in self.sigma):
+            raise ValueError(f"Push.sigma={self.sigma!r} is not allowed: positive finite numbers")
+        if not (_is_number(self.reach) and 0 < self.reach < math.inf):
+            raise ValueError(f"Push.reach={self.reach!r} is not allowed: a positive finite number")
+
+    def scaled(self, factor) -> "Push":
+        """The same push with every peak times ``factor``."""
+        return dataclasses.replace(self, peak=tuple(factor * v for v in self.peak))
+
+
+@dataclass
+class ImportanceResult:
+    """The outcome of :func:`gust_importance`.
+
+    Attributes
+    ----------
+    probability : the estimate of P(failure before t_end).
+    standard_error : its standard error (the weighted failures' spread over sqrt(n)).
+    n_formations : formations run.
+    n_failed : of them, failures (under the push).
+    n_invalid : formations that ended "diverged" or "history_exceeded" (counted as not failing).
+    weights : (n_failed,) each failure's likelihood ratio (its share of the estimate, times n).
+    failure_times : (n_failed,) when each failed.
+    effective_failures : (sum w)^2 / sum w^2 over the failures: how many carry the estimate.
+    cost_flyer_steps, cost_formation_runs : as in :class:`SplittingResult`.
+    push : the :class:`Push`; push_times : (J,) the times it was placed at.
+    """
+
+    probability: float
+    standard_error: float
+    n_formations: int
+    n_failed: int
+    n_invalid: int
+    weights: np.ndarray
+    failure_times: np.ndarray
+    effective_failures: float
+    cost_flyer_steps: int
+    cost_formation_runs: float
+    push: Push
+    push_times: np.ndarray
+
+    @property
+    def relative_error(self) -> float:
+        return self.standard_error / self.probability if self.probability > 0 else math.inf
+
+
+class _PushPlan:
+    """A push on the step grid, and the likelihood ratios of the gusts' innovations it implies.
+
+    A Gust's force is F_0 = I xi_0, F_k = rho F_{k-1} + kick xi_k, held over step k.  Adding a
+    deterministic force G_k (held too: the bump is read at the step's start, which "ab4" does once a
+    step) is the same process driven by xi_k + b_k, b_0 = G_0 / I and b_k = (G_k - rho G_{k-1}) / kick,
+    so a path under the push weighs p / q = exp(-sum b xi - sum b^2 / 2) against the unpushed law: exact
+    at any dt, with the formation's own xi read back from its seed (flonon_ti.rng.path_normals).  The
+    push time is one of J on a grid, drawn uniformly; the weight is that of the mixture, 1 / mean_j
+    q_j / p, which stays bounded where any one push time's would not.
+    """
+
+    def __init__(self, push, *, dt, horizon_steps, every_steps, startup_steps, rho, kick, intensity):
+        self.push, self.dt, self.rho, self.kick, self.intensity = push, dt, rho, kick, intensity
+        self.columns = [f - 1 for f in push.flyers]
+        # Each bump on whole steps: its peak lead steps before the push step, cut half a step beyond its
+        # last whole step, so that no step time sits on an edge.
+        self.lead_steps = [int(round(v / dt)) for v in push.lead]
+        self.half_steps = [max(1, int(round(push.reach * s / dt))) for s in push.sigma]
+        # The bumps are zero through the start-up steps (RK4 reads a force between step times).
+        first = startup_steps + 1 + max(l + h for l, h in zip(self.lead_steps, self.half_steps))
+        self.push_steps = np.arange(max(first, 0), horizon_steps + 1, every_steps)
+        if self.push_steps.size == 0 or self.push_steps[0] - max(l + h for l, h in zip(self.lead_steps, self.half_steps)) \
+                <= startup_steps:
+            raise ValueError(f"push={push!r} is not allowed with t_end={horizon_steps * dt!r}: its bumps reach "
+                             "back before the scheme's start-up, or no push time fits the horizon")
+        # beta[i][d - offset[i]]: the innovation shift at push step + d (d from the bump's first step to
+        # one past its last: the OU decay of the step after).
+        self.offsets, self.beta = [], []
+        for peak, sigma, lead, half in zip(push.peak, push.sigma, self.lead_steps, self.half_steps):
+            d = np.arange(-lead - half, -lead + half + 2)
+            g = np.where(d <= -lead + half, peak * np.exp(-((d + lead) * dt) ** 2 / (2 * sigma * sigma)), 0.0)
+            b = np.empty_like(g)
+            b[0] = g[0] / kick                  # the step before the bump holds no push
+            b[1:] = (g[1:] - rho * g[:-1]) / kick
+            self.offsets.append(int(d[0]))
+            self.beta.append(b)
+        self.cumulative = [np.concatenate([[0.0], np.cumsum(b * b)]) for b in self.beta]
+
+    @property
+    def times(self):
+        return self.push_steps * self.dt
+
+    def impulses(self, chosen):
+        """The Impulse terms of formations whose push steps are ``chosen`` (E,)."""
+        from .forcing import Impulse
+        out = []
+        for i, flyer in enumerate(self.push.flyers):
+            sigma, half = self.push.sigma[i], (self.half_steps[i] + 0.5) * self.dt
+            mass = math.erf(half / (sigma * math.sqrt(2.0)))
+            magnitude = self.push.peak[i] * math.sqrt(2.0 * math.pi) * sigma * mass
+            out.append(Impulse(flyer, magnitude, (chosen - self.lead_steps[i]) * self.dt, 2.0 * half, sigma))
+        return tuple(out)
+
+    def shift(self, i, push_step, length):
+        """(length,) flyer i's innovation shifts b_k, k = 0 .. length - 1, for a push at ``push_step``."""
+        b = np.zeros(length)
+        lo = push_step + self.offsets[i]
+        hi = min(lo + self.beta[i].size, length)
+        if hi > lo:
+            b[lo:hi] = self.beta[i][:hi - lo]
+        return b
+
+    def log_ratios(self, eta, i):
+        """(J,) log q_j / p of flyer i's innovations ``eta`` (k = 0 .. m; the path stops there)."""
+        m = eta.size - 1
+        beta, offset = self.beta[i], self.offsets[i]
+        padded = np.zeros(max(eta.size, self.push_steps[-1] + offset + beta.size))
+        padded[:eta.size] = eta
+        windows = np.lib.stride_tricks.sliding_window_view(padded, beta.size)[self.push_steps + offset]
+        inside = np.clip(m - (self.push_steps + offset) + 1, 0, beta.size)
+        return windows @ beta - 0.5 * self.cumulative[i][inside]
+
+    def weight(self, xi, push_step):
+        """A failure's likelihood ratio p / q_mixture from its unpushed innovations ``xi`` (m + 1, flyers)."""
+        total = np.zeros(self.push_steps.size)
+        for i, column in enumerate(self.columns):
+            eta = xi[:, column] + self.shift(i, push_step, xi.shape[0])
+            total += self.log_ratios(eta, i)
+        top = total.max()
+        return math.exp(-(top + math.log(np.mean(np.exp(total - top)))))
+
+    def applied(self, xi, push_step, n_flyers):
+        """(m + 1, n_flyers) each flyer's gust force under the push, from the innovations ``xi``."""
+        eta = xi.copy()
+        for i, column in enumerate(self.columns):
+            eta[:, column] += self.shift(i, push_step, xi.shape[0])
+        return _ou_path(eta, self.intensity, self.rho, self.kick)
+
+
+def _gust_of(kwargs, push, n_flyers):
+    """The call's one Gust (its term number, rho and kick at dt, intensity), checked against ``push``."""
+    from .forcing import ALL_FLYERS, FOLLOWERS, Gust
+    from .schemes import SCHEMES
+    method = kwargs.get("method", "ab4")
+    if method != "ab4":
+        raise ValueError(f"method={method!r} is not allowed: gust importance sampling needs 'ab4', which reads "
+                         "the force once a step, at its start (the push is held as the gust is)")
+    forcing = kwargs.get("forcing", ())
+    forcing = (forcing,) if not isinstance(forcing, (tuple, list)) else tuple(forcing)
+    gusts = [k for k, term in enumerate(forcing) if isinstance(term, Gust)]
+    if len(gusts) != 1:
+        raise ValueError(f"forcing={forcing!r} is not allowed: gust importance sampling needs exactly one fl.Gust")
+    term = forcing[gusts[0]]
+    for name in ("intensity", "correlation", "t_on"):
+        if not _is_number(getattr(term, name)):
+            raise ValueError(f"Gust.{name}={getattr(term, name)!r} is not allowed here: one number for every formation")
+    if not term.intensity > 0 or not 0 < term.correlation < math.inf or term.t_on != 0:
+        raise ValueError(f"forcing={term!r} is not allowed: gust importance sampling needs intensity > 0, a finite "
+                         "correlation > 0 and t_on = 0")
+    who = term.flyers
+    gusted = (set(range(1, n_flyers + 1)) if who == ALL_FLYERS else set(range(2, n_flyers + 1)) if who == FOLLOWERS
+              else {int(who)} if _is_number(who) else None)
+    if gusted is None:
+        raise ValueError(f"Gust.flyers={who!r} is not allowed here: one flyer, 'all' or 'followers'")
+    if push is not None and not set(push.flyers) <= gusted:
+        raise ValueError(f"push.flyers={push.flyers!r} is not allowed: only flyers the gust acts on "
+                         f"({sorted(gusted)}); a push elsewhere has no likelihood ratio")
+    dt = float(kwargs.get("dt", 0.01))
+    ratio = dt / float(term.correlation)
+    rho, kick = math.exp(-ratio), float(term.intensity) * math.sqrt(-math.expm1(-2.0 * ratio))
+    return dict(term=gusts[0], forcing=forcing, rho=rho, kick=kick, intensity=float(term.intensity),
+                startup=SCHEMES[method].startup_steps)
+
+
+def _pushed_runs(*, t_end, push, n, chunk, every, seed, kwargs, keep_forces=0):
+    """Run ``n`` formations under ``push`` (or none) at random push times; each failure's weight (and
+    its gust forces before it, ``keep_forces`` steps, when asked)."""
+    from .api import simulate
+    for name in ("save_every", "stop_at_score", "keep_state", "start", "seed", "t_end"):
+        if name in kwargs:
+            raise ValueError(f"{name}={kwargs[name]!r} is not allowed: gust importance sampling sets it")
+    if kwargs.get("on_collision", "stop") != "stop":
+        raise ValueError(f"on_collision={kwargs['on_collision']!r} is not allowed: gust importance sampling needs 'stop'")
+    _check("n", n, int, 1)
+    _check("chunk", chunk, int, 1)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed={seed!r} is not allowed: a non-negative integer")
+    if push is not None and not isinstance(push, Push):
+        raise ValueError(f"push={push!r} is not allowed: a fl.rare.Push")
+    n_flyers = int(kwargs.get("n_flyers", 2))
+    if not _is_number(n_flyers) or n_flyers < 1:
+        raise ValueError(f"n_flyers={kwargs.get('n_flyers')!r} is not allowed here: one number")
+    if push is not None and max(push.flyers) > n_flyers:
+        raise ValueError(f"push.flyers={push.flyers!r} is not allowed: flyers 1 to n_flyers={n_flyers}")
+    gust = _gust_of(kwargs, push, n_flyers)
+    dt = float(kwargs.get("dt", 0.01))
+    if not _is_number(t_end) or not t_end > 0:
+        raise ValueError(f"t_end={t_end!r} is not allowed: a positive number")
+    horizon_steps = int(round(t_end / dt))
+    every = 5 * dt if every is None else every
+    if not _is_number(every) or not every > 0 or abs(every / dt - round(every / dt)) > 1e-9 * max(1.0, every / dt):
+        raise ValueError(f"every={every!r} is not allowed: a positive multiple of dt={dt!r}")
+    plan = None if push is None else _PushPlan(
+        push, dt=dt, horizon_steps=horizon_steps, every_steps=int(round(every / dt)), startup_steps=gust["startup"],
+        rho=gust["rho"], kick=gust["kick"], intensity=gust["intensity"])
+    # Every formation's seed and push time from the call's seed alone: the estimate does not depend on chunk.
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
+    seeds = rng.integers(0, 2**63, size=int(n), dtype=np.uint64)
+    chosen = None if plan is None else plan.push_steps[rng.integers(0, plan.push_steps.size, size=int(n))]
+    from .rng import path_normals
+    weights, times, forces, cost, n_invalid = [], [], [], 0, 0
+    for lo in range(0, int(n), int(chunk)):
+        rows = slice(lo, min(int(n), lo + int(chunk)))
+        forcing = gust["forcing"] if plan is None else gust["forcing"] + plan.impulses(chosen[rows])
+        res = simulate(**dict(kwargs, forcing=forcing), t_end=t_end, seed=seeds[rows], save_every=None)
+        ends = np.where(np.isnan(res.event_time), horizon_steps, np.round(res.event_time / dt)).astype(np.int64)
+        cost += int(ends.sum()) * n_flyers
+        n_invalid += int(res.invalid.sum())
+        for e in np.flatnonzero(res.failed):
+            m = int(min(ends[e], horizon_steps))
+            xi = path_normals(int(seeds[rows][e]), m + 1, n_flyers, gust["term"])
+            step = None if plan is None else int(chosen[rows][e])
+            weights.append(1.0 if plan is None else plan.weight(xi, step))
+            times.append(res.event_time[e])
+            if keep_forces:
+                applied = (_unpushed(xi, gust) if plan is None else plan.applied(xi, step, n_flyers))
+                window = np.full((keep_forces, n_flyers), np.nan)
+                take = applied[-keep_forces:]
+                window[keep_forces - take.shape[0]:] = take
+                forces.append(window)
+    return dict(weights=np.array(weights), times=np.array(times), forces=forces, cost=cost, n_invalid=n_invalid,
+                plan=plan, horizon_steps=horizon_steps, n_flyers=n_flyers, dt=dt, gust=gust)
+
+
+def _unpushed(xi, gust):
+    """(m + 1, N) the gust forces from the innovations ``xi`` without a push."""
+    return _ou_path(xi, gust["intensity"], gust["rho"], gust["kick"])
+
+
+def _ou_path(eta, intensity, rho, kick):
+    """(m + 1, N) F_0 = I eta_0, F_k = rho F_{k-1} + kick eta_k (a linear filter along axis 0)."""
+    from scipy.signal import lfilter
+    drive = kick * eta
+    drive[0] = intensity * eta[0]
+    return lfilter([1.0], [1.0, -rho], drive, axis=0)
+
+
+def gust_importance(*, t_end, push, n=10_000, chunk=20_000, every=None, seed=0, **kwargs) -> ImportanceResult:
+    """Estimate P(failure before ``t_end``) by importance sampling of the gusts: a push towards failure.
+
+    Each of ``n`` formations runs once, with the deterministic ``push`` (:class:`Push`) added to its
+    gust force at a push time drawn uniformly from a grid (every ``every``, from the first time at which
+    the push's bumps start after the scheme's start-up steps, to ``t_end``).  Adding a held force
+    G_k to an Ornstein-Uhlenbeck gust is the same as shifting its innovations, so each failure's
+    likelihood ratio against the unpushed gusts is exact (:class:`_PushPlan`), and the estimate,
+    the mean over the formations of failed x ratio, is unbiased for any push; the push sets only the
+    variance.  The ratio is the mixture's over every push time, read back from each formation's own
+    random stream (flonon_ti.rng.path_normals).  A push close to the failures' mean gust force path
+    (:func:`learn_push`) serves best: a pair at 0.075 F0, P about 5e-7, gave one estimate's relative
+    error 0.18 from 20,000 formations.
+
+    Parameters
+    ----------
+    t_end : float
+        The horizon, in the call's time unit.
+    push : Push
+        The push, on flyers the gust acts on.
+    n : int
+        Formations (>= 1); the standard error is their weighted failures' spread over sqrt(n).
+    chunk : int
+        Formations a ``simulate`` call (memory only: the estimate does not depend on it).
+    every : float or None
+        Spacing of the push times, a positive multiple of dt (None: 5 dt).
+    seed : int
+        Seed of the whole estimate (streams and push times): the same seed gives the same result.
+    **kwargs
+        The physical arguments of :func:`flonon_ti.simulate` for one formation, with exactly one
+        ``fl.Gust`` in ``forcing`` (scalar intensity > 0, finite correlation, t_on 0) and ``method``
+        "ab4" (one read of the force a step, at its start, as the gust is held).  Not ``seed``,
+        ``t_end``, ``save_every``, ``stop_at_score``, ``keep_state``, ``start``, ``on_collision`` (stop).
+
+    Returns
+    -------
+    ImportanceResult
+    """
+    if not isinstance(push, Push):
+        raise ValueError(f"push={push!r} is not allowed: a fl.rare.Push (learn_push fits one)")
+    out = _pushed_runs(t_end=t_end, push=push, n=n, chunk=chunk, every=every, seed=seed, kwargs=kwargs)
+    w, n = out["weights"], int(n)
+    total = np.zeros(n)
+    total[:w.size] = w
+    p = float(total.mean())
+    se = float(total.std(ddof=1) / math.sqrt(n)) if n > 1 else math.inf
+    return ImportanceResult(probability=p, standard_error=se, n_formations=n, n_failed=int(w.size),
+                            n_invalid=out["n_invalid"], weights=w, failure_times=out["times"],
+                            effective_failures=float(w.sum() ** 2 / np.sum(w * w)) if w.size else 0.0,
+                            cost_flyer_steps=out["cost"],
+                            cost_formation_runs=out["cost"] / (out["n_flyers"] * out["horizon_steps"]),
+                            push=push, push_times=out["plan"].times)
+
+
+def learn_push(*, t_end, n, push=None, window=None, every=None, chunk=20_000, seed=0, flyers=None, **kwargs):
+    """A :class:`Push`: a Gaussian bump fitted to each flyer's mean gust force before the failures.
+
+    Runs ``n`` formations, unpushed (``push=None``: brute force, at gusts strong enough that
+    failures are common) or under ``push`` (a cross-entropy step: the failures' forces weighed by
+    their likelihood ratios, at the gusts of interest), takes every failure's gust force on each
+    flyer over the ``window`` before it (the call's time unit; None: four correlation times) and
+    fits peak exp(-(t + lead)^2 / (2 sigma^2)), t the time to the failure, to their weighted mean
+    (scipy.optimize.curve_fit).  In the limit of weak gusts that mean tends to the most likely
+    force path to a failure, the push that serves :func:`gust_importance` best.
+
+    Parameters
+    ----------
+    t_end, chunk, every, seed, **kwargs : as for :func:`gust_importance`.
+    n : int
+        Formations to run.
+    push : Push or None
+        The proposal to learn under (None: none).
+    window : float or None
+        How far back from each failure the forces are averaged.
+    flyers : sequence of int or None
+        The flyers to push (1-based; None: every flyer the gust acts on).
+
+    Returns
+    -------
+    (Push, dict): the push, and what it was fitted to (``lag`` (W,) the time before failure,
+    ``mean_force`` (W, N), ``failures``, ``effective_failures``, ``cost_formation_runs``).
+    """
+    from scipy.optimize import curve_fit
+    n_flyers = int(kwargs.get("n_flyers", 2))
+    gust = _gust_of(kwargs, push, n_flyers)
+    dt = float(kwargs.get("dt", 0.01))
+    correlation = float(gust["forcing"][gust["term"]].correlation)
+    window = 4.0 * correlation if window is None else window
+    if not _is_number(window) or not window > 0:
+        raise ValueError(f"window={window!r} is not allowed: a positive number")
+    steps = int(round(window / dt)) + 1
+    out = _pushed_runs(t_end=t_end, push=push, n=n, chunk=chunk, every=every, seed=seed, kwargs=kwargs,
+                       keep_forces=steps)
+    w = out["weights"]
+    if w.size < 3:
+        raise ValueError(f"n={n!r} is not enough: {w.size} failures, learn_push needs at least 3 (more formations, "
+                         "or stronger gusts)")
+    forces = np.stack(out["forces"])                       # (failures, W, N), NaN before t = 0
+    have = np.isfinite(forces)
+    mean = np.nansum(forces * w[:, None, None], axis=0) / np.maximum(np.sum(have * w[:, None, None], axis=0), 1e-300)
+    lag = (steps - 1 - np.arange(steps)) * dt              # time before the failure
+    chosen = sorted(set(range(1, n_flyers + 1)) & set(_gusted(gust, n_flyers))) if flyers is None else list(flyers)
+    peak, lead, sigma = [], [], []
+    for f in chosen:
+        y = mean[:, f - 1]
+        top = int(np.argmax(np.abs(y)))
+
+        def bump(t, a, t0, s):
+            return a * np.exp(-(t - t0) ** 2 / (2 * s * s))
+
+        guess = (y[top], lag[top], max(correlation / 2, 2 * dt))
+        (a, t0, s), _ = curve_fit(bump, lag, y, p0=guess, maxfev=20_000)
+        peak.append(a)
+        lead.append(t0)
+        sigma.append(abs(s))
+    fitted = Push(tuple(chosen), tuple(peak), tuple(lead), tuple(sigma))
+    return fitted, dict(lag=lag, mean_force=mean, failures=int(w.size),
+                        effective_failures=float(w.sum() ** 2 / np.sum(w * w)),
+                        cost_formation_runs=out["cost"] / (n_flyers * out["horizon_steps"]))
+
+
+def _gusted(gust, n_flyers):
+    """The flyers (1-based) the call's Gust acts on."""
+    from .forcing import ALL_FLYERS, FOLLOWERS
+    who = gust["forcing"][gust["term"]].flyers
+    return (list(range(1, n_flyers + 1)) if who == ALL_FLYERS else list(range(2, n_flyers + 1)) if who == FOLLOWERS
+            else [int(who)])
 
 def _bonds(state, held, form, flyer, stable):
     """Each bond's departure S - S*, its rate dS/dt, and the held gust force on its upstream and

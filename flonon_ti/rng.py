@@ -36,7 +36,7 @@ import math
 from .backend import ti
 
 __all__ = ["PHILOX_M", "PHILOX_W", "ROUNDS", "STREAM_GUST", "philox", "log_unit", "cos_sin_turn", "box_muller",
-           "gauss", "block_normals", "ti_philox", "ti_philox_words", "ti_box_muller", "ti_gauss", "ti_block_normals"]
+           "gauss", "block_normals", "path_normals", "ti_philox", "ti_philox_words", "ti_box_muller", "ti_gauss", "ti_block_normals"]
 
 MASK64 = (1 << 64) - 1
 # Philox4x64's multipliers and Weyl key increments (Random123).
@@ -117,6 +117,60 @@ def block_normals(seed, step, quartet, term, stream=STREAM_GUST):
 def gauss(seed, step, flyer, term, stream=STREAM_GUST):
     """The standard normal of ``flyer`` (0-based) at ``step`` for forcing term ``term``, from ``seed``'s stream."""
     return block_normals(seed, step, flyer >> 2, term, stream)[flyer & 3]
+
+
+def path_normals(seed, steps, n_flyers, term, stream=STREAM_GUST):
+    """(steps, n_flyers) array: the normals :func:`gauss` gives for steps 0 .. steps - 1 and flyers 0 .. n_flyers - 1.
+
+    The same numbers to the bit, for a whole path at once (numpy, for the host's likelihood ratios of
+    flonon_ti.rare): the words of consecutive steps are consecutive blocks of ``numpy.random.Philox``
+    (the step is the counter's lowest word), and the logarithm and turn are :func:`log_unit` and
+    :func:`cos_sin_turn` in the same operations, element by element.
+    """
+    import numpy as np
+    out = np.empty((int(steps), 4 * ((int(n_flyers) + 3) // 4)))
+    for quartet in range(out.shape[1] // 4):
+        first = quartet * (1 << 64) + int(term) * (1 << 128) + int(stream) * (1 << 192)
+        words = np.random.Philox(key=int(seed), counter=first - 1).random_raw(4 * int(steps)).reshape(-1, 4)
+        for pair in range(2):
+            w0, w1 = words[:, 2 * pair], words[:, 2 * pair + 1]
+            u1 = ((w0 >> np.uint64(11)) + np.uint64(1)).astype(np.float64) * TWO_POW_M53
+            r = np.sqrt(-2.0 * _np_log_unit(u1))
+            c, s = _np_cos_sin_turn(w1 >> np.uint64(11))
+            out[:, 4 * quartet + 2 * pair] = r * c
+            out[:, 4 * quartet + 2 * pair + 1] = r * s
+    return out[:, :int(n_flyers)]
+
+
+def _np_horner(z, coefficients):
+    acc = coefficients[-1] + 0.0 * z
+    for c in coefficients[-2::-1]:
+        acc = c + z * acc
+    return acc
+
+
+def _np_log_unit(x):
+    """:func:`log_unit`, element by element."""
+    import numpy as np
+    m, e = np.frexp(x)
+    low = m < SQRT_HALF
+    m, e = np.where(low, m * 2.0, m), np.where(low, e - 1, e)
+    s = (m - 1.0) / (m + 1.0)
+    return e * LN2 + 2.0 * s * _np_horner(s * s, LOG_SERIES)
+
+
+def _np_cos_sin_turn(j):
+    """:func:`cos_sin_turn`, element by element (``j`` uint64 below 2**53)."""
+    import numpy as np
+    j = j.astype(np.int64)
+    q = (j + (1 << (QUARTER_BITS - 1))) >> QUARTER_BITS
+    x = TWO_PI * ((j - (q << QUARTER_BITS)).astype(np.float64) * TWO_POW_M53)
+    z = x * x
+    c, s = _np_horner(z, COS_SERIES), x * _np_horner(z, SIN_SERIES)
+    quarter = q & 3
+    cos = np.choose(quarter, (c, -s, -c, s))
+    sin = np.choose(quarter, (s, c, -s, -c))
+    return cos, sin
 
 
 # ----------------------------------------------------------------- Taichi

@@ -19,6 +19,10 @@ REPEATS = 12
 
 @pytest.fixture(scope="module")
 def brute():
+    return brute_force()
+
+
+def brute_force():
     """P(failure) of CASE by brute force, with its standard error (30,000 formations)."""
     n_brute = 30_000
     res = fl.simulate(t_end=T, seed=np.arange(10**6, 10**6 + n_brute), save_every=None, **CASE)
