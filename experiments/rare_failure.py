@@ -119,11 +119,15 @@ INTENSITIES = {2: (0.065, 0.075, 0.10), 4: (0.045, 0.05, 0.055), 6: (0.008, 0.01
 METHOD = {2: "gust_importance", 4: "resampling", 6: "resampling"}
 # The pair's push: the gusts' mean path to its committor's q = 1/2 surface at 0.075 F0 (linear
 # response, benchmarks/bench_push.py: leader -0.275 F0 peaking 0.67 period before, width 0.92;
-# follower +0.277 F0 at the push time, width 0.67), at 0.75 of its size.  At 0.075 F0 (three
-# estimates of 10,000 each, one estimate's relative error): 0.6 of it 0.15-0.21 (3.3e-7: too weak a
-# push misses failures), 0.7 0.12-0.16, 0.8 0.11-0.17; the path itself (x 1) and a hand fit x 1.3 0.25
-# to 0.46 (failures that happen against the push weigh heavily).
-PUSH = rare.Push((1, 2), peak=(-0.275, 0.277), lead=(0.67, -0.02), sigma=(0.92, 0.67)).scaled(0.75)
+# follower +0.277 F0 at the push time, width 0.67), times PUSH_SCALE at each intensity.  The scale
+# sets only the variance.  At 0.075 F0 (three estimates of 10,000 each, one estimate's relative
+# error): 0.6 0.15-0.21 (3.3e-7: too weak a push misses failures), 0.7 0.12-0.16, 0.8 0.11-0.17; a
+# hand fit of the path x 1 and x 1.3 0.25 to 0.46 (failures that happen against a push too strong
+# weigh heavily).  Ten of 30,000 (benchmarks/bench_gust_importance.py): at 0.065 F0, 0.75 0.37
+# (one estimate twice the mean), 0.9 0.11; at 0.075 F0 0.75 0.09 and 0.9 (six) 0.09; weaker gusts
+# want the fuller path, the most likely one in the limit.
+PUSH = rare.Push((1, 2), peak=(-0.275, 0.277), lead=(0.67, -0.02), sigma=(0.92, 0.67))
+PUSH_SCALE = {2: (0.9, 0.75, 0.75)}
 # The points the resampling was tuned at (TILTS): the pair's before its rows went to gust importance
 # sampling (benchmarks/bench_rare_settings.py and bench_brute_force.py index these).
 RESAMPLING_INTENSITIES = {2: (0.075, 0.08, 0.10), 4: INTENSITIES[4], 6: INTENSITIES[6]}
@@ -188,7 +192,8 @@ def estimate(n_flyers, level, p, seed, dt=None):
     cost_formation_runs)."""
     physics = physical(n_flyers, INTENSITIES[n_flyers][level], p["dt"] if dt is None else dt)
     if METHOD[n_flyers] == "gust_importance":
-        return rare.gust_importance(t_end=p["t_end"], push=PUSH, n=formations_per_group(p, n_flyers, level),
+        return rare.gust_importance(t_end=p["t_end"], push=PUSH.scaled(PUSH_SCALE[n_flyers][level]),
+                                    n=formations_per_group(p, n_flyers, level),
                                     seed=seed, **physics)
     return rare.resampling(t_end=p["t_end"], n=formations_per_group(p, n_flyers, level), groups=p["groups"],
                            tilt=TILTS[n_flyers][level], every=p["every"], importance=IMPORTANCE[n_flyers],
@@ -219,6 +224,7 @@ def run(path, quick=False, smoke=False):
                   tilts={str(k): v for k, v in TILTS.items()}, method={str(k): v for k, v in METHOD.items()},
                   committor=COMMITTOR, push=dict(flyers=PUSH.flyers, peak=PUSH.peak, lead=PUSH.lead,
                                                  sigma=PUSH.sigma, reach=PUSH.reach),
+                  push_scale={str(k): v for k, v in PUSH_SCALE.items()},
                   importance={str(k): "amplitude" if f is None else f.__name__ for k, f in IMPORTANCE.items()},
                   base=L.FAILURE_BASE, correlation=CORRELATION, flyers="all", spacing=L.LATTICE,
                   c_t=L.C_T, c_d=L.C_D, tau="inf", geometry="open", on_collision="stop", **L.EVENTS)

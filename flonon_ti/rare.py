@@ -717,7 +717,12 @@ def _pushed_runs(*, t_end, push, n, chunk, every, seed, kwargs, keep_forces=0):
         cost += int(ends.sum()) * n_flyers
         n_invalid += int(res.invalid.sum())
         for e in np.flatnonzero(res.failed):
-            m = int(min(ends[e], horizon_steps))
+            # The innovations the failure depends on: to the step it was found in (a collision or stall at
+            # its crossing time within that step; one more is harmless, its ratio averaging 1).  A
+            # separation's time is where the spacing first crossed, a dwell before it was found: all of
+            # the horizon's, then.
+            m = horizon_steps if res.status[e] == "separation" else min(
+                int(math.floor(res.event_time[e] / dt + 1e-9)) + 1, horizon_steps)
             xi = path_normals(int(seeds[rows][e]), m + 1, n_flyers, gust["term"])
             step = None if plan is None else int(chosen[rows][e])
             weights.append(1.0 if plan is None else plan.weight(xi, step))
@@ -856,10 +861,16 @@ def learn_push(*, t_end, n, push=None, window=None, every=None, chunk=20_000, se
             return a * np.exp(-(t - t0) ** 2 / (2 * s * s))
 
         guess = (y[top], lag[top], max(correlation / 2, 2 * dt))
-        (a, t0, s), _ = curve_fit(bump, lag, y, p0=guess, maxfev=20_000)
-        peak.append(a)
-        lead.append(t0)
-        sigma.append(abs(s))
+        span = float(lag[0])
+        try:
+            (a, t0, s), _ = curve_fit(bump, lag, y, p0=guess, maxfev=20_000,
+                                      bounds=([-np.inf, -span, dt], [np.inf, 2 * span, 2 * span]))
+        except RuntimeError:
+            # No bump fits (a flat mean): its largest value where it is, as wide as the correlation.
+            a, t0, s = guess
+        peak.append(float(a))
+        lead.append(float(t0))
+        sigma.append(float(s))
     fitted = Push(tuple(chosen), tuple(peak), tuple(lead), tuple(sigma))
     return fitted, dict(lag=lag, mean_force=mean, failures=int(w.size),
                         effective_failures=float(w.sum() ** 2 / np.sum(w * w)),

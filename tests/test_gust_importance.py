@@ -10,7 +10,7 @@ from flonon_ti import rare, rng
 
 from test_rare import CASE, T, _agrees, brute_force
 
-# The push of experiments.rare_failure's pairs (linear response at 0.075 F0, benchmarks/bench_push.py).
+# The push of experiments.rare_failure's pairs at 0.075 F0 (linear response, benchmarks/bench_push.py).
 PUSH = rare.Push((1, 2), peak=(-0.275, 0.277), lead=(0.67, -0.02), sigma=(0.92, 0.67)).scaled(0.75)
 
 
