@@ -5,14 +5,14 @@ Setup
     lattice S0 = 1 + 1/6 at U*; a failure is a collision, S < 0.01, or a
     separation, S > 2, in stop mode; no stall: see :mod:`experiments._large_common`).
     Every flyer feels its own gust, ``fl.Gust("all", intensity, CORRELATION)``.
-    For each group size N and intensity, ``REPEATS`` independent
-    ``fl.rare.resampling`` estimates of P(failure before T_END), each from its
-    own seed: groups of formations resampled every ``every`` periods in
-    proportion to exp(tilt x the growth of their importance), the failures
-    banked as they happen (flonon_ti.rare).  A pair's importance is
-    :func:`compression`, the direction of its measured committor
-    (benchmarks/bench_committor.py); a longer group's is its largest bond
-    amplitude, resampling's default.
+    For each group size N and intensity, ``REPEATS`` independent estimates of
+    P(failure within 20 periods), each from its own seed, by the size's METHOD:
+    a pair by importance sampling of its gusts (``fl.rare.gust_importance``:
+    every formation once, pushed towards failure by PUSH x PUSH_SCALE at a
+    random time, each failure weighed by its gust innovations' exact likelihood
+    ratio); N = 4 and 6 by ``fl.rare.resampling`` (groups of formations resampled
+    every ``every`` periods in proportion to exp(tilt x the growth of their
+    largest bond amplitude), the failures banked as they happen).
 
 Reported
     P (the mean of the repeats), its relative error (the repeats' spread over
@@ -20,79 +20,61 @@ Reported
     formation-runs of the whole horizon, and the speed-up over brute force at
     the same relative error, (1 - P) / (P rel^2) formation-runs over the cost.
 
-Why not ``fl.rare.splitting``
+Why not ``fl.rare.splitting``, and why the pair left ``fl.rare.resampling``
     Adaptive multilevel splitting on the score (the spacing's running maximum)
     did not reach below about 1e-5: measured on a pair at 0.09 F0 (n = 100), a
     group's 100 trajectories descended from 2 ancestors by level 13 and from one
     by level 15; copies of one branch point then all reached the same maximum
     (the spacing near its turning point, the gust force continuous: the next
     steps are nearly deterministic), the levels crept up by 1e-4 and the group
-    went extinct with all 50 survivors tied at 0.73246.  Four groups of 400 at
-    the same intensity: three extinct.  The spacing alone says nothing of the
-    bond's speed, so copies made at the first crossing of a level are already
-    past their peak.  The resampling's amplitude counts the speed.
+    went extinct with all 50 survivors tied at 0.73246.  The resampling, weighed
+    by the pair's committor direction (:func:`compression`), agreed with brute
+    force at 0.10 and 0.08 F0 but was heavy-tailed at 0.075 F0 at every setting
+    tried: one estimate of 10^5 formation-runs had a relative error of 0.4 to
+    1.0 (fifty pooled to 6.45e-7 +- 0.68e-7, median 4.9e-7;
+    experiments/GALLERY_LARGE.md keeps that table and what was tried).
 
 Where the paper is silent
-    The horizon, the intensities, the tilts and the importance are ours.  Brute
-    force for a pair (benchmarks/bench_brute_force.py): 7.57e-3 +- 0.19e-3 at 0.12
-    F0 (2 x 10^5 formations), 5.08e-4 +- 0.07e-4 at 0.10 F0 (1.1 x 10^7), 3.30e-6 +-
-    0.57e-6 at 0.08 F0 (10^7, 33 failures); N = 4: 2e-3 at 0.05 F0 (16 of 8,000,
-    all collisions of the last flyer); earlier probes of 4,000: N = 4 7.5e-4 at
-    0.045, N = 6 0.23 at 0.02.
+    The horizon, the intensities, the push, the tilts and the importance are
+    ours.  Brute force for a pair (benchmarks/bench_brute_force.py): 7.57e-3 +-
+    0.19e-3 at 0.12 F0 (2 x 10^5 formations), 5.08e-4 +- 0.07e-4 at 0.10 F0 (1.1 x
+    10^7), 3.30e-6 +- 0.57e-6 at 0.08 F0 (10^7, 33 failures); N = 4: 2e-3 at 0.05 F0
+    (16 of 8,000, all collisions of the last flyer); earlier probes of 4,000: N = 4
+    7.5e-4 at 0.045, N = 6 0.23 at 0.02.
 
-What was run (2026-12-25, the 2-core development machine, code f0af65b)
-    The full size (3 sizes x 3 intensities x 10 repeats, each of 10 groups, resampled every 0.1
-    period at every check; groups of 10,000 for the pair at 0.075 and 0.08 F0, about 99,990
-    formation-runs an estimate, and of 2,000 elsewhere, about 19,900), and the pair at 0.075 F0
-    again at dt 0.01 (4 repeats): ``flonon reproduce rare_failure``, 3,010 s (beside probes of
-    other settings for most of it).  The pair's tilts are 14, 12 and 7 (ln(1 / (2 P))).
-    P is the mean of the 10 estimates, "one" the relative error of one estimate (their spread
-    over their mean; that of the mean of 10 is one over sqrt(10)); the speed-up is brute
-    force's cost at one estimate's error, (1 - P) / (P one^2), over one estimate's:
+What was run (2026-12-25, the 2-core development machine, code 43ab2bf)
+    The full size, ``flonon reproduce rare_failure``: 3 sizes x 3 intensities x 10
+    repeats at dt 0.02.  A pair's estimate is 30,000 formations (about 28,000
+    formation-runs: the failures stop early), the push 0.9 of the linear response at
+    0.065 F0 and 0.75 at 0.075 and 0.10 F0; N = 4 and 6 take 10 groups of 2,000
+    resampled every 0.1 period (about 19,900 formation-runs).  "One" is the relative
+    error of one estimate (the spread over the mean; the mean of 10 has one over
+    sqrt(10)); the speed-up is brute force's cost at one estimate's error,
+    (1 - P) / (P one^2), over one estimate's:
 
-      N  intensity  P (+- SE of the mean)  one   spread/SE  cost     speed-up
-      2  0.075      7.91e-7 +- 2.49e-7     0.99  0.94       99,990   13
-      2  0.08       2.95e-6 +- 0.17e-6     0.18  0.90       99,990   102
-      2  0.10       5.07e-4 +- 0.12e-4     0.07  0.61       19,990   18
-      4  0.045      4.10e-4 +- 0.27e-4     0.21  0.51       19,900   2.9
-      4  0.05       1.91e-3 +- 0.14e-3     0.22  0.92       19,800   0.52
-      4  0.055      6.93e-3 +- 0.29e-3     0.13  0.98       19,800   0.41
-      6  0.008      7.64e-3 +- 0.34e-3     0.14  0.93       19,900   0.34
-      6  0.010      2.57e-2 +- 0.05e-2     0.06  0.76       19,900   0.54
-      6  0.012      5.45e-2 +- 0.09e-2     0.05  0.87       19,900   0.34
-
-    The pair's rows against brute force: 5.07e-4 at 0.10 F0 against 5.08e-4 +- 0.07e-4 (1.1 x
-    10^7 formations; 0.1 combined SE), 2.95e-6 at 0.08 F0 against 3.30e-6 +- 0.57e-6 (10^7;
-    0.6 combined SE).  The earlier, stronger tilts (20, 17, 10) read 5.3e-7, 2.25e-6 and
-    4.67e-4: low by 1.8 and 2.2 combined SE at 0.08 and 0.10 F0 (too strong a tilt makes the
-    estimates heavy-tailed, their typical value below their mean).  At 0.075 F0 the estimates
-    are heavy-tailed at any tilt tried: two of the ten (2.7e-6 and 1.7e-6) hold 56 % of the
-    sum.  Fifty estimates at tilt 14 of 10^5 formation-runs each (this table's ten and four
-    probes' forty, benchmarks/bench_rare_settings.py) pool to 6.45e-7 +- 0.68e-7 (one estimate's
-    error 0.75, median 4.9e-7; 14 % of them above twice the median), against the 4.7-4.8e-7
-    that ln P linear in 1/I^2 through the brute-force points extrapolates to (slopes -0.0884 and
-    -0.0895 between 0.12, 0.10 and 0.08 F0).
-    Refined: at dt 0.01 the pair at 0.075 F0 reads 4.12e-7 +- 0.15e-7 (mean of 4, one 0.07),
-    against dt 0.02's 7.9e-7 +- 2.5e-7 (median 4.7e-7) and the fifty's median 4.9e-7: four
-    estimates miss the tail, so the step is settled only to within it (the medians 17 % apart).
-    At 0.10 F0, ten estimates at dt 0.01 (benchmarks/bench_rare_settings.py --level 2 --n 2000
-    --dt 0.01 --seed 38000) read 4.91e-4 +- 0.17e-4 against dt 0.02's 5.07e-4 +- 0.12e-4: 3 % apart.
-    Brute force (40,000 formations each): N = 4 at 0.045 F0 18 failures, 4.5e-4
-    (resampling 4.1e-4); at 0.04 F0 one, 2.5e-5.
+      N  intensity  P (+- SE of the mean)  one    spread/SE  cost     speed-up
+      2  0.065      2.22e-9 +- 0.12e-9     0.17   0.88       27,550   5.8e5
+      2  0.075      4.32e-7 +- 0.12e-7     0.087  1.05       29,180   1.0e4
+      2  0.10       4.85e-4 +- 0.13e-4     0.087  1.02       28,320   9.6
+NROWS
+    The pair against brute force: at 0.10 F0 4.85e-4 +- 0.13e-4 against 5.08e-4 +-
+    0.07e-4 (1.5 combined SE); twenty more estimates (benchmarks/bench_gust_importance.py
+    --intensity 0.10 --seed 61000) read 5.13e-4 +- 0.09e-4, the thirty 5.04e-4 +- 0.08e-4
+    (0.4 combined SE).  At 0.08 F0, ten (--intensity 0.08 --seed 64000) read 3.01e-6 +-
+    0.11e-6, one 0.11, against 3.30e-6 +- 0.57e-6 (10^7; 0.5 combined SE).  At 0.075 F0
+    the resampling's fifty pooled to 6.45e-7 +- 0.68e-7 (heavy-tailed, median 4.9e-7) and
+    ln P linear in 1/I^2 through the brute-force points extrapolates to 4.7-4.8e-7.
+REFINED
     The issue's target (a value at or below 1e-6, relative error at most 0.3 from 10
-    repeats, at most 10^5 formation-runs) is not met: at 0.075 F0 one estimate of 10^5
-    formation-runs has a relative error of 0.99 here and 0.40 to 0.77 in the probes; at 0.0765
-    F0 (tilt 13, P about 8.8e-7 by the extrapolation) ten estimates read 8.6e-7 +- 1.5e-7, one
-    0.55, one of them 2.4 times the next; 0.08 F0 reaches 0.18 at P about 3e-6.  What else was
-    tried, and did not help, is in experiments/GALLERY_LARGE.md.
-    N = 4 and 6 are shown where the resampling finds failures: below about 1e-4
-    it finds none.  N = 4 at 0.04 F0 (P about 2.5e-5) gave no failure in 4 groups
-    of 500 with tilts 10 to 40, with the largest bond amplitude, the last bond's
-    or their root mean square; N = 6 at 0.003 and 0.005 F0 likewise (tilts 12 to
-    30).  The amplitude does not steer a chain's failures, which start as a
-    wave running down it.  At the table's P, brute force costs about the same or
-    less (speed-ups 0.3 to 2.9).
-    Quick size (a pair at 0.10 F0, 3 repeats of 4 groups of 100, and 2 at dt 0.01): a smoke run.
+    repeats, at most 10^5 formation-runs) is met by the pair at 0.075 F0 (4.3e-7, one
+    0.087 at 29,180) and at 0.065 F0 (2.2e-9, one 0.17 at 27,550).  N = 4 and 6 are
+    shown where the resampling finds failures: below about 1e-4 it finds none (N = 4 at
+    0.04 F0, P about 2.5e-5, gave no failure in 4 groups of 500 with tilts 10 to 40; N = 6
+    at 0.003 and 0.005 F0 likewise), and a pair's push on a chain's last bond did not
+    serve either (N = 4 at 0.045 F0, 3 estimates of 5,000 at 0.5 and 0.75 of it: 3 to 14
+    failures, one carrying each estimate).  A chain's failure starts as a wave running
+    down it; its push is the next step.
+    Quick size (a pair at 0.10 F0, 3 repeats of 5,000, and 2 at dt 0.01): a smoke run.
 """
 
 from __future__ import annotations

@@ -50,6 +50,23 @@ formation-runs of a pair took 15.8 s, against 149.7 s when each interval was a
 
 Cost is counted in flyer-steps (each formation's steps actually taken, times N)
 and in formation-runs of the whole horizon (flyer-steps / (N t_end / dt)).
+
+:func:`gust_importance` changes the law of the gusts instead of copying
+formations: each formation runs once, with a deterministic :class:`Push` (a
+Gaussian bump of force on some flyers) added to its gust at a random push time,
+and each failure is weighed by the exact likelihood ratio of its gust's
+innovations.  A held force added to an Ornstein-Uhlenbeck gust is a shift of its
+innovations, so the ratio needs only the formation's own normals, read back from
+its seed on the host (:func:`flonon_ti.rng.path_normals`, equal to the kernels'
+to the bit); no kernel changes, and the estimate is unbiased for any push.  It
+is the method for a pair far below brute force: at 0.075 F0 (P about 4.4e-7) one
+estimate of 30,000 formations (9 s) has a relative error of 0.09, where the
+resampling's of 10^5 had 0.4-1.0.  Its push wants the failures' most likely gust
+path: :func:`learn_push` fits one to the mean gust before the failures (brute
+force at stronger gusts, or a cross-entropy step under a push);
+benchmarks/bench_push.py takes a pair's from linear response to its committor's
+direction, which served better.  A chain's failures (N = 4) did not follow a
+pair's push on its last bond (measured: a few failures, one carrying each estimate).
 """
 
 from __future__ import annotations
@@ -557,83 +574,96 @@ class _PushPlan:
     at any dt, with the formation's own xi read back from its seed (flonon_ti.rng.path_normals).  The
     push time is one of J on a grid, drawn uniformly; the weight is that of the mixture, 1 / mean_j
     q_j / p, which stays bounded where any one push time's would not.
+
+    Push times start as soon as a bump fits after the scheme's start-up steps (RK4 reads a force between
+    step times): a bump that would reach back into them is cut nearer its peak, on both sides, so that
+    failures that start early have push times too (without them, one failure at t = 5 carried 72 % of
+    an estimate: a gust at t = 1.5 - 2.5 that no push time matched).
     """
 
     def __init__(self, push, *, dt, horizon_steps, every_steps, startup_steps, rho, kick, intensity):
         self.push, self.dt, self.rho, self.kick, self.intensity = push, dt, rho, kick, intensity
         self.columns = [f - 1 for f in push.flyers]
         # Each bump on whole steps: its peak lead steps before the push step, cut half a step beyond its
-        # last whole step, so that no step time sits on an edge.
-        self.lead_steps = [int(round(v / dt)) for v in push.lead]
-        self.half_steps = [max(1, int(round(push.reach * s / dt))) for s in push.sigma]
-        # The bumps are zero through the start-up steps (RK4 reads a force between step times).
-        first = startup_steps + 1 + max(l + h for l, h in zip(self.lead_steps, self.half_steps))
-        self.push_steps = np.arange(max(first, 0), horizon_steps + 1, every_steps)
-        if self.push_steps.size == 0 or self.push_steps[0] - max(l + h for l, h in zip(self.lead_steps, self.half_steps)) \
-                <= startup_steps:
-            raise ValueError(f"push={push!r} is not allowed with t_end={horizon_steps * dt!r}: its bumps reach "
-                             "back before the scheme's start-up, or no push time fits the horizon")
-        # beta[i][d - offset[i]]: the innovation shift at push step + d (d from the bump's first step to
-        # one past its last: the OU decay of the step after).
-        self.offsets, self.beta = [], []
-        for peak, sigma, lead, half in zip(push.peak, push.sigma, self.lead_steps, self.half_steps):
-            d = np.arange(-lead - half, -lead + half + 2)
-            g = np.where(d <= -lead + half, peak * np.exp(-((d + lead) * dt) ** 2 / (2 * sigma * sigma)), 0.0)
+        # last whole step (no step time on an edge), and after the start-up steps.
+        lead = np.array([int(round(v / dt)) for v in push.lead])
+        reach = np.array([max(1, int(round(push.reach * s / dt))) for s in push.sigma])
+        self.push_steps = np.arange(max(1, startup_steps + 2 + lead.min()), horizon_steps + 1, every_steps)
+        if self.push_steps.size == 0:
+            raise ValueError(f"push={push!r} is not allowed with t_end={horizon_steps * dt!r}: no push time fits "
+                             "between the scheme's start-up and the horizon")
+        centre = self.push_steps[:, None] - lead[None, :]                      # (J, flyers)
+        self.half = np.clip(np.minimum(reach[None, :], centre - startup_steps - 1), 0, None)
+        # The bump's first step (where a flyer has none under a push time, anywhere in range: no shift).
+        self.first = np.where(self.half > 0, centre - self.half, np.clip(centre, 0, horizon_steps))
+        # beta[i][j, l]: flyer i's innovation shift at step first[j, i] + l under push time j, l from 0 to
+        # 2 half + 1 (one past the bump: its OU decay), zeros beyond; no bump where half is 0.
+        self.beta, self.cumulative = [], []
+        for i in range(len(push.flyers)):
+            width = 2 * int(reach[i]) + 2
+            offset = np.arange(width)[None, :] - self.half[:, [i]]               # steps from the peak
+            inside = (np.abs(offset) <= self.half[:, [i]]) & (self.half[:, [i]] > 0)
+            g = np.where(inside, push.peak[i] * np.exp(-(offset * dt) ** 2 / (2 * push.sigma[i] ** 2)), 0.0)
             b = np.empty_like(g)
-            b[0] = g[0] / kick                  # the step before the bump holds no push
-            b[1:] = (g[1:] - rho * g[:-1]) / kick
-            self.offsets.append(int(d[0]))
+            b[:, 0] = g[:, 0] / kick            # the step before the bump holds no push
+            b[:, 1:] = (g[:, 1:] - rho * g[:, :-1]) / kick
             self.beta.append(b)
-        self.cumulative = [np.concatenate([[0.0], np.cumsum(b * b)]) for b in self.beta]
+            self.cumulative.append(np.concatenate([np.zeros((b.shape[0], 1)), np.cumsum(b * b, axis=1)], axis=1))
 
     @property
     def times(self):
         return self.push_steps * self.dt
 
     def impulses(self, chosen):
-        """The Impulse terms of formations whose push steps are ``chosen`` (E,)."""
+        """The Impulse terms of formations whose push times are ``chosen`` (E,) indices of the grid."""
+        from scipy.special import erf
+
         from .forcing import Impulse
         out = []
         for i, flyer in enumerate(self.push.flyers):
-            sigma, half = self.push.sigma[i], (self.half_steps[i] + 0.5) * self.dt
-            mass = math.erf(half / (sigma * math.sqrt(2.0)))
-            magnitude = self.push.peak[i] * math.sqrt(2.0 * math.pi) * sigma * mass
-            out.append(Impulse(flyer, magnitude, (chosen - self.lead_steps[i]) * self.dt, 2.0 * half, sigma))
+            sigma, steps = self.push.sigma[i], self.half[chosen, i]
+            half = (steps + 0.5) * self.dt
+            magnitude = np.where(steps > 0, self.push.peak[i] * math.sqrt(2.0 * math.pi) * sigma
+                                 * erf(half / (sigma * math.sqrt(2.0))), 0.0)
+            # No bump: a kick of 0, as long as Impulse allows (two steps).
+            out.append(Impulse(flyer, magnitude, (self.first[chosen, i] + steps) * self.dt,
+                               np.where(steps > 0, 2.0 * half, 2.0 * self.dt), sigma))
         return tuple(out)
 
-    def shift(self, i, push_step, length):
-        """(length,) flyer i's innovation shifts b_k, k = 0 .. length - 1, for a push at ``push_step``."""
+    def shift(self, i, j, length):
+        """(length,) flyer i's innovation shifts b_k, k = 0 .. length - 1, under push time j."""
         b = np.zeros(length)
-        lo = push_step + self.offsets[i]
-        hi = min(lo + self.beta[i].size, length)
+        lo = int(self.first[j, i])
+        hi = min(lo + self.beta[i].shape[1], length)
         if hi > lo:
-            b[lo:hi] = self.beta[i][:hi - lo]
+            b[lo:hi] = self.beta[i][j, :hi - lo]
         return b
 
     def log_ratios(self, eta, i):
         """(J,) log q_j / p of flyer i's innovations ``eta`` (k = 0 .. m; the path stops there)."""
         m = eta.size - 1
-        beta, offset = self.beta[i], self.offsets[i]
-        padded = np.zeros(max(eta.size, self.push_steps[-1] + offset + beta.size))
+        beta, first = self.beta[i], self.first[:, i]
+        padded = np.zeros(max(eta.size, int(first.max()) + beta.shape[1]))
         padded[:eta.size] = eta
-        windows = np.lib.stride_tricks.sliding_window_view(padded, beta.size)[self.push_steps + offset]
-        inside = np.clip(m - (self.push_steps + offset) + 1, 0, beta.size)
-        return windows @ beta - 0.5 * self.cumulative[i][inside]
+        windows = np.lib.stride_tricks.sliding_window_view(padded, beta.shape[1])[first]
+        inside = np.clip(m - first + 1, 0, beta.shape[1])
+        return np.einsum("jl,jl->j", windows, beta) - 0.5 * self.cumulative[i][np.arange(first.size), inside]
 
-    def weight(self, xi, push_step):
-        """A failure's likelihood ratio p / q_mixture from its unpushed innovations ``xi`` (m + 1, flyers)."""
+    def weight(self, xi, j):
+        """A failure's likelihood ratio p / q_mixture from its unpushed innovations ``xi`` (m + 1, flyers),
+        pushed at push time j."""
         total = np.zeros(self.push_steps.size)
         for i, column in enumerate(self.columns):
-            eta = xi[:, column] + self.shift(i, push_step, xi.shape[0])
+            eta = xi[:, column] + self.shift(i, j, xi.shape[0])
             total += self.log_ratios(eta, i)
         top = total.max()
         return math.exp(-(top + math.log(np.mean(np.exp(total - top)))))
 
-    def applied(self, xi, push_step, n_flyers):
-        """(m + 1, n_flyers) each flyer's gust force under the push, from the innovations ``xi``."""
+    def applied(self, xi, j):
+        """(m + 1, n_flyers) each flyer's gust force under push time j, from the innovations ``xi``."""
         eta = xi.copy()
         for i, column in enumerate(self.columns):
-            eta[:, column] += self.shift(i, push_step, xi.shape[0])
+            eta[:, column] += self.shift(i, j, xi.shape[0])
         return _ou_path(eta, self.intensity, self.rho, self.kick)
 
 
@@ -706,7 +736,7 @@ def _pushed_runs(*, t_end, push, n, chunk, every, seed, kwargs, keep_forces=0):
     # Every formation's seed and push time from the call's seed alone: the estimate does not depend on chunk.
     rng = np.random.default_rng(np.random.SeedSequence(int(seed)))
     seeds = rng.integers(0, 2**63, size=int(n), dtype=np.uint64)
-    chosen = None if plan is None else plan.push_steps[rng.integers(0, plan.push_steps.size, size=int(n))]
+    chosen = None if plan is None else rng.integers(0, plan.push_steps.size, size=int(n))   # push time indices
     from .rng import path_normals
     weights, times, forces, cost, n_invalid = [], [], [], 0, 0
     for lo in range(0, int(n), int(chunk)):
@@ -724,11 +754,11 @@ def _pushed_runs(*, t_end, push, n, chunk, every, seed, kwargs, keep_forces=0):
             m = horizon_steps if res.status[e] == "separation" else min(
                 int(math.floor(res.event_time[e] / dt + 1e-9)) + 1, horizon_steps)
             xi = path_normals(int(seeds[rows][e]), m + 1, n_flyers, gust["term"])
-            step = None if plan is None else int(chosen[rows][e])
-            weights.append(1.0 if plan is None else plan.weight(xi, step))
+            j = None if plan is None else int(chosen[rows][e])
+            weights.append(1.0 if plan is None else plan.weight(xi, j))
             times.append(res.event_time[e])
             if keep_forces:
-                applied = (_unpushed(xi, gust) if plan is None else plan.applied(xi, step, n_flyers))
+                applied = (_unpushed(xi, gust) if plan is None else plan.applied(xi, j))
                 window = np.full((keep_forces, n_flyers), np.nan)
                 take = applied[-keep_forces:]
                 window[keep_forces - take.shape[0]:] = take
@@ -754,8 +784,8 @@ def gust_importance(*, t_end, push, n=10_000, chunk=20_000, every=None, seed=0, 
     """Estimate P(failure before ``t_end``) by importance sampling of the gusts: a push towards failure.
 
     Each of ``n`` formations runs once, with the deterministic ``push`` (:class:`Push`) added to its
-    gust force at a push time drawn uniformly from a grid (every ``every``, from the first time at which
-    the push's bumps start after the scheme's start-up steps, to ``t_end``).  Adding a held force
+    gust force at a push time drawn uniformly from a grid (every ``every``, from the scheme's start-up to
+    ``t_end``; a bump that would reach back into the start-up is cut nearer its peak).  Adding a held force
     G_k to an Ornstein-Uhlenbeck gust is the same as shifting its innovations, so each failure's
     likelihood ratio against the unpushed gusts is exact (:class:`_PushPlan`), and the estimate,
     the mean over the formations of failed x ratio, is unbiased for any push; the push sets only the

@@ -52,11 +52,12 @@ def test_gust_importance_agrees_with_brute_force_and_its_error_with_the_repeats(
 
 
 def test_a_push_far_too_strong_still_gives_an_unbiased_estimate_with_its_own_error(brute):
-    # Almost every pushed pair fails; the weights carry the estimate back down to brute force's.
+    # Most pushed pairs fail (those pushed early, by bumps cut short, less); the weights carry the
+    # estimate back down to brute force's.
     runs = [rare.gust_importance(t_end=T, push=PUSH.scaled(1.6), n=1000, seed=700 + r, **CASE) for r in range(12)]
     p, p_se = brute
     estimates = np.array([r.probability for r in runs])
-    assert np.mean([r.n_failed for r in runs]) > 0.7 * 1000
+    assert np.mean([r.n_failed for r in runs]) > 0.6 * 1000
     assert abs(estimates.mean() - p) < 2 * math.sqrt(np.var(estimates, ddof=1) / len(runs) + p_se**2)
 
 
@@ -94,7 +95,7 @@ def test_the_learned_push_of_a_pair_pulls_the_leader_back_before_it_pushes_the_f
     (dict(seed=-1), r"^seed=-1 is not allowed"),
     (dict(save_every=0.1), r"^save_every=0.1 is not allowed: gust importance sampling sets it"),
     (dict(on_collision="truncate"), r"^on_collision='truncate' is not allowed"),
-    (dict(t_end=1.0), r"is not allowed with t_end=1.0: its bumps reach back before the scheme's start-up"),
+    (dict(t_end=0.06), r"is not allowed with t_end=0.06: no push time fits between the scheme's start-up"),
 ])
 def test_bad_gust_importance_arguments_are_refused(kw, pattern):
     with pytest.raises(ValueError, match=pattern):
