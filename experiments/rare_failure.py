@@ -42,9 +42,9 @@ Where the paper is silent
     (16 of 8,000, all collisions of the last flyer); earlier probes of 4,000: N = 4
     7.5e-4 at 0.045, N = 6 0.23 at 0.02.
 
-What was run (2026-12-25, the 2-core development machine, code 43ab2bf)
+What was run (2026-12-25, the 2-core development machine, code 0d7a153)
     The full size, ``flonon reproduce rare_failure``: 3 sizes x 3 intensities x 10
-    repeats at dt 0.02.  A pair's estimate is 30,000 formations (about 28,000
+    repeats at dt 0.02, and the pair at 0.075 F0 again at dt 0.01 (10 repeats).  A pair's estimate is 30,000 formations (about 28,000
     formation-runs: the failures stop early), the push 0.9 of the linear response at
     0.065 F0 and 0.75 at 0.075 and 0.10 F0; N = 4 and 6 take 10 groups of 2,000
     resampled every 0.1 period (about 19,900 formation-runs).  "One" is the relative
@@ -53,21 +53,36 @@ What was run (2026-12-25, the 2-core development machine, code 43ab2bf)
     (1 - P) / (P one^2), over one estimate's:
 
       N  intensity  P (+- SE of the mean)  one    spread/SE  cost     speed-up
-      2  0.065      2.22e-9 +- 0.12e-9     0.17   0.88       27,550   5.8e5
-      2  0.075      4.32e-7 +- 0.12e-7     0.087  1.05       29,180   1.0e4
-      2  0.10       4.85e-4 +- 0.13e-4     0.087  1.02       28,320   9.6
-NROWS
-    The pair against brute force: at 0.10 F0 4.85e-4 +- 0.13e-4 against 5.08e-4 +-
-    0.07e-4 (1.5 combined SE); twenty more estimates (benchmarks/bench_gust_importance.py
-    --intensity 0.10 --seed 61000) read 5.13e-4 +- 0.09e-4, the thirty 5.04e-4 +- 0.08e-4
-    (0.4 combined SE).  At 0.08 F0, ten (--intensity 0.08 --seed 64000) read 3.01e-6 +-
-    0.11e-6, one 0.11, against 3.30e-6 +- 0.57e-6 (10^7; 0.5 combined SE).  At 0.075 F0
-    the resampling's fifty pooled to 6.45e-7 +- 0.68e-7 (heavy-tailed, median 4.9e-7) and
-    ln P linear in 1/I^2 through the brute-force points extrapolates to 4.7-4.8e-7.
-REFINED
+      2  0.065      2.23e-9 +- 0.10e-9     0.14   0.97       27,340   8.4e5
+      2  0.075      4.63e-7 +- 0.06e-7     0.044  0.48       29,090   3.8e4
+      2  0.10       4.91e-4 +- 0.16e-4     0.105  1.58       28,170   6.5
+      4  0.045      4.10e-4 +- 0.27e-4     0.21   0.51       19,890   2.9
+      4  0.05       1.91e-3 +- 0.14e-3     0.22   0.92       19,840   0.52
+      4  0.055      6.93e-3 +- 0.29e-3     0.13   0.98       19,850   0.41
+      6  0.008      7.64e-3 +- 0.34e-3     0.14   0.93       19,920   0.34
+      6  0.010      2.57e-2 +- 0.05e-2     0.06   0.76       19,910   0.54
+      6  0.012      5.45e-2 +- 0.09e-2     0.05   0.87       19,900   0.34
+
+    It took 1,622 s (the estimates' own times; beside other runs for part of it).  The N = 4
+    and 6 rows equal the earlier tables' (same seeds and settings).
+    The pair against brute force: at 0.10 F0 4.91e-4 +- 0.16e-4 against 5.08e-4 +-
+    0.07e-4 (1.0 combined SE); twenty more estimates (benchmarks/bench_gust_importance.py
+    --intensity 0.10 --repeats 20 --seed 61000) read 5.07e-4 +- 0.10e-4, the thirty 5.02e-4 +-
+    0.08e-4 (0.6 combined SE).  At 0.08 F0, ten (--intensity 0.08 --seed 64000) read 3.14e-6 +-
+    0.10e-6, one 0.10, against 3.30e-6 +- 0.57e-6 (10^7; 0.3 combined SE).  At 0.075 F0
+    ln P linear in 1/I^2 through the brute-force points extrapolates to 4.7-4.8e-7 (this
+    table: 4.63e-7); the resampling's fifty pooled to 6.45e-7 +- 0.68e-7, heavy-tailed (median
+    4.9e-7).  Before the push times reached back to the start-up (a bump that would reach into
+    it is now cut nearer its peak), they began at 3.5 periods, and the estimates read low in
+    their typical value (4.32e-7 at 0.075 F0, 4.85e-4 at 0.10 F0): a failure that starts early
+    is then rare under the push and weighs heavily (one, at dt 0.01, carried 72 % of an
+    estimate, 2.8 times the mean of ten).
+    Refined: at dt 0.01 the pair at 0.075 F0 reads 4.40e-7 +- 0.15e-7 (10 estimates, one
+    0.11), against dt 0.02's 4.63e-7 +- 0.06e-7: 5 % apart (1.4 combined SE); the gust's own
+    response converges at first order in dt / correlation (fl.Gust).
     The issue's target (a value at or below 1e-6, relative error at most 0.3 from 10
-    repeats, at most 10^5 formation-runs) is met by the pair at 0.075 F0 (4.3e-7, one
-    0.087 at 29,180) and at 0.065 F0 (2.2e-9, one 0.17 at 27,550).  N = 4 and 6 are
+    repeats, at most 10^5 formation-runs) is met by the pair at 0.075 F0 (4.6e-7, one
+    0.044 at 29,090 formation-runs) and at 0.065 F0 (2.2e-9, one 0.14 at 27,340).  N = 4 and 6 are
     shown where the resampling finds failures: below about 1e-4 it finds none (N = 4 at
     0.04 F0, P about 2.5e-5, gave no failure in 4 groups of 500 with tilts 10 to 40; N = 6
     at 0.003 and 0.005 F0 likewise), and a pair's push on a chain's last bond did not
@@ -103,11 +118,11 @@ METHOD = {2: "gust_importance", 4: "resampling", 6: "resampling"}
 # response, benchmarks/bench_push.py: leader -0.275 F0 peaking 0.67 period before, width 0.92;
 # follower +0.277 F0 at the push time, width 0.67), times PUSH_SCALE at each intensity.  The scale
 # sets only the variance.  At 0.075 F0 (three estimates of 10,000 each, one estimate's relative
-# error): 0.6 0.15-0.21 (3.3e-7: too weak a push misses failures), 0.7 0.12-0.16, 0.8 0.11-0.17; a
-# hand fit of the path x 1 and x 1.3 0.25 to 0.46 (failures that happen against a push too strong
-# weigh heavily).  Ten of 30,000 (benchmarks/bench_gust_importance.py): at 0.065 F0, 0.75 0.37
-# (one estimate twice the mean), 0.9 0.11; at 0.075 F0 0.75 0.09 and 0.9 (six) 0.09; weaker gusts
-# want the fuller path, the most likely one in the limit.
+# error; push times then from 3.5 periods): 0.6 0.15-0.21 (3.3e-7: too weak a push misses
+# failures), 0.7 0.12-0.16, 0.8 0.11-0.17; a hand fit of the path x 1 and x 1.3 0.25 to 0.46
+# (failures that happen against a push too strong weigh heavily).  At 0.065 F0, five of 30,000
+# (benchmarks/bench_gust_importance.py --intensity 0.065 --repeats 5 --seed 66000): 0.75 0.40, 0.9
+# 0.10; weaker gusts want the fuller path, the most likely one in the limit.
 PUSH = rare.Push((1, 2), peak=(-0.275, 0.277), lead=(0.67, -0.02), sigma=(0.92, 0.67))
 PUSH_SCALE = {2: (0.9, 0.75, 0.75)}
 # The points the resampling was tuned at (TILTS): the pair's before its rows went to gust importance

@@ -101,7 +101,7 @@ EXPERIMENTS: dict[str, Experiment] = {
                       "Fig. 14b: how fast a disturbance travels down the chain", 1, 3),
     "rare_failure": _E("flonon_ti.experiments.rare_failure",
                        "beyond brute force: P(an open group of N = 2, 4, 6 fails within 20 periods) under gusts, "
-                       "a pair by importance sampling of its gusts, N = 4 and 6 by resampling", 10, 3000, smoke_s=5),
+                       "a pair by importance sampling of its gusts, N = 4 and 6 by resampling", 15, 1600, smoke_s=5),
     "self_interacting": _E("flonon_ti.experiments.self_interacting",
                            "Fig. 4: a flyer meeting its own wake in a ring, hysteresis loops", 4, 75),
     "solo": _E("flonon_ti.experiments.solo", "Fig. 3: the isolated flyer's speed and Strouhal number", 2, 4),

@@ -59,9 +59,9 @@ innovations.  A held force added to an Ornstein-Uhlenbeck gust is a shift of its
 innovations, so the ratio needs only the formation's own normals, read back from
 its seed on the host (:func:`flonon_ti.rng.path_normals`, equal to the kernels'
 to the bit); no kernel changes, and the estimate is unbiased for any push.  It
-is the method for a pair far below brute force: at 0.075 F0 (P about 4.4e-7) one
-estimate of 30,000 formations (9 s) has a relative error of 0.09, where the
-resampling's of 10^5 had 0.4-1.0.  Its push wants the failures' most likely gust
+is the method for a pair far below brute force: at 0.075 F0 (P about 4.6e-7) one
+estimate of 30,000 formations (9-13 s) has a relative error of 0.04-0.08, where
+the resampling's of 10^5 had 0.4-1.0.  Its push wants the failures' most likely gust
 path: :func:`learn_push` fits one to the mean gust before the failures (brute
 force at stronger gusts, or a cross-entropy step under a push);
 benchmarks/bench_push.py takes a pair's from linear response to its committor's
