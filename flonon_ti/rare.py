@@ -42,7 +42,7 @@ their largest bond amplitude, or of an importance function of the bonds' spacing
 its rate and the gusts on their flyers), the amplitude a quantity of the state
 that grows while a bond gathers energy, before its spacing peaks; a failure is
 banked when it happens.  Its formations stay in one
-:class:`flonon_ti.ensemble.DeviceEnsemble` throughout: an interval is one
+``flonon_ti.ensemble.DeviceEnsemble`` throughout: an interval is one
 launch, a resampling copies only the formations that change, in place, and
 only their state and status come back to the host (an estimate of 20,000
 formation-runs of a pair took 15.8 s, against 149.7 s when each interval was a
@@ -57,7 +57,7 @@ Gaussian bump of force on some flyers) added to its gust at a random push time,
 and each failure is weighed by the exact likelihood ratio of its gust's
 innovations.  A held force added to an Ornstein-Uhlenbeck gust is a shift of its
 innovations, so the ratio needs only the formation's own normals, read back from
-its seed on the host (:func:`flonon_ti.rng.path_normals`, equal to the kernels'
+its seed on the host (``flonon_ti.rng.path_normals``, equal to the kernels'
 to the bit); no kernel changes, and the estimate is unbiased for any push.  It
 is the method for a pair far below brute force: at 0.075 F0 (P about 4.6e-7) one
 estimate of 30,000 formations (9-13 s) has a relative error of 0.04-0.08, where
@@ -787,7 +787,7 @@ def gust_importance(*, t_end, push, n=10_000, chunk=20_000, every=None, seed=0, 
     gust force at a push time drawn uniformly from a grid (every ``every``, from the scheme's start-up to
     ``t_end``; a bump that would reach back into the start-up is cut nearer its peak).  Adding a held force
     G_k to an Ornstein-Uhlenbeck gust is the same as shifting its innovations, so each failure's
-    likelihood ratio against the unpushed gusts is exact (:class:`_PushPlan`), and the estimate,
+    likelihood ratio against the unpushed gusts is exact (docs/numerics.md), and the estimate,
     the mean over the formations of failed x ratio, is unbiased for any push; the push sets only the
     variance.  The ratio is the mixture's over every push time, read back from each formation's own
     random stream (flonon_ti.rng.path_normals).  A push close to the failures' mean gust force path
