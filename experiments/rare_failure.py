@@ -87,7 +87,8 @@ What was run (2026-12-25, the 2-core development machine, code 0d7a153)
     0.04 F0, P about 2.5e-5, gave no failure in 4 groups of 500 with tilts 10 to 40; N = 6
     at 0.003 and 0.005 F0 likewise), and a pair's push on a chain's last bond did not
     serve either (N = 4 at 0.045 F0, 3 estimates of 5,000 at 0.5 and 0.75 of it: 3 to 14
-    failures, one carrying each estimate).  A chain's failure starts as a wave running
+    failures, one carrying each estimate), nor did one fl.rare.learn_push fitted to 293
+    brute-force failures at 0.055 F0 (at 0.045 F0: 5.4e-5 to 5.7e-4, one estimate's error 0.4 to 0.9).  A chain's failure starts as a wave running
     down it; its push is the next step.
     Quick size (a pair at 0.10 F0, 3 repeats of 5,000, and 2 at dt 0.01): a smoke run.
 """

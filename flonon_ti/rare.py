@@ -65,8 +65,9 @@ the resampling's of 10^5 had 0.4-1.0.  Its push wants the failures' most likely 
 path: :func:`learn_push` fits one to the mean gust before the failures (brute
 force at stronger gusts, or a cross-entropy step under a push);
 benchmarks/bench_push.py takes a pair's from linear response to its committor's
-direction, which served better.  A chain's failures (N = 4) did not follow a
-pair's push on its last bond (measured: a few failures, one carrying each estimate).
+direction, which served better.  A chain's failures (N = 4) followed neither a
+pair's push on its last bond nor a learned one (measured: a few failures, one or
+two carrying each estimate).
 """
 
 from __future__ import annotations
@@ -717,9 +718,7 @@ def _pushed_runs(*, t_end, push, n, chunk, every, seed, kwargs, keep_forces=0):
         raise ValueError(f"seed={seed!r} is not allowed: a non-negative integer")
     if push is not None and not isinstance(push, Push):
         raise ValueError(f"push={push!r} is not allowed: a fl.rare.Push")
-    n_flyers = int(kwargs.get("n_flyers", 2))
-    if not _is_number(n_flyers) or n_flyers < 1:
-        raise ValueError(f"n_flyers={kwargs.get('n_flyers')!r} is not allowed here: one number")
+    n_flyers = _one_size(kwargs)
     if push is not None and max(push.flyers) > n_flyers:
         raise ValueError(f"push.flyers={push.flyers!r} is not allowed: flyers 1 to n_flyers={n_flyers}")
     gust = _gust_of(kwargs, push, n_flyers)
@@ -765,6 +764,14 @@ def _pushed_runs(*, t_end, push, n, chunk, every, seed, kwargs, keep_forces=0):
                 forces.append(window)
     return dict(weights=np.array(weights), times=np.array(times), forces=forces, cost=cost, n_invalid=n_invalid,
                 plan=plan, horizon_steps=horizon_steps, n_flyers=n_flyers, dt=dt, gust=gust)
+
+
+def _one_size(kwargs):
+    """The call's ``n_flyers``: one integer for every formation (the push names its flyers)."""
+    value = kwargs.get("n_flyers", 2)
+    if not _is_number(value) or int(value) != value or value < 1:
+        raise ValueError(f"n_flyers={value!r} is not allowed here: one integer >= 1 for every formation")
+    return int(value)
 
 
 def _unpushed(xi, gust):
@@ -863,7 +870,7 @@ def learn_push(*, t_end, n, push=None, window=None, every=None, chunk=20_000, se
     ``mean_force`` (W, N), ``failures``, ``effective_failures``, ``cost_formation_runs``).
     """
     from scipy.optimize import curve_fit
-    n_flyers = int(kwargs.get("n_flyers", 2))
+    n_flyers = _one_size(kwargs)
     gust = _gust_of(kwargs, push, n_flyers)
     dt = float(kwargs.get("dt", 0.01))
     correlation = float(gust["forcing"][gust["term"]].correlation)

@@ -96,6 +96,7 @@ def test_the_learned_push_of_a_pair_pulls_the_leader_back_before_it_pushes_the_f
     (dict(save_every=0.1), r"^save_every=0.1 is not allowed: gust importance sampling sets it"),
     (dict(on_collision="truncate"), r"^on_collision='truncate' is not allowed"),
     (dict(t_end=0.06), r"is not allowed with t_end=0.06: no push time fits between the scheme's start-up"),
+    (dict(n_flyers=np.array([2, 2])), r"^n_flyers=array\(\[2, 2\]\) is not allowed here: one integer >= 1"),
 ])
 def test_bad_gust_importance_arguments_are_refused(kw, pattern):
     with pytest.raises(ValueError, match=pattern):
