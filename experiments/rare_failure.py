@@ -71,7 +71,7 @@ What was run (2026-12-25, the 2-core development machine, code 0d7a153)
     0.08e-4 (0.6 combined SE).  At 0.08 F0, ten (--intensity 0.08 --seed 64000) read 3.14e-6 +-
     0.10e-6, one 0.10, against 3.30e-6 +- 0.57e-6 (10^7; 0.3 combined SE).  At 0.075 F0
     ln P linear in 1/I^2 through the brute-force points extrapolates to 4.7-4.8e-7 (this
-    table: 4.63e-7); the resampling's fifty pooled to 6.45e-7 +- 0.68e-7, heavy-tailed (median
+    table: 4.63e-7), and at 0.065 F0 to 2.3-2.5e-9 (2.23e-9); the resampling's fifty pooled to 6.45e-7 +- 0.68e-7, heavy-tailed (median
     4.9e-7).  Before the push times reached back to the start-up (a bump that would reach into
     it is now cut nearer its peak), they began at 3.5 periods, and the estimates read low in
     their typical value (4.32e-7 at 0.075 F0, 4.85e-4 at 0.10 F0): a failure that starts early
