@@ -129,17 +129,21 @@ def _check(name, value, kind, low):
                          f">= {low}")
 
 
-def _check_common(method, kwargs, n, groups, seed):
-    """The arguments both estimators share: what they set themselves, stop mode, sizes and seed."""
+def _check_common(method, kwargs, seed):
+    """The arguments every estimator shares: what it sets itself, stop mode and seed."""
     for name in ("save_every", "stop_at_score", "keep_state", "start"):
         if name in kwargs:
             raise ValueError(f"{name}={kwargs[name]!r} is not allowed: {method} sets it")
     if kwargs.get("on_collision", "stop") != "stop":
         raise ValueError(f"on_collision={kwargs['on_collision']!r} is not allowed: {method} needs 'stop'")
-    _check("n", n, int, 10)
-    _check("groups", groups, int, 2)
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise ValueError(f"seed={seed!r} is not allowed: a non-negative integer")
+
+
+def _check_groups(n, groups):
+    """The sizes of splitting and resampling: trajectories a group and independent groups."""
+    _check("n", n, int, 10)
+    _check("groups", groups, int, 2)
 
 
 def splitting(*, t_end, n=200, groups=10, keep=0.5, seed=0, max_stages=100, **kwargs) -> SplittingResult:
@@ -172,7 +176,8 @@ def splitting(*, t_end, n=200, groups=10, keep=0.5, seed=0, max_stages=100, **kw
     from .api import simulate
     from .ensemble import initial_state
     from .params import build_problem
-    _check_common("splitting", kwargs, n, groups, seed)
+    _check_common("splitting", kwargs, seed)
+    _check_groups(n, groups)
     _check("max_stages", max_stages, int, 1)
     if not (isinstance(keep, (float, int, np.floating)) and 0.0 < keep < 1.0):
         raise ValueError(f"keep={keep!r} is not allowed: a fraction in (0, 1)")
@@ -356,7 +361,8 @@ def resampling(*, t_end, n=2000, groups=10, tilt=10.0, every=0.5, ess_fraction=1
     from .outcomes import CODES, FAILURES, INVALID
     from .params import build_problem
     from .physics import check_physics
-    _check_common("resampling", kwargs, n, groups, seed)
+    _check_common("resampling", kwargs, seed)
+    _check_groups(n, groups)
     _check("tilt", tilt, float, 0.0)
     if not _is_number(ess_fraction) or not 0 < ess_fraction <= 1:
         raise ValueError(f"ess_fraction={ess_fraction!r} is not allowed: a number in (0, 1]")
@@ -700,22 +706,16 @@ def _gust_of(kwargs, push, n_flyers):
     ratio = dt / float(term.correlation)
     rho, kick = math.exp(-ratio), float(term.intensity) * math.sqrt(-math.expm1(-2.0 * ratio))
     return dict(term=gusts[0], forcing=forcing, rho=rho, kick=kick, intensity=float(term.intensity),
-                startup=SCHEMES[method].startup_steps)
+                startup=SCHEMES[method].startup_steps, gusted=sorted(f for f in gusted if f <= n_flyers))
 
 
 def _pushed_runs(*, t_end, push, n, chunk, every, seed, kwargs, keep_forces=0):
     """Run ``n`` formations under ``push`` (or none) at random push times; each failure's weight (and
     its gust forces before it, ``keep_forces`` steps, when asked)."""
     from .api import simulate
-    for name in ("save_every", "stop_at_score", "keep_state", "start", "seed", "t_end"):
-        if name in kwargs:
-            raise ValueError(f"{name}={kwargs[name]!r} is not allowed: gust importance sampling sets it")
-    if kwargs.get("on_collision", "stop") != "stop":
-        raise ValueError(f"on_collision={kwargs['on_collision']!r} is not allowed: gust importance sampling needs 'stop'")
+    _check_common("gust importance sampling", kwargs, seed)
     _check("n", n, int, 1)
     _check("chunk", chunk, int, 1)
-    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise ValueError(f"seed={seed!r} is not allowed: a non-negative integer")
     if push is not None and not isinstance(push, Push):
         raise ValueError(f"push={push!r} is not allowed: a fl.rare.Push")
     n_flyers = _one_size(kwargs)
@@ -763,7 +763,7 @@ def _pushed_runs(*, t_end, push, n, chunk, every, seed, kwargs, keep_forces=0):
                 window[keep_forces - take.shape[0]:] = take
                 forces.append(window)
     return dict(weights=np.array(weights), times=np.array(times), forces=forces, cost=cost, n_invalid=n_invalid,
-                plan=plan, horizon_steps=horizon_steps, n_flyers=n_flyers, dt=dt, gust=gust)
+                plan=plan, horizon_steps=horizon_steps, n_flyers=n_flyers)
 
 
 def _one_size(kwargs):
@@ -888,7 +888,7 @@ def learn_push(*, t_end, n, push=None, window=None, every=None, chunk=20_000, se
     have = np.isfinite(forces)
     mean = np.nansum(forces * w[:, None, None], axis=0) / np.maximum(np.sum(have * w[:, None, None], axis=0), 1e-300)
     lag = (steps - 1 - np.arange(steps)) * dt              # time before the failure
-    chosen = sorted(set(range(1, n_flyers + 1)) & set(_gusted(gust, n_flyers))) if flyers is None else list(flyers)
+    chosen = gust["gusted"] if flyers is None else list(flyers)
     peak, lead, sigma = [], [], []
     for f in chosen:
         y = mean[:, f - 1]
@@ -913,13 +913,6 @@ def learn_push(*, t_end, n, push=None, window=None, every=None, chunk=20_000, se
                         effective_failures=float(w.sum() ** 2 / np.sum(w * w)),
                         cost_formation_runs=out["cost"] / (n_flyers * out["horizon_steps"]))
 
-
-def _gusted(gust, n_flyers):
-    """The flyers (1-based) the call's Gust acts on."""
-    from .forcing import ALL_FLYERS, FOLLOWERS
-    who = gust["forcing"][gust["term"]].flyers
-    return (list(range(1, n_flyers + 1)) if who == ALL_FLYERS else list(range(2, n_flyers + 1)) if who == FOLLOWERS
-            else [int(who)])
 
 def _bonds(state, held, form, flyer, stable):
     """Each bond's departure S - S*, its rate dS/dt, and the held gust force on its upstream and
